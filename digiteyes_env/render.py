@@ -1,0 +1,126 @@
+"""Headless grey-image rendering of a hand state through one or more cameras (MuJoCo)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+import numpy as np
+
+from digiteyes_env.mjcf import hand_mjcf, mujoco_joint_names
+from tracker import Camera, HandModel
+
+# EGL is the headless default; a user's own choice (osmesa, glfw) is respected.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402  (must follow the MUJOCO_GL default)
+
+GL_HELP = (
+    "MuJoCo could not create an OpenGL context with MUJOCO_GL={backend!r}. Headless rendering "
+    "needs EGL (Debian/Ubuntu: `apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri`) or "
+    "OSMesa (`apt-get install libosmesa6` and MUJOCO_GL=osmesa); with a display, MUJOCO_GL=glfw."
+)
+
+_NOISE_BANK_FRAMES = 8
+"""Sensor noise is drawn once per renderer into a bank this many frames long and read at a
+random offset each frame: Gaussian per pixel, seeded, and ~50× cheaper than fresh draws."""
+
+
+class HandRenderer:
+    """Renders grey uint8 images of a `HandModel` seen by `cameras`, headless.
+
+    The GL context is created on the first `render` call, so building a renderer (and a rig)
+    costs nothing for code that only needs the model and cameras.
+    """
+
+    def __init__(
+        self,
+        model: HandModel,
+        cameras: Sequence[Camera],
+        *,
+        noise_sigma: float = 0.0,
+        seed: int | None = None,
+        marker_radius: float | None = None,
+    ) -> None:
+        if noise_sigma < 0:
+            raise ValueError(f"noise_sigma must be >= 0 grey levels, got {noise_sigma}")
+        sizes = {(c.width, c.height) for c in cameras}
+        if len(sizes) != 1:
+            raise ValueError(f"all cameras of a renderer must share one image size, got {sorted(sizes)}")
+        self.model = model
+        self.cameras = list(cameras)
+        self.width, self.height = sizes.pop()
+        self.noise_sigma = float(noise_sigma)
+        self.rng = np.random.default_rng(seed)
+        self.xml = hand_mjcf(model, self.cameras, marker_radius=marker_radius)
+        self.mj_model = mujoco.MjModel.from_xml_string(self.xml)
+        self.mj_data = mujoco.MjData(self.mj_model)
+        qpos_adr = []
+        for name in mujoco_joint_names(model):
+            adr = self.mj_model.jnt_qposadr[mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_JOINT, name)]
+            qpos_adr += list(range(adr, adr + (7 if name == "palm_free" else 1)))
+        self._qpos_adr = np.array(qpos_adr)
+        self._gl: mujoco.Renderer | None = None
+        self._noise: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ state
+    def set_state(self, q: np.ndarray) -> None:
+        """Pose the MuJoCo hand at state q (clipped to the model's limits, see HandModel.clip)."""
+        q = self.model.clip(q)
+        if self.model.palm == "free":
+            q = np.concatenate([q[4:7], q[0:4], q[7:]])  # MuJoCo's free joint: position, then quaternion
+        self.mj_data.qpos[self._qpos_adr] = q
+        mujoco.mj_kinematics(self.mj_model, self.mj_data)
+        mujoco.mj_camlight(self.mj_model, self.mj_data)  # camera and light poses live here
+
+    def site_position(self, name: str) -> np.ndarray:
+        """World position (3,) of a named MJCF site at the last `set_state`."""
+        return self.mj_data.site(name).xpos.copy()
+
+    # ------------------------------------------------------------------ images
+    def _context(self) -> mujoco.Renderer:
+        if self._gl is None:
+            try:
+                self._gl = mujoco.Renderer(self.mj_model, height=self.height, width=self.width)
+            except Exception as err:  # mujoco raises several types for a missing GL
+                raise RuntimeError(GL_HELP.format(backend=os.environ.get("MUJOCO_GL"))) from err
+        return self._gl
+
+    def render(self, q: np.ndarray) -> list[np.ndarray]:
+        """One grey uint8 image (height, width) per camera of the hand at state q."""
+        self.set_state(q)
+        return self.render_current()
+
+    def render_current(self) -> list[np.ndarray]:
+        """Grey images of the scene as it stands (after `set_state` or a mocap move)."""
+        gl = self._context()
+        images = []
+        for cam in self.cameras:
+            gl.update_scene(self.mj_data, camera=cam.name)
+            rgb = gl.render()
+            # Every material is grey, so one channel is the grey image.
+            images.append(self._add_noise(np.ascontiguousarray(rgb[:, :, 0])))
+        return images
+
+    def _add_noise(self, image: np.ndarray) -> np.ndarray:
+        if self.noise_sigma == 0:
+            return image
+        size = image.size
+        if self._noise is None:
+            bank = self.rng.normal(0.0, self.noise_sigma, size=_NOISE_BANK_FRAMES * size)
+            self._noise = bank.astype(np.float32)
+        start = int(self.rng.integers(0, len(self._noise) - size))
+        noisy = image.astype(np.float32) + self._noise[start : start + size].reshape(image.shape)
+        np.rint(noisy, out=noisy)
+        return np.clip(noisy, 0, 255, out=noisy).astype(np.uint8)
+
+    def close(self) -> None:
+        if self._gl is not None:
+            self._gl.close()
+            self._gl = None
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: the GL library may be gone already
+            pass

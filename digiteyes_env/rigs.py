@@ -1,0 +1,107 @@
+"""Camera rigs of the paper: the 3D-mouse camera and the full hand seen by one or two cameras.
+
+A rig is a hand model, its calibrated cameras and a renderer that draws it through them:
+``rig = digiteyes_env.rig("mouse"); images = rig.render(q)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tracker import Camera, HandModel
+
+RIG_NAMES = ("mouse", "full-mono", "full-stereo")
+
+
+def orbit_eye(target: np.ndarray, distance: float, elevation: float, azimuth: float) -> np.ndarray:
+    """A camera position `distance` from `target`, `elevation` above the table and `azimuth`
+    about the vertical, measured from the +x axis towards -z (radians)."""
+    target = np.asarray(target, dtype=float)
+    ground = np.array([np.cos(azimuth), 0.0, -np.sin(azimuth)])
+    return target + distance * (np.cos(elevation) * ground + np.array([0.0, np.sin(elevation), 0.0]))
+
+
+def _mouse_cameras(width: int, height: int) -> list[Camera]:
+    # About 45 degrees to the table (paper, section 5), from behind the hand on the thumb
+    # side, so the index finger's lift turns it in the image rather than along the view.
+    target = np.array([0.02, 0.0, 0.0])
+    eye = orbit_eye(target, 0.36, np.radians(45), np.radians(-120))
+    return [Camera.look_at("mouse_cam", eye, target, width=width, height=height, fovy=np.radians(42))]
+
+
+def _full_mono_cameras(width: int, height: int) -> list[Camera]:
+    target = np.array([0.04, 0.10, 0.0])
+    eye = orbit_eye(target, 0.40, np.radians(60), np.radians(-150))
+    return [Camera.look_at("mono_cam", eye, target, width=width, height=height, fovy=np.radians(45))]
+
+
+def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
+    # Two orthographic cameras, as in the paper's earlier two-camera result: one above the
+    # back of the hand, one low from the thumb side, so flexion shows in at least one view.
+    target = np.array([0.04, 0.10, 0.0])
+    view = 0.30
+    top = orbit_eye(target, 0.6, np.radians(80), np.radians(-150))
+    side = orbit_eye(target, 0.6, np.radians(40), np.radians(-35))
+    return [
+        Camera.look_at("top_cam", top, target, width=width, height=height,
+                       projection="orthographic", view_height=view),
+        Camera.look_at("side_cam", side, target, width=width, height=height,
+                       projection="orthographic", view_height=view),
+    ]
+
+
+_RIGS: dict[str, tuple[Callable[[], HandModel], Callable[[int, int], list[Camera]]]] = {
+    "mouse": (HandModel.mouse, _mouse_cameras),
+    "full-mono": (HandModel.full, _full_mono_cameras),
+    "full-stereo": (HandModel.full, _full_stereo_cameras),
+}
+
+
+@dataclass
+class Rig:
+    """A hand model, its cameras, and a headless renderer of grey images."""
+
+    name: str
+    """One of RIG_NAMES."""
+    model: HandModel
+    """The hand model the cameras see."""
+    cameras: list[Camera]
+    """Calibrated cameras; `render` returns one image per camera, in this order."""
+    noise_sigma: float = 0.0
+    """Gaussian sensor noise (grey levels)."""
+    seed: int | None = None
+    """Seed of the sensor noise."""
+    _renderer: object | None = field(default=None, repr=False)
+
+    @property
+    def renderer(self):  # -> HandRenderer; imported lazily so the tracker-only path needs no GL
+        if self._renderer is None:
+            from digiteyes_env.render import HandRenderer
+
+            self._renderer = HandRenderer(self.model, self.cameras, noise_sigma=self.noise_sigma, seed=self.seed)
+        return self._renderer
+
+    def render(self, q: np.ndarray) -> list[np.ndarray]:
+        """Grey uint8 images (height, width), one per camera, of the hand at state q.
+
+        q is validated (ValueError for a wrong length or NaN) and clipped to the limits."""
+        return self.renderer.render(q)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+
+
+def rig(name: str, *, width: int = 320, height: int = 240, noise_sigma: float = 0.0,
+        seed: int | None = None) -> Rig:
+    """The rig `name` ("mouse", "full-mono" or "full-stereo") at the given image size."""
+    if name not in _RIGS:
+        raise ValueError(f"unknown rig {name!r}; choose one of {RIG_NAMES}")
+    if not (isinstance(width, int | np.integer) and isinstance(height, int | np.integer)) or width < 16 or height < 16:
+        raise ValueError(f"image size must be integers of at least 16x16 pixels, got {width!r}x{height!r}")
+    make_model, make_cameras = _RIGS[name]
+    return Rig(name=name, model=make_model(), cameras=make_cameras(int(width), int(height)),
+               noise_sigma=noise_sigma, seed=seed)

@@ -1,0 +1,446 @@
+"""Kinematic hand models of DigitEyes: Denavit–Hartenberg chains on a rigid palm.
+
+Conventions (pinned by tests):
+
+- World frame: the table is the plane y = 0, y points up. Metres and radians.
+- The palm frame has x pointing distally (towards the fingers), y out of the back of the
+  hand (dorsal) and z = x × y (towards the little finger of a right hand).
+- Each finger is a chain of revolute joints in standard DH form,
+  ``frame_i = frame_{i-1} · Rz(theta0 + q) · Tz(d) · Tx(a) · Rx(alpha)``; joint i turns about
+  the z axis of frame i-1. Its base frame (frame 0, fixed in the palm at the finger's anchor
+  point) has z along the palm normal, so the first joint is abduction; positive abduction
+  turns the finger towards the thumb, positive flexion curls it towards the palm.
+- A link is the cylinder between the origins of frames i-1 and i (when a or d is non-zero);
+  it moves with frame i. A fingertip's centre is the end of its last link's axis (the centre
+  of the capsule's rounded end).
+- The full model's palm pose is a unit quaternion (w, x, y, z) and a translation; the mouse
+  model's palm slides on the table (x, z) and turns about the vertical (ry).
+
+States outside the limits: kinematics (`forward`, `fingertips`, Jacobians) compute exactly
+the state they are given, so that derivatives are honest; `clip` is the documented rule
+that maps any finite state into the model's range (joint states clamped to
+[lower, upper], the palm quaternion normalised), and the renderer and the tracker apply it.
+Malformed states (wrong length, NaN or inf) raise ``ValueError``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tracker.rotations import (
+    matrix_from_quaternion,
+    matrix_from_quaternion_derivatives,
+    rot_x,
+    rot_y,
+)
+
+FINGER_NAMES = ("thumb", "index", "middle", "ring", "little")
+
+
+@dataclass(frozen=True)
+class DHJoint:
+    """One revolute joint of a chain, in standard Denavit–Hartenberg parameters."""
+
+    name: str
+    """Joint name, e.g. ``"mcp"``; the MJCF joint is named ``{finger}_{name}``."""
+    a: float
+    """Link length along x_i (m): the length of the link this joint carries."""
+    alpha: float
+    """Link twist about x_i (rad)."""
+    d: float = 0.0
+    """Offset along z_{i-1} (m)."""
+    theta0: float = 0.0
+    """Joint angle at state 0 (rad); for a fixed joint, its constant angle."""
+    actuated: bool = True
+    """True when a hand state drives the joint (state name ``{finger}_{name}``)."""
+    radius: float = 0.0
+    """Radius of the link this joint carries (m); ignored for zero-length links."""
+    link: str = ""
+    """Name of the link this joint carries (``"proximal"``, ...); empty for none."""
+
+
+@dataclass(frozen=True)
+class Chain:
+    """A finger: a DH chain fixed in the palm at its anchor point."""
+
+    name: str
+    """Finger name, one of FINGER_NAMES."""
+    anchor: tuple[float, float, float]
+    """Base joint centre in the palm frame (m)."""
+    base_rotation: np.ndarray = field(repr=False)
+    """Rotation (3, 3) palm_from_base; its z column is the abduction axis."""
+    joints: tuple[DHJoint, ...]
+    """The joints from the palm outwards."""
+
+
+@dataclass(frozen=True)
+class HandPose:
+    """Forward kinematics of one state, in the world frame."""
+
+    world_from_palm: np.ndarray
+    """Palm pose, shape (4, 4)."""
+    frames: np.ndarray
+    """DH frames of every chain, shape (n_chains, max_joints + 1, 4, 4); frame 0 is the base."""
+
+    @property
+    def origins(self) -> np.ndarray:
+        """Frame origins, shape (n_chains, max_joints + 1, 3)."""
+        return self.frames[:, :, :3, 3]
+
+    @property
+    def axes(self) -> np.ndarray:
+        """Frame z axes (joint i+1 turns about axis i), shape (n_chains, max_joints + 1, 3)."""
+        return self.frames[:, :, :3, 2]
+
+
+class HandModel:
+    """An articulated hand: a rigid palm and DH finger chains, with states and limits."""
+
+    def __init__(
+        self,
+        name: str,
+        palm: str,
+        chains: tuple[Chain, ...],
+        palm_limits: tuple[tuple[float, float], ...],
+        joint_limits: dict[str, tuple[float, float]],
+        start: dict[str, float],
+        palm_half_extents: tuple[float, float, float],
+        palm_center: tuple[float, float, float],
+    ) -> None:
+        if palm not in ("free", "table"):
+            raise ValueError(f"palm must be 'free' or 'table', got {palm!r}")
+        self.name = name
+        self.palm = palm
+        self.chains = chains
+        self.palm_half_extents = np.asarray(palm_half_extents, dtype=float)
+        """Half sizes (x, y, z) of the palm box (m), in the palm frame."""
+        self.palm_center = np.asarray(palm_center, dtype=float)
+        """Centre of the palm box in the palm frame (m)."""
+
+        palm_names = (
+            ("palm_qw", "palm_qx", "palm_qy", "palm_qz", "palm_x", "palm_y", "palm_z")
+            if palm == "free"
+            else ("palm_x", "palm_z", "palm_ry")
+        )
+        names = list(palm_names)
+        for chain in chains:
+            names += [f"{chain.name}_{j.name}" for j in chain.joints if j.actuated]
+        self.state_names: tuple[str, ...] = tuple(names)
+        self.n_states = len(names)
+        if len(palm_limits) != len(palm_names):
+            raise ValueError(f"need {len(palm_names)} palm limits, got {len(palm_limits)}")
+        limits = list(palm_limits) + [joint_limits[n] for n in names[len(palm_names) :]]
+        self.lower = np.array([lo for lo, _ in limits], dtype=float)
+        self.upper = np.array([hi for _, hi in limits], dtype=float)
+        self._start = np.array([start[n] for n in names], dtype=float)
+        self.n_palm_states = len(palm_names)
+
+        # Chains padded to a common depth with identity joints, so that forward
+        # kinematics is one batched matrix product per depth for all fingers.
+        n_chains, depth = len(chains), max(len(c.joints) for c in chains)
+        self.max_joints = depth
+        self._a = np.zeros((n_chains, depth))
+        self._d = np.zeros((n_chains, depth))
+        self._alpha = np.zeros((n_chains, depth))
+        self._theta0 = np.zeros((n_chains, depth))
+        self._state_of_joint = np.full((n_chains, depth), -1)
+        self._joint_state_onehot = np.zeros((n_chains, depth, self.n_states))
+        self._palm_from_base = np.zeros((n_chains, 4, 4))
+        link_chain, link_frame, link_radius, link_names = [], [], [], []
+        for c, chain in enumerate(chains):
+            self._palm_from_base[c] = np.eye(4)
+            self._palm_from_base[c, :3, :3] = chain.base_rotation
+            self._palm_from_base[c, :3, 3] = chain.anchor
+            for j, joint in enumerate(chain.joints):
+                self._a[c, j], self._d[c, j] = joint.a, joint.d
+                self._alpha[c, j], self._theta0[c, j] = joint.alpha, joint.theta0
+                if joint.actuated:
+                    s = names.index(f"{chain.name}_{joint.name}")
+                    self._state_of_joint[c, j] = s
+                    self._joint_state_onehot[c, j, s] = 1.0
+                if abs(joint.a) > 0 or abs(joint.d) > 0:
+                    link_chain.append(c)
+                    link_frame.append(j + 1)
+                    link_radius.append(joint.radius)
+                    link_names.append(f"{chain.name}_{joint.link}")
+        self._cos_alpha, self._sin_alpha = np.cos(self._alpha), np.sin(self._alpha)
+        self.link_chain = np.array(link_chain)
+        """Chain index of each link, shape (n_links,)."""
+        self.link_frame = np.array(link_frame)
+        """The frame each link moves with; it spans origins link_frame-1 .. link_frame."""
+        self.link_radius = np.array(link_radius)
+        """Cylinder radius of each link (m), shape (n_links,)."""
+        self.link_names: tuple[str, ...] = tuple(link_names)
+        self.n_links = len(link_names)
+        self.chain_names: tuple[str, ...] = tuple(c.name for c in chains)
+        self.tip_link = np.array(
+            [max(i for i in range(self.n_links) if link_chain[i] == c) for c in range(n_chains)]
+        )
+        """Index of each chain's last link (the one its tip caps), shape (n_chains,)."""
+        self.tip_frame = np.array([len(c.joints) for c in chains])
+        """Frame index of each chain's tip, shape (n_chains,)."""
+
+    # ------------------------------------------------------------------ presets
+    @classmethod
+    def full(cls) -> HandModel:
+        """The paper's 27-DOF hand: 28 states (palm quaternion, translation, 4 × 4 + 5)."""
+        return _full_hand()
+
+    @classmethod
+    def mouse(cls) -> HandModel:
+        """The paper's 8-state 3D-mouse hand: palm on the table, index 3, little 1, thumb 1."""
+        return _mouse_hand()
+
+    # ------------------------------------------------------------------ states
+    def start_state(self) -> np.ndarray:
+        """The known starting configuration (tracking starts there), shape (n_states,)."""
+        return self._start.copy()
+
+    def check_state(self, q: np.ndarray) -> np.ndarray:
+        """`q` as a float64 array, or ValueError when it is not a finite (n_states,) vector."""
+        try:
+            arr = np.asarray(q, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"hand state must be numeric, shape ({self.n_states},)") from err
+        if arr.shape != (self.n_states,):
+            raise ValueError(
+                f"hand state of the {self.name!r} model must have shape ({self.n_states},) "
+                f"({', '.join(self.state_names)}), got shape {arr.shape}"
+            )
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            which = [n for n, b in zip(self.state_names, bad, strict=True) if b]
+            raise ValueError(f"hand state has non-finite values in {which}")
+        return arr
+
+    def clip(self, q: np.ndarray) -> np.ndarray:
+        """The documented rule for out-of-range states: clamp to [lower, upper], normalise
+        the palm quaternion. Raises ValueError for malformed states or a zero quaternion."""
+        out = np.clip(self.check_state(q), self.lower, self.upper)
+        if self.palm == "free":
+            norm = np.linalg.norm(out[:4])
+            if norm < 1e-9:
+                raise ValueError("palm quaternion (palm_qw..palm_qz) is zero; cannot normalise")
+            out[:4] /= norm
+        return out
+
+    def sample_state(self, rng: np.random.Generator, margin: float = 0.05) -> np.ndarray:
+        """A random state inside the limits, `margin` (fraction of range) away from them."""
+        span = self.upper - self.lower
+        q = rng.uniform(self.lower + margin * span, self.upper - margin * span)
+        if self.palm == "free":
+            quat = rng.normal(size=4)
+            q[:4] = quat / np.linalg.norm(quat)
+        return q
+
+    def state_index(self, name: str) -> int:
+        """Index of a state by name; ValueError listing the names when unknown."""
+        try:
+            return self.state_names.index(name)
+        except ValueError:
+            raise ValueError(f"unknown state {name!r}; states are {self.state_names}") from None
+
+    # ------------------------------------------------------------------ kinematics
+    def world_from_palm(self, q: np.ndarray) -> np.ndarray:
+        """Palm pose (4, 4) of state q."""
+        pose = np.eye(4)
+        if self.palm == "free":
+            pose[:3, :3] = matrix_from_quaternion(q[:4])
+            pose[:3, 3] = q[4:7]
+        else:
+            pose[:3, :3] = rot_y(q[2])
+            pose[:3, 3] = (q[0], 0.0, q[1])
+        return pose
+
+    def forward(self, q: np.ndarray) -> HandPose:
+        """Forward kinematics: every DH frame of every chain in the world frame."""
+        q = self.check_state(q)
+        world_from_palm = self.world_from_palm(q)
+        theta = self._theta0 + np.where(self._state_of_joint >= 0, q[self._state_of_joint], 0.0)
+        ct, st = np.cos(theta), np.sin(theta)
+        ca, sa = self._cos_alpha, self._sin_alpha
+        steps = np.zeros(theta.shape + (4, 4))
+        steps[..., 0, 0], steps[..., 0, 1], steps[..., 0, 2] = ct, -st * ca, st * sa
+        steps[..., 1, 0], steps[..., 1, 1], steps[..., 1, 2] = st, ct * ca, -ct * sa
+        steps[..., 2, 1], steps[..., 2, 2] = sa, ca
+        steps[..., 0, 3], steps[..., 1, 3], steps[..., 2, 3] = self._a * ct, self._a * st, self._d
+        steps[..., 3, 3] = 1.0
+        frames = np.empty((len(self.chains), self.max_joints + 1, 4, 4))
+        frames[:, 0] = world_from_palm @ self._palm_from_base
+        for j in range(self.max_joints):
+            frames[:, j + 1] = frames[:, j] @ steps[:, j]
+        return HandPose(world_from_palm=world_from_palm, frames=frames)
+
+    def link_segments(self, pose: HandPose) -> np.ndarray:
+        """End points of every link's central axis, shape (n_links, 2, 3)."""
+        origins = pose.origins
+        return np.stack(
+            [origins[self.link_chain, self.link_frame - 1], origins[self.link_chain, self.link_frame]],
+            axis=1,
+        )
+
+    def tips(self, pose: HandPose) -> np.ndarray:
+        """Fingertip centres of every chain, shape (n_chains, 3), in `chain_names` order."""
+        return pose.origins[np.arange(len(self.chains)), self.tip_frame]
+
+    def fingertips(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """Finger name -> fingertip centre (3,) in the world frame."""
+        tips = self.tips(self.forward(q))
+        return {name: tips[c].copy() for c, name in enumerate(self.chain_names)}
+
+    def point_jacobian(
+        self, q: np.ndarray, pose: HandPose, chain: np.ndarray, frame: np.ndarray, points: np.ndarray
+    ) -> np.ndarray:
+        """Kinematic Jacobians dP/dq of world points rigidly attached to DH frames.
+
+        Computed the robotics way: a revolute joint contributes axis × lever arm; the palm
+        contributes its translation and the derivative of its rotation.
+
+        chain, frame : int arrays, shape (n,): the frame `frame` of chain `chain` carries
+            point n (frame 0 is the palm-fixed base; a link moves with `link_frame`).
+        points : shape (n, 3), world positions at state q (with `pose = forward(q)`).
+        Returns shape (n, 3, n_states).
+        """
+        points = np.asarray(points, dtype=float)
+        n_joints = self.max_joints
+        origins = pose.origins[chain, :n_joints]
+        axes = pose.axes[chain, :n_joints]
+        moved = np.arange(n_joints)[None, :] < frame[:, None]
+        contributions = np.cross(axes, points[:, None, :] - origins) * moved[..., None]
+        jac = np.einsum("njd,njs->nds", contributions, self._joint_state_onehot[chain])
+        palm_origin = pose.world_from_palm[:3, 3]
+        if self.palm == "free":
+            rotation = pose.world_from_palm[:3, :3]
+            in_palm = (points - palm_origin) @ rotation  # R^T (P - t), row-wise
+            jac[:, :, 0:4] = np.einsum("kab,nb->nak", matrix_from_quaternion_derivatives(q[:4]), in_palm)
+            jac[:, :, 4:7] += np.eye(3)
+        else:
+            jac[:, 0, 0] += 1.0
+            jac[:, 2, 1] += 1.0
+            jac[:, :, 2] += np.cross(np.array([0.0, 1.0, 0.0]), points - palm_origin)
+        return jac
+
+
+# ---------------------------------------------------------------------- presets
+_HALF_PI = np.pi / 2
+# palm_from_base for a finger pointing distally: x0 = palm x, z0 = palm y (abduction axis).
+_FINGER_BASE = rot_x(-_HALF_PI)
+
+
+def _finger(
+    name: str,
+    anchor: tuple[float, float, float],
+    lengths: tuple[float, float, float],
+    radii: tuple[float, float, float],
+    actuated: tuple[bool, bool, bool, bool] = (True, True, True, True),
+    base_rotation: np.ndarray = _FINGER_BASE,
+) -> Chain:
+    """A planar finger: abduction, then MCP, PIP and DIP flexion (paper Fig. 1)."""
+    return Chain(
+        name=name,
+        anchor=anchor,
+        base_rotation=base_rotation,
+        joints=(
+            DHJoint("abd", a=0.0, alpha=-_HALF_PI, actuated=actuated[0]),
+            DHJoint("mcp", a=lengths[0], alpha=0.0, actuated=actuated[1], radius=radii[0], link="proximal"),
+            DHJoint("pip", a=lengths[1], alpha=0.0, actuated=actuated[2], radius=radii[1], link="middle"),
+            DHJoint("dip", a=lengths[2], alpha=0.0, actuated=actuated[3], radius=radii[2], link="distal"),
+        ),
+    )
+
+
+def _full_hand() -> HandModel:
+    """An adult right hand (lengths after typical anthropometry), palm towards -y at start."""
+    fingers = (
+        _finger("index", (0.045, 0.0, -0.027), (0.042, 0.025, 0.019), (0.0095, 0.0088, 0.0080)),
+        _finger("middle", (0.048, 0.0, -0.008), (0.046, 0.028, 0.020), (0.0098, 0.0090, 0.0082)),
+        _finger("ring", (0.045, 0.0, 0.011), (0.043, 0.026, 0.019), (0.0092, 0.0085, 0.0078)),
+        _finger("little", (0.040, 0.0, 0.029), (0.034, 0.020, 0.017), (0.0082, 0.0076, 0.0070)),
+    )
+    thumb = Chain(
+        name="thumb",
+        anchor=(-0.030, -0.004, -0.032),
+        base_rotation=rot_y(0.9) @ _FINGER_BASE,
+        joints=(
+            DHJoint("cmc_abd", a=0.0, alpha=-_HALF_PI),
+            DHJoint("cmc_flex", a=0.040, alpha=_HALF_PI, radius=0.0115, link="metacarpal"),
+            DHJoint("mcp_abd", a=0.0, alpha=-_HALF_PI),
+            DHJoint("mcp_flex", a=0.032, alpha=0.0, radius=0.0100, link="proximal"),
+            DHJoint("ip", a=0.026, alpha=0.0, radius=0.0092, link="distal"),
+        ),
+    )
+    joint_limits = {}
+    for finger, abd in (("index", 0.35), ("middle", 0.30), ("ring", 0.30), ("little", 0.45)):
+        joint_limits[f"{finger}_abd"] = (-abd, abd)
+        joint_limits[f"{finger}_mcp"] = (-0.35, 1.57)
+        joint_limits[f"{finger}_pip"] = (0.0, 1.75)
+        joint_limits[f"{finger}_dip"] = (0.0, 1.40)
+    joint_limits |= {
+        "thumb_cmc_abd": (-0.5, 1.0),
+        "thumb_cmc_flex": (-0.6, 0.8),
+        "thumb_mcp_abd": (-0.3, 0.3),
+        "thumb_mcp_flex": (-0.2, 1.0),
+        "thumb_ip": (-0.3, 1.3),
+    }
+    start = {"palm_qw": 1.0, "palm_qx": 0.0, "palm_qy": 0.0, "palm_qz": 0.0}
+    start |= {"palm_x": 0.0, "palm_y": 0.12, "palm_z": 0.0}
+    for finger, abd in (("index", 0.12), ("middle", 0.0), ("ring", -0.12), ("little", -0.25)):
+        start |= {f"{finger}_abd": abd, f"{finger}_mcp": 0.25, f"{finger}_pip": 0.25, f"{finger}_dip": 0.15}
+    start |= {"thumb_cmc_abd": 0.35, "thumb_cmc_flex": 0.1, "thumb_mcp_abd": 0.0}
+    start |= {"thumb_mcp_flex": 0.15, "thumb_ip": 0.15}
+    return HandModel(
+        name="full",
+        palm="free",
+        chains=(*fingers, thumb),
+        palm_limits=((-1, 1), (-1, 1), (-1, 1), (-1, 1), (-0.25, 0.25), (0.03, 0.40), (-0.25, 0.25)),
+        joint_limits=joint_limits,
+        start=start,
+        palm_half_extents=(0.045, 0.012, 0.042),
+        palm_center=(0.0, 0.0, 0.0),
+    )
+
+
+def _mouse_hand() -> HandModel:
+    """The 3D-mouse hand (paper Fig. 4): the palm rests on the table (its frame origin on the
+    table surface), index with 3 flexion DOF, little finger and thumb with abduction only.
+    Fingers at rest lie on the table; the index lifts by hyperextension (negative MCP)."""
+    index = _finger(
+        "index", (0.045, 0.0095, -0.022), (0.042, 0.025, 0.019), (0.0095, 0.0088, 0.0080),
+        actuated=(False, True, True, True),
+    )
+    little = _finger(
+        "little", (0.040, 0.0082, 0.030), (0.034, 0.020, 0.017), (0.0082, 0.0076, 0.0070),
+        actuated=(True, False, False, False),
+    )
+    thumb = Chain(
+        name="thumb",
+        anchor=(-0.005, 0.0100, -0.042),
+        base_rotation=rot_y(0.8) @ _FINGER_BASE,
+        joints=(
+            DHJoint("abd", a=0.0, alpha=-_HALF_PI),
+            DHJoint("mcp", a=0.034, alpha=0.0, actuated=False, radius=0.0100, link="proximal"),
+            DHJoint("ip", a=0.028, alpha=0.0, actuated=False, radius=0.0092, link="distal"),
+        ),
+    )
+    return HandModel(
+        name="mouse",
+        palm="table",
+        chains=(index, little, thumb),
+        palm_limits=((-0.12, 0.12), (-0.10, 0.10), (-0.7, 0.7)),
+        joint_limits={
+            "index_mcp": (-1.0, 0.05),
+            "index_pip": (-0.1, 1.2),
+            "index_dip": (0.0, 0.9),
+            "little_abd": (-0.6, 0.25),
+            "thumb_abd": (-0.4, 0.9),
+        },
+        start={
+            "palm_x": 0.0, "palm_z": 0.0, "palm_ry": 0.0,
+            "index_mcp": -0.35, "index_pip": 0.3, "index_dip": 0.15,
+            "little_abd": -0.1, "thumb_abd": 0.0,
+        },
+        palm_half_extents=(0.045, 0.012, 0.040),
+        palm_center=(0.0, 0.012, 0.0),
+    )
