@@ -115,9 +115,11 @@ def hand_mjcf(
     if model.palm == "free":
         palm_joints += _element("freejoint", {"name": "palm_free"}, 3)
     else:
-        palm_joints += _element("joint", {"name": "palm_x", "type": "slide", "axis": "1 0 0"}, 3)
-        palm_joints += _element("joint", {"name": "palm_z", "type": "slide", "axis": "0 0 1"}, 3)
-        palm_joints += _element("joint", {"name": "palm_ry", "type": "hinge", "axis": "0 1 0"}, 3)
+        for name, kind, axis in (("palm_x", "slide", "1 0 0"), ("palm_z", "slide", "0 0 1"),
+                                 ("palm_ry", "hinge", "0 1 0")):
+            s = model.state_index(name)
+            palm_joints += _element("joint", {"name": name, "type": kind, "axis": axis,
+                                              "range": _vec([model.lower[s], model.upper[s]])}, 3)
     palm_children = palm_joints + _element(
         "geom",
         {"name": "palm", "class": "skin", "type": "box",
@@ -131,7 +133,7 @@ def hand_mjcf(
     world += _element("light", {"name": "key", "directional": "true", "pos": "0 1 0",
                                 "dir": "0.2 -1 0.3", "diffuse": "0.35 0.35 0.35",
                                 "specular": "0 0 0", "castshadow": "false"}, 2)
-    world += _element("geom", {"name": "table", "type": "plane", "size": "1 1 0.01",
+    world += _element("geom", {"name": "table", "type": "plane", "size": "1 1 0.5",
                                "quat": _quat(rot_x(-np.pi / 2)), "material": "table"}, 2)
     for cam in cameras:
         world += _element("camera", mujoco_camera_attributes(cam), 2)

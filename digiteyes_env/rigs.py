@@ -105,3 +105,26 @@ def rig(name: str, *, width: int = 320, height: int = 240, noise_sigma: float = 
     make_model, make_cameras = _RIGS[name]
     return Rig(name=name, model=make_model(), cameras=make_cameras(int(width), int(height)),
                noise_sigma=noise_sigma, seed=seed)
+
+
+def asset_path(name: str) -> str:
+    """Path of the shipped MJCF scene of rig `name` (320x240 cameras), for MuJoCo's viewer."""
+    from importlib.resources import files
+
+    if name not in _RIGS:
+        raise ValueError(f"unknown rig {name!r}; choose one of {RIG_NAMES}")
+    return str(files("digiteyes_env") / "assets" / f"{name}.xml")
+
+
+def write_assets() -> list[str]:
+    """Regenerate the shipped MJCF scenes from the hand models (tests check they are current)."""
+    from digiteyes_env.mjcf import hand_mjcf
+
+    paths = []
+    for name in RIG_NAMES:
+        r = rig(name)
+        path = asset_path(name)
+        with open(path, "w") as f:
+            f.write(hand_mjcf(r.model, r.cameras))
+        paths.append(path)
+    return paths
