@@ -25,10 +25,11 @@ def orbit_eye(target: np.ndarray, distance: float, elevation: float, azimuth: fl
 
 
 def _mouse_cameras(width: int, height: int) -> list[Camera]:
-    # About 45 degrees to the table (paper, section 5), from behind the hand on the thumb
-    # side, so the index finger's lift turns it in the image rather than along the view.
-    target = np.array([0.02, 0.0, 0.0])
-    eye = orbit_eye(target, 0.36, np.radians(45), np.radians(-120))
+    # About 45 degrees to the table (paper, section 5), in front of the fingertips and a
+    # little to the thumb side: the index finger's lift moves its tip up the image, and
+    # thumb, index and little finger stay apart. Chosen by tracking accuracy (see README).
+    target = np.array([0.04, 0.0, 0.0])
+    eye = orbit_eye(target, 0.36, np.radians(45), np.radians(20))
     return [Camera.look_at("mouse_cam", eye, target, width=width, height=height, fovy=np.radians(42))]
 
 

@@ -20,7 +20,7 @@
   <worldbody>
     <light name="key" directional="true" pos="0 1 0" dir="0.2 -1 0.3" diffuse="0.35 0.35 0.35" specular="0 0 0" castshadow="false"/>
     <geom name="table" type="plane" size="1 1 0.5" quat="0.7071067812 -0.7071067812 0 0" material="table"/>
-    <camera name="mouse_cam" pos="-0.1072792206 0.2545584412 0.2204540769" xyaxes="0.8660254038 -7.057404554e-17 0.5 0.3535533906 0.7071067812 -0.6123724357" fovy="42"/>
+    <camera name="mouse_cam" pos="0.2792066888 0.2545584412 -0.08706411455" xyaxes="-0.3420201433 3.688510743e-17 -0.9396926208 -0.6644630244 0.7071067812 0.2418447626" fovy="42"/>
     <body name="palm_body" childclass="hand">
       <joint name="palm_x" type="slide" axis="1 0 0" range="-0.12 0.12"/>
       <joint name="palm_z" type="slide" axis="0 0 1" range="-0.1 0.1"/>

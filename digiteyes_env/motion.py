@@ -1,0 +1,79 @@
+"""Hand motion on the table: the table constraint and smooth test sequences with ground truth."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tracker import HandModel
+from tracker.rotations import quaternion_from_axis_angle
+
+
+def table_clearance(model: HandModel, q: np.ndarray) -> float:
+    """Smallest height (m) of any link's surface above the table (negative: through it)."""
+    segments = model.link_segments(model.forward(q))
+    return float((segments[:, :, 1] - model.link_radius[:, None]).min())
+
+
+def respect_table(model: HandModel, q: np.ndarray, clearance: float = 0.0005) -> np.ndarray:
+    """q with the hand above the table: finger flexion scaled down (the mouse hand, whose palm
+    rests on the table) or the palm raised (the full hand) until every link clears it."""
+    q = model.clip(q)
+    if table_clearance(model, q) >= clearance:
+        return q
+    if model.palm == "free":
+        out = q.copy()
+        out[model.state_index("palm_y")] += clearance - table_clearance(model, q)
+        return model.clip(out)
+    flexion = [i for i, n in enumerate(model.state_names) if n.endswith(("_pip", "_dip"))]
+    lo, hi = 0.0, 1.0  # bisection on the fraction of flexion kept
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        trial = q.copy()
+        trial[flexion] *= mid
+        lo, hi = (mid, hi) if table_clearance(model, trial) >= clearance else (lo, mid)
+    out = q.copy()
+    out[flexion] *= lo
+    return out
+
+
+def smooth_sequence(model: HandModel, n_frames: int, seed: int, amplitude: float = 0.25,
+                    palm_amplitude: float = 0.2, rotation_amplitude: float = 0.25,
+                    periods: tuple[float, float] = (60.0, 160.0)) -> np.ndarray:
+    """A smooth motion that moves every state, from the start state, above the table.
+
+    Each joint state follows ``start + A (sin(w t + phase) - sin(phase))`` with A a fraction
+    `amplitude` of its range (`palm_amplitude` for palm translation) and a random period
+    in `periods` frames; the full hand's palm turns by up to `rotation_amplitude` rad about
+    a random axis. Returns (n_frames, n_states)."""
+    rng = np.random.default_rng(seed)
+    start = model.start_state()
+    span = model.upper - model.lower
+    amp = amplitude * span
+    if model.palm == "free":
+        amp[:4] = 0.0
+        amp[4:7] = palm_amplitude * span[4:7]
+    else:
+        amp[:2] = palm_amplitude * span[:2]
+    t = np.arange(n_frames)[:, None]
+    phase = rng.uniform(0, 2 * np.pi, model.n_states)
+    omega = 2 * np.pi / rng.uniform(*periods, model.n_states)
+    states = start + amp * (np.sin(omega * t + phase) - np.sin(phase))
+    if model.palm == "free":
+        axis = rng.normal(size=3)
+        w = 2 * np.pi / rng.uniform(*periods)
+        start_rot = start[:4]
+        for i in range(n_frames):
+            turn = quaternion_from_axis_angle(axis, rotation_amplitude * np.sin(w * i))
+            states[i, :4] = _quaternion_product(turn, start_rot)
+    return np.array([respect_table(model, q) for q in states])
+
+
+def _quaternion_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    ])

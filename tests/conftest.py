@@ -1,0 +1,40 @@
+"""Shared fixtures of the test suite: hand models, rigs (one GL context each, reused), seeds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import digiteyes_env
+from tracker import HandModel
+
+MODEL_NAMES = ("mouse", "full")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # pyproject may or may not register it; registering twice is harmless.
+    config.addinivalue_line("markers", "slow: takes more than a few seconds (CI still runs it)")
+
+
+def make_model(name: str) -> HandModel:
+    return {"mouse": HandModel.mouse, "full": HandModel.full}[name]()
+
+
+@pytest.fixture(params=MODEL_NAMES)
+def model(request: pytest.FixtureRequest) -> HandModel:
+    """Each hand model in turn."""
+    return make_model(request.param)
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(20240611)
+
+
+@pytest.fixture(scope="session")
+def rigs():
+    """One noiseless rig per name at the default size; their renderers (GL contexts) are shared."""
+    made = {name: digiteyes_env.rig(name) for name in digiteyes_env.RIG_NAMES}
+    yield made
+    for r in made.values():
+        r.close()

@@ -1,0 +1,216 @@
+"""Link and tip feature detectors (paper, section 3), vectorised over all links of a camera.
+
+A link feature is the bisector of a finger link's two occluding boundaries, found by
+searching along normals to the link's predicted image axis for two intensity edges of
+opposite sign; the measured feature is the infinite line ``a u + b v - rho = 0`` with
+``a² + b² = 1`` fitted to the edge-pair midpoints. A tip feature is the tip boundary found
+beyond the last link along its axis, turned into a measured tip-centre point by stepping
+back one projected radius. Features that are not found cleanly (no edge pair, low
+contrast, implausible width, off the image, a poor line fit) are rejected, never guessed.
+
+Image sampling is one ``cv2.remap`` call per camera for all links.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """Settings of the link and tip detectors (pixels and grey levels)."""
+
+    samples_per_link: int = 10
+    """Normals searched along each link's predicted axis."""
+    axis_range: tuple[float, float] = (0.18, 0.82)
+    """Fractions of the link's length covered by the normals (joint regions are ambiguous)."""
+    profile_points: int = 41
+    """Samples along each normal."""
+    search_margin: float = 7.0
+    """How far (pixels) beyond the predicted boundary an edge is searched for."""
+    min_contrast: float = 10.0
+    """Smallest edge step accepted (grey levels per pixel, central difference)."""
+    width_ratio: tuple[float, float] = (0.55, 1.6)
+    """Accepted measured/predicted link width ratios."""
+    min_link_pixels: float = 6.0
+    """Links shorter than this in the image are not measured."""
+    min_edge_pairs: int = 4
+    """Edge pairs needed to fit a link line."""
+    max_line_rms: float = 1.2
+    """Largest RMS distance (pixels) of the midpoints from the fitted line."""
+    max_angle_change: float = 0.45
+    """Largest angle (rad) between the predicted and measured link directions."""
+    tip_profile_points: int = 41
+    """Samples along the tip search line."""
+    tip_lateral: tuple[float, ...] = (-0.4, 0.0, 0.4)
+    """Lateral offsets (in projected radii) of the averaged tip search lines."""
+
+
+@dataclass(frozen=True)
+class LinkMeasurements:
+    """Link features measured in one image."""
+
+    found: np.ndarray
+    """Bool (n_links,): a clean line was measured."""
+    normal: np.ndarray
+    """(n_links, 2): unit normal [a, b] of each measured line (oriented like the prediction)."""
+    rho: np.ndarray
+    """(n_links,): line offset, a u + b v = rho."""
+    direction: np.ndarray
+    """(n_links, 2): unit direction of each measured line (oriented like the prediction)."""
+    midpoints: np.ndarray
+    """(n_links, samples_per_link, 2): edge-pair midpoints (NaN where none was accepted)."""
+
+
+OUTLIER_DISTANCE = 1.5
+"""Midpoints farther than this (pixels) from a link's first line fit are dropped."""
+
+
+def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Bilinear samples of a float32 image at (u, v), NaN outside it."""
+    flat_u = u.reshape(-1, u.shape[-1]).astype(np.float32)
+    flat_v = v.reshape(-1, v.shape[-1]).astype(np.float32)
+    values = cv2.remap(image, flat_u, flat_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    return values.reshape(u.shape)
+
+
+def _nearest_edges(gradient: np.ndarray, offsets: np.ndarray, expected: np.ndarray, allowed: np.ndarray,
+                   min_contrast: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each profile, the local extremum of |gradient| above `min_contrast` nearest to
+    `expected` among `allowed` samples, with parabolic sub-sample refinement.
+
+    gradient : (m, k) central differences at `offsets` (k,) pixels. expected : (m,).
+    Returns (found (m,), position (m,) pixels, signed gradient (m,))."""
+    mag = np.abs(gradient)
+    peak = np.zeros_like(mag, dtype=bool)
+    peak[:, 1:-1] = (mag[:, 1:-1] >= mag[:, :-2]) & (mag[:, 1:-1] > mag[:, 2:]) & (mag[:, 1:-1] > min_contrast)
+    peak &= allowed
+    distance = np.where(peak, np.abs(offsets[None, :] - expected[:, None]), np.inf)
+    best = np.argmin(distance, axis=1)
+    rows = np.arange(len(best))
+    found = np.isfinite(distance[rows, best])
+    inner = np.clip(best, 1, mag.shape[1] - 2)
+    left, centre, right = mag[rows, inner - 1], mag[rows, inner], mag[rows, inner + 1]
+    curvature = left - 2 * centre + right
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shift = np.where(curvature < 0, 0.5 * (left - right) / curvature, 0.0)
+    step = offsets[1] - offsets[0]
+    position = offsets[inner] + np.clip(shift, -0.5, 0.5) * step
+    return found, position, gradient[rows, inner]
+
+
+def detect_links(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_width: np.ndarray,
+                 config: FeatureConfig) -> LinkMeasurements:
+    """Measure link lines around their predicted image axes.
+
+    image : float32 (h, w). start, end : (n, 2) predicted pixel end points of each link's
+    axis. half_width : (n,) predicted projected radius (pixels).
+    """
+    n = len(start)
+    axis = end - start
+    length = np.linalg.norm(axis, axis=1)
+    usable = length >= config.min_link_pixels
+    direction = axis / np.maximum(length, 1e-9)[:, None]
+    normal = np.column_stack([-direction[:, 1], direction[:, 0]])
+
+    fractions = np.linspace(*config.axis_range, config.samples_per_link)
+    centres = start[:, None, :] + fractions[None, :, None] * axis[:, None, :]  # (n, s, 2)
+    reach = half_width + config.search_margin  # (n,)
+    unit = np.linspace(-1.0, 1.0, config.profile_points)
+    offsets = unit[None, :] * reach[:, None]  # (n, k) pixels along the normal
+    u = centres[:, :, None, 0] + offsets[:, None, :] * normal[:, None, None, 0]
+    v = centres[:, :, None, 1] + offsets[:, None, :] * normal[:, None, None, 1]
+    profiles = _sample(image, u, v)  # (n, s, k)
+
+    step = (2 * reach / (config.profile_points - 1))[:, None, None]
+    gradient = np.zeros_like(profiles)
+    gradient[..., 1:-1] = (profiles[..., 2:] - profiles[..., :-2]) / (2 * step)
+    gradient = np.nan_to_num(gradient, nan=0.0)  # off-image samples carry no edge
+
+    m = n * config.samples_per_link
+    flat_grad = gradient.reshape(m, -1)
+    # Edges are searched on normalised offsets so one offset vector serves every link.
+    hw = np.repeat(half_width / reach, config.samples_per_link)
+    found_l, pos_l, sign_l = _nearest_edges(flat_grad, unit, -hw, unit[None, :] < 0, config.min_contrast)
+    found_r, pos_r, sign_r = _nearest_edges(flat_grad, unit, hw, unit[None, :] > 0, config.min_contrast)
+    reach_rep = np.repeat(reach, config.samples_per_link)
+    pos_l, pos_r = pos_l * reach_rep, pos_r * reach_rep
+    width = pos_r - pos_l
+    predicted = 2 * np.repeat(half_width, config.samples_per_link)
+    on_image = np.isfinite(profiles).all(axis=2).reshape(m)
+    ok = (
+        found_l & found_r & on_image
+        & (np.sign(sign_l) == -np.sign(sign_r))
+        & (width > config.width_ratio[0] * predicted)
+        & (width < config.width_ratio[1] * predicted)
+    )
+    mid_offset = 0.5 * (pos_l + pos_r)
+    midpoints = centres.reshape(m, 2) + mid_offset[:, None] * np.repeat(normal, config.samples_per_link, axis=0)
+    midpoints = np.where(ok[:, None], midpoints, np.nan).reshape(n, config.samples_per_link, 2)
+
+    found, line_normal, rho, line_dir = _fit_lines(midpoints, direction, config)
+    found &= usable
+    return LinkMeasurements(found=found, normal=line_normal, rho=rho, direction=line_dir, midpoints=midpoints)
+
+
+def _fit_lines(points: np.ndarray, predicted_dir: np.ndarray, config: FeatureConfig
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Total-least-squares lines through each link's points (n, s, 2); the second pass
+    drops points farther than `OUTLIER_DISTANCE` from the first line. Returns found, normal,
+    rho, direction (oriented like the prediction)."""
+    valid = np.isfinite(points[..., 0])
+    pts = np.nan_to_num(points)
+    for _ in range(2):
+        count = valid.sum(axis=1)
+        w = valid.astype(float)[..., None]
+        mean = (pts * w).sum(axis=1) / np.maximum(count, 1)[:, None]
+        d = (pts - mean[:, None, :]) * w
+        sxx, syy, sxy = (d[..., 0] ** 2).sum(1), (d[..., 1] ** 2).sum(1), (d[..., 0] * d[..., 1]).sum(1)
+        angle = 0.5 * np.arctan2(2 * sxy, sxx - syy)
+        direction = np.column_stack([np.cos(angle), np.sin(angle)])
+        direction[(direction * predicted_dir).sum(axis=1) < 0] *= -1
+        normal = np.column_stack([-direction[:, 1], direction[:, 0]])
+        distance = np.abs(((pts - mean[:, None, :]) * normal[:, None, :]).sum(axis=2))
+        valid = valid & (distance <= OUTLIER_DISTANCE)
+    count = valid.sum(axis=1)
+    rms = np.sqrt((np.where(valid, distance, 0.0) ** 2).sum(axis=1) / np.maximum(count, 1))
+    rho = (normal * mean).sum(axis=1)
+    cos_change = (direction * predicted_dir).sum(axis=1)
+    found = (count >= config.min_edge_pairs) & (rms <= config.max_line_rms) & (
+        cos_change >= np.cos(config.max_angle_change)
+    )
+    return found, normal, rho, direction
+
+
+def detect_tips(image: np.ndarray, centre: np.ndarray, direction: np.ndarray, half_width: np.ndarray,
+                config: FeatureConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Measure fingertip centres: the tip boundary searched along each finger's axis.
+
+    centre : (n, 2) predicted tip-centre pixels (on the measured axis where known).
+    direction : (n, 2) unit image direction of the last link, pointing out of the finger.
+    half_width : (n,) projected tip radius (pixels); the boundary is expected that far out.
+    Returns (found (n,), tip centre (n, 2))."""
+    n = len(centre)
+    normal = np.column_stack([-direction[:, 1], direction[:, 0]])
+    reach = half_width + config.search_margin
+    unit = np.linspace(-1.0, 1.0, config.tip_profile_points)
+    along = half_width[:, None] + unit[None, :] * reach[:, None]  # (n, k) offsets from the centre
+    lateral = np.asarray(config.tip_lateral)[None, :] * half_width[:, None]  # (n, l)
+    u = centre[:, None, None, 0] + along[:, None, :] * direction[:, None, None, 0] + lateral[:, :, None] * normal[
+        :, None, None, 0]
+    v = centre[:, None, None, 1] + along[:, None, :] * direction[:, None, None, 1] + lateral[:, :, None] * normal[
+        :, None, None, 1]
+    profile = _sample(image, u, v).mean(axis=1)  # (n, k): lateral lines averaged against noise
+    step = (2 * reach / (config.tip_profile_points - 1))[:, None]
+    gradient = np.zeros_like(profile)
+    gradient[:, 1:-1] = (profile[:, 2:] - profile[:, :-2]) / (2 * step)
+    on_image = np.isfinite(profile).all(axis=1)
+    gradient = np.nan_to_num(gradient, nan=0.0)
+    # unit = 0 is the predicted boundary, one projected radius beyond the tip centre.
+    found, pos, _ = _nearest_edges(gradient, unit, np.zeros(n), np.ones_like(gradient, dtype=bool),
+                                   config.min_contrast)
+    tip = centre + (pos * reach)[:, None] * direction
+    return found & on_image, tip

@@ -1,0 +1,305 @@
+"""The per-frame DigitEyes tracker: predict features, measure them, stabilised Gauss-Newton.
+
+Each frame (paper, section 4): the previous estimate predicts every link's image axis and
+every fingertip; the detectors measure link lines and tip points around those predictions;
+then a few Gauss-Newton steps ``q <- q - (JᵀJ + S)⁻¹ JᵀR`` (eq. 1) fit the model to them,
+with the tip residuals ``v = H[P(q)] - t`` (eq. 2) and link residuals
+``l = mᵀ H[P(q)] - rho`` (eq. 3) of all cameras stacked into one update. Jacobians come from
+the kinematic Jacobians projected by eq. 7–10 (`Camera.pixel_jacobian`).
+
+The tracker sees only images, cameras, the model's geometry and the starting state.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tracker.camera import Camera
+from tracker.features import FeatureConfig, LinkMeasurements, detect_links, detect_tips
+from tracker.hand_model import HandModel, HandPose
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Settings of the estimator (residuals in pixels, states in metres and radians)."""
+
+    iterations: int = 3
+    """Gauss-Newton steps per frame."""
+    detection_passes: int = 1
+    """Times features are measured per frame; each pass re-predicts them from the latest
+    estimate and runs `iterations` steps (the paper measures once)."""
+    stabiliser_angle: float = 20.0
+    """Diagonal of S for joint angles and palm rotation about y (pixels² per rad²)."""
+    stabiliser_translation: float = 2000.0
+    """Diagonal of S for palm translation (pixels² per m²)."""
+    stabiliser_quaternion: float = 200.0
+    """Diagonal of S for the palm quaternion components (pixels²)."""
+    link_points: tuple[float, ...] = (0.18, 0.82)
+    """Fractions along each link's model axis where link residuals are evaluated."""
+    tip_weight: float = 1.0
+    """Weight of tip residuals relative to link residuals."""
+    lost_min_found: float = 0.4
+    """Lost when fewer than this fraction of the predicted-visible features are found."""
+    lost_max_rms: float = 3.0
+    """Lost when the residual RMS after the update exceeds this (pixels)."""
+    features: FeatureConfig = field(default_factory=FeatureConfig)
+    """Settings of the link and tip detectors."""
+
+
+@dataclass
+class FrameReport:
+    """Diagnostics of one `Tracker.update`."""
+
+    residual_rms: float
+    """RMS of all residuals after the update (pixels); NaN when no feature was found."""
+    links_found: list[int]
+    """Link features found, per camera."""
+    tips_found: list[int]
+    """Tip features found, per camera."""
+    features_expected: int
+    """Features predicted visible, all cameras together."""
+    iterations: int
+    """Gauss-Newton steps taken."""
+    lost: bool
+    """The fit is not trustworthy (too few features or a large residual)."""
+    step_norm: float
+    """Norm of the last Gauss-Newton step (state units)."""
+
+    def as_dict(self) -> dict:
+        return {
+            "residual_rms": self.residual_rms,
+            "links_found": list(self.links_found),
+            "tips_found": list(self.tips_found),
+            "features_expected": self.features_expected,
+            "iterations": self.iterations,
+            "lost": self.lost,
+            "step_norm": self.step_norm,
+        }
+
+
+@dataclass
+class _Measured:
+    """Features measured in one camera, ready for residuals."""
+
+    link_index: np.ndarray  # (n,) links with a measured line
+    normal: np.ndarray  # (n, 2)
+    rho: np.ndarray  # (n,)
+    tip_chain: np.ndarray  # (t,) chains with a measured tip
+    tip_point: np.ndarray  # (t, 2)
+
+
+class Tracker:
+    """DigitEyes: tracks a `HandModel` through images of calibrated cameras from a known start."""
+
+    def __init__(self, model: HandModel, cameras: Sequence[Camera], q0: np.ndarray,
+                 config: TrackerConfig | None = None) -> None:
+        if len(cameras) == 0:
+            raise ValueError("Tracker needs at least one camera")
+        self.model = model
+        self.cameras = list(cameras)
+        self.config = config or TrackerConfig()
+        self.q = model.clip(q0)
+        self.report: FrameReport | None = None
+        self.frame = 0
+        self._stabiliser = self._make_stabiliser()
+        fractions = np.asarray(self.config.link_points)
+        self._link_fractions = np.tile(fractions, model.n_links)
+        self._link_of_point = np.repeat(np.arange(model.n_links), len(fractions))
+
+    def _make_stabiliser(self) -> np.ndarray:
+        cfg, model = self.config, self.model
+        s = np.full(model.n_states, cfg.stabiliser_angle)
+        if model.palm == "free":
+            s[0:4] = cfg.stabiliser_quaternion
+            s[4:7] = cfg.stabiliser_translation
+        else:
+            s[0:2] = cfg.stabiliser_translation
+        return np.diag(s)
+
+    def reset(self, q0: np.ndarray) -> None:
+        """Start tracking again from the known state q0."""
+        self.q = self.model.clip(q0)
+        self.report = None
+        self.frame = 0
+
+    # ------------------------------------------------------------------ input checks
+    def _check_images(self, images: Sequence[np.ndarray]) -> list[np.ndarray]:
+        if isinstance(images, np.ndarray) and images.ndim == 2:
+            images = [images]
+        if len(images) != len(self.cameras):
+            raise ValueError(f"expected {len(self.cameras)} image(s), one per camera, got {len(images)}")
+        out = []
+        for cam, image in zip(self.cameras, images, strict=True):
+            image = np.asarray(image)
+            if image.dtype != np.uint8:
+                raise ValueError(f"camera {cam.name!r}: expected a uint8 grey image, got dtype {image.dtype}")
+            if image.ndim != 2:
+                raise ValueError(
+                    f"camera {cam.name!r}: expected a single-channel (height, width) image, got shape {image.shape}"
+                )
+            if image.shape != (cam.height, cam.width):
+                raise ValueError(
+                    f"camera {cam.name!r}: expected image shape ({cam.height}, {cam.width}), got {image.shape}"
+                )
+            out.append(image.astype(np.float32))
+        return out
+
+    # ------------------------------------------------------------------ the frame
+    def update(self, images: Sequence[np.ndarray]) -> np.ndarray:
+        """Track one frame: returns the new state estimate, float64 (n_states,).
+
+        Malformed images raise ValueError; bad content (no hand, a hand out of view) keeps
+        the last estimate where nothing is measured and sets `report.lost`."""
+        frames = self._check_images(images)
+        cfg = self.config
+        q = self.q.copy()
+        links_found, tips_found, expected, steps, step_norm = [0] * len(frames), [0] * len(frames), 0, 0, 0.0
+        measured: list[_Measured] = []
+        for _ in range(cfg.detection_passes):
+            measured, expected = self._measure(frames, q)
+            links_found = [len(m.link_index) for m in measured]
+            tips_found = [len(m.tip_chain) for m in measured]
+            if sum(links_found) + sum(tips_found) == 0:
+                break
+            for _ in range(cfg.iterations):
+                step = self._gauss_newton_step(q, measured)
+                if step is None:
+                    break
+                candidate = self.model.clip(q - step)
+                step_norm = float(np.linalg.norm(step))
+                q = candidate
+                steps += 1
+        found = sum(links_found) + sum(tips_found)
+        rms = self._residual_rms(q, measured) if found else float("nan")
+        lost = found < cfg.lost_min_found * max(expected, 1) or not (rms <= cfg.lost_max_rms)
+        self.q = q
+        self.frame += 1
+        self.report = FrameReport(
+            residual_rms=rms, links_found=links_found, tips_found=tips_found, features_expected=expected,
+            iterations=steps, lost=bool(lost), step_norm=step_norm,
+        )
+        return q.copy()
+
+    # ------------------------------------------------------------------ prediction and measurement
+    def _predict(self, pose: HandPose, cam: Camera) -> tuple[np.ndarray, ...]:
+        """Predicted link axes (start, end), link half widths, tip pixels, tip half widths,
+        and which links and tips are predicted inside the image, in one camera."""
+        model = self.model
+        segments = model.link_segments(pose)  # (n_links, 2, 3)
+        tips = model.tips(pose)
+        points = np.concatenate([segments.reshape(-1, 3), tips])
+        in_cam = cam.to_camera(points)
+        uv = cam.project_camera_points(in_cam)
+        n2 = 2 * model.n_links
+        start, end = uv[0:n2:2], uv[1:n2:2]
+        depth = in_cam[:, 2]
+        if cam.is_perspective:
+            link_depth = 0.5 * (depth[0:n2:2] + depth[1:n2:2])
+            scale_link = cam.alpha_u / np.maximum(link_depth, 1e-6)
+            scale_tip = cam.alpha_u / np.maximum(depth[n2:], 1e-6)
+        else:
+            scale_link = np.full(model.n_links, cam.alpha_u)
+            scale_tip = np.full(len(tips), cam.alpha_u)
+        link_hw = model.link_radius * scale_link
+        tip_hw = model.link_radius[model.tip_link] * scale_tip
+        in_front = depth > 1e-3
+        link_visible = in_front[0:n2:2] & in_front[1:n2:2] & _inside(start, cam) & _inside(end, cam)
+        tip_visible = in_front[n2:] & _inside(uv[n2:], cam)
+        tip_visible &= link_visible[model.tip_link]
+        return start, end, link_hw, uv[n2:], tip_hw, link_visible, tip_visible
+
+    def _measure(self, frames: list[np.ndarray], q: np.ndarray) -> tuple[list[_Measured], int]:
+        model, fcfg = self.model, self.config.features
+        pose = model.forward(q)
+        measured, expected = [], 0
+        for cam, image in zip(self.cameras, frames, strict=True):
+            start, end, link_hw, tip_uv, tip_hw, link_visible, tip_visible = self._predict(pose, cam)
+            safe_start = np.where(link_visible[:, None], start, 0.0)
+            safe_end = np.where(link_visible[:, None], end, 0.0)
+            links: LinkMeasurements = detect_links(image, safe_start, safe_end, link_hw, fcfg)
+            link_ok = links.found & link_visible
+            # Tips: search along the measured last-link line where it was found.
+            last = model.tip_link
+            direction = np.where(link_ok[last, None], links.direction[last], _unit(end[last] - start[last]))
+            centre = tip_uv.copy()
+            on_line = link_ok[last]
+            if on_line.any():
+                # Move the predicted tip onto the measured axis line.
+                off = (links.normal[last] * tip_uv).sum(axis=1) - links.rho[last]
+                centre[on_line] -= off[on_line, None] * links.normal[last][on_line]
+            centre = np.where(tip_visible[:, None], centre, 0.0)
+            tip_found, tip_point = detect_tips(image, centre, direction, tip_hw, fcfg)
+            tip_ok = tip_found & tip_visible
+            expected += int(link_visible.sum() + tip_visible.sum())
+            idx = np.flatnonzero(link_ok)
+            measured.append(_Measured(link_index=idx, normal=links.normal[idx], rho=links.rho[idx],
+                                      tip_chain=np.flatnonzero(tip_ok), tip_point=tip_point[tip_ok]))
+        return measured, expected
+
+    # ------------------------------------------------------------------ estimation
+    def residuals(self, q: np.ndarray, measured: list[_Measured], with_jacobian: bool = True
+                  ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Stacked residual vector R (pixels) of all cameras and, optionally, its Jacobian dR/dq."""
+        model = self.model
+        pose = model.forward(q)
+        segments = model.link_segments(pose)
+        frac = self._link_fractions
+        link_points = (1 - frac)[:, None] * segments[self._link_of_point, 0] + frac[:, None] * segments[
+            self._link_of_point, 1]
+        tips = model.tips(pose)
+        points = np.concatenate([link_points, tips])
+        chain = np.concatenate([model.link_chain[self._link_of_point], np.arange(len(model.chains))])
+        frame = np.concatenate([model.link_frame[self._link_of_point], model.tip_frame])
+        dp = model.point_jacobian(q, pose, chain, frame, points) if with_jacobian else None
+        n_per_link = len(self.config.link_points)
+        n_link_pts = len(link_points)
+        res_parts, jac_parts = [], []
+        for cam, m in zip(self.cameras, measured, strict=True):
+            rows = (m.link_index[:, None] * n_per_link + np.arange(n_per_link)[None, :]).ravel()
+            tip_rows = n_link_pts + m.tip_chain
+            sel = np.concatenate([rows, tip_rows])
+            in_cam = cam.to_camera(points[sel])
+            uv = cam.project_camera_points(in_cam)
+            normal = np.repeat(m.normal, n_per_link, axis=0)
+            rho = np.repeat(m.rho, n_per_link)
+            n_rows = len(rows)
+            link_res = (normal * uv[:n_rows]).sum(axis=1) - rho
+            tip_res = (uv[n_rows:] - m.tip_point) * self.config.tip_weight
+            res_parts += [link_res, tip_res.ravel()]
+            if dp is not None:
+                duv = cam.pixel_jacobian(in_cam, dp[sel])  # (k, 2, n_states)
+                jac_parts += [np.einsum("na,nas->ns", normal, duv[:n_rows]),
+                              duv[n_rows:].reshape(-1, model.n_states) * self.config.tip_weight]
+        residual = np.concatenate(res_parts)
+        jacobian = np.concatenate(jac_parts) if dp is not None else None
+        return residual, jacobian
+
+    def _gauss_newton_step(self, q: np.ndarray, measured: list[_Measured]) -> np.ndarray | None:
+        residual, jacobian = self.residuals(q, measured)
+        if len(residual) == 0 or not np.isfinite(residual).all() or not np.isfinite(jacobian).all():
+            return None
+        if self.model.palm == "free":
+            # Keep the quaternion step tangent to the unit sphere: its radial direction only
+            # rescales the model and is undone by normalisation.
+            quat = q[:4]
+            jacobian[:, :4] -= np.outer(jacobian[:, :4] @ quat, quat)
+        normal_matrix = jacobian.T @ jacobian + self._stabiliser
+        step = np.linalg.solve(normal_matrix, jacobian.T @ residual)
+        return step if np.isfinite(step).all() else None
+
+    def _residual_rms(self, q: np.ndarray, measured: list[_Measured]) -> float:
+        residual, _ = self.residuals(q, measured, with_jacobian=False)
+        return float(np.sqrt(np.mean(residual**2))) if len(residual) else float("nan")
+
+
+def _inside(uv: np.ndarray, cam: Camera, margin: float = 2.0) -> np.ndarray:
+    finite = np.isfinite(uv).all(axis=1)
+    u, v = np.nan_to_num(uv[:, 0]), np.nan_to_num(uv[:, 1])
+    return finite & (u >= margin) & (u <= cam.width - 1 - margin) & (v >= margin) & (v <= cam.height - 1 - margin)
+
+
+def _unit(vectors: np.ndarray) -> np.ndarray:
+    return vectors / np.maximum(np.linalg.norm(vectors, axis=1, keepdims=True), 1e-9)
