@@ -13,7 +13,7 @@ from tracker import Camera, HandModel
 # EGL is the headless default; a user's own choice (osmesa, glfw) is respected.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import mujoco  # noqa: E402  (must follow the MUJOCO_GL default)
+import mujoco
 
 GL_HELP = (
     "MuJoCo could not create an OpenGL context with MUJOCO_GL={backend!r}. Headless rendering "

@@ -41,11 +41,12 @@ def _full_mono_cameras(width: int, height: int) -> list[Camera]:
 
 def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
     # Two orthographic cameras, as in the paper's earlier two-camera result: one above the
-    # back of the hand, one low from the thumb side, so flexion shows in at least one view.
+    # back of the hand, one low in front of the fingertips, so flexion shows in at least one view and
+    # the fingers stay apart in both.
     target = np.array([0.04, 0.10, 0.0])
     view = 0.30
     top = orbit_eye(target, 0.6, np.radians(80), np.radians(-150))
-    side = orbit_eye(target, 0.6, np.radians(40), np.radians(-35))
+    side = orbit_eye(target, 0.6, np.radians(35), np.radians(-10))
     return [
         Camera.look_at("top_cam", top, target, width=width, height=height,
                        projection="orthographic", view_height=view),

@@ -23,10 +23,10 @@ from pathlib import Path
 os.environ.setdefault("LP_NUM_THREADS", "1")  # llvmpipe threads; must precede the GL context
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-import digiteyes_env  # noqa: E402
-from digiteyes_env.render import HandRenderer  # noqa: E402
+import digiteyes_env
+from digiteyes_env.render import HandRenderer
 
 SIZES = ((160, 120), (320, 240), (640, 480))
 
@@ -76,7 +76,7 @@ def bench_render(seconds: float, seed: int) -> dict:
             cams = digiteyes_env.rig(name, width=width, height=height).cameras
             for sigma in (0.0, 2.0):
                 renderer = HandRenderer(rig.model, cams, noise_sigma=sigma, seed=seed)
-                fps = rate(lambda i, r=renderer: r.render(states[i % len(states)]), seconds)
+                fps = rate(lambda i, r=renderer, s=states: r.render(s[i % len(s)]), seconds)
                 per_size[f"{width}x{height}" + ("" if sigma == 0 else f"_noise{sigma:g}")] = {
                     "frames_per_s": fps,
                     "images_per_s": fps * len(cams),

@@ -10,7 +10,7 @@ from tracker.hand_model import FINGER_NAMES, HandModel, HandPose
 
 __all__ = ["FINGER_NAMES", "Camera", "HandModel", "HandPose"]
 
-from tracker.features import FeatureConfig  # noqa: E402
-from tracker.tracker import FrameReport, Tracker, TrackerConfig  # noqa: E402
+from tracker.features import FeatureConfig
+from tracker.tracker import FrameReport, Tracker, TrackerConfig
 
 __all__ += ["FeatureConfig", "FrameReport", "Tracker", "TrackerConfig"]

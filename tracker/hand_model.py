@@ -17,7 +17,8 @@ Conventions (pinned by tests):
   model's palm slides on the table (x, z) and turns about the vertical (ry).
 
 States outside the limits: kinematics (`forward`, `fingertips`, Jacobians) compute exactly
-the state they are given, so that derivatives are honest; `clip` is the documented rule
+the state they are given, so that derivatives are honest (the palm Jacobian assumes a unit
+quaternion, as `clip` makes it and the tracker keeps it); `clip` is the documented rule
 that maps any finite state into the model's range (joint states clamped to
 [lower, upper], the palm quaternion normalised), and the renderer and the tracker apply it.
 Malformed states (wrong length, NaN or inf) raise ``ValueError``.
@@ -218,12 +219,13 @@ class HandModel:
     def clip(self, q: np.ndarray) -> np.ndarray:
         """The documented rule for out-of-range states: clamp to [lower, upper], normalise
         the palm quaternion. Raises ValueError for malformed states or a zero quaternion."""
-        out = np.clip(self.check_state(q), self.lower, self.upper)
+        q = self.check_state(q)
+        out = np.clip(q, self.lower, self.upper)
         if self.palm == "free":
-            norm = np.linalg.norm(out[:4])
+            norm = np.linalg.norm(q[:4])  # normalise, not clamp: clamping would change the rotation
             if norm < 1e-9:
                 raise ValueError("palm quaternion (palm_qw..palm_qz) is zero; cannot normalise")
-            out[:4] /= norm
+            out[:4] = q[:4] / norm
         return out
 
     def sample_state(self, rng: np.random.Generator, margin: float = 0.05) -> np.ndarray:
@@ -261,7 +263,7 @@ class HandModel:
         theta = self._theta0 + np.where(self._state_of_joint >= 0, q[self._state_of_joint], 0.0)
         ct, st = np.cos(theta), np.sin(theta)
         ca, sa = self._cos_alpha, self._sin_alpha
-        steps = np.zeros(theta.shape + (4, 4))
+        steps = np.zeros((*theta.shape, 4, 4))
         steps[..., 0, 0], steps[..., 0, 1], steps[..., 0, 2] = ct, -st * ca, st * sa
         steps[..., 1, 0], steps[..., 1, 1], steps[..., 1, 2] = st, ct * ca, -ct * sa
         steps[..., 2, 1], steps[..., 2, 2] = sa, ca
@@ -354,14 +356,14 @@ def _finger(
 def _full_hand() -> HandModel:
     """An adult right hand (lengths after typical anthropometry), palm towards -y at start."""
     fingers = (
-        _finger("index", (0.045, 0.0, -0.027), (0.042, 0.025, 0.019), (0.0095, 0.0088, 0.0080)),
-        _finger("middle", (0.048, 0.0, -0.008), (0.046, 0.028, 0.020), (0.0098, 0.0090, 0.0082)),
+        _finger("index", (0.045, 0.0, -0.033), (0.042, 0.025, 0.019), (0.0095, 0.0088, 0.0080)),
+        _finger("middle", (0.048, 0.0, -0.011), (0.046, 0.028, 0.020), (0.0098, 0.0090, 0.0082)),
         _finger("ring", (0.045, 0.0, 0.011), (0.043, 0.026, 0.019), (0.0092, 0.0085, 0.0078)),
-        _finger("little", (0.040, 0.0, 0.029), (0.034, 0.020, 0.017), (0.0082, 0.0076, 0.0070)),
+        _finger("little", (0.040, 0.0, 0.032), (0.034, 0.020, 0.017), (0.0082, 0.0076, 0.0070)),
     )
     thumb = Chain(
         name="thumb",
-        anchor=(-0.030, -0.004, -0.032),
+        anchor=(-0.030, -0.004, -0.040),
         base_rotation=rot_y(0.9) @ _FINGER_BASE,
         joints=(
             DHJoint("cmc_abd", a=0.0, alpha=-_HALF_PI),
@@ -386,7 +388,7 @@ def _full_hand() -> HandModel:
     }
     start = {"palm_qw": 1.0, "palm_qx": 0.0, "palm_qy": 0.0, "palm_qz": 0.0}
     start |= {"palm_x": 0.0, "palm_y": 0.12, "palm_z": 0.0}
-    for finger, abd in (("index", 0.12), ("middle", 0.0), ("ring", -0.12), ("little", -0.25)):
+    for finger, abd in (("index", 0.18), ("middle", 0.06), ("ring", -0.08), ("little", -0.22)):
         start |= {f"{finger}_abd": abd, f"{finger}_mcp": 0.25, f"{finger}_pip": 0.25, f"{finger}_dip": 0.15}
     start |= {"thumb_cmc_abd": 0.35, "thumb_cmc_flex": 0.1, "thumb_mcp_abd": 0.0}
     start |= {"thumb_mcp_flex": 0.15, "thumb_ip": 0.15}
@@ -397,7 +399,7 @@ def _full_hand() -> HandModel:
         palm_limits=((-1, 1), (-1, 1), (-1, 1), (-1, 1), (-0.25, 0.25), (0.03, 0.40), (-0.25, 0.25)),
         joint_limits=joint_limits,
         start=start,
-        palm_half_extents=(0.045, 0.012, 0.042),
+        palm_half_extents=(0.045, 0.012, 0.046),
         palm_center=(0.0, 0.0, 0.0),
     )
 

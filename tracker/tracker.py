@@ -81,8 +81,8 @@ class FrameReport:
 
 
 @dataclass
-class _Measured:
-    """Features measured in one camera, ready for residuals."""
+class Measurements:
+    """Features measured in one camera, ready for residuals (`Tracker.measure`)."""
 
     link_index: np.ndarray  # (n,) links with a measured line
     normal: np.ndarray  # (n, 2)
@@ -126,7 +126,8 @@ class Tracker:
         self.frame = 0
 
     # ------------------------------------------------------------------ input checks
-    def _check_images(self, images: Sequence[np.ndarray]) -> list[np.ndarray]:
+    def check_images(self, images: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """The images as float32 arrays, or ValueError naming what was expected."""
         if isinstance(images, np.ndarray) and images.ndim == 2:
             images = [images]
         if len(images) != len(self.cameras):
@@ -153,13 +154,13 @@ class Tracker:
 
         Malformed images raise ValueError; bad content (no hand, a hand out of view) keeps
         the last estimate where nothing is measured and sets `report.lost`."""
-        frames = self._check_images(images)
+        frames = self.check_images(images)
         cfg = self.config
         q = self.q.copy()
         links_found, tips_found, expected, steps, step_norm = [0] * len(frames), [0] * len(frames), 0, 0, 0.0
-        measured: list[_Measured] = []
+        measured: list[Measurements] = []
         for _ in range(cfg.detection_passes):
-            measured, expected = self._measure(frames, q)
+            measured, expected = self.measure(frames, q)
             links_found = [len(m.link_index) for m in measured]
             tips_found = [len(m.tip_chain) for m in measured]
             if sum(links_found) + sum(tips_found) == 0:
@@ -211,7 +212,9 @@ class Tracker:
         tip_visible &= link_visible[model.tip_link]
         return start, end, link_hw, uv[n2:], tip_hw, link_visible, tip_visible
 
-    def _measure(self, frames: list[np.ndarray], q: np.ndarray) -> tuple[list[_Measured], int]:
+    def measure(self, frames: list[np.ndarray], q: np.ndarray) -> tuple[list[Measurements], int]:
+        """Features measured around the prediction from state q in float32 images (one per
+        camera, as `check_images` returns them), and how many were predicted visible."""
         model, fcfg = self.model, self.config.features
         pose = model.forward(q)
         measured, expected = [], 0
@@ -235,12 +238,12 @@ class Tracker:
             tip_ok = tip_found & tip_visible
             expected += int(link_visible.sum() + tip_visible.sum())
             idx = np.flatnonzero(link_ok)
-            measured.append(_Measured(link_index=idx, normal=links.normal[idx], rho=links.rho[idx],
+            measured.append(Measurements(link_index=idx, normal=links.normal[idx], rho=links.rho[idx],
                                       tip_chain=np.flatnonzero(tip_ok), tip_point=tip_point[tip_ok]))
         return measured, expected
 
     # ------------------------------------------------------------------ estimation
-    def residuals(self, q: np.ndarray, measured: list[_Measured], with_jacobian: bool = True
+    def residuals(self, q: np.ndarray, measured: list[Measurements], with_jacobian: bool = True
                   ) -> tuple[np.ndarray, np.ndarray | None]:
         """Stacked residual vector R (pixels) of all cameras and, optionally, its Jacobian dR/dq."""
         model = self.model
@@ -277,7 +280,7 @@ class Tracker:
         jacobian = np.concatenate(jac_parts) if dp is not None else None
         return residual, jacobian
 
-    def _gauss_newton_step(self, q: np.ndarray, measured: list[_Measured]) -> np.ndarray | None:
+    def _gauss_newton_step(self, q: np.ndarray, measured: list[Measurements]) -> np.ndarray | None:
         residual, jacobian = self.residuals(q, measured)
         if len(residual) == 0 or not np.isfinite(residual).all() or not np.isfinite(jacobian).all():
             return None
@@ -290,7 +293,7 @@ class Tracker:
         step = np.linalg.solve(normal_matrix, jacobian.T @ residual)
         return step if np.isfinite(step).all() else None
 
-    def _residual_rms(self, q: np.ndarray, measured: list[_Measured]) -> float:
+    def _residual_rms(self, q: np.ndarray, measured: list[Measurements]) -> float:
         residual, _ = self.residuals(q, measured, with_jacobian=False)
         return float(np.sqrt(np.mean(residual**2))) if len(residual) else float("nan")
 

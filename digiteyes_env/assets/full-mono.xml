@@ -3,7 +3,7 @@
   <option gravity="0 -9.81 0"/>
   <visual>
     <quality shadowsize="0" offsamples="0" numslices="12" numstacks="6" numquads="1"/>
-    <headlight ambient="0.45 0.45 0.45" diffuse="0.45 0.45 0.45" specular="0 0 0"/>
+    <headlight ambient="0.6 0.6 0.6" diffuse="0.3 0.3 0.3" specular="0 0 0"/>
     <global offwidth="320" offheight="240"/>
   </visual>
   <asset>
@@ -23,9 +23,9 @@
     <camera name="mono_cam" pos="-0.1332050808 0.4464101615 0.1" xyaxes="0.5 -0 0.8660254038 0.75 0.5 -0.4330127019" fovy="45"/>
     <body name="palm_body" childclass="hand">
       <freejoint name="palm_free"/>
-      <geom name="palm" class="skin" type="box" size="0.045 0.012 0.042" pos="0 0 0"/>
+      <geom name="palm" class="skin" type="box" size="0.045 0.012 0.046" pos="0 0 0"/>
       <site name="palm" class="marker"/>
-      <body name="index_abd" pos="0.045 0 -0.027" quat="0.7071067812 -0.7071067812 0 0">
+      <body name="index_abd" pos="0.045 0 -0.033" quat="0.7071067812 -0.7071067812 0 0">
         <joint name="index_abd" class="hand_joint" range="-0.35 0.35"/>
         <site name="index_abd" class="marker"/>
         <body name="index_mcp" pos="0 0 0" quat="0.7071067812 -0.7071067812 0 0">
@@ -45,7 +45,7 @@
           </body>
         </body>
       </body>
-      <body name="middle_abd" pos="0.048 0 -0.008" quat="0.7071067812 -0.7071067812 0 0">
+      <body name="middle_abd" pos="0.048 0 -0.011" quat="0.7071067812 -0.7071067812 0 0">
         <joint name="middle_abd" class="hand_joint" range="-0.3 0.3"/>
         <site name="middle_abd" class="marker"/>
         <body name="middle_mcp" pos="0 0 0" quat="0.7071067812 -0.7071067812 0 0">
@@ -85,7 +85,7 @@
           </body>
         </body>
       </body>
-      <body name="little_abd" pos="0.04 0 0.029" quat="0.7071067812 -0.7071067812 0 0">
+      <body name="little_abd" pos="0.04 0 0.032" quat="0.7071067812 -0.7071067812 0 0">
         <joint name="little_abd" class="hand_joint" range="-0.45 0.45"/>
         <site name="little_abd" class="marker"/>
         <body name="little_mcp" pos="0 0 0" quat="0.7071067812 -0.7071067812 0 0">
@@ -105,7 +105,7 @@
           </body>
         </body>
       </body>
-      <body name="thumb_cmc_abd" pos="-0.03 -0.004 -0.032" quat="0.6367122522 -0.6367122522 0.3075670788 0.3075670788">
+      <body name="thumb_cmc_abd" pos="-0.03 -0.004 -0.04" quat="0.6367122522 -0.6367122522 0.3075670788 0.3075670788">
         <joint name="thumb_cmc_abd" class="hand_joint" range="-0.5 1"/>
         <site name="thumb_cmc_abd" class="marker"/>
         <body name="thumb_cmc_flex" pos="0 0 0" quat="0.7071067812 -0.7071067812 0 0">
@@ -132,6 +132,6 @@
     </body>
   </worldbody>
   <keyframe>
-    <key name="start" qpos="0 0.12 0 1 0 0 0 0.12 0.25 0.25 0.15 0 0.25 0.25 0.15 -0.12 0.25 0.25 0.15 -0.25 0.25 0.25 0.15 0.35 0.1 0 0.15 0.15"/>
+    <key name="start" qpos="0 0.12 0 1 0 0 0 0.18 0.25 0.25 0.15 0.06 0.25 0.25 0.15 -0.08 0.25 0.25 0.15 -0.22 0.25 0.25 0.15 0.35 0.1 0 0.15 0.15"/>
   </keyframe>
 </mujoco>

@@ -3,7 +3,7 @@
   <option gravity="0 -9.81 0"/>
   <visual>
     <quality shadowsize="0" offsamples="0" numslices="12" numstacks="6" numquads="1"/>
-    <headlight ambient="0.45 0.45 0.45" diffuse="0.45 0.45 0.45" specular="0 0 0"/>
+    <headlight ambient="0.6 0.6 0.6" diffuse="0.3 0.3 0.3" specular="0 0 0"/>
     <global offwidth="320" offheight="240"/>
   </visual>
   <asset>
