@@ -14,6 +14,7 @@ Image sampling is one ``cv2.remap`` call per camera for all links.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -65,16 +66,40 @@ class LinkMeasurements:
     """(n_links, samples_per_link, 2): edge-pair midpoints (NaN where none was accepted)."""
 
 
+@lru_cache(maxsize=16)
+def _grids(config: FeatureConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Constant sample grids of a config: axis fractions, normalised normal offsets, normalised
+    tip offsets, tip lateral offsets (cached: they are the same every frame)."""
+    return (
+        np.linspace(*config.axis_range, config.samples_per_link),
+        np.linspace(-1.0, 1.0, config.profile_points),
+        np.linspace(-1.0, 1.0, config.tip_profile_points),
+        np.asarray(config.tip_lateral, dtype=float),
+    )
+
+
+@lru_cache(maxsize=64)
+def _side_masks(n_rows: int, n_points: int) -> np.ndarray:
+    """Allowed samples of the stacked left/right boundary search, shape (2 n_rows, n_points)."""
+    unit = np.linspace(-1.0, 1.0, n_points)
+    shape = (n_rows, n_points)
+    return np.concatenate([np.broadcast_to(unit < 0, shape), np.broadcast_to(unit > 0, shape)])
+
+
 OUTLIER_DISTANCE = 1.5
 """Midpoints farther than this (pixels) from a link's first line fit are dropped."""
 
 
-def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Bilinear samples of a float32 image at (u, v), NaN outside it."""
+def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bilinear samples of a float32 image along straight profiles (..., k) at (u, v), and
+    whether each profile lies wholly inside the image (both ends inside suffice)."""
     flat_u = u.reshape(-1, u.shape[-1]).astype(np.float32)
     flat_v = v.reshape(-1, v.shape[-1]).astype(np.float32)
-    values = cv2.remap(image, flat_u, flat_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-    return values.reshape(u.shape)
+    values = cv2.remap(image, flat_u, flat_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    h, w = image.shape
+    ends_u, ends_v = flat_u[:, [0, -1]], flat_v[:, [0, -1]]
+    inside = ((ends_u >= 0) & (ends_u <= w - 1) & (ends_v >= 0) & (ends_v <= h - 1)).all(axis=1)
+    return values.reshape(u.shape), inside.reshape(u.shape[:-1])
 
 
 def _nearest_edges(gradient: np.ndarray, offsets: np.ndarray, expected: np.ndarray, allowed: np.ndarray,
@@ -92,13 +117,13 @@ def _nearest_edges(gradient: np.ndarray, offsets: np.ndarray, expected: np.ndarr
     best = np.argmin(distance, axis=1)
     rows = np.arange(len(best))
     found = np.isfinite(distance[rows, best])
-    inner = np.clip(best, 1, mag.shape[1] - 2)
+    inner = np.minimum(np.maximum(best, 1), mag.shape[1] - 2)
     left, centre, right = mag[rows, inner - 1], mag[rows, inner], mag[rows, inner + 1]
     curvature = left - 2 * centre + right
-    with np.errstate(divide="ignore", invalid="ignore"):
-        shift = np.where(curvature < 0, 0.5 * (left - right) / curvature, 0.0)
+    peaked = curvature < 0
+    shift = np.where(peaked, 0.5 * (left - right) / np.where(peaked, curvature, -1.0), 0.0)
     step = offsets[1] - offsets[0]
-    position = offsets[inner] + np.clip(shift, -0.5, 0.5) * step
+    position = offsets[inner] + np.minimum(np.maximum(shift, -0.5), 0.5) * step
     return found, position, gradient[rows, inner]
 
 
@@ -116,53 +141,51 @@ def detect_links(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_wid
     direction = axis / np.maximum(length, 1e-9)[:, None]
     normal = np.column_stack([-direction[:, 1], direction[:, 0]])
 
-    fractions = np.linspace(*config.axis_range, config.samples_per_link)
+    fractions, unit, _, _ = _grids(config)
     centres = start[:, None, :] + fractions[None, :, None] * axis[:, None, :]  # (n, s, 2)
     reach = half_width + config.search_margin  # (n,)
-    unit = np.linspace(-1.0, 1.0, config.profile_points)
     offsets = unit[None, :] * reach[:, None]  # (n, k) pixels along the normal
     u = centres[:, :, None, 0] + offsets[:, None, :] * normal[:, None, None, 0]
     v = centres[:, :, None, 1] + offsets[:, None, :] * normal[:, None, None, 1]
-    profiles = _sample(image, u, v)  # (n, s, k)
-
-    step = (2 * reach / (config.profile_points - 1))[:, None, None]
-    gradient = np.zeros_like(profiles)
-    gradient[..., 1:-1] = (profiles[..., 2:] - profiles[..., :-2]) / (2 * step)
-    gradient = np.nan_to_num(gradient, nan=0.0)  # off-image samples carry no edge
+    profiles, on_image = _sample(image, u, v)  # (n, s, k), (n, s)
 
     m = n * config.samples_per_link
-    flat_grad = gradient.reshape(m, -1)
+    step = np.repeat(2 * reach / (config.profile_points - 1), config.samples_per_link)
+    flat = profiles.reshape(m, -1)
+    gradient = np.zeros_like(flat)
+    gradient[:, 1:-1] = (flat[:, 2:] - flat[:, :-2]) / (2 * step[:, None])
+    # Both boundaries in one search: the rows twice, left half then right half allowed.
     # Edges are searched on normalised offsets so one offset vector serves every link.
     hw = np.repeat(half_width / reach, config.samples_per_link)
-    found_l, pos_l, sign_l = _nearest_edges(flat_grad, unit, -hw, unit[None, :] < 0, config.min_contrast)
-    found_r, pos_r, sign_r = _nearest_edges(flat_grad, unit, hw, unit[None, :] > 0, config.min_contrast)
+    sides = _side_masks(m, len(unit))
+    found2, pos2, sign2 = _nearest_edges(np.concatenate([gradient, gradient]), unit, np.concatenate([-hw, hw]),
+                                         sides, config.min_contrast)
     reach_rep = np.repeat(reach, config.samples_per_link)
-    pos_l, pos_r = pos_l * reach_rep, pos_r * reach_rep
+    found_l, found_r = found2[:m], found2[m:]
+    pos_l, pos_r = pos2[:m] * reach_rep, pos2[m:] * reach_rep
     width = pos_r - pos_l
     predicted = 2 * np.repeat(half_width, config.samples_per_link)
-    on_image = np.isfinite(profiles).all(axis=2).reshape(m)
     ok = (
-        found_l & found_r & on_image
-        & (np.sign(sign_l) == -np.sign(sign_r))
+        found_l & found_r & on_image.reshape(m)
+        & (np.sign(sign2[:m]) == -np.sign(sign2[m:]))
         & (width > config.width_ratio[0] * predicted)
         & (width < config.width_ratio[1] * predicted)
     )
     mid_offset = 0.5 * (pos_l + pos_r)
     midpoints = centres.reshape(m, 2) + mid_offset[:, None] * np.repeat(normal, config.samples_per_link, axis=0)
-    midpoints = np.where(ok[:, None], midpoints, np.nan).reshape(n, config.samples_per_link, 2)
-
-    found, line_normal, rho, line_dir = _fit_lines(midpoints, direction, config)
+    midpoints = midpoints.reshape(n, config.samples_per_link, 2)
+    ok = ok.reshape(n, config.samples_per_link)
+    found, line_normal, rho, line_dir = _fit_lines(midpoints, ok, direction, config)
     found &= usable
-    return LinkMeasurements(found=found, normal=line_normal, rho=rho, direction=line_dir, midpoints=midpoints)
+    return LinkMeasurements(found=found, normal=line_normal, rho=rho, direction=line_dir,
+                            midpoints=np.where(ok[..., None], midpoints, np.nan))
 
 
-def _fit_lines(points: np.ndarray, predicted_dir: np.ndarray, config: FeatureConfig
+def _fit_lines(pts: np.ndarray, valid: np.ndarray, predicted_dir: np.ndarray, config: FeatureConfig
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Total-least-squares lines through each link's points (n, s, 2); the second pass
+    """Total-least-squares lines through each link's valid points (n, s, 2); the second pass
     drops points farther than `OUTLIER_DISTANCE` from the first line. Returns found, normal,
     rho, direction (oriented like the prediction)."""
-    valid = np.isfinite(points[..., 0])
-    pts = np.nan_to_num(points)
     for _ in range(2):
         count = valid.sum(axis=1)
         w = valid.astype(float)[..., None]
@@ -196,19 +219,19 @@ def detect_tips(image: np.ndarray, centre: np.ndarray, direction: np.ndarray, ha
     n = len(centre)
     normal = np.column_stack([-direction[:, 1], direction[:, 0]])
     reach = half_width + config.search_margin
-    unit = np.linspace(-1.0, 1.0, config.tip_profile_points)
+    _, _, unit, lateral_unit = _grids(config)
     along = half_width[:, None] + unit[None, :] * reach[:, None]  # (n, k) offsets from the centre
-    lateral = np.asarray(config.tip_lateral)[None, :] * half_width[:, None]  # (n, l)
+    lateral = lateral_unit[None, :] * half_width[:, None]  # (n, l)
     u = centre[:, None, None, 0] + along[:, None, :] * direction[:, None, None, 0] + lateral[:, :, None] * normal[
         :, None, None, 0]
     v = centre[:, None, None, 1] + along[:, None, :] * direction[:, None, None, 1] + lateral[:, :, None] * normal[
         :, None, None, 1]
-    profile = _sample(image, u, v).mean(axis=1)  # (n, k): lateral lines averaged against noise
+    samples, inside = _sample(image, u, v)
+    profile = samples.mean(axis=1)  # (n, k): lateral lines averaged against noise
+    on_image = inside.all(axis=1)
     step = (2 * reach / (config.tip_profile_points - 1))[:, None]
     gradient = np.zeros_like(profile)
     gradient[:, 1:-1] = (profile[:, 2:] - profile[:, :-2]) / (2 * step)
-    on_image = np.isfinite(profile).all(axis=1)
-    gradient = np.nan_to_num(gradient, nan=0.0)
     # unit = 0 is the predicted boundary, one projected radius beyond the tip centre.
     found, pos, _ = _nearest_edges(gradient, unit, np.zeros(n), np.ones_like(gradient, dtype=bool),
                                    config.min_contrast)

@@ -310,7 +310,7 @@ class HandModel:
         origins = pose.origins[chain, :n_joints]
         axes = pose.axes[chain, :n_joints]
         moved = np.arange(n_joints)[None, :] < frame[:, None]
-        contributions = np.cross(axes, points[:, None, :] - origins) * moved[..., None]
+        contributions = _cross(axes, points[:, None, :] - origins) * moved[..., None]
         jac = np.einsum("njd,njs->nds", contributions, self._joint_state_onehot[chain])
         palm_origin = pose.world_from_palm[:3, 3]
         if self.palm == "free":
@@ -321,8 +321,19 @@ class HandModel:
         else:
             jac[:, 0, 0] += 1.0
             jac[:, 2, 1] += 1.0
-            jac[:, :, 2] += np.cross(np.array([0.0, 1.0, 0.0]), points - palm_origin)
+            lever = points - palm_origin  # e_y × lever = (lever_z, 0, -lever_x)
+            jac[:, 0, 2] += lever[:, 2]
+            jac[:, 2, 2] -= lever[:, 0]
         return jac
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products over the last axis (np.cross is slow on small arrays)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
 
 # ---------------------------------------------------------------------- presets

@@ -19,7 +19,7 @@ import numpy as np
 
 from tracker.camera import Camera
 from tracker.features import FeatureConfig, LinkMeasurements, detect_links, detect_tips
-from tracker.hand_model import HandModel, HandPose
+from tracker.hand_model import HandModel
 
 
 @dataclass(frozen=True)
@@ -108,6 +108,7 @@ class Tracker:
         fractions = np.asarray(self.config.link_points)
         self._link_fractions = np.tile(fractions, model.n_links)
         self._link_of_point = np.repeat(np.arange(model.n_links), len(fractions))
+        self._tip_radius = model.link_radius[model.tip_link]
 
     def _make_stabiliser(self) -> np.ndarray:
         cfg, model = self.config, self.model
@@ -185,31 +186,31 @@ class Tracker:
         return q.copy()
 
     # ------------------------------------------------------------------ prediction and measurement
-    def _predict(self, pose: HandPose, cam: Camera) -> tuple[np.ndarray, ...]:
-        """Predicted link axes (start, end), link half widths, tip pixels, tip half widths,
-        and which links and tips are predicted inside the image, in one camera."""
+    def _predict(self, points: np.ndarray, cam: Camera) -> tuple[np.ndarray, ...]:
+        """From world points (link end points interleaved, then tips): predicted link axes
+        (start, end), link half widths, tip pixels, tip half widths, and which links and tips
+        are predicted inside the image, in one camera."""
         model = self.model
-        segments = model.link_segments(pose)  # (n_links, 2, 3)
-        tips = model.tips(pose)
-        points = np.concatenate([segments.reshape(-1, 3), tips])
-        in_cam = cam.to_camera(points)
-        uv = cam.project_camera_points(in_cam)
+        in_cam = points @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
+        depth = in_cam[:, 2]
+        in_front = depth > 1e-3
+        if cam.is_perspective:
+            scale = 1.0 / np.maximum(depth, 1e-3)  # points behind are flagged, not projected
+            uv = in_cam[:, :2] * scale[:, None]
+        else:
+            scale = np.ones(len(points))
+            uv = in_cam[:, :2].copy()
+        uv[:, 0] = uv[:, 0] * cam.alpha_u + cam.u0
+        uv[:, 1] = uv[:, 1] * cam.alpha_v + cam.v0
+        margin = 2.0
+        inside = in_front & (uv[:, 0] >= margin) & (uv[:, 0] <= cam.width - 1 - margin) & (
+            uv[:, 1] >= margin) & (uv[:, 1] <= cam.height - 1 - margin)
         n2 = 2 * model.n_links
         start, end = uv[0:n2:2], uv[1:n2:2]
-        depth = in_cam[:, 2]
-        if cam.is_perspective:
-            link_depth = 0.5 * (depth[0:n2:2] + depth[1:n2:2])
-            scale_link = cam.alpha_u / np.maximum(link_depth, 1e-6)
-            scale_tip = cam.alpha_u / np.maximum(depth[n2:], 1e-6)
-        else:
-            scale_link = np.full(model.n_links, cam.alpha_u)
-            scale_tip = np.full(len(tips), cam.alpha_u)
-        link_hw = model.link_radius * scale_link
-        tip_hw = model.link_radius[model.tip_link] * scale_tip
-        in_front = depth > 1e-3
-        link_visible = in_front[0:n2:2] & in_front[1:n2:2] & _inside(start, cam) & _inside(end, cam)
-        tip_visible = in_front[n2:] & _inside(uv[n2:], cam)
-        tip_visible &= link_visible[model.tip_link]
+        link_hw = model.link_radius * cam.alpha_u * 0.5 * (scale[0:n2:2] + scale[1:n2:2])
+        tip_hw = self._tip_radius * cam.alpha_u * scale[n2:]
+        link_visible = inside[0:n2:2] & inside[1:n2:2]
+        tip_visible = inside[n2:] & link_visible[model.tip_link]
         return start, end, link_hw, uv[n2:], tip_hw, link_visible, tip_visible
 
     def measure(self, frames: list[np.ndarray], q: np.ndarray) -> tuple[list[Measurements], int]:
@@ -217,29 +218,26 @@ class Tracker:
         camera, as `check_images` returns them), and how many were predicted visible."""
         model, fcfg = self.model, self.config.features
         pose = model.forward(q)
+        points = np.concatenate([model.link_segments(pose).reshape(-1, 3), model.tips(pose)])
+        last = model.tip_link
         measured, expected = [], 0
         for cam, image in zip(self.cameras, frames, strict=True):
-            start, end, link_hw, tip_uv, tip_hw, link_visible, tip_visible = self._predict(pose, cam)
-            safe_start = np.where(link_visible[:, None], start, 0.0)
-            safe_end = np.where(link_visible[:, None], end, 0.0)
-            links: LinkMeasurements = detect_links(image, safe_start, safe_end, link_hw, fcfg)
+            start, end, link_hw, tip_uv, tip_hw, link_visible, tip_visible = self._predict(points, cam)
+            links: LinkMeasurements = detect_links(image, start, end, link_hw, fcfg)
             link_ok = links.found & link_visible
-            # Tips: search along the measured last-link line where it was found.
-            last = model.tip_link
-            direction = np.where(link_ok[last, None], links.direction[last], _unit(end[last] - start[last]))
-            centre = tip_uv.copy()
+            # Tips: search along the last link's measured line where it was found, from the
+            # predicted tip moved onto that line.
             on_line = link_ok[last]
-            if on_line.any():
-                # Move the predicted tip onto the measured axis line.
-                off = (links.normal[last] * tip_uv).sum(axis=1) - links.rho[last]
-                centre[on_line] -= off[on_line, None] * links.normal[last][on_line]
-            centre = np.where(tip_visible[:, None], centre, 0.0)
+            normal, rho = links.normal[last], links.rho[last]
+            off = np.where(on_line, (normal * tip_uv).sum(axis=1) - rho, 0.0)
+            centre = tip_uv - off[:, None] * normal
+            direction = np.where(on_line[:, None], links.direction[last], _unit(end[last] - start[last]))
             tip_found, tip_point = detect_tips(image, centre, direction, tip_hw, fcfg)
             tip_ok = tip_found & tip_visible
             expected += int(link_visible.sum() + tip_visible.sum())
             idx = np.flatnonzero(link_ok)
             measured.append(Measurements(link_index=idx, normal=links.normal[idx], rho=links.rho[idx],
-                                      tip_chain=np.flatnonzero(tip_ok), tip_point=tip_point[tip_ok]))
+                                         tip_chain=np.flatnonzero(tip_ok), tip_point=tip_point[tip_ok]))
         return measured, expected
 
     # ------------------------------------------------------------------ estimation
@@ -296,12 +294,6 @@ class Tracker:
     def _residual_rms(self, q: np.ndarray, measured: list[Measurements]) -> float:
         residual, _ = self.residuals(q, measured, with_jacobian=False)
         return float(np.sqrt(np.mean(residual**2))) if len(residual) else float("nan")
-
-
-def _inside(uv: np.ndarray, cam: Camera, margin: float = 2.0) -> np.ndarray:
-    finite = np.isfinite(uv).all(axis=1)
-    u, v = np.nan_to_num(uv[:, 0]), np.nan_to_num(uv[:, 1])
-    return finite & (u >= margin) & (u <= cam.width - 1 - margin) & (v >= margin) & (v <= cam.height - 1 - margin)
 
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
