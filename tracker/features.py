@@ -220,12 +220,14 @@ def detect_tips(image: np.ndarray, centre: np.ndarray, direction: np.ndarray, ha
     normal = np.column_stack([-direction[:, 1], direction[:, 0]])
     reach = half_width + config.search_margin
     _, _, unit, lateral_unit = _grids(config)
-    along = half_width[:, None] + unit[None, :] * reach[:, None]  # (n, k) offsets from the centre
-    lateral = lateral_unit[None, :] * half_width[:, None]  # (n, l)
-    u = centre[:, None, None, 0] + along[:, None, :] * direction[:, None, None, 0] + lateral[:, :, None] * normal[
-        :, None, None, 0]
-    v = centre[:, None, None, 1] + along[:, None, :] * direction[:, None, None, 1] + lateral[:, :, None] * normal[
-        :, None, None, 1]
+    # A line at lateral offset λ r meets the round cap sqrt(1 - λ²) r beyond the centre: each
+    # line is shifted so its expected boundary sits at unit = 0, and the average is unbiased.
+    cap = np.sqrt(np.maximum(1.0 - lateral_unit**2, 0.0))  # (l,)
+    along = (cap[None, :, None] * half_width[:, None, None]
+             + unit[None, None, :] * reach[:, None, None])  # (n, l, k) offsets from the centre
+    lateral = (lateral_unit[None, :] * half_width[:, None])[:, :, None]  # (n, l, 1)
+    u = centre[:, None, None, 0] + along * direction[:, None, None, 0] + lateral * normal[:, None, None, 0]
+    v = centre[:, None, None, 1] + along * direction[:, None, None, 1] + lateral * normal[:, None, None, 1]
     samples, inside = _sample(image, u, v)
     profile = samples.mean(axis=1)  # (n, k): lateral lines averaged against noise
     on_image = inside.all(axis=1)

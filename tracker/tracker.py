@@ -131,6 +131,9 @@ class Tracker:
         """The images as float32 arrays, or ValueError naming what was expected."""
         if isinstance(images, np.ndarray) and images.ndim == 2:
             images = [images]
+        if not isinstance(images, list | tuple | np.ndarray):
+            raise ValueError(f"expected a sequence of {len(self.cameras)} uint8 image(s), one per camera, "
+                             f"got {type(images).__name__}")
         if len(images) != len(self.cameras):
             raise ValueError(f"expected {len(self.cameras)} image(s), one per camera, got {len(images)}")
         out = []

@@ -1,0 +1,310 @@
+"""The per-frame Tracker: residual Jacobians, bad input, lost frames, determinism, limits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import digiteyes_env
+from digiteyes_env.motion import smooth_sequence
+from tracker import Tracker, TrackerConfig
+
+FD_STEP = 1e-6
+JAC_TOLERANCE = 1e-5
+
+
+def _perturbed(model, rng: np.random.Generator, q: np.ndarray, scale: float) -> np.ndarray:
+    """q moved by `scale` of a small random step (joint angles ~0.1 rad, palm ~5 mm, palm
+    rotation ~0.1 rad), clipped (the free palm's quaternion normalised: the kinematic
+    Jacobian is that of the unit-quaternion formula, valid on the unit sphere)."""
+    span = model.upper - model.lower
+    out = q + scale * rng.uniform(-1, 1, model.n_states) * np.minimum(0.1, 0.1 * span)
+    if model.palm == "free":
+        out[4:7] = q[4:7] + scale * rng.uniform(-0.005, 0.005, 3)
+        out[0:4] = q[0:4] + scale * rng.uniform(-0.05, 0.05, 4)
+    else:
+        out[0:2] = q[0:2] + scale * rng.uniform(-0.005, 0.005, 2)
+    return model.clip(out)
+
+
+def _fd_jacobian(trk: Tracker, q: np.ndarray, measured, h: float = FD_STEP) -> np.ndarray:
+    """Central differences of the residual vector in every raw state component."""
+    cols = []
+    for j in range(len(q)):
+        dq = np.zeros_like(q)
+        dq[j] = h
+        plus, _ = trk.residuals(q + dq, measured, with_jacobian=False)
+        minus, _ = trk.residuals(q - dq, measured, with_jacobian=False)
+        cols.append((plus - minus) / (2 * h))
+    return np.column_stack(cols)
+
+
+def _assert_jacobian_matches(trk: Tracker, q: np.ndarray, measured, where: str) -> None:
+    residual, jac = trk.residuals(q, measured)
+    assert jac is not None and jac.shape == (len(residual), len(q))
+    no_jac, none = trk.residuals(q, measured, with_jacobian=False)
+    assert none is None
+    np.testing.assert_array_equal(no_jac, residual)
+    fd = _fd_jacobian(trk, q, measured)
+    total = np.linalg.norm(fd)
+    assert total > 0
+    rel_total = np.linalg.norm(jac - fd) / total
+    assert rel_total < JAC_TOLERANCE, f"{where}: |J - J_fd| / |J_fd| = {rel_total:.2e}"
+    # Per state column too (small columns must not hide in the large translation ones).
+    col_err = np.linalg.norm(jac - fd, axis=0) / np.maximum(np.linalg.norm(fd, axis=0), 1e-3 * total)
+    worst = int(np.argmax(col_err))
+    assert col_err[worst] < JAC_TOLERANCE, (
+        f"{where}: column {trk.model.state_names[worst]} relative error {col_err[worst]:.2e}"
+    )
+
+
+@pytest.mark.parametrize("rig_name", ["mouse", "full-stereo", "full-mono"])
+@pytest.mark.parametrize(
+    "config",
+    [TrackerConfig(), TrackerConfig(tip_weight=2.5, link_points=(0.1, 0.5, 0.9))],
+    ids=["default", "weighted"],
+)
+def test_residual_jacobian_matches_finite_differences(rig_name: str, config: TrackerConfig, rigs) -> None:
+    r = rigs[rig_name]
+    model = r.model
+    rng = np.random.default_rng(7)
+    q0 = model.start_state()
+    trk = Tracker(model, r.cameras, q0, config)
+    truths = [q0, _perturbed(model, rng, q0, 1.0), _perturbed(model, rng, q0, 2.0)]
+    for k, truth in enumerate(truths):
+        frames = trk.check_images(r.render(truth))
+        # Measured around a prediction a little off the truth, as in tracking.
+        predicted = _perturbed(model, rng, truth, 0.3)
+        measured, expected = trk.measure(frames, predicted)
+        n_found = sum(len(m.link_index) + len(m.tip_chain) for m in measured)
+        assert expected > 0 and n_found >= 0.5 * expected, f"state {k}: found {n_found} of {expected} features"
+        # At the prediction, at the truth, and at a state away from both.
+        for label, q in (("prediction", predicted), ("truth", truth), ("away", _perturbed(model, rng, truth, 1.0))):
+            _assert_jacobian_matches(trk, q, measured, f"{rig_name} state {k} at {label}")
+
+
+def test_residual_jacobian_quaternion_columns_are_raw(rigs) -> None:
+    """Residuals use the unit-quaternion rotation formula directly (no normalisation), so
+    their Jacobian is that of the raw components: it has a radial part, which only the
+    Gauss-Newton step projects out. A tangent-projected J would fail this."""
+    r = rigs["full-stereo"]
+    model = r.model
+    q = model.clip(model.start_state() + np.r_[0.05, -0.1, 0.08, 0.03, np.zeros(model.n_states - 4)])
+    trk = Tracker(model, r.cameras, q)
+    measured, _ = trk.measure(trk.check_images(r.render(q)), q)
+    _, jac = trk.residuals(q, measured)
+    radial = jac[:, :4] @ q[:4]
+    assert np.linalg.norm(radial) > 1e-3 * np.linalg.norm(jac[:, :4])
+    fd = _fd_jacobian(trk, q, measured)
+    np.testing.assert_allclose(radial, fd[:, :4] @ q[:4], rtol=1e-5, atol=1e-5 * np.abs(radial).max())
+
+
+# ---------------------------------------------------------------------- bad input
+@pytest.mark.parametrize("rig_name", digiteyes_env.RIG_NAMES)
+def test_malformed_images_raise(rig_name: str, rigs) -> None:
+    r = rigs[rig_name]
+    n_cam = len(r.cameras)
+    cam = r.cameras[0]
+    h, w = cam.height, cam.width
+    trk = Tracker(r.model, r.cameras, r.model.start_state())
+    good = r.render(r.model.start_state())
+    before = trk.q.copy()
+
+    def raises(images, pattern: str) -> None:
+        with pytest.raises(ValueError, match=pattern):
+            trk.update(images)
+        with pytest.raises(ValueError, match=pattern):
+            trk.check_images(images)
+
+    raises([*good, good[0]], rf"expected {n_cam} image\(s\).*got {n_cam + 1}")
+    raises([], rf"expected {n_cam} image\(s\).*got 0")
+    if n_cam > 1:
+        raises(good[:1], rf"expected {n_cam} image\(s\).*got 1")
+    for dtype in (np.float32, np.float64, np.uint16, np.int32, bool):
+        raises([im.astype(dtype) for im in good], rf"uint8.*{np.dtype(dtype).name}")
+    raises([np.repeat(im[:, :, None], 3, axis=2) for im in good], rf"single-channel.*\({h}, {w}, 3\)")
+    raises([im[None] for im in good], r"single-channel")
+    raises([im[:, :-1] for im in good], rf"shape \({h}, {w}\).*\({h}, {w - 1}\)")
+    raises([im.T.copy() for im in good], rf"shape \({h}, {w}\).*\({w}, {h}\)")
+    raises([None] * n_cam, r"uint8")
+    raises([im.tolist() for im in good], r"uint8")  # nested lists: int64, not an image
+    raises(["image"] * n_cam, r"uint8")
+    # Nothing changed by the refused frames.
+    np.testing.assert_array_equal(trk.q, before)
+    assert trk.report is None and trk.frame == 0
+
+
+@pytest.mark.parametrize("bad", [None, 3, 2.5, object()], ids=["None", "int", "float", "object"])
+def test_non_sequence_images_raise_value_error(bad, rigs) -> None:
+    """update's contract: malformed images raise ValueError (not TypeError)."""
+    r = rigs["mouse"]
+    trk = Tracker(r.model, r.cameras, r.model.start_state())
+    with pytest.raises(ValueError, match=r"image"):
+        trk.update(bad)
+
+
+def test_single_camera_accepts_a_bare_image(rigs) -> None:
+    r = rigs["mouse"]
+    q0 = r.model.start_state()
+    image = r.render(q0)[0]
+    a, b = Tracker(r.model, r.cameras, q0), Tracker(r.model, r.cameras, q0)
+    np.testing.assert_array_equal(a.update(image), b.update([image]))
+
+
+@pytest.mark.parametrize("rig_name", digiteyes_env.RIG_NAMES)
+def test_non_finite_q0_raises(rig_name: str, rigs) -> None:
+    r = rigs[rig_name]
+    for value in (np.nan, np.inf):
+        q0 = r.model.start_state()
+        q0[-1] = value
+        with pytest.raises(ValueError, match=r"non-finite"):
+            Tracker(r.model, r.cameras, q0)
+        trk = Tracker(r.model, r.cameras, r.model.start_state())
+        with pytest.raises(ValueError, match=r"non-finite"):
+            trk.reset(q0)
+    with pytest.raises(ValueError, match=rf"\({r.model.n_states},\)"):
+        Tracker(r.model, r.cameras, np.zeros(r.model.n_states + 1))
+    with pytest.raises(ValueError, match=r"camera"):
+        Tracker(r.model, [], r.model.start_state())
+
+
+def _assert_lost_keeps_estimate(trk: Tracker, images, previous: np.ndarray) -> None:
+    q = trk.update(images)
+    assert q.dtype == np.float64 and q.shape == previous.shape
+    assert np.isfinite(q).all()
+    np.testing.assert_array_equal(q, previous)
+    np.testing.assert_array_equal(trk.q, previous)
+    rep = trk.report
+    assert rep.lost
+    assert sum(rep.links_found) == 0 and sum(rep.tips_found) == 0
+    assert np.isnan(rep.residual_rms)  # documented: NaN when no feature was found
+    assert np.isfinite(rep.step_norm) and rep.iterations == 0
+
+
+@pytest.mark.parametrize("rig_name", digiteyes_env.RIG_NAMES)
+def test_black_and_empty_images_are_lost_and_keep_the_estimate(rig_name: str, rigs) -> None:
+    r = rigs[rig_name]
+    model = r.model
+    seq = smooth_sequence(model, 4, seed=2, amplitude=0.05, palm_amplitude=0.02, rotation_amplitude=0.03)
+    trk = Tracker(model, r.cameras, seq[0])
+    for q in seq:
+        trk.update(r.render(q))
+        assert not trk.report.lost
+    previous = trk.q.copy()
+    shape = (r.cameras[0].height, r.cameras[0].width)
+    black = [np.zeros(shape, np.uint8) for _ in r.cameras]
+    for _ in range(3):
+        _assert_lost_keeps_estimate(trk, black, previous)
+    # An empty scene: the background level with sensor noise, no hand.
+    rng = np.random.default_rng(0)
+    backgrounds = [float(np.median(im)) for im in r.render(seq[-1])]
+    empty = [np.clip(np.rint(rng.normal(bg, 2.0, shape)), 0, 255).astype(np.uint8) for bg in backgrounds]
+    _assert_lost_keeps_estimate(trk, empty, previous)
+    # The hand comes back where it was left: tracked again.
+    q = trk.update(r.render(seq[-1]))
+    assert not trk.report.lost, trk.report
+    assert np.isfinite(q).all()
+
+
+@pytest.mark.parametrize("rig_name", digiteyes_env.RIG_NAMES)
+def test_hand_moved_out_of_place_is_lost_and_finite(rig_name: str, rigs) -> None:
+    """The hand jumps far from the prediction (out of view, or far across it): lost, finite,
+    inside the limits."""
+    r = rigs[rig_name]
+    model = r.model
+    q0 = model.start_state()
+    far = q0.copy()
+    if model.palm == "free":
+        far[model.state_index("palm_x")] = model.lower[model.state_index("palm_x")]
+        far[model.state_index("palm_z")] = model.upper[model.state_index("palm_z")]
+        far[model.state_index("palm_y")] = model.lower[model.state_index("palm_y")]
+    else:
+        far[model.state_index("palm_x")] = model.upper[model.state_index("palm_x")]
+        far[model.state_index("palm_z")] = model.lower[model.state_index("palm_z")]
+    trk = Tracker(model, r.cameras, q0)
+    images = r.render(far)
+    for _ in range(3):
+        q = trk.update(images)
+        assert trk.report.lost, trk.report
+        assert np.isfinite(q).all()
+        assert np.all(q >= model.lower - 1e-12) and np.all(q <= model.upper + 1e-12)
+    if rig_name == "full-mono":  # out of view altogether: nothing measured, estimate kept
+        np.testing.assert_array_equal(q, model.clip(q0))
+
+
+# ---------------------------------------------------------------------- determinism
+@pytest.mark.parametrize("rig_name", digiteyes_env.RIG_NAMES)
+def test_tracking_is_deterministic_and_reset_restarts(rig_name: str) -> None:
+    r = digiteyes_env.rig(rig_name, noise_sigma=2.0, seed=31)
+    twin = digiteyes_env.rig(rig_name, noise_sigma=2.0, seed=31)
+    try:
+        model = r.model
+        seq = smooth_sequence(model, 25, seed=4, amplitude=0.1, palm_amplitude=0.05, rotation_amplitude=0.05)
+        frames = [r.render(q) for q in seq]
+        # Seeded sensor noise: a second rig with the same seed renders the same images.
+        for a, b in zip(frames, (twin.render(q) for q in seq), strict=True):
+            for x, y in zip(a, b, strict=True):
+                np.testing.assert_array_equal(x, y)
+
+        def track(trk: Tracker) -> tuple[np.ndarray, list[dict]]:
+            out, reports = [], []
+            for images in frames:
+                out.append(trk.update([im.copy() for im in images]))
+                reports.append(trk.report.as_dict())
+            return np.array(out), reports
+
+        first, rep1 = track(Tracker(model, r.cameras, seq[0]))
+        second, rep2 = track(Tracker(model, r.cameras, seq[0]))
+        np.testing.assert_array_equal(first, second)
+        assert rep1 == rep2 or _reports_equal_with_nan(rep1, rep2)
+        assert np.abs(first[-1] - first[0]).max() > 0  # it did track the motion
+
+        trk = Tracker(model, r.cameras, seq[0])
+        track(trk)
+        assert trk.frame == len(frames)
+        trk.reset(seq[0])
+        assert trk.frame == 0 and trk.report is None
+        np.testing.assert_array_equal(trk.q, model.clip(seq[0]))
+        again, rep3 = track(trk)
+        np.testing.assert_array_equal(again, first)
+        assert _reports_equal_with_nan(rep1, rep3)
+    finally:
+        r.close()
+        twin.close()
+
+
+def _reports_equal_with_nan(a: list[dict], b: list[dict]) -> bool:
+    def norm(d: dict) -> dict:
+        return {k: ("nan" if isinstance(v, float) and np.isnan(v) else v) for k, v in d.items()}
+
+    return [norm(x) for x in a] == [norm(x) for x in b]
+
+
+# ---------------------------------------------------------------------- limits
+@pytest.mark.parametrize("rig_name", digiteyes_env.RIG_NAMES)
+def test_update_keeps_states_in_limits_and_unit_quaternion(rig_name: str, rigs) -> None:
+    r = rigs[rig_name]
+    model = r.model
+    # A wide motion: many joints are driven to (and clipped at) their limits.
+    seq = smooth_sequence(
+        model, 20, seed=9, amplitude=0.6, palm_amplitude=0.1, rotation_amplitude=0.3, periods=(12.0, 30.0)
+    )
+    at_limit = (np.isclose(seq, model.lower) | np.isclose(seq, model.upper))[:, model.n_palm_states :]
+    assert at_limit.any(), "the sequence should touch some joint limits"
+    q0 = seq[0].copy()
+    if model.palm == "free":
+        q0[:4] *= 1.7  # a non-unit starting quaternion is normalised (HandModel.clip)
+    trk = Tracker(model, r.cameras, q0)
+    np.testing.assert_allclose(trk.q, model.clip(q0), atol=0)
+    for q_true in seq:
+        q = trk.update(r.render(q_true))
+        assert np.isfinite(q).all()
+        assert np.all(q >= model.lower) and np.all(q <= model.upper), [
+            model.state_names[i] for i in np.flatnonzero((q < model.lower) | (q > model.upper))
+        ]
+        if model.palm == "free":
+            assert abs(np.linalg.norm(q[:4]) - 1.0) < 1e-12
+        rep = trk.report
+        assert rep.iterations <= trk.config.iterations * trk.config.detection_passes
+        assert rep.features_expected >= 0 and np.isfinite(rep.step_norm)
+        assert len(rep.links_found) == len(r.cameras) == len(rep.tips_found)
