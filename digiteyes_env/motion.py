@@ -14,9 +14,10 @@ def table_clearance(model: HandModel, q: np.ndarray) -> float:
     return float((segments[:, :, 1] - model.link_radius[:, None]).min())
 
 
-def respect_table(model: HandModel, q: np.ndarray, clearance: float = 0.0005) -> np.ndarray:
+def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6) -> np.ndarray:
     """q with the hand above the table: finger flexion scaled down (the mouse hand, whose palm
-    rests on the table) or the palm raised (the full hand) until every link clears it."""
+    rests on the table) or the palm raised (the full hand) until every link clears it by
+    `clearance` (m; the mouse fingers rest on the table at clearance 0, hence the tolerance)."""
     q = model.clip(q)
     if table_clearance(model, q) >= clearance:
         return q

@@ -25,11 +25,13 @@ def orbit_eye(target: np.ndarray, distance: float, elevation: float, azimuth: fl
 
 
 def _mouse_cameras(width: int, height: int) -> list[Camera]:
-    # About 45 degrees to the table (paper, section 5), in front of the fingertips and a
-    # little to the thumb side: the index finger's lift moves its tip up the image, and
-    # thumb, index and little finger stay apart. Chosen by tracking accuracy (see README).
-    target = np.array([0.04, 0.0, 0.0])
-    eye = orbit_eye(target, 0.36, np.radians(45), np.radians(20))
+    # About 45-55 degrees to the table (paper, section 5), behind the hand and a little to
+    # the thumb side: a lifted index finger turns across the view instead of pointing into
+    # it, and thumb, index and little finger stay apart. Chosen by tracking accuracy over
+    # several motions (a camera in front loses the finger when it points at the lens).
+    # Framed so the whole workspace (every state within the limits) stays in view.
+    target = np.array([0.0, 0.02, 0.02])
+    eye = orbit_eye(target, 0.38, np.radians(55), np.radians(160))
     return [Camera.look_at("mouse_cam", eye, target, width=width, height=height, fovy=np.radians(42))]
 
 

@@ -6,6 +6,11 @@
 Sections:
   render   rendered frames/s of every rig at 160x120, 320x240 and 640x480, beside a trivial
            MuJoCo scene (one capsule, same settings) as the floor of what MuJoCo can do here.
+  tracker  Tracker.update frames/s and accuracy on a pre-rendered smooth sequence of every rig
+           (sigma = 2 noise), beside a peer that fits the same residuals to the same measured
+           features with scipy.optimize.least_squares ('trf', finite-difference Jacobian).
+           Targets: mouse >= 1500 frames/s, full-stereo >= 300, >= 5x the peer at equal or
+           better accuracy.
 
 The process pins itself to one CPU core and asks Mesa's llvmpipe for one thread, so the
 numbers read as "per core". Results go to OUT/bench.json (each section written as it ends).
@@ -24,9 +29,12 @@ os.environ.setdefault("LP_NUM_THREADS", "1")  # llvmpipe threads; must precede t
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
+from degradation import PRIMARY_METRIC, accuracy, ground_truth, tips_in_view  # scripts/ is on sys.path
+from scipy.optimize import least_squares
 
 import digiteyes_env
 from digiteyes_env.render import HandRenderer
+from tracker import Camera, HandModel, Tracker
 
 SIZES = ((160, 120), (320, 240), (640, 480))
 
@@ -93,7 +101,144 @@ def print_render(results: dict) -> None:
         print(f"  {name:12s} " + ", ".join(f"{k} {v['frames_per_s']:.0f}" for k, v in per_size.items()))
 
 
-SECTIONS = {"render": (bench_render, print_render)}
+TRACKER_FRAMES = 300
+"""Frames of each rig's sequence the tracker is timed on."""
+PEER_FRAMES = 60
+"""Leading frames the peer tracks; speed and accuracy are compared on these."""
+TRACKER_NOISE = 2.0
+TARGET_FPS = {"mouse": 1500.0, "full-stereo": 300.0}
+TARGET_SPEEDUP = 5.0
+ACCURACY_TOLERANCE = 1.1
+"""The tracker's error may be this many times the peer's and still count as equal."""
+
+
+def _track_timed(model: HandModel, cameras: list[Camera], q0: np.ndarray, images: list[list[np.ndarray]]
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Estimates (n, n_states), seconds per Tracker.update (n,) and lost flags (n,)."""
+    trk = Tracker(model, cameras, q0)
+    estimates, seconds, lost = [], [], []
+    for frame in images:
+        start = time.perf_counter()
+        estimates.append(trk.update(frame))
+        seconds.append(time.perf_counter() - start)
+        lost.append(trk.report is not None and trk.report.lost)
+    return np.array(estimates), np.array(seconds), np.array(lost)
+
+
+def _peer_timed(model: HandModel, cameras: list[Camera], q0: np.ndarray, images: list[list[np.ndarray]]
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The least-squares peer: estimates, seconds per frame (measure + least_squares) and
+    residual evaluations per frame, finite-difference ones included."""
+    trk = Tracker(model, cameras, q0)
+    q = model.clip(q0)
+    estimates, seconds, nfev = [], [], []
+    for images_now in images:
+        start = time.perf_counter()
+        frames = trk.check_images(images_now)
+        measured, _ = trk.measure(frames, q)
+
+        def fun(x: np.ndarray, measured=measured) -> np.ndarray:
+            # clip keeps the quaternion unit, as the palm Jacobian of the residuals assumes.
+            return trk.residuals(model.clip(x), measured, with_jacobian=False)[0]
+
+        if sum(len(m.link_index) + len(m.tip_chain) for m in measured):  # else keep q, as the tracker does
+            solution = least_squares(fun, q)
+            q = model.clip(solution.x)
+            nfev.append(solution.nfev + (solution.njev or 0) * model.n_states)
+        else:
+            nfev.append(0)
+        seconds.append(time.perf_counter() - start)
+        estimates.append(q.copy())
+    return np.array(estimates), np.array(seconds), np.array(nfev)
+
+
+def bench_tracker(seconds: float, seed: int) -> dict:
+    results: dict = {"frames": TRACKER_FRAMES, "peer_frames": PEER_FRAMES, "noise_sigma": TRACKER_NOISE,
+                     "targets": {"frames_per_s": TARGET_FPS, "speedup": TARGET_SPEEDUP,
+                                 "accuracy_tolerance": ACCURACY_TOLERANCE}, "rigs": {}}
+    for name in digiteyes_env.RIG_NAMES:
+        rig = digiteyes_env.rig(name, noise_sigma=TRACKER_NOISE, seed=seed)
+        model, cameras = rig.model, rig.cameras
+        truth = ground_truth(model, TRACKER_FRAMES + 1, seed)
+        try:
+            images = [rig.render(q) for q in truth[1:]]  # rendered before timing: not tracker speed
+        finally:
+            rig.close()
+        _track_timed(model, cameras, truth[0], images[:5])  # warm-up
+        # The tracker is deterministic: repeats only lengthen the timing window.
+        per_frame, repeats, start = np.zeros(len(images)), 0, time.perf_counter()
+        while repeats == 0 or time.perf_counter() - start < seconds:
+            estimate, dt, lost = _track_timed(model, cameras, truth[0], images)
+            per_frame += dt
+            repeats += 1
+        per_frame /= repeats
+        peer_estimate, peer_dt, nfev = _peer_timed(model, cameras, truth[0], images[:PEER_FRAMES])
+        head = slice(0, PEER_FRAMES)
+        tracker_fps = len(images) / per_frame.sum()
+        tracker_head_fps = PEER_FRAMES / per_frame[head].sum()
+        peer_fps = PEER_FRAMES / peer_dt.sum()
+        metric = PRIMARY_METRIC[model.palm]
+        tracker_head = accuracy(model, truth[1:][head], estimate[head])
+        peer_head = accuracy(model, truth[1:][head], peer_estimate)
+        compared = [metric] if model.palm == "table" else [metric, "joint_rms_deg"]
+        results["rigs"][name] = {
+            "metric": metric,
+            "compared_metrics": compared,
+            "tracker_frames_per_s": tracker_fps,
+            "tracker_frames_per_s_first_frames": tracker_head_fps,
+            "tracker_repeats": repeats,
+            "peer_frames_per_s": peer_fps,
+            "speed_ratio": tracker_head_fps / peer_fps,
+            "peer_residual_evaluations_per_frame": float(nfev.mean()),
+            "tracker_accuracy": accuracy(model, truth[1:], estimate),
+            "tracker_accuracy_first_frames": tracker_head,
+            "peer_accuracy_first_frames": peer_head,
+            "tracker_lost_fraction": float(lost.mean()),
+            "tracker_lost_fraction_first_frames": float(lost[head].mean()),
+            "true_tips_in_view": tips_in_view(model, cameras, truth[1:]),
+            "true_tips_in_view_first_frames": tips_in_view(model, cameras, truth[1:][head]),
+            "target_frames_per_s": TARGET_FPS.get(name),
+            "meets_fps": None if name not in TARGET_FPS else bool(tracker_fps >= TARGET_FPS[name]),
+            "meets_speedup": bool(tracker_head_fps / peer_fps >= TARGET_SPEEDUP),
+            "accuracy_equal_or_better": bool(
+                all(tracker_head[m] <= ACCURACY_TOLERANCE * peer_head[m] for m in compared)),
+        }
+    return results
+
+
+def _verdict(ok: bool | None) -> str:
+    return "" if ok is None else ("ok" if ok else "MISS")
+
+
+def print_tracker(results: dict) -> None:
+    n, p = results["frames"], results["peer_frames"]
+    print(f"tracker: frames/s on one core (sigma {results['noise_sigma']:g}, rendering excluded); "
+          f"peer = scipy least_squares trf, finite differences, same residuals and features")
+    print(f"  {'rig':12s} {f'all {n} frames':>12s} {'target':>12s} | {f'first {p}:':>10s} {'tracker':>8s} "
+          f"{'peer':>7s} {'ratio':>6s} {'target':>10s}")
+    for name, r in results["rigs"].items():
+        target = f">={r['target_frames_per_s']:.0f} {_verdict(r['meets_fps'])}" if r["target_frames_per_s"] else "-"
+        speedup = f">={TARGET_SPEEDUP:g}x {_verdict(r['meets_speedup'])}"
+        print(f"  {name:12s} {r['tracker_frames_per_s']:12.0f} {target:>12s} | {'':10s} "
+              f"{r['tracker_frames_per_s_first_frames']:8.0f} {r['peer_frames_per_s']:7.1f} {r['speed_ratio']:6.1f} "
+              f"{speedup:>10s}")
+    print(f"  accuracy, first {p} frames (tracker / peer; equal = within x{ACCURACY_TOLERANCE:g}), "
+          f"and the tracker over all {n}:")
+    print(f"  {'rig':12s} {'metric':24s} {'tracker':>8s} {'peer':>8s} {'verdict':>7s} {'in view':>7s} | "
+          f"{'all frames':>10s} {'lost':>5s} {'in view':>7s}")
+    for name, r in results["rigs"].items():
+        for i, m in enumerate(r["compared_metrics"]):
+            first = i == 0
+            verdict = _verdict(r["accuracy_equal_or_better"]) if first else ""
+            view = f"{r['true_tips_in_view_first_frames']:7.2f}" if first else ""
+            tail = f"{r['tracker_lost_fraction']:5.2f} {r['true_tips_in_view']:7.2f}" if first else ""
+            print(f"  {name if first else '':12s} {m:24s} {r['tracker_accuracy_first_frames'][m]:8.2f} "
+                  f"{r['peer_accuracy_first_frames'][m]:8.2f} {verdict:>7s} {view:>7s} | "
+                  f"{r['tracker_accuracy'][m]:10.2f} {tail}")
+    print("  (in view: fraction of true fingertips inside the images; lost: frames the tracker reported lost)")
+
+
+SECTIONS = {"render": (bench_render, print_render), "tracker": (bench_tracker, print_tracker)}
 
 
 def main() -> None:

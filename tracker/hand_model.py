@@ -441,7 +441,7 @@ def _mouse_hand() -> HandModel:
         name="mouse",
         palm="table",
         chains=(index, little, thumb),
-        palm_limits=((-0.12, 0.12), (-0.10, 0.10), (-0.7, 0.7)),
+        palm_limits=((-0.05, 0.05), (-0.04, 0.04), (-0.4, 0.4)),
         joint_limits={
             "index_mcp": (-1.0, 0.05),
             "index_pip": (-0.1, 1.2),

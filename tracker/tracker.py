@@ -26,11 +26,12 @@ from tracker.hand_model import HandModel
 class TrackerConfig:
     """Settings of the estimator (residuals in pixels, states in metres and radians)."""
 
-    iterations: int = 3
-    """Gauss-Newton steps per frame."""
-    detection_passes: int = 1
+    iterations: int = 2
+    """Gauss-Newton steps per detection pass."""
+    detection_passes: int = 2
     """Times features are measured per frame; each pass re-predicts them from the latest
-    estimate and runs `iterations` steps (the paper measures once)."""
+    estimate and runs `iterations` steps. The paper measures once; measuring again after
+    the first steps halves the mouse rig's fingertip-height error (README)."""
     stabiliser_angle: float = 20.0
     """Diagonal of S for joint angles and palm rotation about y (pixels² per rad²)."""
     stabiliser_translation: float = 2000.0

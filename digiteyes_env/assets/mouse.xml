@@ -20,11 +20,11 @@
   <worldbody>
     <light name="key" directional="true" pos="0 1 0" dir="0.2 -1 0.3" diffuse="0.35 0.35 0.35" specular="0 0 0" castshadow="false"/>
     <geom name="table" type="plane" size="1 1 0.5" quat="0.7071067812 -0.7071067812 0 0" material="table"/>
-    <camera name="mouse_cam" pos="0.2792066888 0.2545584412 -0.08706411455" xyaxes="-0.3420201433 3.688510743e-17 -0.9396926208 -0.6644630244 0.7071067812 0.2418447626" fovy="42"/>
+    <camera name="mouse_cam" pos="-0.204814507 0.3312777768 -0.05454638409" xyaxes="-0.3420201433 2.136488573e-17 0.9396926208 0.7697511313 0.5735764364 0.2801664996" fovy="42"/>
     <body name="palm_body" childclass="hand">
-      <joint name="palm_x" type="slide" axis="1 0 0" range="-0.12 0.12"/>
-      <joint name="palm_z" type="slide" axis="0 0 1" range="-0.1 0.1"/>
-      <joint name="palm_ry" type="hinge" axis="0 1 0" range="-0.7 0.7"/>
+      <joint name="palm_x" type="slide" axis="1 0 0" range="-0.05 0.05"/>
+      <joint name="palm_z" type="slide" axis="0 0 1" range="-0.04 0.04"/>
+      <joint name="palm_ry" type="hinge" axis="0 1 0" range="-0.4 0.4"/>
       <geom name="palm" class="skin" type="box" size="0.045 0.012 0.04" pos="0 0.012 0"/>
       <site name="palm" class="marker"/>
       <body name="index_abd" pos="0.045 0.0095 -0.022" quat="0.7071067812 -0.7071067812 0 0">
