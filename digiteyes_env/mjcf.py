@@ -130,9 +130,9 @@ def hand_mjcf(
         palm_children += _chain_bodies(model, c, 3)
 
     world: list[str] = []
-    world += _element("light", {"name": "key", "directional": "true", "pos": "0 1 0",
-                                "dir": "0.2 -1 0.3", "diffuse": "0.35 0.35 0.35",
-                                "specular": "0 0 0", "castshadow": "false"}, 2)
+    # A weak overhead lamp lights the table; the headlight does the rest (see <visual>).
+    world += _element("light", {"name": "overhead", "directional": "true", "pos": "0 1 0", "dir": "0 -1 0",
+                                "diffuse": "0.15 0.15 0.15", "specular": "0 0 0", "castshadow": "false"}, 2)
     world += _element("geom", {"name": "table", "type": "plane", "size": "1 1 0.5",
                                "quat": _quat(rot_x(-np.pi / 2)), "material": "table"}, 2)
     for cam in cameras:
@@ -151,7 +151,9 @@ def hand_mjcf(
         '  <option gravity="0 -9.81 0"/>',
         "  <visual>",
         '    <quality shadowsize="0" offsamples="0" numslices="12" numstacks="6" numquads="1"/>',
-        '    <headlight ambient="0.6 0.6 0.6" diffuse="0.3 0.3 0.3" specular="0 0 0"/>',
+        # Only the headlight: shading symmetric about every camera's view, so the two boundaries
+    # of a link are edges of equal strength and the tip boundary is not pushed sideways.
+    '    <headlight ambient="0.6 0.6 0.6" diffuse="0.35 0.35 0.35" specular="0 0 0"/>',
         f'    <global offwidth="{width}" offheight="{height}"/>',
         "  </visual>",
         "  <asset>",

@@ -78,3 +78,36 @@ def _quaternion_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
         w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
     ])
+
+
+def finger_separation(model: HandModel, cameras: list, q: np.ndarray) -> float:
+    """Smallest image gap (pixels) between links of different fingers over all cameras;
+    negative where one finger overlaps another (self-occlusion)."""
+    segments = model.link_segments(model.forward(q))
+    gap = np.inf
+    for cam in cameras:
+        uv = cam.project(segments.reshape(-1, 3)).reshape(-1, 2, 2)
+        depth = cam.to_camera(segments.reshape(-1, 3))[:, 2].reshape(-1, 2).mean(axis=1)
+        radius = model.link_radius * (cam.alpha_u / depth if cam.is_perspective else cam.alpha_u)
+        for i in range(model.n_links):
+            for j in range(i + 1, model.n_links):
+                if model.link_chain[i] != model.link_chain[j]:
+                    d = _segment_distance(uv[i, 0], uv[i, 1], uv[j, 0], uv[j, 1])
+                    gap = min(gap, d - radius[i] - radius[j])
+    return float(gap)
+
+
+def _segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> float:
+    """Distance between 2D segments a0-a1 and b0-b1 (they are apart unless they cross)."""
+    def point_to_segment(p: np.ndarray, s0: np.ndarray, s1: np.ndarray) -> float:
+        d = s1 - s0
+        t = np.clip(np.dot(p - s0, d) / max(np.dot(d, d), 1e-12), 0.0, 1.0)
+        return float(np.linalg.norm(p - (s0 + t * d)))
+
+    def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+    if cross(a0, a1, b0) * cross(a0, a1, b1) < 0 and cross(b0, b1, a0) * cross(b0, b1, a1) < 0:
+        return 0.0
+    return min(point_to_segment(a0, b0, b1), point_to_segment(a1, b0, b1),
+               point_to_segment(b0, a0, a1), point_to_segment(b1, a0, a1))

@@ -367,10 +367,10 @@ def _finger(
 def _full_hand() -> HandModel:
     """An adult right hand (lengths after typical anthropometry), palm towards -y at start."""
     fingers = (
-        _finger("index", (0.045, 0.0, -0.033), (0.042, 0.025, 0.019), (0.0095, 0.0088, 0.0080)),
-        _finger("middle", (0.048, 0.0, -0.011), (0.046, 0.028, 0.020), (0.0098, 0.0090, 0.0082)),
-        _finger("ring", (0.045, 0.0, 0.011), (0.043, 0.026, 0.019), (0.0092, 0.0085, 0.0078)),
-        _finger("little", (0.040, 0.0, 0.032), (0.034, 0.020, 0.017), (0.0082, 0.0076, 0.0070)),
+        _finger("index", (0.045, 0.0, -0.033), (0.042, 0.025, 0.019), (0.0085, 0.0078, 0.0072)),
+        _finger("middle", (0.048, 0.0, -0.011), (0.046, 0.028, 0.020), (0.0088, 0.0080, 0.0074)),
+        _finger("ring", (0.045, 0.0, 0.011), (0.043, 0.026, 0.019), (0.0083, 0.0076, 0.0070)),
+        _finger("little", (0.040, 0.0, 0.032), (0.034, 0.020, 0.017), (0.0074, 0.0068, 0.0062)),
     )
     thumb = Chain(
         name="thumb",
@@ -399,7 +399,7 @@ def _full_hand() -> HandModel:
     }
     start = {"palm_qw": 1.0, "palm_qx": 0.0, "palm_qy": 0.0, "palm_qz": 0.0}
     start |= {"palm_x": 0.0, "palm_y": 0.12, "palm_z": 0.0}
-    for finger, abd in (("index", 0.18), ("middle", 0.06), ("ring", -0.08), ("little", -0.22)):
+    for finger, abd in (("index", 0.28), ("middle", 0.09), ("ring", -0.10), ("little", -0.30)):
         start |= {f"{finger}_abd": abd, f"{finger}_mcp": 0.25, f"{finger}_pip": 0.25, f"{finger}_dip": 0.15}
     start |= {"thumb_cmc_abd": 0.35, "thumb_cmc_flex": 0.1, "thumb_mcp_abd": 0.0}
     start |= {"thumb_mcp_flex": 0.15, "thumb_ip": 0.15}

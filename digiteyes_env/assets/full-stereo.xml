@@ -3,7 +3,7 @@
   <option gravity="0 -9.81 0"/>
   <visual>
     <quality shadowsize="0" offsamples="0" numslices="12" numstacks="6" numquads="1"/>
-    <headlight ambient="0.6 0.6 0.6" diffuse="0.3 0.3 0.3" specular="0 0 0"/>
+    <headlight ambient="0.6 0.6 0.6" diffuse="0.35 0.35 0.35" specular="0 0 0"/>
     <global offwidth="320" offheight="240"/>
   </visual>
   <asset>
@@ -18,7 +18,7 @@
     </default>
   </default>
   <worldbody>
-    <light name="key" directional="true" pos="0 1 0" dir="0.2 -1 0.3" diffuse="0.35 0.35 0.35" specular="0 0 0" castshadow="false"/>
+    <light name="overhead" directional="true" pos="0 1 0" dir="0 -1 0" diffuse="0.15 0.15 0.15" specular="0 0 0" castshadow="false"/>
     <geom name="table" type="plane" size="1 1 0.5" quat="0.7071067812 -0.7071067812 0 0" material="table"/>
     <camera name="top_cam" pos="-0.05023023991 0.6908846518 0.0520944533" xyaxes="0.5 -1.183592851e-17 0.8660254038 0.852868532 0.1736481777 -0.4924038765" projection="orthographic" fovy="0.3"/>
     <camera name="side_cam" pos="0.5240243705 0.4441458618 0.08534655583" xyaxes="0.1736481777 -1.119531251e-17 -0.984807753 -0.5648625215 0.8191520443 -0.09960050293" projection="orthographic" fovy="0.3"/>

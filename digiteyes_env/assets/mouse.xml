@@ -3,7 +3,7 @@
   <option gravity="0 -9.81 0"/>
   <visual>
     <quality shadowsize="0" offsamples="0" numslices="12" numstacks="6" numquads="1"/>
-    <headlight ambient="0.6 0.6 0.6" diffuse="0.3 0.3 0.3" specular="0 0 0"/>
+    <headlight ambient="0.6 0.6 0.6" diffuse="0.35 0.35 0.35" specular="0 0 0"/>
     <global offwidth="320" offheight="240"/>
   </visual>
   <asset>
@@ -18,7 +18,7 @@
     </default>
   </default>
   <worldbody>
-    <light name="key" directional="true" pos="0 1 0" dir="0.2 -1 0.3" diffuse="0.35 0.35 0.35" specular="0 0 0" castshadow="false"/>
+    <light name="overhead" directional="true" pos="0 1 0" dir="0 -1 0" diffuse="0.15 0.15 0.15" specular="0 0 0" castshadow="false"/>
     <geom name="table" type="plane" size="1 1 0.5" quat="0.7071067812 -0.7071067812 0 0" material="table"/>
     <camera name="mouse_cam" pos="-0.204814507 0.3312777768 -0.05454638409" xyaxes="-0.3420201433 2.136488573e-17 0.9396926208 0.7697511313 0.5735764364 0.2801664996" fovy="42"/>
     <body name="palm_body" childclass="hand">
