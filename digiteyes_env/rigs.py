@@ -25,13 +25,13 @@ def orbit_eye(target: np.ndarray, distance: float, elevation: float, azimuth: fl
 
 
 def _mouse_cameras(width: int, height: int) -> list[Camera]:
-    # About 45-55 degrees to the table (paper, section 5), behind the hand and a little to
-    # the thumb side: a lifted index finger turns across the view instead of pointing into
-    # it, and thumb, index and little finger stay apart. Chosen by tracking accuracy over
-    # several motions (a camera in front loses the finger when it points at the lens).
-    # Framed so the whole workspace (every state within the limits) stays in view.
-    target = np.array([0.0, 0.02, 0.02])
-    eye = orbit_eye(target, 0.38, np.radians(55), np.radians(160))
+    # About 60 degrees to the table (the paper used ~45), in front of the hand on the thumb
+    # side. From there a lifted index finger turns across the view, the palm hides no finger
+    # base, and thumb, index and little finger stay apart. The camera is framed on the
+    # whole workspace: every state within the limits stays in view. Chosen by tracking
+    # accuracy over several motions (README, "Choosing the mouse camera").
+    target = np.array([0.05, 0.02, -0.05])
+    eye = orbit_eye(target, 0.33, np.radians(60), np.radians(70))
     return [Camera.look_at("mouse_cam", eye, target, width=width, height=height, fovy=np.radians(42))]
 
 

@@ -34,6 +34,9 @@ class FeatureConfig:
     """How far (pixels) beyond the predicted boundary an edge is searched for."""
     min_contrast: float = 10.0
     """Smallest edge step accepted (grey levels per pixel, central difference)."""
+    noise_factor: float = 4.0
+    """Edges must also exceed this many times the image's gradient noise, estimated each
+    frame from the profiles (1.4826 × median |gradient|), so noise is not taken for edges."""
     width_ratio: tuple[float, float] = (0.55, 1.6)
     """Accepted measured/predicted link width ratios."""
     min_link_pixels: float = 6.0
@@ -84,6 +87,12 @@ def _side_masks(n_rows: int, n_points: int) -> np.ndarray:
     unit = np.linspace(-1.0, 1.0, n_points)
     shape = (n_rows, n_points)
     return np.concatenate([np.broadcast_to(unit < 0, shape), np.broadcast_to(unit > 0, shape)])
+
+
+def _edge_threshold(gradient: np.ndarray, config: FeatureConfig) -> float:
+    """The edge strength a peak must exceed: `min_contrast`, raised in noisy images."""
+    noise = 1.4826 * float(np.median(np.abs(gradient)))
+    return max(config.min_contrast, config.noise_factor * noise)
 
 
 OUTLIER_DISTANCE = 1.5
@@ -159,7 +168,7 @@ def detect_links(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_wid
     hw = np.repeat(half_width / reach, config.samples_per_link)
     sides = _side_masks(m, len(unit))
     found2, pos2, sign2 = _nearest_edges(np.concatenate([gradient, gradient]), unit, np.concatenate([-hw, hw]),
-                                         sides, config.min_contrast)
+                                         sides, _edge_threshold(gradient, config))
     reach_rep = np.repeat(reach, config.samples_per_link)
     found_l, found_r = found2[:m], found2[m:]
     pos_l, pos_r = pos2[:m] * reach_rep, pos2[m:] * reach_rep
@@ -236,6 +245,6 @@ def detect_tips(image: np.ndarray, centre: np.ndarray, direction: np.ndarray, ha
     gradient[:, 1:-1] = (profile[:, 2:] - profile[:, :-2]) / (2 * step)
     # unit = 0 is the predicted boundary, one projected radius beyond the tip centre.
     found, pos, _ = _nearest_edges(gradient, unit, np.zeros(n), np.ones_like(gradient, dtype=bool),
-                                   config.min_contrast)
+                                   _edge_threshold(gradient, config))
     tip = centre + (pos * reach)[:, None] * direction
     return found & on_image, tip

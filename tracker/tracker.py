@@ -26,12 +26,13 @@ from tracker.hand_model import HandModel
 class TrackerConfig:
     """Settings of the estimator (residuals in pixels, states in metres and radians)."""
 
-    iterations: int = 2
+    iterations: int = 1
     """Gauss-Newton steps per detection pass."""
     detection_passes: int = 2
     """Times features are measured per frame; each pass re-predicts them from the latest
     estimate and runs `iterations` steps. The paper measures once; measuring again after
-    the first steps halves the mouse rig's fingertip-height error (README)."""
+    the first step halves the mouse rig's fingertip-height error, and re-measuring helps
+    more than iterating on stale features (README)."""
     stabiliser_angle: float = 20.0
     """Diagonal of S for joint angles and palm rotation about y (pixels² per rad²)."""
     stabiliser_translation: float = 2000.0
@@ -43,7 +44,8 @@ class TrackerConfig:
     tip_weight: float = 1.0
     """Weight of tip residuals relative to link residuals."""
     lost_min_found: float = 0.4
-    """Lost when fewer than this fraction of the predicted-visible features are found."""
+    """Lost when fewer than this fraction of all the model's features (every link and tip in
+    every camera) are found: a hand leaving the view counts as features not found."""
     lost_max_rms: float = 3.0
     """Lost when the residual RMS after the update exceeds this (pixels)."""
     features: FeatureConfig = field(default_factory=FeatureConfig)
@@ -180,7 +182,8 @@ class Tracker:
                 steps += 1
         found = sum(links_found) + sum(tips_found)
         rms = self._residual_rms(q, measured) if found else float("nan")
-        lost = found < cfg.lost_min_found * max(expected, 1) or not (rms <= cfg.lost_max_rms)
+        all_features = len(self.cameras) * (self.model.n_links + len(self.model.chains))
+        lost = found < cfg.lost_min_found * all_features or not (rms <= cfg.lost_max_rms)
         self.q = q
         self.frame += 1
         self.report = FrameReport(

@@ -31,15 +31,15 @@
         <body name="index_mcp" pos="0 0 0" quat="0.7071067812 -0.7071067812 0 0">
           <joint name="index_mcp" class="hand_joint" range="-0.35 1.57"/>
           <site name="index_mcp" class="marker"/>
-          <geom name="index_proximal" class="skin" type="capsule" fromto="0 0 0 0.042 0 0" size="0.0095"/>
+          <geom name="index_proximal" class="skin" type="capsule" fromto="0 0 0 0.042 0 0" size="0.0085"/>
           <body name="index_pip" pos="0.042 0 0" quat="1 0 0 0">
             <joint name="index_pip" class="hand_joint" range="0 1.75"/>
             <site name="index_pip" class="marker"/>
-            <geom name="index_middle" class="skin" type="capsule" fromto="0 0 0 0.025 0 0" size="0.0088"/>
+            <geom name="index_middle" class="skin" type="capsule" fromto="0 0 0 0.025 0 0" size="0.0078"/>
             <body name="index_dip" pos="0.025 0 0" quat="1 0 0 0">
               <joint name="index_dip" class="hand_joint" range="0 1.4"/>
               <site name="index_dip" class="marker"/>
-              <geom name="index_distal" class="skin" type="capsule" fromto="0 0 0 0.019 0 0" size="0.008"/>
+              <geom name="index_distal" class="skin" type="capsule" fromto="0 0 0 0.019 0 0" size="0.0072"/>
               <site name="index_tip" class="marker" pos="0.019 0 0"/>
             </body>
           </body>
@@ -51,15 +51,15 @@
         <body name="middle_mcp" pos="0 0 0" quat="0.7071067812 -0.7071067812 0 0">
           <joint name="middle_mcp" class="hand_joint" range="-0.35 1.57"/>
           <site name="middle_mcp" class="marker"/>
-          <geom name="middle_proximal" class="skin" type="capsule" fromto="0 0 0 0.046 0 0" size="0.0098"/>
+          <geom name="middle_proximal" class="skin" type="capsule" fromto="0 0 0 0.046 0 0" size="0.0088"/>
           <body name="middle_pip" pos="0.046 0 0" quat="1 0 0 0">
             <joint name="middle_pip" class="hand_joint" range="0 1.75"/>
             <site name="middle_pip" class="marker"/>
-            <geom name="middle_middle" class="skin" type="capsule" fromto="0 0 0 0.028 0 0" size="0.009"/>
+            <geom name="middle_middle" class="skin" type="capsule" fromto="0 0 0 0.028 0 0" size="0.008"/>
             <body name="middle_dip" pos="0.028 0 0" quat="1 0 0 0">
               <joint name="middle_dip" class="hand_joint" range="0 1.4"/>
               <site name="middle_dip" class="marker"/>
-              <geom name="middle_distal" class="skin" type="capsule" fromto="0 0 0 0.02 0 0" size="0.0082"/>
+              <geom name="middle_distal" class="skin" type="capsule" fromto="0 0 0 0.02 0 0" size="0.0074"/>
               <site name="middle_tip" class="marker" pos="0.02 0 0"/>
             </body>
           </body>
@@ -71,15 +71,15 @@
         <body name="ring_mcp" pos="0 0 0" quat="0.7071067812 -0.7071067812 0 0">
           <joint name="ring_mcp" class="hand_joint" range="-0.35 1.57"/>
           <site name="ring_mcp" class="marker"/>
-          <geom name="ring_proximal" class="skin" type="capsule" fromto="0 0 0 0.043 0 0" size="0.0092"/>
+          <geom name="ring_proximal" class="skin" type="capsule" fromto="0 0 0 0.043 0 0" size="0.0083"/>
           <body name="ring_pip" pos="0.043 0 0" quat="1 0 0 0">
             <joint name="ring_pip" class="hand_joint" range="0 1.75"/>
             <site name="ring_pip" class="marker"/>
-            <geom name="ring_middle" class="skin" type="capsule" fromto="0 0 0 0.026 0 0" size="0.0085"/>
+            <geom name="ring_middle" class="skin" type="capsule" fromto="0 0 0 0.026 0 0" size="0.0076"/>
             <body name="ring_dip" pos="0.026 0 0" quat="1 0 0 0">
               <joint name="ring_dip" class="hand_joint" range="0 1.4"/>
               <site name="ring_dip" class="marker"/>
-              <geom name="ring_distal" class="skin" type="capsule" fromto="0 0 0 0.019 0 0" size="0.0078"/>
+              <geom name="ring_distal" class="skin" type="capsule" fromto="0 0 0 0.019 0 0" size="0.007"/>
               <site name="ring_tip" class="marker" pos="0.019 0 0"/>
             </body>
           </body>
@@ -91,15 +91,15 @@
         <body name="little_mcp" pos="0 0 0" quat="0.7071067812 -0.7071067812 0 0">
           <joint name="little_mcp" class="hand_joint" range="-0.35 1.57"/>
           <site name="little_mcp" class="marker"/>
-          <geom name="little_proximal" class="skin" type="capsule" fromto="0 0 0 0.034 0 0" size="0.0082"/>
+          <geom name="little_proximal" class="skin" type="capsule" fromto="0 0 0 0.034 0 0" size="0.0074"/>
           <body name="little_pip" pos="0.034 0 0" quat="1 0 0 0">
             <joint name="little_pip" class="hand_joint" range="0 1.75"/>
             <site name="little_pip" class="marker"/>
-            <geom name="little_middle" class="skin" type="capsule" fromto="0 0 0 0.02 0 0" size="0.0076"/>
+            <geom name="little_middle" class="skin" type="capsule" fromto="0 0 0 0.02 0 0" size="0.0068"/>
             <body name="little_dip" pos="0.02 0 0" quat="1 0 0 0">
               <joint name="little_dip" class="hand_joint" range="0 1.4"/>
               <site name="little_dip" class="marker"/>
-              <geom name="little_distal" class="skin" type="capsule" fromto="0 0 0 0.017 0 0" size="0.007"/>
+              <geom name="little_distal" class="skin" type="capsule" fromto="0 0 0 0.017 0 0" size="0.0062"/>
               <site name="little_tip" class="marker" pos="0.017 0 0"/>
             </body>
           </body>
@@ -132,6 +132,6 @@
     </body>
   </worldbody>
   <keyframe>
-    <key name="start" qpos="0 0.12 0 1 0 0 0 0.18 0.25 0.25 0.15 0.06 0.25 0.25 0.15 -0.08 0.25 0.25 0.15 -0.22 0.25 0.25 0.15 0.35 0.1 0 0.15 0.15"/>
+    <key name="start" qpos="0 0.12 0 1 0 0 0 0.28 0.25 0.25 0.15 0.09 0.25 0.25 0.15 -0.1 0.25 0.25 0.15 -0.3 0.25 0.25 0.15 0.35 0.1 0 0.15 0.15"/>
   </keyframe>
 </mujoco>

@@ -20,7 +20,7 @@
   <worldbody>
     <light name="overhead" directional="true" pos="0 1 0" dir="0 -1 0" diffuse="0.15 0.15 0.15" specular="0 0 0" castshadow="false"/>
     <geom name="table" type="plane" size="1 1 0.5" quat="0.7071067812 -0.7071067812 0 0" material="table"/>
-    <camera name="mouse_cam" pos="-0.204814507 0.3312777768 -0.05454638409" xyaxes="-0.3420201433 2.136488573e-17 0.9396926208 0.7697511313 0.5735764364 0.2801664996" fovy="42"/>
+    <camera name="mouse_cam" pos="0.1064333236 0.3057883832 -0.2050492824" xyaxes="-0.9396926208 1.400252646e-17 -0.3420201433 -0.2961981327 0.5 0.8137976813" fovy="42"/>
     <body name="palm_body" childclass="hand">
       <joint name="palm_x" type="slide" axis="1 0 0" range="-0.05 0.05"/>
       <joint name="palm_z" type="slide" axis="0 0 1" range="-0.04 0.04"/>
