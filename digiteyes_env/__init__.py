@@ -1,6 +1,22 @@
 """The DigitEyes testbed's simulation side: MJCF hands and scenes, the headless camera
-renderer and the camera rigs (later: interface mappings, the 3D-mouse display, the envs)."""
+renderer, the camera rigs, hand simulation, interface mappings, the 3D-mouse display and the
+gymnasium environments, registered on import:
+
+- ``DigitEyes/Pointing-v0``: 3D pointing (ISO 9241-411 style, in 3D);
+- ``DigitEyes/SphereManipulation-v0``: the paper's sphere, grabbed and carried;
+- ``DigitEyes/Free-v0``: the interface loop with no task.
+"""
+
+import gymnasium as gym
 
 from digiteyes_env.rigs import RIG_NAMES, Rig, rig
 
-__all__ = ["RIG_NAMES", "Rig", "rig"]
+__all__ = ["ENV_IDS", "MAX_EPISODE_STEPS", "RIG_NAMES", "Rig", "rig"]
+
+MAX_EPISODE_STEPS = {"DigitEyes/Pointing-v0": 400, "DigitEyes/SphereManipulation-v0": 300, "DigitEyes/Free-v0": 500}
+"""Time limits set at registration (steps of 1/control_hz, 100 ms by default)."""
+ENV_IDS = tuple(MAX_EPISODE_STEPS)
+
+for _env_id, _cls in zip(ENV_IDS, ("PointingEnv", "SphereManipulationEnv", "FreeEnv"), strict=True):
+    if _env_id not in gym.registry:  # entry points as strings: importing the package stays cheap
+        gym.register(id=_env_id, entry_point=f"digiteyes_env.envs:{_cls}", max_episode_steps=MAX_EPISODE_STEPS[_env_id])

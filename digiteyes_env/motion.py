@@ -15,9 +15,10 @@ def table_clearance(model: HandModel, q: np.ndarray) -> float:
 
 
 def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6) -> np.ndarray:
-    """q with the hand above the table: finger flexion scaled down (the mouse hand, whose palm
-    rests on the table) or the palm raised (the full hand) until every link clears it by
-    `clearance` (m; the mouse fingers rest on the table at clearance 0, hence the tolerance)."""
+    """q with the hand above the table (the table constraint): finger flexion scaled back
+    (the mouse hand, whose palm rests on the table) or the palm raised (the full hand) until
+    every link clears it by `clearance` (m; the mouse fingers rest on the table at clearance
+    0, hence the tolerance). q is clipped to the limits first."""
     q = model.clip(q)
     if table_clearance(model, q) >= clearance:
         return q
@@ -25,16 +26,12 @@ def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6) -> 
         out = q.copy()
         out[model.state_index("palm_y")] += clearance - table_clearance(model, q)
         return model.clip(out)
-    flexion = [i for i, n in enumerate(model.state_names) if n.endswith(("_pip", "_dip"))]
-    lo, hi = 0.0, 1.0  # bisection on the fraction of flexion kept
-    for _ in range(30):
+    flexion = np.array([n.endswith(("_pip", "_dip")) for n in model.state_names])
+    lo, hi = 0.0, 1.0  # bisection on the fraction of flexion kept (1/65536 resolution)
+    for _ in range(16):
         mid = 0.5 * (lo + hi)
-        trial = q.copy()
-        trial[flexion] *= mid
-        lo, hi = (mid, hi) if table_clearance(model, trial) >= clearance else (lo, mid)
-    out = q.copy()
-    out[flexion] *= lo
-    return out
+        lo, hi = (mid, hi) if table_clearance(model, np.where(flexion, q * mid, q)) >= clearance else (lo, mid)
+    return np.where(flexion, q * lo, q)
 
 
 def smooth_sequence(model: HandModel, n_frames: int, seed: int, amplitude: float = 0.25,

@@ -63,6 +63,11 @@ class HandRenderer:
         self._gl: mujoco.Renderer | None = None
         self._noise: np.ndarray | None = None
 
+    def reseed(self, seed: int | None) -> None:
+        """Restart the sensor noise from `seed` (the same seed gives the same noisy images)."""
+        self.rng = np.random.default_rng(seed)
+        self._noise = None
+
     # ------------------------------------------------------------------ state
     def set_state(self, q: np.ndarray) -> None:
         """Pose the MuJoCo hand at state q (clipped to the model's limits, see HandModel.clip)."""

@@ -443,7 +443,7 @@ def _mouse_hand() -> HandModel:
         chains=(index, little, thumb),
         palm_limits=((-0.05, 0.05), (-0.04, 0.04), (-0.4, 0.4)),
         joint_limits={
-            "index_mcp": (-1.0, 0.05),
+            "index_mcp": (-1.0, 0.0),
             "index_pip": (-0.1, 1.2),
             "index_dip": (0.0, 0.9),
             "little_abd": (-0.6, 0.25),

@@ -1,0 +1,352 @@
+"""The gymnasium environments of the 3D mouse: the whole interface loop of the paper, headless.
+
+One step: the user's action moves the simulated hand (normalised velocity per state); the
+camera captures it at the camera rate and the DigitEyes tracker estimates the hand state
+from the image (or an ideal sensor reports it); the interface mapping turns the estimate
+into the cursor and buttons; the task scores the cursor. Track losses are reported in
+``info``, never raised.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from digiteyes_env import MAX_EPISODE_STEPS
+from digiteyes_env.hand_sim import HandSimConfig, HandSimulation
+from digiteyes_env.interface import MappingConfig, make_mapping
+from digiteyes_env.rigs import rig as make_rig
+from digiteyes_env.sensor import SensorConfig
+from digiteyes_env.sensor import Sensor as HandSensor
+from tasks import FreeTask, PointingConfig, PointingTask, SphereConfig, SphereTask
+
+OBSERVATION_MODES = ("vector", "pixels")
+
+
+def observation_layout(task_names: tuple[str, ...], state_names: tuple[str, ...]) -> list[tuple[str, str]]:
+    """(name, meaning) of every element of the vector observation, in order."""
+    rows = [("cursor_x", "cursor x (display m)"), ("cursor_y", "cursor height (display m)"),
+            ("cursor_z", "cursor z (display m)"), ("button_select", "thumb button (0/1)"),
+            ("button_little", "little-finger button (0/1)")]
+    rows += [(f"task_{n}", "task: " + n.replace("_", " ")) for n in task_names]
+    rows += [(f"hand_{n}", f"own hand: {n}, scaled to [-1, 1] by its limits") for n in state_names]
+    return rows
+
+
+class MouseEnv(gym.Env):
+    """Base of the 3D-mouse environments; the subclasses fix the task (docstrings there)."""
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+    task_name = "free"
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        sensor: str | SensorConfig = "tracker",
+        mapping: str | MappingConfig = "plain",
+        control_hz: float = 10.0,
+        camera_hz: float | None = None,
+        processing_delay: float = 0.0,
+        image_noise: float = 2.0,
+        image_size: tuple[int, int] = (320, 240),
+        hand: HandSimConfig | None = None,
+        task: PointingConfig | SphereConfig | None = None,
+        observation: str = "vector",
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        if observation not in OBSERVATION_MODES:
+            raise ValueError(f"observation must be one of {OBSERVATION_MODES}, got {observation!r}")
+        if control_hz <= 0:
+            raise ValueError(f"control_hz must be > 0, got {control_hz}")
+        self.render_mode = render_mode
+        self.observation_mode = observation
+        self.dt = 1.0 / control_hz
+        if isinstance(sensor, str):
+            sensor = SensorConfig(mode=sensor, camera_hz=camera_hz or control_hz,
+                                  processing_delay=processing_delay, image_noise=image_noise)
+        self.sensor_config = sensor
+        width, height = image_size
+        self.rig = make_rig("mouse", width=width, height=height, noise_sigma=sensor.image_noise)
+        self.model = self.rig.model
+        self.hand = HandSimulation(self.model, hand)
+        self.sensor = HandSensor(self.rig, sensor)
+        self.mapping = make_mapping(self.model, mapping)
+        self.true_mapping = make_mapping(self.model, mapping)  # the cursor a perfect sensor would give
+        self.task = self._make_task(task)
+        self._display = None
+        self._window = None
+
+        n = self.model.n_states
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
+        self.layout = observation_layout(tuple(self.task.observation_names), self.model.state_names)
+        if observation == "vector":
+            self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(self.layout),), dtype=np.float32)
+        else:
+            d = self._display_config()
+            self.observation_space = spaces.Box(0, 255, shape=(d.height, d.width, 3), dtype=np.uint8)
+        self._span = (self.model.upper - self.model.lower) / 2
+        self._mid = (self.model.upper + self.model.lower) / 2
+        self.t = 0.0
+        self._cursor = np.zeros(3)
+        self._buttons = np.zeros(2, dtype=bool)
+        self._reading = None
+
+    # ------------------------------------------------------------------ pieces
+    def _make_task(self, config: PointingConfig | SphereConfig | None) -> Any:
+        return FreeTask()
+
+    @staticmethod
+    def _display_config():
+        from digiteyes_env.display import DisplayConfig
+
+        return DisplayConfig()
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        rng = self.np_random
+        self._motor_rng = np.random.default_rng(rng.integers(2**63))
+        self._task_rng = np.random.default_rng(rng.integers(2**63))
+        sensor_rng = np.random.default_rng(rng.integers(2**63))
+        self.t = 0.0
+        q = self.hand.reset()
+        self.mapping.reset()
+        self.true_mapping.reset()
+        self._reading = self.sensor.reset(q, self.t, sensor_rng)
+        self._cursor, self._buttons = self.mapping(self._reading.hand_est, self.t)
+        self._cursor_true, self._buttons_true = self.true_mapping(q, self.t)
+        self.task.reset(self._cursor, self._task_rng, self.t)
+        info = self._info({})
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape} "
+                             f"({', '.join(self.model.state_names)}), got {action.shape}")
+        q = self.hand.step(action, self.dt, self._motor_rng)
+        self.t += self.dt
+        self._reading = self.sensor.observe(q, self.t)
+        self._cursor, self._buttons = self.mapping(self._reading.hand_est, self.t)
+        self._cursor_true, self._buttons_true = self.true_mapping(q, self.t)
+        result = self.task.step(self._cursor, self._buttons, self.t)
+        reward = float(sum(result.reward_terms.values()))
+        info = self._info(result.reward_terms)
+        if result.trial is not None:
+            info["trial"] = result.trial
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), reward, bool(result.done), False, info
+
+    # ------------------------------------------------------------------ observation and info
+    def _observation(self) -> np.ndarray:
+        if self.observation_mode == "pixels":
+            return self._draw_display()
+        hand = (self.hand.q - self._mid) / self._span
+        return np.concatenate([self._cursor, self._buttons, self.task.observation(), hand]).astype(np.float32)
+
+    def _info(self, reward_terms: dict) -> dict:
+        reading = self._reading
+        assert reading is not None
+        return {
+            "t": self.t,
+            "hand_true": self.hand.q.copy(),
+            "hand_est": reading.hand_est.copy(),
+            "cursor": self._cursor.copy(),
+            "cursor_true": self._cursor_true.copy(),
+            "buttons": self._buttons.copy(),
+            "buttons_true": self._buttons_true.copy(),
+            "frame_fresh": reading.fresh,
+            "capture_time": reading.capture_time,
+            "tracker": reading.diagnostics,
+            "lost": bool(reading.diagnostics.get("lost", False)),
+            "reward_terms": dict(reward_terms),
+        }
+
+    # ------------------------------------------------------------------ rendering
+    def _draw_display(self) -> np.ndarray:
+        if self._display is None:
+            from digiteyes_env.display import MouseDisplay
+
+            self._display = MouseDisplay(self._display_config())
+        return self._display.draw(self._cursor, self._buttons, self.task.view())
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        from digiteyes_env.display import compose
+        from tracker.overlay import draw_model
+
+        images = self.sensor.last_images or self.rig.render(self.hand.q)
+        estimate = self._reading.hand_est if self._reading is not None else self.hand.q
+        overlays = [draw_model(im, self.model, cam, estimate) for im, cam in zip(images, self.rig.cameras, strict=True)]
+        diag = self._reading.diagnostics if self._reading is not None else {}
+        lines = [f"t {self.t:5.1f} s  buttons {int(self._buttons[0])}{int(self._buttons[1])}",
+                 f"sensor {self.sensor_config.mode}  residual {diag.get('residual_rms', 0.0):.2f} px"
+                 + ("  LOST" if diag.get("lost") else "")]
+        frame = compose(self._draw_display(), images, overlays, lines)
+        if self.render_mode == "human":
+            if self._window is None:
+                from digiteyes_env.display import HumanWindow
+
+                self._window = HumanWindow(title=f"DigitEyes {self.task_name}")
+            self._window.show(frame)
+            return None
+        return frame
+
+    def close(self) -> None:
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+        self.rig.close()
+
+
+# ---------------------------------------------------------------------- the registered envs
+_ENV_DOC = """{title}
+
+## Description
+{description}
+
+The loop of every step: the action moves the simulated hand (the paper's 8-state 3D-mouse
+hand); the camera (the "mouse" rig: one perspective camera about 60° to the table, grey
+{width}×{height}, sensor noise) captures it at the camera rate; the DigitEyes tracker estimates
+the hand state from the image alone; the interface mapping turns the estimate into the
+cursor (palm position -> pole base, index fingertip height -> cursor height) and two buttons
+(thumb and little-finger abduction, with hysteresis). With ``sensor="ideal"`` the true state
+plus noise replaces camera and tracker.
+
+## Action Space
+``Box(-1, 1, ({n_states},), float32)``: a normalised velocity command per hand state, scaled
+by the per-state maximum speeds (`HandSimConfig`), clipped to the joint limits and the table.
+
+| Num | Action | Unit at ±1 |
+|-----|--------|------------|
+{action_rows}
+
+## Observation Space
+``Box(-inf, inf, ({n_obs},), float32)`` with ``observation="vector"`` (below); with
+``observation="pixels"`` the RGB image of the 3D display, ``Box(0, 255, (H, W, 3), uint8)``.
+
+| Num | Observation | Meaning |
+|-----|-------------|---------|
+{observation_rows}
+
+## Rewards
+{rewards}
+The named, weighted terms are in ``info["reward_terms"]`` and sum to the reward.
+
+## Starting State
+The hand starts at the model's known start state (the tracker is initialised there, as in
+the paper); {start}
+
+## Episode End
+{episode_end} Time limit: {max_steps} steps (set at registration).
+
+## Arguments
+``gym.make("{env_id}", render_mode=None | "rgb_array" | "human", sensor="tracker" | "ideal" |
+SensorConfig, mapping="plain" | "one_euro" | "gain_0.5" | "gain_2" | MappingConfig,
+control_hz=10, camera_hz=None (= control_hz), processing_delay=0.0, image_noise=2.0,
+image_size=(320, 240), hand=HandSimConfig, task=task config, observation="vector" | "pixels")``.
+
+``info`` of every step: ``hand_true``, ``hand_est``, ``cursor``, ``cursor_true`` (the cursor a
+perfect sensor would give), ``buttons``, ``buttons_true``, ``tracker`` (residual_rms,
+links_found, tips_found, features_expected, iterations, lost, step_norm), ``lost``,
+``frame_fresh``, ``capture_time``, ``t``, ``reward_terms``{trial_info}.
+
+## Version History
+* v0: initial version.
+"""
+
+
+def _table(rows: list[tuple[str, str]]) -> str:
+    return "\n".join(f"| {i} | {name} | {meaning} |" for i, (name, meaning) in enumerate(rows))
+
+
+def _action_rows() -> list[tuple[str, str]]:
+    from tracker import HandModel
+
+    speeds = HandSimulation(HandModel.mouse()).max_speed
+    return [(n, f"{s:g} {'m/s' if n in ('palm_x', 'palm_z') else 'rad/s'}")
+            for n, s in zip(HandModel.mouse().state_names, speeds, strict=True)]
+
+
+def _document(cls: type[MouseEnv], task_names: tuple[str, ...], **text: str) -> type[MouseEnv]:
+    from tracker import HandModel
+
+    model = HandModel.mouse()
+    layout = observation_layout(task_names, model.state_names)
+    cls.__doc__ = _ENV_DOC.format(
+        n_states=model.n_states, n_obs=len(layout), width=320, height=240,
+        action_rows=_table(_action_rows()), observation_rows=_table(layout), **text)
+    return cls
+
+
+class PointingEnv(MouseEnv):
+    task_name = "pointing"
+
+    def _make_task(self, config: PointingConfig | SphereConfig | None) -> PointingTask:
+        if config is not None and not isinstance(config, PointingConfig):
+            raise ValueError(f"DigitEyes/Pointing-v0 takes a PointingConfig, got {type(config).__name__}")
+        return PointingTask(config or PointingConfig())
+
+
+class SphereManipulationEnv(MouseEnv):
+    task_name = "sphere"
+
+    def _make_task(self, config: PointingConfig | SphereConfig | None) -> SphereTask:
+        if config is not None and not isinstance(config, SphereConfig):
+            raise ValueError(f"DigitEyes/SphereManipulation-v0 takes a SphereConfig, got {type(config).__name__}")
+        return SphereTask(config or SphereConfig())
+
+
+class FreeEnv(MouseEnv):
+    task_name = "free"
+
+    def _make_task(self, config: PointingConfig | SphereConfig | None) -> FreeTask:
+        if config is not None:
+            raise ValueError("DigitEyes/Free-v0 has no task config")
+        return FreeTask()
+
+
+_document(
+    PointingEnv, tuple(PointingTask(PointingConfig()).observation_names),
+    title="DigitEyes/Pointing-v0: 3D pointing with the vision-based 3D mouse.",
+    description="ISO 9241-411 style pointing extended to 3D: spheres of several sizes at several "
+                "distances appear one after another in the workspace above the ground plane; a "
+                "target is selected by clicking the thumb button while the cursor is inside it. "
+                "Every trial is logged with what a Fitts analysis needs (info['trial'] when it ends).",
+    rewards="``progress`` (weighted decrease of the cursor's distance to the target), ``hit`` "
+            "(selection inside the target), ``miss`` (selection outside or a timeout), ``time`` "
+            "(a small cost per step); weights in PointingConfig.",
+    start="the first target appears at a sampled distance from the cursor.",
+    episode_end="Terminates when all the episode's trials (PointingConfig) are done.",
+    max_steps=str(MAX_EPISODE_STEPS["DigitEyes/Pointing-v0"]), env_id="DigitEyes/Pointing-v0",
+    trial_info=", and ``trial`` (the finished trial's record) on the step a trial ends",
+)
+_document(
+    SphereManipulationEnv, tuple(SphereTask(SphereConfig()).observation_names),
+    title="DigitEyes/SphereManipulation-v0: the paper's sphere, grabbed and carried with the 3D mouse.",
+    description="The paper's graphical environment (Fig. 3): bring the cursor to the sphere, press "
+                "the thumb button to grab it, carry it to the goal region and release it there.",
+    rewards="``reach`` (shaping towards the sphere), ``carry`` (shaping the held sphere towards the "
+            "goal), ``grab``, ``success`` and ``time``; weights in SphereConfig.",
+    start="sphere and goal are placed at sampled positions in the workspace.",
+    episode_end="Terminates when the sphere is released inside the goal.",
+    max_steps=str(MAX_EPISODE_STEPS["DigitEyes/SphereManipulation-v0"]),
+    env_id="DigitEyes/SphereManipulation-v0", trial_info="",
+)
+_document(
+    FreeEnv, (),
+    title="DigitEyes/Free-v0: the 3D-mouse loop with no task.",
+    description="No task: for replaying the paper's motion, driving the hand by hand and measuring "
+                "interface mappings (latency, decoupling, noise amplification).",
+    rewards="Always 0 (no terms).", start="nothing else.", episode_end="Never terminates.",
+    max_steps=str(MAX_EPISODE_STEPS["DigitEyes/Free-v0"]), env_id="DigitEyes/Free-v0", trial_info="",
+)

@@ -1,0 +1,229 @@
+"""Interface mappings of the 3D mouse: hand state -> cursor position and two buttons.
+
+The paper's mapping (section 5): the palm's position on the table moves the pole's base,
+the index fingertip's height above the table sets the cursor's height, and the thumb and
+little finger, abducting in the plane of the table, are two buttons. "For simplicity, the
+mouse state is generated from the hand state by a simple scaling and coordinate change,
+which tends to amplify sensor noise" — hence the pluggable filters here.
+
+A mapping is an object with ``reset()`` and ``__call__(q, t) -> (cursor (3,), buttons (2,))``
+working on the 8-state mouse hand. Cursor space is the display's (tasks.Workspace): the
+ground y = 0, y up, the box x, z in [-0.2, 0.2], y in [0, 0.3] (display metres).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tasks.workspace import DEFAULT_WORKSPACE, Workspace
+from tracker import HandModel
+
+
+@dataclass(frozen=True)
+class ButtonConfig:
+    """Thresholds with hysteresis turning an abduction angle into a button (radians)."""
+
+    state: str
+    """Hand state read (``"thumb_abd"`` or ``"little_abd"``)."""
+    press: float
+    """The button goes down when the state crosses this value in `direction`."""
+    release: float
+    """It comes up again only when the state is back beyond this value."""
+    direction: float = 1.0
+    """+1: pressed by increasing the state; -1: by decreasing it."""
+
+
+THUMB_BUTTON = ButtonConfig("thumb_abd", press=0.45, release=0.30, direction=1.0)
+"""Button 0 ("select"): the thumb abducted away from the hand (start state 0)."""
+LITTLE_BUTTON = ButtonConfig("little_abd", press=-0.40, release=-0.28, direction=-1.0)
+"""Button 1: the little finger abducted away from the hand (start state -0.1)."""
+
+
+@dataclass(frozen=True)
+class ScalingConfig:
+    """The paper's mapping: a scaling and a coordinate change, hand metres -> display metres."""
+
+    palm_centre: tuple[float, float] = (0.0, 0.0)
+    """Palm (x, z) on the table that puts the pole base at the workspace centre (m)."""
+    palm_gain: tuple[float, float] = (4.0, 5.0)
+    """Display metres per hand metre for the pole base (x, z): the palm's ±5 cm × ±4 cm
+    range covers the ±20 cm workspace."""
+    height_zero: float = 0.010
+    """Index fingertip-centre height (m) that puts the cursor on the ground (a finger
+    resting on the table has its tip centre one radius, ~8 mm, up)."""
+    height_gain: float = 5.0
+    """Display metres of cursor height per metre of fingertip height."""
+    gain: float = 1.0
+    """Overall gain multiplying both (the "gain setting" of mapping comparisons)."""
+    coupling: tuple[tuple[float, float, float], ...] = ()
+    """Optional extra linear coupling (3 × 3, cursor += C @ (base_x, height, base_z) before
+    clipping; empty: none). For testing decoupling measurements with a known answer."""
+    thumb: ButtonConfig = THUMB_BUTTON
+    little: ButtonConfig = LITTLE_BUTTON
+    workspace: Workspace = DEFAULT_WORKSPACE
+    """Cursor space; the cursor is clipped to it."""
+
+
+class Hysteresis:
+    """A button from a scalar with two thresholds, so noise near one cannot make it chatter."""
+
+    def __init__(self, config: ButtonConfig) -> None:
+        self.config = config
+        self.pressed = False
+
+    def reset(self) -> None:
+        self.pressed = False
+
+    def __call__(self, value: float) -> bool:
+        c = self.config
+        signed = c.direction * value
+        if self.pressed and signed < c.direction * c.release:
+            self.pressed = False
+        elif not self.pressed and signed > c.direction * c.press:
+            self.pressed = True
+        return self.pressed
+
+
+class ScalingMapping:
+    """The paper's plain mapping: palm (x, z) -> pole base, index tip height -> cursor height."""
+
+    def __init__(self, model: HandModel, config: ScalingConfig | None = None) -> None:
+        if model.palm != "table":
+            raise ValueError(f"the 3D-mouse mapping needs the table-palm 'mouse' hand model, got {model.name!r}")
+        self.model = model
+        self.config = config or ScalingConfig()
+        c = self.config
+        self._x, self._z = model.state_index("palm_x"), model.state_index("palm_z")
+        self._index_chain = model.chain_names.index("index")
+        self._buttons = (Hysteresis(c.thumb), Hysteresis(c.little))
+        self._button_states = (model.state_index(c.thumb.state), model.state_index(c.little.state))
+        self._coupling = np.asarray(c.coupling, dtype=float) if c.coupling else None
+        if self._coupling is not None and self._coupling.shape != (3, 3):
+            raise ValueError(f"coupling must be 3 × 3, got shape {self._coupling.shape}")
+
+    def reset(self) -> None:
+        for b in self._buttons:
+            b.reset()
+
+    def index_tip_height(self, q: np.ndarray) -> float:
+        return float(self.model.tips(self.model.forward(q))[self._index_chain, 1])
+
+    def raw_cursor(self, q: np.ndarray) -> np.ndarray:
+        """Cursor before clipping (display metres)."""
+        c = self.config
+        cursor = np.array([
+            c.gain * c.palm_gain[0] * (q[self._x] - c.palm_centre[0]),
+            c.gain * c.height_gain * (self.index_tip_height(q) - c.height_zero),
+            c.gain * c.palm_gain[1] * (q[self._z] - c.palm_centre[1]),
+        ])
+        cursor[0] += c.workspace.centre[0]
+        cursor[2] += c.workspace.centre[2]
+        if self._coupling is not None:
+            cursor = cursor + self._coupling @ cursor
+        return cursor
+
+    def __call__(self, q: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        cursor = self.config.workspace.clip(self.raw_cursor(q))
+        buttons = np.array([b(q[s]) for b, s in zip(self._buttons, self._button_states, strict=True)])
+        return cursor, buttons
+
+
+@dataclass(frozen=True)
+class OneEuroConfig:
+    """The 1€ filter (Casiez, Roussel & Vogel, CHI 2012): a low-pass filter whose cutoff
+    rises with speed, trading jitter at rest against lag in motion."""
+
+    min_cutoff: float = 1.0
+    """Cutoff frequency at rest (Hz): lower removes more jitter."""
+    beta: float = 0.5
+    """Speed coefficient (1/(display metre)): higher reduces lag in fast motion."""
+    d_cutoff: float = 1.0
+    """Cutoff of the speed estimate (Hz)."""
+
+
+class OneEuroFilter:
+    """1€ filter over a vector signal sampled at arbitrary times."""
+
+    def __init__(self, config: OneEuroConfig | None = None) -> None:
+        self.config = config or OneEuroConfig()
+        if self.config.min_cutoff <= 0 or self.config.d_cutoff <= 0 or self.config.beta < 0:
+            raise ValueError(f"1€ filter needs min_cutoff, d_cutoff > 0 and beta >= 0, got {self.config}")
+        self.reset()
+
+    def reset(self) -> None:
+        self._x: np.ndarray | None = None
+        self._dx: np.ndarray | None = None
+        self._t = 0.0
+
+    @staticmethod
+    def _alpha(cutoff: np.ndarray | float, dt: float) -> np.ndarray | float:
+        tau = 1.0 / (2 * np.pi * cutoff)
+        return 1.0 / (1.0 + tau / dt)
+
+    def __call__(self, x: np.ndarray, t: float) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if self._x is None or self._dx is None or t <= self._t:
+            if self._x is None or self._dx is None:
+                self._x, self._dx, self._t = x.copy(), np.zeros_like(x), t
+            return self._x.copy()
+        c = self.config
+        dt = t - self._t
+        dx = (x - self._x) / dt
+        self._dx = self._dx + self._alpha(c.d_cutoff, dt) * (dx - self._dx)
+        cutoff = c.min_cutoff + c.beta * np.abs(self._dx)
+        self._x = self._x + self._alpha(cutoff, dt) * (x - self._x)
+        self._t = t
+        return self._x.copy()
+
+
+class FilteredMapping:
+    """A mapping whose cursor passes through a filter (buttons are not filtered: their
+    hysteresis already rejects noise, and filtering them would add click latency)."""
+
+    def __init__(self, mapping: ScalingMapping, cursor_filter: OneEuroFilter) -> None:
+        self.mapping = mapping
+        self.filter = cursor_filter
+
+    @property
+    def model(self) -> HandModel:
+        return self.mapping.model
+
+    def reset(self) -> None:
+        self.mapping.reset()
+        self.filter.reset()
+
+    def __call__(self, q: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        cursor, buttons = self.mapping(q, t)
+        return self.mapping.config.workspace.clip(self.filter(cursor, t)), buttons
+
+
+@dataclass(frozen=True)
+class MappingConfig:
+    """A named interface mapping: the paper's scaling, optionally 1€-filtered."""
+
+    scaling: ScalingConfig = field(default_factory=ScalingConfig)
+    """Scaling, gain and buttons."""
+    one_euro: OneEuroConfig | None = None
+    """None: the paper's plain mapping; else the cursor is 1€-filtered."""
+
+
+def make_mapping(model: HandModel, config: MappingConfig | str | None = None) -> ScalingMapping | FilteredMapping:
+    """A fresh mapping object from a config or a preset name (see MAPPING_PRESETS)."""
+    if isinstance(config, str):
+        if config not in MAPPING_PRESETS:
+            raise ValueError(f"unknown mapping {config!r}; presets are {sorted(MAPPING_PRESETS)}")
+        config = MAPPING_PRESETS[config]
+    config = config or MappingConfig()
+    base = ScalingMapping(model, config.scaling)
+    return base if config.one_euro is None else FilteredMapping(base, OneEuroFilter(config.one_euro))
+
+
+MAPPING_PRESETS: dict[str, MappingConfig] = {
+    "plain": MappingConfig(),
+    "one_euro": MappingConfig(one_euro=OneEuroConfig()),
+    "gain_0.5": MappingConfig(scaling=ScalingConfig(gain=0.5)),
+    "gain_2": MappingConfig(scaling=ScalingConfig(gain=2.0)),
+}
+"""Mappings compared by scripts/evaluate_mappings.py."""

@@ -1,0 +1,129 @@
+"""The hand sensor of the interface loop: the real DigitEyes tracker on rendered images, or an
+ideal sensor (true state plus noise), both with a camera rate and a processing delay.
+
+Timeline: the camera captures whenever its clock is due (``camera_hz``); the estimate from a
+capture becomes available ``processing_delay`` seconds later; the interface reads the most
+recent available estimate. The tracker only ever sees the images.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from digiteyes_env.rigs import Rig
+from tracker import Tracker, TrackerConfig
+
+SENSOR_MODES = ("tracker", "ideal")
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """How the hand is sensed."""
+
+    mode: str = "tracker"
+    """"tracker": render the camera image and track it (the paper's loop); "ideal": the true
+    state plus Gaussian noise, no rendering (fast, for pre-training users)."""
+    camera_hz: float = 10.0
+    """Camera frame rate (Hz); the paper sampled every 100 ms."""
+    processing_delay: float = 0.0
+    """Extra latency from a capture to its estimate being available (s)."""
+    image_noise: float = 2.0
+    """Sensor noise of the camera images (grey levels, Gaussian)."""
+    ideal_noise_translation: float = 0.0
+    """Ideal mode: noise std added to palm translation states (m)."""
+    ideal_noise_angle: float = 0.0
+    """Ideal mode: noise std added to angle states (rad)."""
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    """Settings of the tracker (mode "tracker")."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in SENSOR_MODES:
+            raise ValueError(f"sensor mode must be one of {SENSOR_MODES}, got {self.mode!r}")
+        if self.camera_hz <= 0:
+            raise ValueError(f"camera_hz must be > 0, got {self.camera_hz}")
+        if self.processing_delay < 0:
+            raise ValueError(f"processing_delay must be >= 0 s, got {self.processing_delay}")
+
+
+@dataclass
+class Reading:
+    """What the sensor reports at one moment."""
+
+    hand_est: np.ndarray
+    """The latest available estimate of the hand state."""
+    capture_time: float
+    """When the frame behind `hand_est` was captured (s)."""
+    fresh: bool
+    """A new estimate became available at this moment."""
+    diagnostics: dict
+    """Tracker diagnostics of that frame (residual_rms, links_found, lost, ...)."""
+
+
+class Sensor:
+    """Camera clock, optional tracker, and the delay line between capture and use."""
+
+    def __init__(self, rig: Rig, config: SensorConfig | None = None) -> None:
+        self.rig = rig
+        self.model = rig.model
+        self.config = config or SensorConfig()
+        self.tracker: Tracker | None = None
+        if self.config.mode == "tracker":
+            self.tracker = Tracker(self.model, rig.cameras, self.model.start_state(), self.config.tracker)
+        is_translation = np.array([n in ("palm_x", "palm_y", "palm_z") for n in self.model.state_names])
+        self._ideal_sigma = np.where(is_translation, self.config.ideal_noise_translation,
+                                     self.config.ideal_noise_angle)
+        self.last_images: list[np.ndarray] | None = None
+        self._pending: deque[tuple[float, float, np.ndarray, dict]] = deque()
+        self._current: Reading | None = None
+        self._next_capture = 0.0
+        self._rng = np.random.default_rng()
+
+    def reset(self, q0: np.ndarray, t0: float, rng: np.random.Generator) -> Reading:
+        """Start at the known state q0 (the paper: tracking starts from a known pose)."""
+        self._rng = rng
+        self._pending.clear()
+        if self.tracker is not None:
+            self.tracker.reset(q0)
+            self.rig.renderer.reseed(int(rng.integers(2**63)))
+        self.last_images = None
+        self._next_capture = t0
+        self._current = Reading(hand_est=self.model.clip(q0), capture_time=t0, fresh=True,
+                                diagnostics=_no_diagnostics())
+        return self.observe(q0, t0)
+
+    def observe(self, q_true: np.ndarray, t: float) -> Reading:
+        """Capture if the camera is due, then report the latest estimate available at t."""
+        eps = 1e-9
+        while t + eps >= self._next_capture:
+            estimate, diagnostics = self._capture(q_true)
+            self._pending.append((self._next_capture + self.config.processing_delay, self._next_capture,
+                                  estimate, diagnostics))
+            self._next_capture += 1.0 / self.config.camera_hz
+        fresh = False
+        while self._pending and self._pending[0][0] <= t + eps:
+            _, captured, estimate, diagnostics = self._pending.popleft()
+            self._current = Reading(hand_est=estimate, capture_time=captured, fresh=True, diagnostics=diagnostics)
+            fresh = True
+        assert self._current is not None, "Sensor.observe before reset"
+        if not fresh:
+            self._current = Reading(hand_est=self._current.hand_est, capture_time=self._current.capture_time,
+                                    fresh=False, diagnostics=self._current.diagnostics)
+        return self._current
+
+    def _capture(self, q_true: np.ndarray) -> tuple[np.ndarray, dict]:
+        if self.tracker is None:
+            noisy = q_true + self._ideal_sigma * self._rng.standard_normal(len(q_true))
+            return self.model.clip(noisy), _no_diagnostics()
+        self.last_images = self.rig.render(q_true)
+        estimate = self.tracker.update(self.last_images)
+        report = self.tracker.report
+        assert report is not None
+        return estimate, report.as_dict()
+
+
+def _no_diagnostics() -> dict:
+    return {"residual_rms": 0.0, "links_found": [], "tips_found": [], "features_expected": 0,
+            "iterations": 0, "lost": False, "step_norm": 0.0}
