@@ -84,7 +84,11 @@ class MouseEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
         self.layout = observation_layout(tuple(self.task.observation_names), self.model.state_names)
         if observation == "vector":
-            self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(self.layout),), dtype=np.float32)
+            ws = self.mapping_workspace()
+            task_low, task_high = self.task.observation_bounds()
+            low = np.concatenate([ws.low, [0, 0], task_low, -np.ones(n)])
+            high = np.concatenate([ws.high, [1, 1], task_high, np.ones(n)])
+            self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         else:
             d = self._display_config()
             self.observation_space = spaces.Box(0, 255, shape=(d.height, d.width, 3), dtype=np.uint8)
@@ -96,6 +100,11 @@ class MouseEnv(gym.Env):
         self._reading = None
 
     # ------------------------------------------------------------------ pieces
+    def mapping_workspace(self):
+        """The cursor space of the interface mapping (tasks.Workspace)."""
+        mapping = self.mapping.mapping if hasattr(self.mapping, "mapping") else self.mapping
+        return mapping.config.workspace
+
     def _make_task(self, config: PointingConfig | SphereConfig | None) -> Any:
         return FreeTask()
 
@@ -231,7 +240,8 @@ by the per-state maximum speeds (`HandSimConfig`), clipped to the joint limits a
 {action_rows}
 
 ## Observation Space
-``Box(-inf, inf, ({n_obs},), float32)`` with ``observation="vector"`` (below); with
+``Box(low, high, ({n_obs},), float32)`` with ``observation="vector"`` (below; positions within
+the workspace, buttons and flags 0/1, the own hand scaled to [-1, 1]); with
 ``observation="pixels"`` the RGB image of the 3D display, ``Box(0, 255, (H, W, 3), uint8)``.
 
 | Num | Observation | Meaning |

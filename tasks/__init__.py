@@ -1,2 +1,51 @@
-"""Task logic and metrics (3D pointing, sphere manipulation, Fitts throughput, latency,
-decoupling, noise amplification). numpy only. Filled in by the environments issue."""
+"""Task logic and metrics in cursor space (numpy only): 3D pointing, sphere manipulation,
+a free task, Fitts / ISO 9241-411 throughput, latency, decoupling, noise amplification.
+
+Independent of hands, rendering and gymnasium: the environment calls ``reset(cursor, rng, t)``
+and ``step(cursor, buttons, t) -> TaskStep`` and sums ``TaskStep.reward_terms`` into its reward.
+"""
+
+from tasks.base import N_BUTTONS, SELECT, Task, TaskStep
+from tasks.free import FreeTask
+from tasks.metrics import (
+    ConditionStats,
+    FittsAnalysis,
+    LinearFit,
+    decoupling_matrix,
+    fitts_analysis,
+    latency_from_signals,
+    linear_fit,
+    noise_amplification,
+    projected_endpoints,
+    segment_deltas,
+)
+from tasks.pointing import TRIAL_FIELDS, PointingConfig, PointingTask
+from tasks.rewards import tolerance
+from tasks.sphere import SphereConfig, SphereTask
+from tasks.workspace import DEFAULT_WORKSPACE, Workspace
+
+__all__ = [
+    "DEFAULT_WORKSPACE",
+    "N_BUTTONS",
+    "SELECT",
+    "TRIAL_FIELDS",
+    "ConditionStats",
+    "FittsAnalysis",
+    "FreeTask",
+    "LinearFit",
+    "PointingConfig",
+    "PointingTask",
+    "SphereConfig",
+    "SphereTask",
+    "Task",
+    "TaskStep",
+    "Workspace",
+    "decoupling_matrix",
+    "fitts_analysis",
+    "latency_from_signals",
+    "linear_fit",
+    "noise_amplification",
+    "projected_endpoints",
+    "segment_deltas",
+    "tolerance",
+]

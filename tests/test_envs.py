@@ -110,15 +110,19 @@ def test_ideal_sensor_reports_the_truth_without_noise() -> None:
 
 
 def test_tracker_mode_follows_the_hand() -> None:
+    # A smooth user: every state follows a slow sinusoidal velocity command (a quarter of the
+    # maximum speeds); the tracked cursor must stay on the true one and never be lost.
     env = _make("DigitEyes/Free-v0", sensor="tracker")
     env.reset(seed=1)
     rng = np.random.default_rng(5)
+    phase, period = rng.uniform(0, 2 * np.pi, 8), rng.uniform(15, 40, 8)
     errors = []
-    for _ in range(40):
-        _, _, _, _, info = env.step((0.4 * rng.standard_normal(8)).astype(np.float32))
+    for i in range(100):
+        action = 0.25 * np.sin(2 * np.pi * i / period + phase)
+        _, _, _, _, info = env.step(action.astype(np.float32))
         errors.append(np.linalg.norm(info["cursor"] - info["cursor_true"]))
-        assert not info["lost"]
-    assert np.mean(errors) < 0.01  # display metres: the tracked cursor stays within 1 cm
+        assert not info["lost"], f"lost at step {i}"
+    assert np.mean(errors) < 0.01  # display metres: within 1 cm of the 40 cm workspace
     env.close()
 
 
@@ -218,7 +222,8 @@ def test_stable_baselines3_subproc_vec_env() -> None:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    venv = make_vec_env("DigitEyes/Pointing-v0", n_envs=2, seed=0, vec_env_cls=SubprocVecEnv,
+    # "module:id" makes each subprocess import digiteyes_env (and so register the ids).
+    venv = make_vec_env("digiteyes_env:DigitEyes/Pointing-v0", n_envs=2, seed=0, vec_env_cls=SubprocVecEnv,
                         env_kwargs={"sensor": "tracker"})
     obs = venv.reset()
     for _ in range(5):

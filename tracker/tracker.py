@@ -39,6 +39,10 @@ class TrackerConfig:
     """Diagonal of S for palm translation (pixels² per m²)."""
     stabiliser_quaternion: float = 200.0
     """Diagonal of S for the palm quaternion components (pixels²)."""
+    velocity_prediction: float = 0.7
+    """Features are predicted at q + k (q - q_previous) with this k: 0 is the paper's
+    prediction (the previous estimate); 1 is constant velocity, which follows faster
+    motion at the price of overshoot when the hand stops."""
     link_points: tuple[float, ...] = (0.18, 0.82)
     """Fractions along each link's model axis where link residuals are evaluated."""
     tip_weight: float = 1.0
@@ -105,6 +109,7 @@ class Tracker:
         self.cameras = list(cameras)
         self.config = config or TrackerConfig()
         self.q = model.clip(q0)
+        self._q_previous: np.ndarray | None = None
         self.report: FrameReport | None = None
         self.frame = 0
         self._stabiliser = self._make_stabiliser()
@@ -126,6 +131,7 @@ class Tracker:
     def reset(self, q0: np.ndarray) -> None:
         """Start tracking again from the known state q0."""
         self.q = self.model.clip(q0)
+        self._q_previous = None
         self.report = None
         self.frame = 0
 
@@ -164,6 +170,9 @@ class Tracker:
         frames = self.check_images(images)
         cfg = self.config
         q = self.q.copy()
+        if cfg.velocity_prediction and self._q_previous is not None:
+            q = self.model.clip(q + cfg.velocity_prediction * (q - self._q_previous))
+        self._q_previous = self.q.copy()
         links_found, tips_found, expected, steps, step_norm = [0] * len(frames), [0] * len(frames), 0, 0, 0.0
         measured: list[Measurements] = []
         for _ in range(cfg.detection_passes):
