@@ -9,7 +9,7 @@ into the cursor and buttons; the task scores the cursor. Track losses are report
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -19,8 +19,8 @@ from digiteyes_env import MAX_EPISODE_STEPS
 from digiteyes_env.hand_sim import HandSimConfig, HandSimulation
 from digiteyes_env.interface import MappingConfig, make_mapping
 from digiteyes_env.rigs import rig as make_rig
-from digiteyes_env.sensor import SensorConfig
 from digiteyes_env.sensor import Sensor as HandSensor
+from digiteyes_env.sensor import SensorConfig
 from tasks import FreeTask, PointingConfig, PointingTask, SphereConfig, SphereTask
 
 OBSERVATION_MODES = ("vector", "pixels")
@@ -39,7 +39,7 @@ def observation_layout(task_names: tuple[str, ...], state_names: tuple[str, ...]
 class MouseEnv(gym.Env):
     """Base of the 3D-mouse environments; the subclasses fix the task (docstrings there)."""
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
     task_name = "free"
 
     def __init__(

@@ -88,7 +88,7 @@ def test_same_seed_same_trajectory(sensor: str) -> None:
         rng = np.random.default_rng(42)
         est, obs_all = [], []
         for _ in range(15):
-            obs, _, term, trunc, info = env.step(rng.uniform(-0.6, 0.6, 8).astype(np.float32))
+            obs, _, _term, _trunc, info = env.step(rng.uniform(-0.6, 0.6, 8).astype(np.float32))
             est.append(info["hand_est"])
             obs_all.append(obs)
         env.close()
@@ -213,7 +213,7 @@ def test_gymnasium_async_vector_env() -> None:
     obs, _ = envs.reset(seed=0)
     assert obs.shape == (2, *envs.single_observation_space.shape)
     for _ in range(5):
-        obs, reward, term, trunc, info = envs.step(envs.action_space.sample())
+        obs, _reward, _term, _trunc, _info = envs.step(envs.action_space.sample())
     assert np.isfinite(obs).all()
     envs.close()
 
@@ -227,7 +227,7 @@ def test_stable_baselines3_subproc_vec_env() -> None:
                         env_kwargs={"sensor": "tracker"})
     obs = venv.reset()
     for _ in range(5):
-        obs, reward, done, info = venv.step(np.stack([venv.action_space.sample() for _ in range(2)]))
+        obs, _reward, _done, _info = venv.step(np.stack([venv.action_space.sample() for _ in range(2)]))
     assert obs.shape == (2, *venv.observation_space.shape)
     assert np.isfinite(obs).all()
     venv.close()

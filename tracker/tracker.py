@@ -190,6 +190,8 @@ class Tracker:
                 q = candidate
                 steps += 1
         found = sum(links_found) + sum(tips_found)
+        if found == 0:
+            q = self.q.copy()  # nothing seen: keep the estimate rather than extrapolate it
         rms = self._residual_rms(q, measured) if found else float("nan")
         all_features = len(self.cameras) * (self.model.n_links + len(self.model.chains))
         lost = found < cfg.lost_min_found * all_features or not (rms <= cfg.lost_max_rms)
