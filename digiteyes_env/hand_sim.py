@@ -48,7 +48,8 @@ class HandSimulation:
 
     def step(self, action: np.ndarray, dt: float, rng: np.random.Generator) -> np.ndarray:
         """Advance by dt seconds under a normalised velocity command in [-1, 1] (clipped)."""
-        velocity = np.clip(np.nan_to_num(action, nan=0.0), -1.0, 1.0) * self.max_speed
+        action = np.where(np.isnan(action), 0.0, action)  # a NaN command moves nothing
+        velocity = np.minimum(np.maximum(action, -1.0), 1.0) * self.max_speed
         if self.config.motor_noise > 0:
             velocity = velocity * (1.0 + self.config.motor_noise * rng.standard_normal(len(velocity)))
         q = np.clip(self.q + velocity * dt, self.model.lower, self.model.upper)

@@ -99,6 +99,8 @@ class ScalingMapping:
         self._index_chain = model.chain_names.index("index")
         self._buttons = (Hysteresis(c.thumb), Hysteresis(c.little))
         self._button_states = (model.state_index(c.thumb.state), model.state_index(c.little.state))
+        self._low, self._high = (np.asarray(b) for b in c.workspace.bounds())
+        self._centre = c.workspace.centre
         self._coupling = np.asarray(c.coupling, dtype=float) if c.coupling else None
         if self._coupling is not None and self._coupling.shape != (3, 3):
             raise ValueError(f"coupling must be 3 × 3, got shape {self._coupling.shape}")
@@ -118,14 +120,14 @@ class ScalingMapping:
             c.gain * c.height_gain * (self.index_tip_height(q) - c.height_zero),
             c.gain * c.palm_gain[1] * (q[self._z] - c.palm_centre[1]),
         ])
-        cursor[0] += c.workspace.centre[0]
-        cursor[2] += c.workspace.centre[2]
+        cursor[0] += self._centre[0]
+        cursor[2] += self._centre[2]
         if self._coupling is not None:
             cursor = cursor + self._coupling @ cursor
         return cursor
 
     def __call__(self, q: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
-        cursor = self.config.workspace.clip(self.raw_cursor(q))
+        cursor = np.minimum(np.maximum(self.raw_cursor(q), self._low), self._high)
         buttons = np.array([b(q[s]) for b, s in zip(self._buttons, self._button_states, strict=True)])
         return cursor, buttons
 

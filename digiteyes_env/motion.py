@@ -27,8 +27,8 @@ def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6) -> 
         out[model.state_index("palm_y")] += clearance - table_clearance(model, q)
         return model.clip(out)
     flexion = np.array([n.endswith(("_pip", "_dip")) for n in model.state_names])
-    lo, hi = 0.0, 1.0  # bisection on the fraction of flexion kept (1/65536 resolution)
-    for _ in range(16):
+    lo, hi = 0.0, 1.0  # bisection on the fraction of flexion kept (1/1024 resolution)
+    for _ in range(10):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if table_clearance(model, np.where(flexion, q * mid, q)) >= clearance else (lo, mid)
     return np.where(flexion, q * lo, q)

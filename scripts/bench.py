@@ -11,6 +11,9 @@ Sections:
            features with scipy.optimize.least_squares ('trf', finite-difference Jacobian).
            Targets: mouse >= 1500 frames/s, full-stereo >= 300, >= 5x the peer at equal or
            better accuracy.
+  env      steps/s of DigitEyes/Pointing-v0 with the ideal and the tracker sensor, beside the
+           floor of the tracker mode (render + Tracker.update alone on the same hand states).
+           Targets: ideal >= 10,000 steps/s; the env adds <= 25% over the floor.
 
 The process pins itself to one CPU core and asks Mesa's llvmpipe for one thread, so the
 numbers read as "per core". Results go to OUT/bench.json (each section written as it ends).
@@ -238,7 +241,63 @@ def print_tracker(results: dict) -> None:
     print("  (in view: fraction of true fingertips inside the images; lost: frames the tracker reported lost)")
 
 
-SECTIONS = {"render": (bench_render, print_render), "tracker": (bench_tracker, print_tracker)}
+ENV_ID = "DigitEyes/Pointing-v0"
+ENV_TARGETS = {"ideal_steps_per_s": 10_000.0, "tracker_overhead": 0.25}
+
+
+def _env_steps_per_s(sensor: str, actions: np.ndarray, seed: int) -> tuple[float, np.ndarray]:
+    """Steps/s of the registered env (wrappers included) under a fixed action sequence, and
+    the true hand states it went through."""
+    import gymnasium as gym
+
+    env = gym.make(ENV_ID, sensor=sensor)
+    env.reset(seed=seed)
+    states = []
+    start = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, info = env.step(action)
+        states.append(info["hand_true"])
+        if terminated or truncated:
+            env.reset()
+    elapsed = time.perf_counter() - start
+    env.close()
+    return len(actions) / elapsed, np.array(states)
+
+
+def bench_env(seconds: float, seed: int) -> dict:
+    """Env steps/s in both sensor modes, and the floor of the tracker mode (render + tracker
+    update on the same hand states, nothing else) side by side."""
+    rng = np.random.default_rng(seed)
+    # A smooth random user (the tracker follows it): slow sinusoidal velocity commands.
+    n = max(200, int(seconds * 200))
+    phase, period = rng.uniform(0, 2 * np.pi, 8), rng.uniform(15, 40, 8)
+    actions = (0.25 * np.sin(2 * np.pi * np.arange(n)[:, None] / period + phase)).astype(np.float32)
+    ideal_actions = rng.uniform(-1, 1, (max(2000, int(seconds * 10_000)), 8)).astype(np.float32)
+    ideal_rate, _ = _env_steps_per_s("ideal", ideal_actions, seed)
+    tracker_rate, states = _env_steps_per_s("tracker", actions, seed)
+    rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=seed)
+    trk = Tracker(rig.model, rig.cameras, rig.model.start_state())
+    start = time.perf_counter()
+    for q in states:
+        trk.update(rig.render(q))
+    floor_rate = len(states) / (time.perf_counter() - start)
+    rig.close()
+    return {"env": ENV_ID, "ideal_steps_per_s": ideal_rate, "tracker_steps_per_s": tracker_rate,
+            "floor_render_plus_tracker_per_s": floor_rate, "tracker_overhead": floor_rate / tracker_rate - 1.0,
+            "targets": ENV_TARGETS}
+
+
+def print_env(results: dict) -> None:
+    t = results["targets"]
+    print(f"env: {results['env']} steps/s on one core (wrappers included)")
+    print(f"  ideal sensor    {results['ideal_steps_per_s']:8.0f}   target >= {t['ideal_steps_per_s']:.0f}")
+    print(f"  tracker sensor  {results['tracker_steps_per_s']:8.0f}   floor (render + tracker alone) "
+          f"{results['floor_render_plus_tracker_per_s']:.0f}: overhead {100 * results['tracker_overhead']:+.0f}% "
+          f"(target <= {100 * t['tracker_overhead']:.0f}%)")
+
+
+SECTIONS = {"render": (bench_render, print_render), "tracker": (bench_tracker, print_tracker),
+            "env": (bench_env, print_env)}
 
 
 def main() -> None:

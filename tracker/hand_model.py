@@ -167,6 +167,12 @@ class HandModel:
                     link_radius.append(joint.radius)
                     link_names.append(f"{chain.name}_{joint.link}")
         self._cos_alpha, self._sin_alpha = np.cos(self._alpha), np.sin(self._alpha)
+        self._actuated = self._state_of_joint >= 0
+        self._actuated_state = self._state_of_joint[self._actuated]
+        self._step_template = np.zeros((n_chains, depth, 4, 4))
+        self._step_template[..., 2, 1], self._step_template[..., 2, 2] = self._sin_alpha, self._cos_alpha
+        self._step_template[..., 2, 3], self._step_template[..., 3, 3] = self._d, 1.0
+        self._cache: tuple[bytes, HandPose] | None = None
         self.link_chain = np.array(link_chain)
         """Chain index of each link, shape (n_links,)."""
         self.link_frame = np.array(link_frame)
@@ -257,23 +263,29 @@ class HandModel:
         return pose
 
     def forward(self, q: np.ndarray) -> HandPose:
-        """Forward kinematics: every DH frame of every chain in the world frame."""
+        """Forward kinematics: every DH frame of every chain in the world frame.
+
+        The last result is cached (the interface loop asks for the same state several times
+        a step); callers must treat the returned arrays as read-only."""
         q = self.check_state(q)
+        key = q.tobytes()
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1]
         world_from_palm = self.world_from_palm(q)
-        theta = self._theta0 + np.where(self._state_of_joint >= 0, q[self._state_of_joint], 0.0)
+        theta = self._theta0.copy()
+        theta[self._actuated] += q[self._actuated_state]
         ct, st = np.cos(theta), np.sin(theta)
+        steps = self._step_template.copy()  # rows 2 and 3 of every DH matrix are constant
         ca, sa = self._cos_alpha, self._sin_alpha
-        steps = np.zeros((*theta.shape, 4, 4))
-        steps[..., 0, 0], steps[..., 0, 1], steps[..., 0, 2] = ct, -st * ca, st * sa
-        steps[..., 1, 0], steps[..., 1, 1], steps[..., 1, 2] = st, ct * ca, -ct * sa
-        steps[..., 2, 1], steps[..., 2, 2] = sa, ca
-        steps[..., 0, 3], steps[..., 1, 3], steps[..., 2, 3] = self._a * ct, self._a * st, self._d
-        steps[..., 3, 3] = 1.0
+        steps[..., 0, 0], steps[..., 0, 1], steps[..., 0, 2], steps[..., 0, 3] = ct, -st * ca, st * sa, self._a * ct
+        steps[..., 1, 0], steps[..., 1, 1], steps[..., 1, 2], steps[..., 1, 3] = st, ct * ca, -ct * sa, self._a * st
         frames = np.empty((len(self.chains), self.max_joints + 1, 4, 4))
         frames[:, 0] = world_from_palm @ self._palm_from_base
         for j in range(self.max_joints):
             frames[:, j + 1] = frames[:, j] @ steps[:, j]
-        return HandPose(world_from_palm=world_from_palm, frames=frames)
+        pose = HandPose(world_from_palm=world_from_palm, frames=frames)
+        self._cache = (key, pose)
+        return pose
 
     def link_segments(self, pose: HandPose) -> np.ndarray:
         """End points of every link's central axis, shape (n_links, 2, 3)."""
