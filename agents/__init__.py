@@ -1,2 +1,6 @@
-"""Simulated users: scripted reaches, the paper's four-phase script, learned users
-(stable-baselines3). Filled in by the users issue."""
+"""Simulated users of the 3D mouse: scripted reaches (minimum jerk, motor noise, corrective
+submovements, clicks), the paper's four-phase script, and learned users (stable-baselines3)."""
+
+from agents.base import User
+
+__all__ = ["User"]
