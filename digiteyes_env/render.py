@@ -13,13 +13,16 @@ from tracker import Camera, HandModel
 # EGL is the headless default; a user's own choice (osmesa, glfw) is respected.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import mujoco
-
 GL_HELP = (
     "MuJoCo could not create an OpenGL context with MUJOCO_GL={backend!r}. Headless rendering "
     "needs EGL (Debian/Ubuntu: `apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri`) or "
     "OSMesa (`apt-get install libosmesa6` and MUJOCO_GL=osmesa); with a display, MUJOCO_GL=glfw."
 )
+
+try:  # MuJoCo binds its GL backend at import (after the MUJOCO_GL default): a bad one fails here
+    import mujoco
+except (ImportError, RuntimeError, AttributeError, OSError) as _err:
+    raise RuntimeError(GL_HELP.format(backend=os.environ.get("MUJOCO_GL"))) from _err
 
 _NOISE_BANK_FRAMES = 8
 """Sensor noise is drawn once per renderer into a bank this many frames long and read at a

@@ -188,3 +188,19 @@ def test_mujoco_camera_rejects_what_mujoco_cannot_render() -> None:
 
 def _fields(cam: Camera) -> dict:
     return {f: getattr(cam, f) for f in cam.__dataclass_fields__}
+
+
+@pytest.mark.parametrize("backend", ["bogus", "osmesa"])
+def test_missing_gl_backend_says_what_to_install(backend: str) -> None:
+    """With no working GL backend the renderer fails with instructions, not a deep traceback."""
+    import subprocess
+    import sys
+
+    code = "import digiteyes_env; r = digiteyes_env.rig('mouse'); r.render(r.model.start_state())"
+    env = {**__import__("os").environ, "MUJOCO_GL": backend}
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    if backend == "osmesa" and result.returncode == 0:
+        pytest.skip("OSMesa is installed here, so this backend works")
+    assert result.returncode != 0
+    assert "RuntimeError: MuJoCo could not create an OpenGL context" in result.stderr
+    assert "apt-get install libegl1" in result.stderr
