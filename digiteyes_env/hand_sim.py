@@ -52,8 +52,5 @@ class HandSimulation:
         velocity = np.minimum(np.maximum(action, -1.0), 1.0) * self.max_speed
         if self.config.motor_noise > 0:
             velocity = velocity * (1.0 + self.config.motor_noise * rng.standard_normal(len(velocity)))
-        q = np.clip(self.q + velocity * dt, self.model.lower, self.model.upper)
-        if self.model.palm == "free":
-            q[:4] /= np.linalg.norm(q[:4])
-        self.q = respect_table(self.model, q)
+        self.q = respect_table(self.model, self.q + velocity * dt)  # clips to the limits too
         return self.q.copy()

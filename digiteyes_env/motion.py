@@ -8,10 +8,15 @@ from tracker import HandModel
 from tracker.rotations import quaternion_from_axis_angle
 
 
-def table_clearance(model: HandModel, q: np.ndarray) -> float:
-    """Smallest height (m) of any link's surface above the table (negative: through it)."""
+def table_clearance(model: HandModel, q: np.ndarray, links: np.ndarray | None = None,
+                    distal_only: bool = False) -> float:
+    """Smallest height (m) of any link's surface above the table (negative: through it),
+    over all links or the `links` selected (bool mask or indices); `distal_only` ignores
+    each link's inner end (a straight link is lowest at one of its ends)."""
     segments = model.link_segments(model.forward(q))
-    return float((segments[:, :, 1] - model.link_radius[:, None]).min())
+    heights = segments[:, 1:, 1] if distal_only else segments[:, :, 1]
+    heights = heights - model.link_radius[:, None]
+    return float((heights if links is None else heights[links]).min())
 
 
 def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6) -> np.ndarray:
@@ -27,10 +32,34 @@ def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6) -> 
         out[model.state_index("palm_y")] += clearance - table_clearance(model, q)
         return model.clip(out)
     flexion = np.array([n.endswith(("_pip", "_dip")) for n in model.state_names])
-    lo, hi = 0.0, 1.0  # bisection on the fraction of flexion kept (1/1024 resolution)
-    for _ in range(10):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if table_clearance(model, np.where(flexion, q * mid, q)) >= clearance else (lo, mid)
+    flexing = [c.name for c in model.chains if any(j.actuated and j.name in ("pip", "dip") for j in c.joints)]
+    links = np.isin(model.link_chain, [model.chain_names.index(n) for n in flexing])
+
+    def margin(keep: float) -> float:
+        # Only the flexing fingers' distal link ends: resting fingers and finger bases sit on
+        # the table at clearance 0, which would flatten this function and stall the search.
+        return table_clearance(model, np.where(flexion, q * keep, q), links, distal_only=True) - clearance
+
+    # Regula falsi (Illinois) on the fraction of flexion kept: margin(0) >= 0 (a straight
+    # finger clears the table), margin(1) < 0; converges in a few evaluations where plain
+    # bisection needs ten. The feasible end is returned, so the hand never ends in the table.
+    lo, hi, m_lo, m_hi = 0.0, 1.0, margin(0.0), margin(1.0)
+    if m_lo < 0:
+        return np.where(flexion, 0.0, q)
+    side = 0
+    for _ in range(4):
+        mid = hi - m_hi * (hi - lo) / (m_hi - m_lo)
+        m_mid = margin(mid)
+        if m_mid >= 0:
+            lo, m_lo = mid, m_mid
+            if side == 1:
+                m_hi /= 2
+            side = 1
+        else:
+            hi, m_hi = mid, m_mid
+            if side == -1:
+                m_lo /= 2
+            side = -1
     return np.where(flexion, q * lo, q)
 
 

@@ -115,6 +115,8 @@ class Sensor:
 
     def _capture(self, q_true: np.ndarray) -> tuple[np.ndarray, dict]:
         if self.tracker is None:
+            if not self._ideal_sigma.any():
+                return q_true.copy(), _no_diagnostics()
             noisy = q_true + self._ideal_sigma * self._rng.standard_normal(len(q_true))
             return self.model.clip(noisy), _no_diagnostics()
         self.last_images = self.rig.render(q_true)

@@ -179,6 +179,8 @@ class HandModel:
         """The frame each link moves with; it spans origins link_frame-1 .. link_frame."""
         self.link_radius = np.array(link_radius)
         """Cylinder radius of each link (m), shape (n_links,)."""
+        self._link_chain_pairs = self.link_chain[:, None].repeat(2, axis=1)
+        self._link_frame_pairs = np.stack([self.link_frame - 1, self.link_frame], axis=1)
         self.link_names: tuple[str, ...] = tuple(link_names)
         self.n_links = len(link_names)
         self.chain_names: tuple[str, ...] = tuple(c.name for c in chains)
@@ -216,9 +218,8 @@ class HandModel:
                 f"hand state of the {self.name!r} model must have shape ({self.n_states},) "
                 f"({', '.join(self.state_names)}), got shape {arr.shape}"
             )
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            which = [n for n, b in zip(self.state_names, bad, strict=True) if b]
+        if not np.isfinite(arr).all():
+            which = [n for n, v in zip(self.state_names, arr, strict=True) if not np.isfinite(v)]
             raise ValueError(f"hand state has non-finite values in {which}")
         return arr
 
@@ -253,14 +254,13 @@ class HandModel:
     # ------------------------------------------------------------------ kinematics
     def world_from_palm(self, q: np.ndarray) -> np.ndarray:
         """Palm pose (4, 4) of state q."""
-        pose = np.eye(4)
         if self.palm == "free":
+            pose = np.eye(4)
             pose[:3, :3] = matrix_from_quaternion(q[:4])
             pose[:3, 3] = q[4:7]
-        else:
-            pose[:3, :3] = rot_y(q[2])
-            pose[:3, 3] = (q[0], 0.0, q[1])
-        return pose
+            return pose
+        c, s = np.cos(q[2]), np.sin(q[2])  # rot_y(q[2]) and the table translation, in one go
+        return np.array([[c, 0.0, s, q[0]], [0.0, 1.0, 0.0, 0.0], [-s, 0.0, c, q[1]], [0.0, 0.0, 0.0, 1.0]])
 
     def forward(self, q: np.ndarray) -> HandPose:
         """Forward kinematics: every DH frame of every chain in the world frame.
@@ -289,11 +289,7 @@ class HandModel:
 
     def link_segments(self, pose: HandPose) -> np.ndarray:
         """End points of every link's central axis, shape (n_links, 2, 3)."""
-        origins = pose.origins
-        return np.stack(
-            [origins[self.link_chain, self.link_frame - 1], origins[self.link_chain, self.link_frame]],
-            axis=1,
-        )
+        return pose.origins[self._link_chain_pairs, self._link_frame_pairs]
 
     def tips(self, pose: HandPose) -> np.ndarray:
         """Fingertip centres of every chain, shape (n_chains, 3), in `chain_names` order."""

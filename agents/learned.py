@@ -1,0 +1,329 @@
+"""Learned users: stable-baselines3 policies (PPO or SAC) trained on the DigitEyes envs.
+
+A `LearnedUser` wraps a trained model (and the observation normaliser it was trained
+with, when there was one) behind the `agents.base.User` protocol, so scripts can swap it
+for a scripted user::
+
+    user = LearnedUser.load("runs/ppo/model.zip")   # finds runs/ppo/vecnormalize.pkl too
+    obs, info = env.reset(seed=0)
+    user.reset(obs, info)
+    obs, reward, terminated, truncated, info = env.step(user.act(obs, info))
+
+The rest are the pieces `scripts/train_user.py` builds its training on: `make_env` (one
+env factory with `Monitor` and `TrialStats`), `make_vec_env`, `LEARNING_TASK` (a pointing
+task suited to learning), `TrialEvalCallback` (SB3's `EvalCallback` recording the pointing
+success rate, hits / trials) and `run_episodes` (a User through a plain env, for final
+evaluations).
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import zipfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
+
+from tasks import PointingConfig
+
+ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
+"""Algorithms a learned user can be trained with, by their command-line name."""
+
+VECNORMALIZE_NAME = "vecnormalize.pkl"
+"""File name of the observation normaliser saved beside ``model.zip`` (same folder)."""
+
+LEARNING_TASK = PointingConfig(trials_per_episode=6)
+"""The pointing task the learned users train on: the default conditions and timeout, but
+6 trials an episode (shorter episodes: more resets from the start pose, quicker feedback)."""
+
+
+def env_id_for_subprocess(env_id: str) -> str:
+    """``"digiteyes_env:DigitEyes/Pointing-v0"``: an id that registers the envs in any process."""
+    return env_id if ":" in env_id else f"digiteyes_env:{env_id}"
+
+
+# ---------------------------------------------------------------------- wrappers and env factories
+class TrialStats(gym.Wrapper):
+    """Counts the pointing trials of an episode and their hits from ``info["trial"]`` records.
+
+    Every step's info gets ``"episode_trials"`` and ``"episode_hits"`` (running counts of the
+    current episode), so ``Monitor(info_keywords=("episode_hits", "episode_trials"))`` writes
+    them into the monitor CSV at each episode's end. An env that logs no trials counts 0.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.trials = 0
+        self.hits = 0
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict]:
+        self.trials = self.hits = 0
+        obs, info = self.env.reset(**kwargs)
+        info["episode_trials"], info["episode_hits"] = 0, 0
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if "trial" in info:
+            self.trials += 1
+            self.hits += int(bool(info["trial"]["hit"]))
+        info["episode_trials"], info["episode_hits"] = self.trials, self.hits
+        return obs, reward, terminated, truncated, info
+
+
+def make_env(
+    env_id: str = "DigitEyes/Pointing-v0",
+    *,
+    sensor: str = "ideal",
+    seed: int = 0,
+    rank: int = 0,
+    task: PointingConfig | None = LEARNING_TASK,
+    monitor_path: str | None = None,
+    **env_kwargs: Any,
+) -> Callable[[], gym.Env]:
+    """A factory of one training env: ``gym.make`` -> `TrialStats` -> `Monitor`.
+
+    env_id: a registered id (the ``digiteyes_env:`` module prefix is added, so subprocesses
+    register the envs themselves). sensor: "ideal" or "tracker". seed + rank seeds the env's
+    first reset and its action space. task: the task config (None: the env's default).
+    monitor_path: Monitor's CSV file prefix (None: keep the stats in memory only).
+    env_kwargs: passed on to ``gym.make`` (mapping, control_hz, camera_hz, ...).
+    """
+
+    def _init() -> gym.Env:
+        import digiteyes_env  # noqa: F401  (registers the envs in this process)
+
+        kwargs = dict(env_kwargs, sensor=sensor)
+        if task is not None:
+            kwargs["task"] = task
+        env = gym.make(env_id_for_subprocess(env_id), **kwargs)
+        env = TrialStats(env)
+        env = Monitor(env, monitor_path, info_keywords=("episode_hits", "episode_trials"))
+        env.reset(seed=seed + rank)
+        env.action_space.seed(seed + rank)
+        return env
+
+    return _init
+
+
+def make_vec_env(
+    env_id: str = "DigitEyes/Pointing-v0",
+    n_envs: int = 1,
+    *,
+    seed: int = 0,
+    vec_env: str = "dummy",
+    monitor_dir: str | None = None,
+    **kwargs: Any,
+) -> VecEnv:
+    """n_envs envs from `make_env` in a ``DummyVecEnv`` ("dummy", one process) or a
+    ``SubprocVecEnv`` ("subproc", one process each); ``monitor_dir``: one Monitor CSV per env."""
+    if n_envs < 1:
+        raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+    fns = []
+    for rank in range(n_envs):
+        path = None if monitor_dir is None else str(Path(monitor_dir) / str(rank))
+        fns.append(make_env(env_id, seed=seed, rank=rank, monitor_path=path, **kwargs))
+    if vec_env == "dummy":
+        return DummyVecEnv(fns)
+    if vec_env == "subproc":
+        return SubprocVecEnv(fns, start_method="forkserver")
+    raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {vec_env!r}")
+
+
+# ---------------------------------------------------------------------- the user
+def vecnormalize_path(model_path: str | Path) -> Path:
+    """Where the normaliser of a model lives: ``vecnormalize.pkl`` beside ``model.zip``, or
+    ``NAME_vecnormalize.pkl`` beside any other ``NAME.zip`` (checkpoints:
+    ``rl_model_1000_steps.zip`` -> ``rl_model_vecnormalize_1000_steps.pkl``, SB3's naming)."""
+    path = Path(model_path)
+    if path.suffix != ".zip":
+        path = path.with_suffix(".zip")
+    if path.stem == "model":
+        return path.with_name(VECNORMALIZE_NAME)
+    stem = path.stem
+    if stem.endswith("_steps") and "_" in stem[: -len("_steps")]:
+        prefix, steps = stem[: -len("_steps")].rsplit("_", 1)
+        if steps.isdigit():
+            return path.with_name(f"{prefix}_vecnormalize_{steps}_steps.pkl")
+    return path.with_name(f"{stem}_vecnormalize.pkl")
+
+
+def algo_of(model_path: str | Path) -> str:
+    """"ppo" or "sac": which algorithm saved the SB3 zip (read from its ``data`` entry)."""
+    path = Path(model_path)
+    if path.suffix != ".zip":
+        path = path.with_suffix(".zip")
+    if not path.is_file():
+        raise FileNotFoundError(f"no saved model at {path} (train one: python scripts/train_user.py --out DIR)")
+    with zipfile.ZipFile(path) as archive:
+        data = json.loads(archive.read("data").decode())
+    if "n_epochs" in data and "clip_range" in data:
+        return "ppo"
+    if "target_entropy" in data and "tau" in data:
+        return "sac"
+    raise ValueError(f"{path} is not a PPO or SAC model saved by stable-baselines3")
+
+
+def load_normalizer(path: str | Path) -> VecNormalize:
+    """A saved ``VecNormalize`` without its venv: enough for ``normalize_obs``."""
+    with open(path, "rb") as f:
+        normalizer = pickle.load(f)
+    if not isinstance(normalizer, VecNormalize):
+        raise TypeError(f"{path} does not hold a VecNormalize (got {type(normalizer).__name__})")
+    normalizer.training = False
+    return normalizer
+
+
+class LearnedUser:
+    """A simulated user driven by a trained stable-baselines3 policy (`agents.base.User`).
+
+    ``act`` returns ``model.predict(normalised obs, deterministic)`` as float32 (8,) clipped
+    to [-1, 1]. Only the observation is read (display + own hand), never ``info``.
+
+    model: a PPO or SAC model. normalizer: the ``VecNormalize`` the model was trained behind
+    (its observation statistics; None: the model sees raw observations). deterministic:
+    the policy's mean action (True) or a sample from it (False).
+    """
+
+    def __init__(
+        self, model: BaseAlgorithm, normalizer: VecNormalize | None = None, *, deterministic: bool = True
+    ) -> None:
+        self.model = model
+        self.normalizer = normalizer
+        self.deterministic = deterministic
+        self._state: Any = None
+
+    @classmethod
+    def load(
+        cls,
+        path: str | Path,
+        env: gym.Env | None = None,
+        *,
+        algo: str | None = None,
+        deterministic: bool = True,
+        device: str = "cpu",
+    ) -> LearnedUser:
+        """Load ``path`` (a ``model.zip`` or a checkpoint) and its normaliser if one lies beside it.
+
+        env: if given, its observation and action spaces must match the model's (an early,
+        clear error instead of silent nonsense). algo: "ppo" or "sac" (None: read from the zip).
+        """
+        path = Path(path)
+        if path.is_dir():
+            path = path / "model.zip"
+        algo = algo or algo_of(path)
+        if algo not in ALGOS:
+            raise ValueError(f"algo must be one of {sorted(ALGOS)}, got {algo!r}")
+        model = ALGOS[algo].load(str(path), device=device)
+        norm_path = vecnormalize_path(path)
+        normalizer = load_normalizer(norm_path) if norm_path.is_file() else None
+        if env is not None:
+            obs_shape, act_shape = env.observation_space.shape, env.action_space.shape
+            if obs_shape != model.observation_space.shape or act_shape != model.action_space.shape:
+                raise ValueError(
+                    f"{path} was trained on observations {model.observation_space.shape} and actions "
+                    f"{model.action_space.shape}, but this env has {obs_shape} and {act_shape}: "
+                    "train a user on this env (scripts/train_user.py --env ...)"
+                )
+        return cls(model, normalizer, deterministic=deterministic)
+
+    def save(self, path: str | Path) -> None:
+        """Write the model to ``path`` (.zip) and its normaliser beside it (`vecnormalize_path`)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.model.save(str(path))
+        if self.normalizer is not None:
+            # A normaliser that was itself unpickled lacks what VecNormalize.__getstate__ drops.
+            for attr, default in (("venv", None), ("class_attributes", {}), ("returns", np.zeros(1))):
+                if not hasattr(self.normalizer, attr):
+                    setattr(self.normalizer, attr, default)
+            self.normalizer.save(str(vecnormalize_path(path)))
+
+    def reset(self, obs: np.ndarray, info: dict) -> None:
+        self._state = None
+
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float32)
+        if self.normalizer is not None:
+            x = np.asarray(self.normalizer.normalize_obs(x), dtype=np.float32)
+        action, self._state = self.model.predict(x, state=self._state, deterministic=self.deterministic)
+        return np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
+
+
+# ---------------------------------------------------------------------- evaluation
+def success_rate(trials: Sequence[dict]) -> float:
+    """Pointing success rate: hits / trials (nan for no trials). Timeouts count as failures."""
+    if len(trials) == 0:
+        return float("nan")
+    return float(np.mean([bool(t["hit"]) for t in trials]))
+
+
+def run_episodes(user: Any, env: gym.Env, n_episodes: int, *, seed: int = 0) -> dict[str, Any]:
+    """Run a User through ``n_episodes`` episodes of a plain gym env (seeds seed, seed+1, ...).
+
+    Returns {"trials": trial records, "episode_rewards": [...], "episode_lengths": [...],
+    "success_rate": hits / trials, "n_trials", "n_hits"}.
+    """
+    trials: list[dict] = []
+    rewards: list[float] = []
+    lengths: list[int] = []
+    for episode in range(n_episodes):
+        obs, info = env.reset(seed=seed + episode)
+        user.reset(obs, info)
+        total, steps, done = 0.0, 0, False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(user.act(obs, info))
+            total += float(reward)
+            steps += 1
+            if "trial" in info:
+                trials.append(info["trial"])
+            done = terminated or truncated
+        rewards.append(total)
+        lengths.append(steps)
+    return {
+        "trials": trials,
+        "episode_rewards": rewards,
+        "episode_lengths": lengths,
+        "success_rate": success_rate(trials),
+        "n_trials": len(trials),
+        "n_hits": int(sum(bool(t["hit"]) for t in trials)),
+    }
+
+
+class TrialEvalCallback(EvalCallback):
+    """SB3's ``EvalCallback`` whose ``eval/success_rate`` is the pointing success rate.
+
+    SB3 averages one ``info["is_success"]`` per episode; here every finished trial
+    (``info["trial"]``) adds its ``hit`` to the buffer instead, so the logged success rate
+    is hits / trials over the evaluation episodes (timeouts count as failures).
+    ``last_success_rate`` keeps the latest value (nan before the first evaluation).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.last_success_rate = float("nan")
+        self.history: list[dict[str, float]] = []
+
+    def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
+        trial = locals_["info"].get("trial")
+        if trial is not None:
+            self._is_success_buffer.append(bool(trial["hit"]))
+
+    def _on_step(self) -> bool:
+        evaluating = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
+        result = super()._on_step()
+        if evaluating:
+            buffer = self._is_success_buffer
+            self.last_success_rate = float(np.mean(buffer)) if buffer else float("nan")
+            self.history.append({"timesteps": int(self.num_timesteps), "success_rate": self.last_success_rate,
+                                 "mean_reward": float(self.last_mean_reward), "n_trials": len(buffer)})
+        return result
