@@ -1,0 +1,333 @@
+"""Train a simulated user of the 3D mouse with stable-baselines3 (PPO by default, or SAC).
+
+    python scripts/train_user.py --out runs/ppo_ideal                       # ideal sensor, fast
+    python scripts/train_user.py --out runs/ppo_tracker --sensor tracker \\
+        --resume runs/ppo_ideal/model.zip --n-envs 2 --total-timesteps 40000   # fine-tune on the tracker
+    python scripts/train_user.py --out runs/ppo_ideal --resume runs/ppo_ideal  # continue after an interruption
+
+Reads top to bottom: arguments -> envs (Monitor, optional VecNormalize) -> model (new or
+resumed) -> callbacks (periodic evaluation with the pointing success rate, checkpoints,
+progress bar) -> learn -> save -> final evaluation. The reward is the env's own
+(``info["reward_terms"]``); the task is `agents.learned.LEARNING_TASK` (the default pointing
+conditions, fewer trials an episode) unless --trials-per-episode says otherwise.
+
+Writes under --out: model.zip (+ vecnormalize.pkl: the observation normaliser, loaded with
+the model by ``agents.learned.LearnedUser.load``), eval.json (final success rate = hits /
+trials, and the evaluation history), args.json, progress.csv (SB3's logger), monitor/ (one
+Monitor CSV per env, with per-episode hits and trials), eval/evaluations.npz, best/ (best
+model by evaluation reward), checkpoints/ (every --checkpoint-freq steps, normaliser
+included). Interrupted (Ctrl-C or SIGTERM), it saves a checkpoint first and prints the
+command that resumes it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import importlib.util
+import inspect
+import json
+import os
+import re
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.utils import set_random_seed
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+from tqdm import tqdm
+
+from agents.learned import (
+    ALGOS,
+    LEARNING_TASK,
+    LearnedUser,
+    TrialEvalCallback,
+    make_env,
+    make_vec_env,
+    run_episodes,
+    vecnormalize_path,
+)
+
+
+@dataclass
+class Args:
+    algo: str = "ppo"
+    """RL algorithm: "ppo" (on-policy, fast in wall time here) or "sac" (off-policy)."""
+    env: str = "DigitEyes/Pointing-v0"
+    """Gymnasium id of the env to train on."""
+    sensor: str = "ideal"
+    """Hand sensor: "ideal" (true state, ~6000 steps/s) or "tracker" (rendered images + DigitEyes, ~250 steps/s)."""
+    mapping: str = "plain"
+    """Interface mapping preset (digiteyes_env.interface.MAPPING_PRESETS)."""
+    trials_per_episode: int = LEARNING_TASK.trials_per_episode
+    """Pointing trials per training episode (the task's other settings are the defaults)."""
+    total_timesteps: int = 1_500_000
+    """Env steps to train in this run (with --resume: steps on top of the resumed model's)."""
+    n_envs: int = 8
+    """Parallel training envs."""
+    vec_env: str = "dummy"
+    """"dummy" (all envs in this process: best for the fast ideal sensor) or "subproc" (one process per env)."""
+    seed: int = 1
+    """Seed of the envs, the model and torch."""
+    out: str = "runs/train_user"
+    """Output folder (model, logs, checkpoints, eval.json)."""
+    eval_freq: int = 100_000
+    """Evaluate every this many env steps (all envs together); 0: never during training."""
+    eval_episodes: int = 10
+    """Episodes per periodic evaluation."""
+    final_episodes: int = 20
+    """Episodes of the final evaluation of the saved model (written to eval.json)."""
+    checkpoint_freq: int = 200_000
+    """Save a checkpoint every this many env steps (all envs together); 0: never."""
+    resume: str | None = None
+    """Continue from a saved model: a .zip (model.zip or a checkpoint; its normaliser beside it is
+    loaded too) or a run folder (its latest checkpoint, else its model.zip). With another --sensor
+    this fine-tunes, e.g. an ideal-sensor model on the tracker."""
+    normalize: bool = True
+    """Wrap the envs in VecNormalize (running mean/std of observations and of returns)."""
+    learning_rate: float = 3e-4
+    """Adam learning rate (also applied to a resumed model)."""
+    n_steps: int = 512
+    """PPO: steps per env per rollout (rollout = n_steps * n_envs)."""
+    batch_size: int = 256
+    """Minibatch size (PPO and SAC)."""
+    n_epochs: int = 10
+    """PPO: optimisation epochs per rollout."""
+    gamma: float = 0.98
+    """Discount factor (per 100 ms step at the default control rate)."""
+    gae_lambda: float = 0.95
+    """PPO: GAE lambda."""
+    clip_range: float = 0.2
+    """PPO: clipping of the probability ratio."""
+    ent_coef: float = 0.0
+    """PPO: entropy bonus coefficient."""
+    log_std_init: float = -0.5
+    """Initial log std of the Gaussian policy (new models only)."""
+    net_arch: str = "256,256"
+    """Hidden layer sizes of policy and value networks, comma-separated (new models only)."""
+    buffer_size: int = 300_000
+    """SAC: replay buffer size."""
+    learning_starts: int = 5_000
+    """SAC: random steps before learning starts."""
+    control_hz: float = 10.0
+    """Control (env step) rate of the env (Hz)."""
+    threads: int = 1
+    """Torch CPU threads (the machine is shared: keep it small)."""
+    progress: bool = True
+    """Show a tqdm progress bar."""
+    verbose: int = 1
+    """SB3 verbosity: 0 silent, 1 training and evaluation summaries."""
+
+
+# ---------------------------------------------------------------------- command line from the dataclass
+def field_docs(cls: type) -> dict[str, str]:
+    """The one-line docstring under each field of a dataclass (its source parsed with ast)."""
+    tree = ast.parse(inspect.getsource(cls))
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    docs = {}
+    for node, after in zip(body, [*body[1:], None], strict=True):
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr):
+            if isinstance(after.value, ast.Constant) and isinstance(after.value.value, str):
+                docs[node.target.id] = " ".join(after.value.value.split())
+    return docs
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    docs = field_docs(Args)
+    for f in dataclasses.fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        default = f.default
+        help_text = docs.get(f.name, "") + f" (default: {default})"
+        if isinstance(default, bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=help_text)
+        elif f.name == "resume":
+            parser.add_argument(flag, type=str, default=None, metavar="PATH", help=help_text)
+        else:
+            choices = {"algo": sorted(ALGOS), "sensor": ["ideal", "tracker"], "vec_env": ["dummy", "subproc"]}
+            parser.add_argument(flag, type=type(default), default=default, choices=choices.get(f.name), help=help_text)
+    args = Args(**vars(parser.parse_args(argv)))
+    if args.total_timesteps < 1 or args.n_envs < 1 or args.eval_episodes < 1 or args.final_episodes < 0:
+        parser.error("--total-timesteps, --n-envs and --eval-episodes must be >= 1, --final-episodes >= 0")
+    return args
+
+
+def resolve_resume(path: str) -> Path:
+    """The .zip to resume from: the path itself, or in a run folder its latest checkpoint, else model.zip."""
+    p = Path(path)
+    if p.is_file():
+        return p
+    if p.is_dir():
+        checkpoints = sorted((p / "checkpoints").glob("rl_model_*_steps.zip"),
+                             key=lambda c: int(re.findall(r"_(\d+)_steps", c.name)[-1]))
+        if checkpoints:
+            return checkpoints[-1]
+        if (p / "model.zip").is_file():
+            return p / "model.zip"
+    raise FileNotFoundError(f"--resume {path}: no model .zip there (give a model.zip, a checkpoint or a run folder)")
+
+
+class TqdmCallback(BaseCallback):
+    """A tqdm progress bar over the env steps of this run (SB3's own needs `rich`, not installed)."""
+
+    def __init__(self, total: int) -> None:
+        super().__init__()
+        self.total = total
+        self.bar: tqdm | None = None
+
+    def _on_training_start(self) -> None:
+        self.bar = tqdm(total=self.total, unit="step", dynamic_ncols=True, mininterval=2.0)
+
+    def _on_step(self) -> bool:
+        assert self.bar is not None
+        self.bar.update(self.training_env.num_envs)
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+class SaveNormalizerOnBest(BaseCallback):
+    """Called by EvalCallback on a new best model: saves the normaliser beside best/best_model.zip."""
+
+    def __init__(self, best_dir: Path) -> None:
+        super().__init__()
+        self.best_dir = best_dir
+
+    def _on_step(self) -> bool:
+        normalizer = self.model.get_vec_normalize_env()
+        if normalizer is not None:
+            normalizer.save(str(vecnormalize_path(self.best_dir / "best_model.zip")))
+        return True
+
+
+def save_checkpoint(model, out: Path) -> Path:
+    """A checkpoint now, named as CheckpointCallback names them (normaliser beside it)."""
+    path = out / "checkpoints" / f"rl_model_{model.num_timesteps}_steps.zip"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(str(path))
+    normalizer = model.get_vec_normalize_env()
+    if normalizer is not None:
+        normalizer.save(str(vecnormalize_path(path)))
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2))
+
+    # -- seeding and threads (the machine is shared)
+    torch.set_num_threads(args.threads)
+    os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
+    set_random_seed(args.seed)
+
+    # -- envs: the env's own reward; Monitor (episode stats, hits, trials) inside every env
+    task = dataclasses.replace(LEARNING_TASK, trials_per_episode=args.trials_per_episode)
+    env_kwargs = dict(sensor=args.sensor, task=task, mapping=args.mapping, control_hz=args.control_hz)
+    train_env: VecEnv = make_vec_env(args.env, args.n_envs, seed=args.seed, vec_env=args.vec_env,
+                                     monitor_dir=str(out / "monitor"), **env_kwargs)
+    eval_env: VecEnv = make_vec_env(args.env, 1, seed=args.seed + 10_000, **env_kwargs)
+    resume = resolve_resume(args.resume) if args.resume else None
+    if args.normalize:
+        saved = vecnormalize_path(resume) if resume is not None else None
+        if saved is not None and saved.is_file():
+            train_env = VecNormalize.load(str(saved), train_env)  # continue the running statistics
+            train_env.training, train_env.norm_reward = True, True
+        else:
+            train_env = VecNormalize(train_env, norm_obs=True, norm_reward=True, gamma=args.gamma)
+        eval_env = VecNormalize(eval_env, norm_obs=True, norm_reward=False, training=False)
+
+    # -- model: new, or resumed (a checkpoint, or a model trained with another sensor)
+    algo = ALGOS[args.algo]
+    if resume is not None:
+        overrides: dict = {"learning_rate": args.learning_rate, "batch_size": args.batch_size}
+        if args.algo == "ppo":
+            overrides |= {"n_steps": args.n_steps, "n_epochs": args.n_epochs}
+        model = algo.load(str(resume), env=train_env, device="cpu", custom_objects=overrides)
+        print(f"resumed {resume} at {model.num_timesteps} steps")
+    else:
+        policy_kwargs = dict(net_arch=[int(n) for n in args.net_arch.split(",")], log_std_init=args.log_std_init)
+        if args.algo == "ppo":
+            model = algo("MlpPolicy", train_env, learning_rate=args.learning_rate, n_steps=args.n_steps,
+                         batch_size=args.batch_size, n_epochs=args.n_epochs, gamma=args.gamma,
+                         gae_lambda=args.gae_lambda, clip_range=args.clip_range, ent_coef=args.ent_coef,
+                         policy_kwargs=policy_kwargs, seed=args.seed, device="cpu", verbose=args.verbose)
+        else:
+            model = algo("MlpPolicy", train_env, learning_rate=args.learning_rate, buffer_size=args.buffer_size,
+                         learning_starts=args.learning_starts, batch_size=args.batch_size, gamma=args.gamma,
+                         policy_kwargs=policy_kwargs, seed=args.seed, device="cpu", verbose=args.verbose)
+    formats = ["stdout", "csv"] if args.verbose else ["csv"]
+    if importlib.util.find_spec("tensorboard") is not None:
+        formats.append("tensorboard")
+    model.set_logger(configure(str(out), formats))
+
+    # -- callbacks: evaluation (success rate = hits / trials), checkpoints, progress bar
+    evaluation = TrialEvalCallback(
+        eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // args.n_envs, 1)
+        if args.eval_freq > 0 else 0, log_path=str(out / "eval"), best_model_save_path=str(out / "best"),
+        callback_on_new_best=SaveNormalizerOnBest(out / "best"), deterministic=True, verbose=args.verbose)
+    callbacks: list[BaseCallback] = [evaluation]
+    if args.checkpoint_freq > 0:
+        callbacks.append(CheckpointCallback(max(args.checkpoint_freq // args.n_envs, 1), str(out / "checkpoints"),
+                                            save_vecnormalize=args.normalize))
+    if args.progress:
+        callbacks.append(TqdmCallback(args.total_timesteps))
+
+    # -- learn; an interruption (Ctrl-C, SIGTERM) leaves a checkpoint to resume from
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    start_steps, start = model.num_timesteps, time.perf_counter()
+    try:
+        model.learn(args.total_timesteps, callback=CallbackList(callbacks), reset_num_timesteps=resume is None)
+    except KeyboardInterrupt:
+        path = save_checkpoint(model, out)
+        done = model.num_timesteps - start_steps
+        print(f"\ninterrupted after {done} steps; checkpoint {path}\nresume: python scripts/train_user.py "
+              f"--out {out} --sensor {args.sensor} --resume {out} --total-timesteps {args.total_timesteps - done}",
+              file=sys.stderr)
+        train_env.close()
+        eval_env.close()
+        return 130
+    train_seconds = time.perf_counter() - start
+
+    # -- save: the model and its normaliser, as LearnedUser.load reads them
+    normalizer = model.get_vec_normalize_env()
+    LearnedUser(model, normalizer).save(out / "model.zip")
+    train_env.close()
+    eval_env.close()
+
+    # -- final evaluation of the saved model, through the User protocol like every other script
+    env = make_env(args.env, seed=args.seed + 20_000, **env_kwargs)()
+    user = LearnedUser.load(out / "model.zip", env=env)
+    result = run_episodes(user, env, args.final_episodes, seed=args.seed + 20_000) if args.final_episodes else {}
+    env.close()
+    report = {
+        "success_rate": result.get("success_rate", float("nan")),
+        "n_trials": result.get("n_trials", 0),
+        "n_hits": result.get("n_hits", 0),
+        "mean_episode_reward": float(np.mean(result["episode_rewards"])) if result else float("nan"),
+        "final_episodes": args.final_episodes,
+        "timesteps": int(model.num_timesteps),
+        "timesteps_this_run": int(model.num_timesteps - start_steps),
+        "train_seconds": train_seconds,
+        "resumed_from": str(resume) if resume is not None else None,
+        "eval_history": evaluation.history,
+        "args": dataclasses.asdict(args),
+    }
+    (out / "eval.json").write_text(json.dumps(report, indent=2))
+    print(f"success rate {report['success_rate']:.3f} ({report['n_hits']}/{report['n_trials']} trials) "
+          f"after {report['timesteps']} steps, {train_seconds:.0f} s of training; wrote {out / 'model.zip'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
