@@ -28,11 +28,10 @@ class TrackerConfig:
 
     iterations: int = 1
     """Gauss-Newton steps per detection pass."""
-    detection_passes: int = 2
+    detection_passes: int = 1
     """Times features are measured per frame; each pass re-predicts them from the latest
-    estimate and runs `iterations` steps. The paper measures once; measuring again after
-    the first step halves the mouse rig's fingertip-height error, and re-measuring helps
-    more than iterating on stale features (README)."""
+    estimate and runs `iterations` steps. The paper measures once and takes one step per
+    frame; with `velocity_prediction` that is as accurate here as measuring twice (README)."""
     stabiliser_angle: float = 20.0
     """Diagonal of S for joint angles and palm rotation about y (pixels² per rad²)."""
     stabiliser_translation: float = 2000.0
