@@ -22,11 +22,13 @@ import json
 import pickle
 import zipfile
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import EvalCallback
@@ -44,6 +46,104 @@ VECNORMALIZE_NAME = "vecnormalize.pkl"
 LEARNING_TASK = PointingConfig(trials_per_episode=6)
 """The pointing task the learned users train on: the default conditions and timeout, but
 6 trials an episode (shorter episodes: more resets from the start pose, quicker feedback)."""
+
+
+TRACKER_SAFE_SPEED = {"palm_x": 0.04, "palm_z": 0.04, "palm_ry": 0.3, "index_mcp": 0.45, "index_pip": 0.45,
+                      "index_dip": 0.45, "little_abd": 0.45, "thumb_abd": 1.2}
+"""Peak speeds (m/s, rad/s) a learned user moves at by default: what the DigitEyes tracker
+follows at the paper's 10 Hz camera (the scripted user's limits, `ScriptedUserConfig`:
+palm a few cm/s, index joints below ~0.6 rad/s; its clicks at 1.2 rad/s). Faster hands
+make the tracker lose the hand, and a policy trained with the ideal sensor at the env's
+full speed is useless through the tracker."""
+
+
+@dataclass(frozen=True)
+class LearnedUserConfig:
+    """What stands between a learned policy and the env: the user's perception and body.
+
+    Both are the user's, not the interface's, so they travel with the model (saved in its zip
+    as ``model.learned_user_config``) and `LearnedUser` applies them whatever env it acts in.
+    """
+
+    relative_target: bool = True
+    """Append what a person reads off the display at a glance to the observation: the target
+    centre minus the cursor (3, display m) and the cursor's distance to it over the target's
+    radius (1, clipped to [0, 10]; < 1: inside). Pointing envs only (others: no-op)."""
+    max_speed: tuple[tuple[str, float], ...] = tuple(TRACKER_SAFE_SPEED.items())
+    """(state, peak speed) pairs: the policy's ±1 moves that state at this speed (m/s or
+    rad/s), capped at the env's own maximum; states not named move at the env's maximum."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"relative_target": self.relative_target, "max_speed": [list(p) for p in self.max_speed]}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> LearnedUserConfig:
+        """From `to_dict`; None (a model saved without one): the identity (raw obs, full speed)."""
+        if d is None:
+            return cls(relative_target=False, max_speed=())
+        return cls(relative_target=bool(d["relative_target"]), max_speed=tuple((str(n), float(v))
+                                                                             for n, v in d["max_speed"]))
+
+
+class UserView:
+    """The transforms of a `LearnedUserConfig` for one env: observation -> policy input and
+    policy output -> env action. Shared by the training wrapper (`UserViewWrapper`) and
+    `LearnedUser`, so both see exactly the same thing."""
+
+    def __init__(self, env: gym.Env, config: LearnedUserConfig) -> None:
+        base = env.unwrapped
+        self.config = config
+        names = [name for name, _ in getattr(base, "layout", [])]
+        self._idx = None
+        if config.relative_target and "task_target_x" in names:
+            self._idx = ([names.index(n) for n in ("cursor_x", "cursor_y", "cursor_z")],
+                         [names.index(n) for n in ("task_target_x", "task_target_y", "task_target_z")],
+                         names.index("task_target_radius"))
+        env_speed = np.asarray(base.hand.max_speed, dtype=float)
+        limits = dict(config.max_speed)
+        unknown = set(limits) - set(base.model.state_names)
+        if unknown:
+            raise ValueError(f"LearnedUserConfig.max_speed names unknown states {sorted(unknown)}; "
+                             f"the hand has {base.model.state_names}")
+        wanted = np.array([limits.get(n, np.inf) for n in base.model.state_names])
+        self.action_scale = (np.minimum(wanted, env_speed) / env_speed).astype(np.float32)
+        space = env.observation_space
+        assert isinstance(space, spaces.Box)
+        if self._idx is None:
+            self.observation_space = space
+        else:
+            low = np.concatenate([space.low, [-0.5, -0.5, -0.5, 0.0]]).astype(np.float32)
+            high = np.concatenate([space.high, [0.5, 0.5, 0.5, 10.0]]).astype(np.float32)
+            self.observation_space = spaces.Box(low, high, dtype=np.float32)
+
+    def observation(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float32)
+        if self._idx is None:
+            return obs
+        cursor_i, target_i, radius_i = self._idx
+        rel = obs[target_i] - obs[cursor_i]
+        ratio = min(float(np.linalg.norm(rel)) / max(float(obs[radius_i]), 1e-6), 10.0)
+        return np.concatenate([obs, rel, [ratio]]).astype(np.float32)
+
+    def action(self, action: np.ndarray) -> np.ndarray:
+        return (np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0) * self.action_scale).astype(np.float32)
+
+
+class UserViewWrapper(gym.Wrapper):
+    """Trains a policy through a `UserView`: the policy's observations and actions."""
+
+    def __init__(self, env: gym.Env, config: LearnedUserConfig) -> None:
+        super().__init__(env)
+        self.view = UserView(env, config)
+        self.observation_space = self.view.observation_space
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict]:
+        obs, info = self.env.reset(**kwargs)
+        return self.view.observation(obs), info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = self.env.step(self.view.action(action))
+        return self.view.observation(obs), reward, terminated, truncated, info
 
 
 def env_id_for_subprocess(env_id: str) -> str:
@@ -88,14 +188,16 @@ def make_env(
     rank: int = 0,
     task: PointingConfig | None = LEARNING_TASK,
     monitor_path: str | None = None,
+    user: LearnedUserConfig | None = None,
     **env_kwargs: Any,
 ) -> Callable[[], gym.Env]:
-    """A factory of one training env: ``gym.make`` -> `TrialStats` -> `Monitor`.
+    """A factory of one training env: ``gym.make`` -> `TrialStats` -> `Monitor` -> `UserViewWrapper`.
 
     env_id: a registered id (the ``digiteyes_env:`` module prefix is added, so subprocesses
     register the envs themselves). sensor: "ideal" or "tracker". seed + rank seeds the env's
     first reset and its action space. task: the task config (None: the env's default).
     monitor_path: Monitor's CSV file prefix (None: keep the stats in memory only).
+    user: the learned user's perception and body (None: the env's raw observation and actions).
     env_kwargs: passed on to ``gym.make`` (mapping, control_hz, camera_hz, ...).
     """
 
@@ -108,6 +210,8 @@ def make_env(
         env = gym.make(env_id_for_subprocess(env_id), **kwargs)
         env = TrialStats(env)
         env = Monitor(env, monitor_path, info_keywords=("episode_hits", "episode_trials"))
+        if user is not None:
+            env = UserViewWrapper(env, user)
         env.reset(seed=seed + rank)
         env.action_space.seed(seed + rank)
         return env

@@ -36,7 +36,7 @@ def _mouse_cameras(width: int, height: int) -> list[Camera]:
 
 
 def _full_mono_cameras(width: int, height: int) -> list[Camera]:
-    target = np.array([0.04, 0.10, 0.0])
+    target = np.array([0.05, 0.10, -0.03])  # the centre of the hand over its test motions
     eye = orbit_eye(target, 0.40, np.radians(60), np.radians(-150))
     return [Camera.look_at("mono_cam", eye, target, width=width, height=height, fovy=np.radians(45))]
 
@@ -45,8 +45,8 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
     # Two orthographic cameras, as in the paper's earlier two-camera result: one above the
     # back of the hand, one low in front of the fingertips, so flexion shows in at least one view and
     # the fingers stay apart in both.
-    target = np.array([0.04, 0.10, 0.0])
-    view = 0.30
+    target = np.array([0.05, 0.10, -0.03])  # the centre of the hand over its test motions
+    view = 0.28
     top = orbit_eye(target, 0.6, np.radians(80), np.radians(-150))
     side = orbit_eye(target, 0.6, np.radians(35), np.radians(-10))
     return [

@@ -32,7 +32,7 @@ class TrackerConfig:
     """Times features are measured per frame; each pass re-predicts them from the latest
     estimate and runs `iterations` steps. The paper measures once and takes one step per
     frame; with `velocity_prediction` that is as accurate here as measuring twice (README)."""
-    stabiliser_angle: float = 20.0
+    stabiliser_angle: float = 60.0
     """Diagonal of S for joint angles and palm rotation about y (pixels² per rad²)."""
     stabiliser_translation: float = 2000.0
     """Diagonal of S for palm translation (pixels² per m²)."""

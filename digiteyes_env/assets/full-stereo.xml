@@ -20,8 +20,8 @@
   <worldbody>
     <light name="overhead" directional="true" pos="0 1 0" dir="0 -1 0" diffuse="0.15 0.15 0.15" specular="0 0 0" castshadow="false"/>
     <geom name="table" type="plane" size="1 1 0.5" quat="0.7071067812 -0.7071067812 0 0" material="table"/>
-    <camera name="top_cam" pos="-0.05023023991 0.6908846518 0.0520944533" xyaxes="0.5 -1.183592851e-17 0.8660254038 0.852868532 0.1736481777 -0.4924038765" projection="orthographic" fovy="0.3"/>
-    <camera name="side_cam" pos="0.5240243705 0.4441458618 0.08534655583" xyaxes="0.1736481777 -1.119531251e-17 -0.984807753 -0.5648625215 0.8191520443 -0.09960050293" projection="orthographic" fovy="0.3"/>
+    <camera name="top_cam" pos="-0.04023023991 0.6908846518 0.0220944533" xyaxes="0.5 -1.183592851e-17 0.8660254038 0.852868532 0.1736481777 -0.4924038765" projection="orthographic" fovy="0.28"/>
+    <camera name="side_cam" pos="0.5340243705 0.4441458618 0.05534655583" xyaxes="0.1736481777 -1.119531251e-17 -0.984807753 -0.5648625215 0.8191520443 -0.09960050293" projection="orthographic" fovy="0.28"/>
     <body name="palm_body" childclass="hand">
       <freejoint name="palm_free"/>
       <geom name="palm" class="skin" type="box" size="0.045 0.012 0.046" pos="0 0 0"/>

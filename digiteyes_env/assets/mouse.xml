@@ -30,7 +30,7 @@
       <body name="index_abd" pos="0.045 0.0095 -0.022" quat="0.7071067812 -0.7071067812 0 0">
         <site name="index_abd" class="marker"/>
         <body name="index_mcp" pos="0 0 0" quat="0.7071067812 -0.7071067812 0 0">
-          <joint name="index_mcp" class="hand_joint" range="-1 0.05"/>
+          <joint name="index_mcp" class="hand_joint" range="-1 0"/>
           <site name="index_mcp" class="marker"/>
           <geom name="index_proximal" class="skin" type="capsule" fromto="0 0 0 0.042 0 0" size="0.0095"/>
           <body name="index_pip" pos="0.042 0 0" quat="1 0 0 0">

@@ -1,0 +1,146 @@
+"""Learned users: a tiny learning test (PPO beats a random user) and save/load round trips."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecNormalize
+
+import digiteyes_env  # noqa: F401  (registers the envs)
+from agents.learned import (
+    LEARNING_TASK,
+    LearnedUser,
+    TrialEvalCallback,
+    TrialStats,
+    make_env,
+    make_vec_env,
+    run_episodes,
+    success_rate,
+    vecnormalize_path,
+)
+
+ENV_ID = "DigitEyes/Pointing-v0"
+
+
+class RandomUser:
+    """Uniform random actions (seeded): the baseline a learner must beat."""
+
+    def __init__(self, env: gym.Env, seed: int) -> None:
+        self.space = env.action_space
+        self.space.seed(seed)
+
+    def reset(self, obs: np.ndarray, info: dict) -> None:
+        pass
+
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        return self.space.sample()
+
+
+def tiny_model(steps: int = 256, normalize: bool = True) -> tuple[PPO, VecNormalize | None]:
+    venv = make_vec_env(ENV_ID, 2, seed=3, sensor="ideal")
+    env = VecNormalize(venv, gamma=0.98) if normalize else venv
+    model = PPO("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=1, seed=3, device="cpu",
+                policy_kwargs=dict(net_arch=[32, 32]))
+    model.learn(steps)
+    return model, model.get_vec_normalize_env()
+
+
+def test_learned_user_save_load_round_trip_gives_identical_actions(tmp_path) -> None:
+    torch.set_num_threads(1)
+    model, normalizer = tiny_model()
+    assert normalizer is not None
+    user = LearnedUser(model, normalizer)
+    path = tmp_path / "run" / "model.zip"
+    user.save(path)
+    assert vecnormalize_path(path).is_file()
+
+    env = gym.make(ENV_ID, sensor="ideal", task=LEARNING_TASK)
+    loaded = LearnedUser.load(path, env=env)
+    assert callable(loaded.reset) and callable(loaded.act)  # the User protocol
+    assert loaded.normalizer is not None
+    np.testing.assert_array_equal(loaded.normalizer.obs_rms.mean, normalizer.obs_rms.mean)
+    rng = np.random.default_rng(0)
+    space = env.observation_space
+    for _ in range(20):
+        obs = rng.uniform(space.low, space.high).astype(np.float32)
+        a, b = user.act(obs, {}), loaded.act(obs, {})
+        assert a.dtype == np.float32 and a.shape == (8,)
+        np.testing.assert_array_equal(a, b)
+
+    # The normaliser matters: the model on raw observations acts differently.
+    raw = LearnedUser(loaded.model, None)
+    obs = rng.uniform(space.low, space.high).astype(np.float32)
+    assert not np.array_equal(raw.act(obs, {}), loaded.act(obs, {}))
+
+    # A loaded user saves again (the unpickled normaliser lacks what VecNormalize drops).
+    loaded.save(tmp_path / "again" / "model.zip")
+    again = LearnedUser.load(tmp_path / "again")
+    np.testing.assert_array_equal(again.act(obs, {}), loaded.act(obs, {}))
+    env.close()
+
+
+def test_load_rejects_an_env_with_other_spaces(tmp_path) -> None:
+    model, _ = tiny_model(steps=128, normalize=False)
+    LearnedUser(model).save(tmp_path / "model.zip")
+    free = gym.make("DigitEyes/Free-v0", sensor="ideal")  # no task observations: 13 entries, not 18
+    with pytest.raises(ValueError, match="trained on observations"):
+        LearnedUser.load(tmp_path / "model.zip", env=free)
+    with pytest.raises(FileNotFoundError, match=r"train_user\.py"):
+        LearnedUser.load(tmp_path / "nothing.zip")
+
+
+def test_vecnormalize_path_follows_sb3_checkpoint_names(tmp_path) -> None:
+    assert vecnormalize_path(tmp_path / "model.zip") == tmp_path / "vecnormalize.pkl"
+    assert vecnormalize_path(tmp_path / "rl_model_4096_steps.zip") == tmp_path / "rl_model_vecnormalize_4096_steps.pkl"
+    assert vecnormalize_path(tmp_path / "best_model.zip") == tmp_path / "best_model_vecnormalize.pkl"
+
+
+def test_trial_stats_and_success_rate_count_trial_records() -> None:
+    env = TrialStats(gym.make(ENV_ID, sensor="ideal", task=LEARNING_TASK))
+    user = RandomUser(env, 0)
+    result = run_episodes(user, env, 1, seed=0)
+    _, _, _, _, info = env.step(env.action_space.sample())  # after the end: counts stay
+    assert info["episode_trials"] == result["n_trials"] > 0
+    assert info["episode_hits"] == result["n_hits"]
+    assert success_rate([{"hit": True}, {"hit": False}, {"hit": True}, {"hit": False}]) == 0.5
+    assert np.isnan(success_rate([]))
+
+    callback = TrialEvalCallback(make_vec_env(ENV_ID, 1, sensor="ideal"))
+    for info in ({"trial": {"hit": True}}, {}, {"trial": {"hit": False}}, {"trial": {"hit": True}}):
+        callback._log_success_callback({"info": info, "done": False}, {})
+    assert callback._is_success_buffer == [True, False, True]
+    env.close()
+
+
+def test_make_env_is_monitored_and_seeded() -> None:
+    a, b = make_env(ENV_ID, seed=5)(), make_env(ENV_ID, seed=5)()
+    np.testing.assert_array_equal(a.reset(seed=5)[0], b.reset(seed=5)[0])
+    assert a.get_wrapper_attr("get_episode_rewards") is not None  # Monitor is in the stack
+    a.close()
+    b.close()
+
+
+@pytest.mark.slow
+def test_short_ppo_run_beats_a_random_user() -> None:
+    """~25 s: 30k steps of PPO with the ideal sensor must clearly out-score random actions."""
+    torch.set_num_threads(1)
+    venv = VecNormalize(make_vec_env(ENV_ID, 8, seed=11, sensor="ideal"), gamma=0.98)
+    model = PPO("MlpPolicy", venv, n_steps=256, batch_size=256, n_epochs=10, gamma=0.98, learning_rate=3e-4,
+                seed=11, device="cpu", policy_kwargs=dict(net_arch=[64, 64], log_std_init=-0.5))
+    model.learn(30_000)
+    learned = LearnedUser(model, model.get_vec_normalize_env())
+    env = gym.make(ENV_ID, sensor="ideal", task=LEARNING_TASK)
+    learned_result = run_episodes(learned, env, 8, seed=1000)
+    random_result = run_episodes(RandomUser(env, 0), env, 8, seed=1000)
+    learned_mean = float(np.mean(learned_result["episode_rewards"]))
+    random_mean = float(np.mean(random_result["episode_rewards"]))
+    assert learned_mean > random_mean + MARGIN, (learned_mean, random_mean)
+    env.close()
+
+
+MARGIN = 3.0
+"""Episode reward margin over the random user (6 trials; each miss/timeout costs 1, each
+hit earns 1, and progress towards the targets earns 10 per metre)."""
