@@ -86,41 +86,59 @@ class LearnedUserConfig:
 
 
 class UserView:
-    """The transforms of a `LearnedUserConfig` for one env: observation -> policy input and
+    """The transforms a `LearnedUserConfig` makes for one env: observation -> policy input and
     policy output -> env action. Shared by the training wrapper (`UserViewWrapper`) and
-    `LearnedUser`, so both see exactly the same thing."""
+    `LearnedUser`, so both see exactly the same thing; stored with the model (`to_dict`), so
+    a saved user needs no env to act.
 
-    def __init__(self, env: gym.Env, config: LearnedUserConfig) -> None:
+    action_scale: (n_actions,) factor from the policy's action to the env's (its user speed
+    over the env's maximum speed, per state). relative: (cursor indices (3), target indices (3),
+    radius index) in the env's observation, or None (no relative-target features).
+    """
+
+    def __init__(self, action_scale: np.ndarray, relative: tuple[list[int], list[int], int] | None = None) -> None:
+        self.action_scale = np.asarray(action_scale, dtype=np.float32)
+        self.relative = relative
+
+    @classmethod
+    def for_env(cls, env: gym.Env, config: LearnedUserConfig) -> UserView:
         base = env.unwrapped
-        self.config = config
         names = [name for name, _ in getattr(base, "layout", [])]
-        self._idx = None
+        relative = None
         if config.relative_target and "task_target_x" in names:
-            self._idx = ([names.index(n) for n in ("cursor_x", "cursor_y", "cursor_z")],
-                         [names.index(n) for n in ("task_target_x", "task_target_y", "task_target_z")],
-                         names.index("task_target_radius"))
-        env_speed = np.asarray(base.hand.max_speed, dtype=float)
+            relative = ([names.index(n) for n in ("cursor_x", "cursor_y", "cursor_z")],
+                        [names.index(n) for n in ("task_target_x", "task_target_y", "task_target_z")],
+                        names.index("task_target_radius"))
+        state_names = base.model.state_names
         limits = dict(config.max_speed)
-        unknown = set(limits) - set(base.model.state_names)
+        unknown = set(limits) - set(state_names)
         if unknown:
             raise ValueError(f"LearnedUserConfig.max_speed names unknown states {sorted(unknown)}; "
-                             f"the hand has {base.model.state_names}")
-        wanted = np.array([limits.get(n, np.inf) for n in base.model.state_names])
-        self.action_scale = (np.minimum(wanted, env_speed) / env_speed).astype(np.float32)
-        space = env.observation_space
-        assert isinstance(space, spaces.Box)
-        if self._idx is None:
-            self.observation_space = space
-        else:
-            low = np.concatenate([space.low, [-0.5, -0.5, -0.5, 0.0]]).astype(np.float32)
-            high = np.concatenate([space.high, [0.5, 0.5, 0.5, 10.0]]).astype(np.float32)
-            self.observation_space = spaces.Box(low, high, dtype=np.float32)
+                             f"the hand has {state_names}")
+        env_speed = np.asarray(base.hand.max_speed, dtype=float)
+        wanted = np.array([limits.get(n, np.inf) for n in state_names])
+        return cls(np.minimum(wanted, env_speed) / env_speed, relative)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"action_scale": self.action_scale.tolist(), "relative": self.relative}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> UserView:
+        rel = d.get("relative")
+        return cls(np.asarray(d["action_scale"]), None if rel is None else (list(rel[0]), list(rel[1]), int(rel[2])))
+
+    def observation_space(self, space: spaces.Box) -> spaces.Box:
+        if self.relative is None:
+            return space
+        low = np.concatenate([space.low, [-0.5, -0.5, -0.5, 0.0]]).astype(np.float32)
+        high = np.concatenate([space.high, [0.5, 0.5, 0.5, 10.0]]).astype(np.float32)
+        return spaces.Box(low, high, dtype=np.float32)
 
     def observation(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
-        if self._idx is None:
+        if self.relative is None:
             return obs
-        cursor_i, target_i, radius_i = self._idx
+        cursor_i, target_i, radius_i = self.relative
         rel = obs[target_i] - obs[cursor_i]
         ratio = min(float(np.linalg.norm(rel)) / max(float(obs[radius_i]), 1e-6), 10.0)
         return np.concatenate([obs, rel, [ratio]]).astype(np.float32)
@@ -134,8 +152,9 @@ class UserViewWrapper(gym.Wrapper):
 
     def __init__(self, env: gym.Env, config: LearnedUserConfig) -> None:
         super().__init__(env)
-        self.view = UserView(env, config)
-        self.observation_space = self.view.observation_space
+        self.view = UserView.for_env(env, config)
+        assert isinstance(env.observation_space, spaces.Box)
+        self.observation_space = self.view.observation_space(env.observation_space)
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict]:
         obs, info = self.env.reset(**kwargs)
@@ -287,22 +306,42 @@ def load_normalizer(path: str | Path) -> VecNormalize:
     return normalizer
 
 
+VIEW_ATTRIBUTE = "learned_user_view"
+"""Attribute of the SB3 model holding its `UserView` (``to_dict``); SB3 saves it in the zip,
+checkpoints included. A model without it acts on raw observations at the env's full speed."""
+
+
+def attach_view(model: BaseAlgorithm, view: UserView | None) -> None:
+    """Store the user view on the model, so ``model.save`` (and every checkpoint) keeps it."""
+    setattr(model, VIEW_ATTRIBUTE, None if view is None else view.to_dict())
+
+
 class LearnedUser:
     """A simulated user driven by a trained stable-baselines3 policy (`agents.base.User`).
 
-    ``act`` returns ``model.predict(normalised obs, deterministic)`` as float32 (8,) clipped
-    to [-1, 1]. Only the observation is read (display + own hand), never ``info``.
+    ``act``: the observation goes through the user's view (`UserView`: e.g. relative-target
+    features) and the normaliser, the policy predicts (deterministic: its mean action), and
+    the action is scaled to the user's speeds: float32 (8,) in [-1, 1]. Only the observation
+    is read (display + own hand), never ``info``.
 
     model: a PPO or SAC model. normalizer: the ``VecNormalize`` the model was trained behind
-    (its observation statistics; None: the model sees raw observations). deterministic:
-    the policy's mean action (True) or a sample from it (False).
+    (its observation statistics; None: none). view: the `UserView` it was trained through
+    (None: the one stored on the model, else raw observations and full-speed actions).
     """
 
     def __init__(
-        self, model: BaseAlgorithm, normalizer: VecNormalize | None = None, *, deterministic: bool = True
+        self,
+        model: BaseAlgorithm,
+        normalizer: VecNormalize | None = None,
+        view: UserView | None = None,
+        *,
+        deterministic: bool = True,
     ) -> None:
         self.model = model
         self.normalizer = normalizer
+        stored = getattr(model, VIEW_ATTRIBUTE, None)
+        n_actions = int(np.prod(model.action_space.shape))
+        self.view = view or (UserView.from_dict(stored) if stored else UserView(np.ones(n_actions)))
         self.deterministic = deterministic
         self._state: Any = None
 
@@ -316,10 +355,11 @@ class LearnedUser:
         deterministic: bool = True,
         device: str = "cpu",
     ) -> LearnedUser:
-        """Load ``path`` (a ``model.zip`` or a checkpoint) and its normaliser if one lies beside it.
+        """Load ``path`` (a ``model.zip``, a checkpoint or a run folder) and its normaliser if
+        one lies beside it (`vecnormalize_path`).
 
-        env: if given, its observation and action spaces must match the model's (an early,
-        clear error instead of silent nonsense). algo: "ppo" or "sac" (None: read from the zip).
+        env: if given, it must give the observations and actions the model was trained on (an
+        early, clear error instead of silent nonsense). algo: "ppo" or "sac" (None: from the zip).
         """
         path = Path(path)
         if path.is_dir():
@@ -330,20 +370,24 @@ class LearnedUser:
         model = ALGOS[algo].load(str(path), device=device)
         norm_path = vecnormalize_path(path)
         normalizer = load_normalizer(norm_path) if norm_path.is_file() else None
+        user = cls(model, normalizer, deterministic=deterministic)
         if env is not None:
-            obs_shape, act_shape = env.observation_space.shape, env.action_space.shape
+            assert isinstance(env.observation_space, spaces.Box)
+            obs_shape = user.view.observation_space(env.observation_space).shape
+            act_shape = env.action_space.shape
             if obs_shape != model.observation_space.shape or act_shape != model.action_space.shape:
                 raise ValueError(
                     f"{path} was trained on observations {model.observation_space.shape} and actions "
-                    f"{model.action_space.shape}, but this env has {obs_shape} and {act_shape}: "
+                    f"{model.action_space.shape}, but this env gives {obs_shape} and {act_shape}: "
                     "train a user on this env (scripts/train_user.py --env ...)"
                 )
-        return cls(model, normalizer, deterministic=deterministic)
+        return user
 
     def save(self, path: str | Path) -> None:
-        """Write the model to ``path`` (.zip) and its normaliser beside it (`vecnormalize_path`)."""
+        """Write the model (with its view) to ``path`` (.zip) and its normaliser beside it."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
+        attach_view(self.model, self.view)
         self.model.save(str(path))
         if self.normalizer is not None:
             # A normaliser that was itself unpickled lacks what VecNormalize.__getstate__ drops.
@@ -352,15 +396,20 @@ class LearnedUser:
                     setattr(self.normalizer, attr, default)
             self.normalizer.save(str(vecnormalize_path(path)))
 
+    def policy_input(self, obs: np.ndarray) -> np.ndarray:
+        """What the policy sees for an env observation: the view's features, normalised."""
+        x = self.view.observation(obs)
+        if self.normalizer is not None:
+            x = np.asarray(self.normalizer.normalize_obs(x), dtype=np.float32)
+        return x
+
     def reset(self, obs: np.ndarray, info: dict) -> None:
         self._state = None
 
     def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
-        x = np.asarray(obs, dtype=np.float32)
-        if self.normalizer is not None:
-            x = np.asarray(self.normalizer.normalize_obs(x), dtype=np.float32)
-        action, self._state = self.model.predict(x, state=self._state, deterministic=self.deterministic)
-        return np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
+        action, self._state = self.model.predict(self.policy_input(obs), state=self._state,
+                                                 deterministic=self.deterministic)
+        return self.view.action(np.asarray(action, dtype=np.float32).reshape(-1))
 
 
 # ---------------------------------------------------------------------- evaluation

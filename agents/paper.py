@@ -30,7 +30,7 @@ FIGURE6_FRAMES = (0, 30, 75, 260, 300, 370)
 """Frames the paper samples in Fig. 6 ("chosen to illustrate the range of motion")."""
 THUMB_EVENT = (16.0, 19.6)
 """Start and end (s) of the thumb actuation of phase 2 (its peak, the button event, at 17.8 s)."""
-RAISED_MCP = -0.7
+RAISED_MCP = -0.65
 """index_mcp the finger is held at from phase 2 to phase 4 (rad; negative lifts it)."""
 
 

@@ -48,7 +48,9 @@ from agents.learned import (
     ALGOS,
     LEARNING_TASK,
     LearnedUser,
+    LearnedUserConfig,
     TrialEvalCallback,
+    attach_view,
     make_env,
     make_vec_env,
     run_episodes,
@@ -90,6 +92,10 @@ class Args:
     """Continue from a saved model: a .zip (model.zip or a checkpoint; its normaliser beside it is
     loaded too) or a run folder (its latest checkpoint, else its model.zip). With another --sensor
     this fine-tunes, e.g. an ideal-sensor model on the tracker."""
+    relative_target: bool = True
+    """Give the policy the target relative to the cursor and distance / radius (agents.learned.LearnedUserConfig)."""
+    full_speed: bool = False
+    """Let the policy move the hand at the env's full speeds, not at TRACKER_SAFE_SPEED (which the tracker follows)."""
     normalize: bool = True
     """Wrap the envs in VecNormalize (running mean/std of observations and of returns)."""
     learning_rate: float = 3e-4
@@ -231,12 +237,15 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
     set_random_seed(args.seed)
 
-    # -- envs: the env's own reward; Monitor (episode stats, hits, trials) inside every env
+    # -- envs: the env's own reward; Monitor (episode stats, hits, trials) inside every env; the
+    #    policy sees and moves through the user's view (relative target, tracker-safe speeds)
     task = dataclasses.replace(LEARNING_TASK, trials_per_episode=args.trials_per_episode)
     env_kwargs = dict(sensor=args.sensor, task=task, mapping=args.mapping, control_hz=args.control_hz)
+    user_config = LearnedUserConfig(relative_target=args.relative_target,
+                                    **({"max_speed": ()} if args.full_speed else {}))
     train_env: VecEnv = make_vec_env(args.env, args.n_envs, seed=args.seed, vec_env=args.vec_env,
-                                     monitor_dir=str(out / "monitor"), **env_kwargs)
-    eval_env: VecEnv = make_vec_env(args.env, 1, seed=args.seed + 10_000, **env_kwargs)
+                                     monitor_dir=str(out / "monitor"), user=user_config, **env_kwargs)
+    eval_env: VecEnv = make_vec_env(args.env, 1, seed=args.seed + 10_000, user=user_config, **env_kwargs)
     resume = resolve_resume(args.resume) if args.resume else None
     if args.normalize:
         saved = vecnormalize_path(resume) if resume is not None else None
@@ -266,6 +275,7 @@ def main(argv: list[str] | None = None) -> int:
             model = algo("MlpPolicy", train_env, learning_rate=args.learning_rate, buffer_size=args.buffer_size,
                          learning_starts=args.learning_starts, batch_size=args.batch_size, gamma=args.gamma,
                          policy_kwargs=policy_kwargs, seed=args.seed, device="cpu", verbose=args.verbose)
+    attach_view(model, train_env.get_attr("view", [0])[0])  # saved in every zip: LearnedUser applies it
     formats = ["stdout", "csv"] if args.verbose else ["csv"]
     if importlib.util.find_spec("tensorboard") is not None:
         formats.append("tensorboard")

@@ -99,16 +99,13 @@ OUTLIER_DISTANCE = 1.5
 """Midpoints farther than this (pixels) from a link's first line fit are dropped."""
 
 
-def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Bilinear samples of a float32 image along straight profiles (..., k) at (u, v), and
-    whether each profile lies wholly inside the image (both ends inside suffice)."""
-    flat_u = u.reshape(-1, u.shape[-1]).astype(np.float32)
-    flat_v = v.reshape(-1, v.shape[-1]).astype(np.float32)
-    values = cv2.remap(image, flat_u, flat_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    h, w = image.shape
-    ends_u, ends_v = flat_u[:, [0, -1]], flat_v[:, [0, -1]]
-    inside = ((ends_u >= 0) & (ends_u <= w - 1) & (ends_v >= 0) & (ends_v <= h - 1)).all(axis=1)
-    return values.reshape(u.shape), inside.reshape(u.shape[:-1])
+def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Bilinear samples of a float32 image at (u, v) (any shape (..., k)). Outside the image
+    the border is replicated: a flat continuation holds no edge, so a profile that leaves
+    the image finds nothing there rather than a false boundary at the image's rim."""
+    coords = np.stack([u, v], axis=-1).astype(np.float32).reshape(-1, u.shape[-1], 2)
+    values = cv2.remap(image, coords, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return values.reshape(u.shape)
 
 
 def _nearest_edges(gradient: np.ndarray, offsets: np.ndarray, expected: np.ndarray, allowed: np.ndarray,
@@ -156,7 +153,7 @@ def detect_links(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_wid
     offsets = unit[None, :] * reach[:, None]  # (n, k) pixels along the normal
     u = centres[:, :, None, 0] + offsets[:, None, :] * normal[:, None, None, 0]
     v = centres[:, :, None, 1] + offsets[:, None, :] * normal[:, None, None, 1]
-    profiles, on_image = _sample(image, u, v)  # (n, s, k), (n, s)
+    profiles = _sample(image, u, v)  # (n, s, k)
 
     m = n * config.samples_per_link
     step = np.repeat(2 * reach / (config.profile_points - 1), config.samples_per_link)
@@ -175,7 +172,7 @@ def detect_links(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_wid
     width = pos_r - pos_l
     predicted = 2 * np.repeat(half_width, config.samples_per_link)
     ok = (
-        found_l & found_r & on_image.reshape(m)
+        found_l & found_r
         & (np.sign(sign2[:m]) == -np.sign(sign2[m:]))
         & (width > config.width_ratio[0] * predicted)
         & (width < config.width_ratio[1] * predicted)
@@ -195,7 +192,7 @@ def _fit_lines(pts: np.ndarray, valid: np.ndarray, predicted_dir: np.ndarray, co
     """Total-least-squares lines through each link's valid points (n, s, 2); the second pass
     drops points farther than `OUTLIER_DISTANCE` from the first line. Returns found, normal,
     rho, direction (oriented like the prediction)."""
-    for _ in range(2):
+    for pass_ in range(2):
         count = valid.sum(axis=1)
         w = valid.astype(float)[..., None]
         mean = (pts * w).sum(axis=1) / np.maximum(count, 1)[:, None]
@@ -206,7 +203,10 @@ def _fit_lines(pts: np.ndarray, valid: np.ndarray, predicted_dir: np.ndarray, co
         direction[(direction * predicted_dir).sum(axis=1) < 0] *= -1
         normal = np.column_stack([-direction[:, 1], direction[:, 0]])
         distance = np.abs(((pts - mean[:, None, :]) * normal[:, None, :]).sum(axis=2))
-        valid = valid & (distance <= OUTLIER_DISTANCE)
+        outliers = valid & (distance > OUTLIER_DISTANCE)
+        if pass_ == 1 or not outliers.any():  # refit only when the first fit had outliers
+            break
+        valid = valid & ~outliers
     count = valid.sum(axis=1)
     rms = np.sqrt((np.where(valid, distance, 0.0) ** 2).sum(axis=1) / np.maximum(count, 1))
     rho = (normal * mean).sum(axis=1)
@@ -237,9 +237,7 @@ def detect_tips(image: np.ndarray, centre: np.ndarray, direction: np.ndarray, ha
     lateral = (lateral_unit[None, :] * half_width[:, None])[:, :, None]  # (n, l, 1)
     u = centre[:, None, None, 0] + along * direction[:, None, None, 0] + lateral * normal[:, None, None, 0]
     v = centre[:, None, None, 1] + along * direction[:, None, None, 1] + lateral * normal[:, None, None, 1]
-    samples, inside = _sample(image, u, v)
-    profile = samples.mean(axis=1)  # (n, k): lateral lines averaged against noise
-    on_image = inside.all(axis=1)
+    profile = _sample(image, u, v).mean(axis=1)  # (n, k): lateral lines averaged against noise
     step = (2 * reach / (config.tip_profile_points - 1))[:, None]
     gradient = np.zeros_like(profile)
     gradient[:, 1:-1] = (profile[:, 2:] - profile[:, :-2]) / (2 * step)
@@ -247,4 +245,4 @@ def detect_tips(image: np.ndarray, centre: np.ndarray, direction: np.ndarray, ha
     found, pos, _ = _nearest_edges(gradient, unit, np.zeros(n), np.ones_like(gradient, dtype=bool),
                                    _edge_threshold(gradient, config))
     tip = centre + (pos * reach)[:, None] * direction
-    return found & on_image, tip
+    return found, tip
