@@ -392,7 +392,7 @@ class LearnedUser:
         if self.normalizer is not None:
             # A normaliser that was itself unpickled lacks what VecNormalize.__getstate__ drops.
             for attr, default in (("venv", None), ("class_attributes", {}), ("returns", np.zeros(1))):
-                if not hasattr(self.normalizer, attr):
+                if attr not in vars(self.normalizer):  # (hasattr would recurse into the missing venv)
                     setattr(self.normalizer, attr, default)
             self.normalizer.save(str(vecnormalize_path(path)))
 

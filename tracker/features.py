@@ -91,7 +91,8 @@ def _side_masks(n_rows: int, n_points: int) -> np.ndarray:
 
 def _edge_threshold(gradient: np.ndarray, config: FeatureConfig) -> float:
     """The edge strength a peak must exceed: `min_contrast`, raised in noisy images."""
-    noise = 1.4826 * float(np.median(np.abs(gradient)))
+    mag = np.abs(gradient).ravel()
+    noise = 1.4826 * float(np.partition(mag, len(mag) // 2)[len(mag) // 2])  # the median, cheaply
     return max(config.min_contrast, config.noise_factor * noise)
 
 

@@ -60,7 +60,8 @@ class FrameReport:
     """Diagnostics of one `Tracker.update`."""
 
     residual_rms: float
-    """RMS of all residuals after the update (pixels); NaN when no feature was found."""
+    """RMS of all residuals after the update (pixels; linearised about the last step); NaN
+    when no feature was found."""
     links_found: list[int]
     """Link features found, per camera."""
     tips_found: list[int]
@@ -173,6 +174,7 @@ class Tracker:
             q = self.model.clip(q + cfg.velocity_prediction * (q - self._q_previous))
         self._q_previous = self.q.copy()
         links_found, tips_found, expected, steps, step_norm = [0] * len(frames), [0] * len(frames), 0, 0, 0.0
+        residual_after = np.zeros(0)
         measured: list[Measurements] = []
         for _ in range(cfg.detection_passes):
             measured, expected = self.measure(frames, q)
@@ -181,17 +183,19 @@ class Tracker:
             if sum(links_found) + sum(tips_found) == 0:
                 break
             for _ in range(cfg.iterations):
-                step = self._gauss_newton_step(q, measured)
-                if step is None:
+                solved = self._gauss_newton_step(q, measured)
+                if solved is None:
                     break
-                candidate = self.model.clip(q - step)
+                step, residual_after = solved
+                q = self.model.clip(q - step)
                 step_norm = float(np.linalg.norm(step))
-                q = candidate
                 steps += 1
         found = sum(links_found) + sum(tips_found)
         if found == 0:
             q = self.q.copy()  # nothing seen: keep the estimate rather than extrapolate it
-        rms = self._residual_rms(q, measured) if found else float("nan")
+        # The residual after the last step, linearised (R - J step): the fit's quality
+        # without another evaluation of the residuals.
+        rms = float(np.sqrt(np.mean(residual_after**2))) if found and steps else float("nan")
         all_features = len(self.cameras) * (self.model.n_links + len(self.model.chains))
         lost = found < cfg.lost_min_found * all_features or not (rms <= cfg.lost_max_rms)
         self.q = q
@@ -295,7 +299,10 @@ class Tracker:
         jacobian = np.concatenate(jac_parts) if dp is not None else None
         return residual, jacobian
 
-    def _gauss_newton_step(self, q: np.ndarray, measured: list[Measurements]) -> np.ndarray | None:
+    def _gauss_newton_step(self, q: np.ndarray, measured: list[Measurements]
+                           ) -> tuple[np.ndarray, np.ndarray] | None:
+        """One step of eq. 1 and the linearised residual after it; None when it cannot be
+        taken (no residuals, or non-finite numbers)."""
         residual, jacobian = self.residuals(q, measured)
         if len(residual) == 0 or not np.isfinite(residual).all() or not np.isfinite(jacobian).all():
             return None
@@ -306,11 +313,9 @@ class Tracker:
             jacobian[:, :4] -= np.outer(jacobian[:, :4] @ quat, quat)
         normal_matrix = jacobian.T @ jacobian + self._stabiliser
         step = np.linalg.solve(normal_matrix, jacobian.T @ residual)
-        return step if np.isfinite(step).all() else None
-
-    def _residual_rms(self, q: np.ndarray, measured: list[Measurements]) -> float:
-        residual, _ = self.residuals(q, measured, with_jacobian=False)
-        return float(np.sqrt(np.mean(residual**2))) if len(residual) else float("nan")
+        if not np.isfinite(step).all():
+            return None
+        return step, residual - jacobian @ step
 
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
