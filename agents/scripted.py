@@ -90,7 +90,7 @@ class ScriptedUserConfig:
     """If the display does not show the button down at `click_angle`, the thumb presses on up
     to this angle (rad) before giving up and releasing."""
     click_speed: float = 1.2
-    """Thumb speed while pressing and releasing (rad/s)."""
+    """Peak thumb speed of the minimum-jerk press and release strokes (rad/s)."""
     click_margin: float = 0.05
     """Releasing, the thumb goes back to within this of its rest angle (rad), well below the
     button's release threshold."""
@@ -282,7 +282,6 @@ class ScriptedUser:
             self.task = "free"
         self._reaction_steps = int(np.ceil(self.config.reaction_time / self.dt - 1e-9))
         self._min_steps = max(1, int(np.ceil(self.config.min_movement_time / self.dt - 1e-9)))
-        self._thumb_step = self.config.click_speed * self.dt
         self.reset_state()
 
     # ------------------------------------------------------------------ User protocol
@@ -294,6 +293,7 @@ class ScriptedUser:
         self._trial_time = -np.inf
         self._thumb = "rest"  # rest | press | hold | release
         self._thumb_goal = "click"  # what a press is for: click (press, release) or grab (press, hold)
+        self._thumb_stroke: _Submovement | None = None
         self.submovements = 0
         self.clicks = 0
 
@@ -347,6 +347,8 @@ class ScriptedUser:
             if self._aim_key is not None:  # not at reset: the display changed; look again after reacting
                 self._move = None
                 self._wait = self._reaction_steps
+                if self._thumb == "press" and self.task == "pointing":
+                    self._thumb = "release"  # a click begun for the old target (timed out) is abandoned
             self._aim_key = key
             self._dwell = 0
             self.submovements = 0
@@ -407,37 +409,61 @@ class ScriptedUser:
     # ------------------------------------------------------------------ the thumb button
     def _start_thumb(self, intent: str) -> None:
         if intent in ("click", "grab") and self._thumb == "rest":
-            self._thumb, self._thumb_goal = "press", intent
+            self._thumb, self._thumb_goal, self._thumb_stroke = "press", intent, None
         elif intent == "release" and self._thumb == "hold":
             self._thumb = "release"
 
     def _thumb_velocity(self, obs: np.ndarray, q: np.ndarray) -> float:
-        """Thumb speed (rad/s) this step, advancing the click state machine."""
+        """Thumb speed (rad/s) this step, advancing the click state machine: the thumb moves
+        in minimum-jerk strokes (press, release), which the tracker follows far better than
+        strokes of constant speed."""
         c = self.config
-        thumb = q[self.i_thumb]
+        thumb = float(q[self.i_thumb])
         seen_down = self.reader.select(obs)
         if self._thumb == "press":
-            at_angle = thumb >= c.click_angle - 1e-6
-            if at_angle and (seen_down or thumb >= c.click_max_angle - 1e-6):
-                if self._thumb_goal == "click":
-                    self.clicks += 1
-                    self._thumb = "release"
-                else:
-                    self._thumb = "hold"  # a grab that did not take is let go below
+            stroke = self._thumb_stroke
+            if stroke is not None and stroke.done:
+                pressed_hard = float(stroke.goal[0]) >= c.click_max_angle - 1e-9
+                if seen_down or pressed_hard:
+                    if self._thumb_goal == "click":
+                        self.clicks += 1
+                        self._thumb = "release"
+                    else:
+                        self._thumb = "hold"  # a grab that did not take is let go below
+                else:  # the display does not show the button down: press harder
+                    return self._stroke(thumb, c.click_max_angle)
             else:
-                target = c.click_angle if not at_angle else c.click_max_angle
-                return float(np.clip(target - thumb, 0.0, self._thumb_step)) / self.dt
+                return self._stroke(thumb, c.click_angle if stroke is None else float(stroke.goal[0]))
         if self._thumb == "hold":
             if self.task == "sphere" and not self._held_seen(obs):
                 self._thumb = "release"  # the grab did not take, or the sphere was dropped: let go
             else:
-                return float(np.clip(c.click_angle - thumb, -self._thumb_step, self._thumb_step)) / self.dt
+                return self._stroke(thumb, float(self._thumb_stroke.goal[0]) if self._thumb_stroke else c.click_angle)
         if self._thumb == "release":
-            if thumb <= self.rest_thumb + c.click_margin and not seen_down:
+            stroke = self._thumb_stroke
+            if stroke is not None and stroke.done and float(stroke.goal[0]) == self.rest_thumb and not seen_down:
                 self._thumb = "rest"
+                self._thumb_stroke = None
             else:
-                return float(np.clip(self.rest_thumb - thumb, -self._thumb_step, 0.0)) / self.dt
-        return float(np.clip(self.rest_thumb - thumb, -self._thumb_step, self._thumb_step)) / self.dt
+                return self._stroke(thumb, self.rest_thumb)
+        if abs(thumb - self.rest_thumb) > c.click_margin:  # drifted (motor noise): back to rest
+            self._thumb = "release"
+            return self._stroke(thumb, self.rest_thumb)
+        return 0.0
+
+    def _stroke(self, thumb: float, goal: float) -> float:
+        """Velocity (rad/s) this step of a minimum-jerk thumb stroke to `goal` (planned anew
+        when the goal changes), peaking at `click_speed`."""
+        stroke = self._thumb_stroke
+        if stroke is None or float(stroke.goal[0]) != goal:
+            duration = MINIMUM_JERK_PEAK * abs(goal - thumb) / self.config.click_speed
+            n_steps = max(1, int(np.ceil(duration / self.dt - 1e-9)))
+            stroke = self._thumb_stroke = _Submovement(np.array([thumb]), np.array([goal]), n_steps)
+        if stroke.done:
+            return 0.0
+        velocity = float(stroke.position(stroke.k + 1)[0] - stroke.position(stroke.k)[0]) / self.dt
+        stroke.k += 1
+        return velocity
 
     def _held_seen(self, obs: np.ndarray) -> bool:
         return bool(obs[self.reader.index["task_held"]] > 0.5)

@@ -47,8 +47,6 @@ class FeatureConfig:
     """Largest RMS distance (pixels) of the midpoints from the fitted line."""
     max_angle_change: float = 0.45
     """Largest angle (rad) between the predicted and measured link directions."""
-    tip_profile_points: int = 41
-    """Samples along the tip search line."""
     tip_lateral: tuple[float, ...] = (-0.4, 0.0, 0.4)
     """Lateral offsets (in projected radii) of the averaged tip search lines."""
 
@@ -71,22 +69,26 @@ class LinkMeasurements:
 
 @lru_cache(maxsize=16)
 def _grids(config: FeatureConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Constant sample grids of a config: axis fractions, normalised normal offsets, normalised
-    tip offsets, tip lateral offsets (cached: they are the same every frame)."""
+    """Constant sample grids of a config (cached: the same every frame): axis fractions,
+    normalised profile offsets, tip lateral offsets, and the tip lines' cap offsets (a line
+    at lateral offset λ r meets a round cap sqrt(1 - λ²) r beyond its centre)."""
+    lateral = np.asarray(config.tip_lateral, dtype=float)
     return (
         np.linspace(*config.axis_range, config.samples_per_link),
         np.linspace(-1.0, 1.0, config.profile_points),
-        np.linspace(-1.0, 1.0, config.tip_profile_points),
-        np.asarray(config.tip_lateral, dtype=float),
+        lateral,
+        np.sqrt(np.maximum(1.0 - lateral**2, 0.0)),
     )
 
 
 @lru_cache(maxsize=64)
-def _side_masks(n_rows: int, n_points: int) -> np.ndarray:
-    """Allowed samples of the stacked left/right boundary search, shape (2 n_rows, n_points)."""
+def _search_masks(n_link_rows: int, n_tips: int, n_points: int) -> np.ndarray:
+    """Allowed samples of the stacked edge search: link rows twice (left half, then right
+    half of each normal), then the tip rows (everywhere), shape (2 n_link_rows + n_tips, k)."""
     unit = np.linspace(-1.0, 1.0, n_points)
-    shape = (n_rows, n_points)
-    return np.concatenate([np.broadcast_to(unit < 0, shape), np.broadcast_to(unit > 0, shape)])
+    return np.concatenate([np.broadcast_to(unit < 0, (n_link_rows, n_points)),
+                           np.broadcast_to(unit > 0, (n_link_rows, n_points)),
+                           np.ones((n_tips, n_points), dtype=bool)])
 
 
 def _edge_threshold(gradient: np.ndarray, config: FeatureConfig) -> float:
@@ -101,12 +103,14 @@ OUTLIER_DISTANCE = 1.5
 
 
 def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Bilinear samples of a float32 image at (u, v) (any shape (..., k)). Outside the image
+    """Bilinear samples (float32) of a uint8 or float32 image at (u, v) (any shape (..., k)). Outside the image
     the border is replicated: a flat continuation holds no edge, so a profile that leaves
     the image finds nothing there rather than a false boundary at the image's rim."""
     coords = np.stack([u, v], axis=-1).astype(np.float32).reshape(-1, u.shape[-1], 2)
     values = cv2.remap(image, coords, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return values.reshape(u.shape)
+    # uint8 images are sampled as they are (converting a few thousand samples is cheaper
+    # than the whole image; the interpolated values round to whole grey levels).
+    return values.reshape(u.shape).astype(np.float32, copy=False)
 
 
 def _nearest_edges(gradient: np.ndarray, offsets: np.ndarray, expected: np.ndarray, allowed: np.ndarray,
@@ -134,58 +138,79 @@ def _nearest_edges(gradient: np.ndarray, offsets: np.ndarray, expected: np.ndarr
     return found, position, gradient[rows, inner]
 
 
-def detect_links(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_width: np.ndarray,
-                 config: FeatureConfig) -> LinkMeasurements:
-    """Measure link lines around their predicted image axes.
+def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_width: np.ndarray,
+                    tip_centre: np.ndarray, tip_direction: np.ndarray, tip_half_width: np.ndarray,
+                    config: FeatureConfig) -> tuple[LinkMeasurements, np.ndarray, np.ndarray]:
+    """Measure link lines and tip points around their predictions, in one sampling pass.
 
-    image : float32 (h, w). start, end : (n, 2) predicted pixel end points of each link's
-    axis. half_width : (n,) predicted projected radius (pixels).
+    image : uint8 or float32 (h, w).
+    start, end : (n, 2) predicted pixel end points of each link's axis; half_width : (n,) its
+        predicted projected radius (pixels).
+    tip_centre : (t, 2) predicted tip-centre pixels; tip_direction : (t, 2) unit image
+        direction of the finger's last link, pointing out of the finger; tip_half_width :
+        (t,) projected tip radius (the boundary is expected that far beyond the centre).
+    Returns (links, tip_found (t,), tip_point (t, 2)).
     """
-    n = len(start)
+    fractions, unit, lateral_unit, cap = _grids(config)
+    s, k = config.samples_per_link, config.profile_points
+    n, t, n_lat = len(start), len(tip_centre), len(lateral_unit)
+
+    # Link profiles: normals to the predicted axis at `s` points along it.
     axis = end - start
-    length = np.linalg.norm(axis, axis=1)
-    usable = length >= config.min_link_pixels
+    length = np.sqrt((axis**2).sum(axis=1))
     direction = axis / np.maximum(length, 1e-9)[:, None]
     normal = np.column_stack([-direction[:, 1], direction[:, 0]])
-
-    fractions, unit, _, _ = _grids(config)
     centres = start[:, None, :] + fractions[None, :, None] * axis[:, None, :]  # (n, s, 2)
     reach = half_width + config.search_margin  # (n,)
-    offsets = unit[None, :] * reach[:, None]  # (n, k) pixels along the normal
-    u = centres[:, :, None, 0] + offsets[:, None, :] * normal[:, None, None, 0]
-    v = centres[:, :, None, 1] + offsets[:, None, :] * normal[:, None, None, 1]
-    profiles = _sample(image, u, v)  # (n, s, k)
+    link_uv = centres[:, :, None, :] + (unit[None, :] * reach[:, None])[:, None, :, None] * normal[:, None, None, :]
 
-    m = n * config.samples_per_link
-    step = np.repeat(2 * reach / (config.profile_points - 1), config.samples_per_link)
-    flat = profiles.reshape(m, -1)
-    gradient = np.zeros_like(flat)
-    gradient[:, 1:-1] = (flat[:, 2:] - flat[:, :-2]) / (2 * step[:, None])
-    # Both boundaries in one search: the rows twice, left half then right half allowed.
-    # Edges are searched on normalised offsets so one offset vector serves every link.
-    hw = np.repeat(half_width / reach, config.samples_per_link)
-    sides = _side_masks(m, len(unit))
-    found2, pos2, sign2 = _nearest_edges(np.concatenate([gradient, gradient]), unit, np.concatenate([-hw, hw]),
-                                         sides, _edge_threshold(gradient, config))
-    reach_rep = np.repeat(reach, config.samples_per_link)
-    found_l, found_r = found2[:m], found2[m:]
-    pos_l, pos_r = pos2[:m] * reach_rep, pos2[m:] * reach_rep
+    # Tip profiles: lines along the finger at lateral offsets, each shifted so that its
+    # expected boundary sits at unit = 0 (then their average is unbiased).
+    tip_normal = np.column_stack([-tip_direction[:, 1], tip_direction[:, 0]])
+    tip_reach = tip_half_width + config.search_margin
+    along = cap[None, :, None] * tip_half_width[:, None, None] + unit[None, None, :] * tip_reach[:, None, None]
+    lateral = (lateral_unit[None, :] * tip_half_width[:, None])[:, :, None]
+    tip_uv = (tip_centre[:, None, None, :] + along[..., None] * tip_direction[:, None, None, :]
+              + lateral[..., None] * tip_normal[:, None, None, :])  # (t, l, k, 2)
+
+    coords = np.concatenate([link_uv.reshape(n * s, k, 2), tip_uv.reshape(t * n_lat, k, 2)])
+    profiles = _sample(image, coords[..., 0], coords[..., 1])  # (n s + t l, k)
+    steps = np.concatenate([np.repeat(reach, s), np.repeat(tip_reach, n_lat)]) * (2.0 / (k - 1))
+    gradient = np.zeros_like(profiles)
+    gradient[:, 1:-1] = (profiles[:, 2:] - profiles[:, :-2]) / (2 * steps[:, None])
+    link_grad = gradient[: n * s]
+    tip_grad = gradient[n * s:].reshape(t, n_lat, k).mean(axis=1)  # lateral lines averaged against noise
+
+    # One edge search for everything: each link row twice (its left then its right boundary,
+    # on normalised offsets so one offset vector serves every link), then the tips.
+    m = n * s
+    hw = np.repeat(half_width / reach, s)
+    found, pos, sign = _nearest_edges(np.concatenate([link_grad, link_grad, tip_grad]), unit,
+                                      np.concatenate([-hw, hw, np.zeros(t)]), _search_masks(m, t, k),
+                                      _edge_threshold(gradient, config))
+    reach_rep = np.repeat(reach, s)
+    pos_l, pos_r = pos[:m] * reach_rep, pos[m:2 * m] * reach_rep
     width = pos_r - pos_l
-    predicted = 2 * np.repeat(half_width, config.samples_per_link)
+    predicted = 2 * np.repeat(half_width, s)
     ok = (
-        found_l & found_r
-        & (np.sign(sign2[:m]) == -np.sign(sign2[m:]))
+        found[:m] & found[m:2 * m]
+        & (np.sign(sign[:m]) == -np.sign(sign[m:2 * m]))
         & (width > config.width_ratio[0] * predicted)
         & (width < config.width_ratio[1] * predicted)
-    )
-    mid_offset = 0.5 * (pos_l + pos_r)
-    midpoints = centres.reshape(m, 2) + mid_offset[:, None] * np.repeat(normal, config.samples_per_link, axis=0)
-    midpoints = midpoints.reshape(n, config.samples_per_link, 2)
-    ok = ok.reshape(n, config.samples_per_link)
-    found, line_normal, rho, line_dir = _fit_lines(midpoints, ok, direction, config)
-    found &= usable
-    return LinkMeasurements(found=found, normal=line_normal, rho=rho, direction=line_dir,
-                            midpoints=np.where(ok[..., None], midpoints, np.nan))
+    ).reshape(n, s)
+    midpoints = centres + (0.5 * (pos_l + pos_r)).reshape(n, s)[..., None] * normal[:, None, :]
+    line_found, line_normal, rho, line_dir = _fit_lines(midpoints, ok, direction, config)
+    links = LinkMeasurements(found=line_found & (length >= config.min_link_pixels), normal=line_normal, rho=rho,
+                             direction=line_dir, midpoints=np.where(ok[..., None], midpoints, np.nan))
+    tip_point = tip_centre + (pos[2 * m:] * tip_reach)[:, None] * tip_direction
+    return links, found[2 * m:], tip_point
+
+
+def detect_links(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_width: np.ndarray,
+                 config: FeatureConfig) -> LinkMeasurements:
+    """Measure link lines around their predicted image axes (see `detect_features`)."""
+    empty = np.zeros((0, 2))
+    return detect_features(image, start, end, half_width, empty, empty, np.zeros(0), config)[0]
 
 
 def _fit_lines(pts: np.ndarray, valid: np.ndarray, predicted_dir: np.ndarray, config: FeatureConfig
@@ -220,30 +245,8 @@ def _fit_lines(pts: np.ndarray, valid: np.ndarray, predicted_dir: np.ndarray, co
 
 def detect_tips(image: np.ndarray, centre: np.ndarray, direction: np.ndarray, half_width: np.ndarray,
                 config: FeatureConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Measure fingertip centres: the tip boundary searched along each finger's axis.
-
-    centre : (n, 2) predicted tip-centre pixels (on the measured axis where known).
-    direction : (n, 2) unit image direction of the last link, pointing out of the finger.
-    half_width : (n,) projected tip radius (pixels); the boundary is expected that far out.
-    Returns (found (n,), tip centre (n, 2))."""
-    n = len(centre)
-    normal = np.column_stack([-direction[:, 1], direction[:, 0]])
-    reach = half_width + config.search_margin
-    _, _, unit, lateral_unit = _grids(config)
-    # A line at lateral offset λ r meets the round cap sqrt(1 - λ²) r beyond the centre: each
-    # line is shifted so its expected boundary sits at unit = 0, and the average is unbiased.
-    cap = np.sqrt(np.maximum(1.0 - lateral_unit**2, 0.0))  # (l,)
-    along = (cap[None, :, None] * half_width[:, None, None]
-             + unit[None, None, :] * reach[:, None, None])  # (n, l, k) offsets from the centre
-    lateral = (lateral_unit[None, :] * half_width[:, None])[:, :, None]  # (n, l, 1)
-    u = centre[:, None, None, 0] + along * direction[:, None, None, 0] + lateral * normal[:, None, None, 0]
-    v = centre[:, None, None, 1] + along * direction[:, None, None, 1] + lateral * normal[:, None, None, 1]
-    profile = _sample(image, u, v).mean(axis=1)  # (n, k): lateral lines averaged against noise
-    step = (2 * reach / (config.tip_profile_points - 1))[:, None]
-    gradient = np.zeros_like(profile)
-    gradient[:, 1:-1] = (profile[:, 2:] - profile[:, :-2]) / (2 * step)
-    # unit = 0 is the predicted boundary, one projected radius beyond the tip centre.
-    found, pos, _ = _nearest_edges(gradient, unit, np.zeros(n), np.ones_like(gradient, dtype=bool),
-                                   _edge_threshold(gradient, config))
-    tip = centre + (pos * reach)[:, None] * direction
+    """Measure fingertip centres: the tip boundary searched along each finger's axis (see
+    `detect_features`). Returns (found (n,), tip centre (n, 2))."""
+    empty = np.zeros((0, 2))
+    _, found, tip = detect_features(image, empty, empty, np.zeros(0), centre, direction, half_width, config)
     return found, tip

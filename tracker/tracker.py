@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tracker.camera import Camera
-from tracker.features import FeatureConfig, LinkMeasurements, detect_links, detect_tips
+from tracker.features import FeatureConfig, detect_features
 from tracker.hand_model import HandModel
 
 
@@ -137,7 +137,8 @@ class Tracker:
 
     # ------------------------------------------------------------------ input checks
     def check_images(self, images: Sequence[np.ndarray]) -> list[np.ndarray]:
-        """The images as float32 arrays, or ValueError naming what was expected."""
+        """The images, validated (contiguous uint8, one per camera), or ValueError naming what
+        was expected."""
         if isinstance(images, np.ndarray) and images.ndim == 2:
             images = [images]
         if not isinstance(images, list | tuple | np.ndarray):
@@ -158,7 +159,7 @@ class Tracker:
                 raise ValueError(
                     f"camera {cam.name!r}: expected image shape ({cam.height}, {cam.width}), got {image.shape}"
                 )
-            out.append(image.astype(np.float32))
+            out.append(np.ascontiguousarray(image))
         return out
 
     # ------------------------------------------------------------------ the frame
@@ -235,7 +236,7 @@ class Tracker:
         return start, end, link_hw, uv[n2:], tip_hw, link_visible, tip_visible
 
     def measure(self, frames: list[np.ndarray], q: np.ndarray) -> tuple[list[Measurements], int]:
-        """Features measured around the prediction from state q in float32 images (one per
+        """Features measured around the prediction from state q in grey images (one per
         camera, as `check_images` returns them), and how many were predicted visible."""
         model, fcfg = self.model, self.config.features
         pose = model.forward(q)
@@ -244,16 +245,15 @@ class Tracker:
         measured, expected = [], 0
         for cam, image in zip(self.cameras, frames, strict=True):
             start, end, link_hw, tip_uv, tip_hw, link_visible, tip_visible = self._predict(points, cam)
-            links: LinkMeasurements = detect_links(image, start, end, link_hw, fcfg)
+            tip_dir = _unit(end[last] - start[last])
+            links, tip_found, tip_point = detect_features(image, start, end, link_hw, tip_uv, tip_dir, tip_hw, fcfg)
             link_ok = links.found & link_visible
-            # Tips: search along the last link's measured line where it was found, from the
-            # predicted tip moved onto that line.
+            # A tip lies on its finger's axis: where the last link's line was measured, the
+            # measured tip is moved onto it (the tip search itself fixes only the along-axis place).
             on_line = link_ok[last]
             normal, rho = links.normal[last], links.rho[last]
-            off = np.where(on_line, (normal * tip_uv).sum(axis=1) - rho, 0.0)
-            centre = tip_uv - off[:, None] * normal
-            direction = np.where(on_line[:, None], links.direction[last], _unit(end[last] - start[last]))
-            tip_found, tip_point = detect_tips(image, centre, direction, tip_hw, fcfg)
+            off = np.where(on_line, (normal * tip_point).sum(axis=1) - rho, 0.0)
+            tip_point = tip_point - off[:, None] * normal
             tip_ok = tip_found & tip_visible
             expected += int(link_visible.sum() + tip_visible.sum())
             idx = np.flatnonzero(link_ok)
