@@ -18,6 +18,7 @@ evaluations).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import pickle
 import zipfile
@@ -48,21 +49,22 @@ LEARNING_TASK = PointingConfig(trials_per_episode=6)
 6 trials an episode (shorter episodes: more resets from the start pose, quicker feedback)."""
 
 
-TRACKER_SAFE_SPEED = {"palm_x": 0.04, "palm_z": 0.04, "palm_ry": 0.3, "index_mcp": 0.45, "index_pip": 0.45,
-                      "index_dip": 0.45, "little_abd": 0.45, "thumb_abd": 1.2}
+TRACKER_SAFE_SPEED = {"palm_x": 0.04, "palm_z": 0.04, "palm_ry": 0.0, "index_mcp": 0.45, "index_pip": 0.0,
+                      "index_dip": 0.0, "little_abd": 0.0, "thumb_abd": 1.2}
 """Peak speeds (m/s, rad/s) a learned user moves at by default: what the DigitEyes tracker
 follows at the paper's 10 Hz camera (the scripted user's limits, `ScriptedUserConfig`:
-palm a few cm/s, index joints below ~0.6 rad/s; its clicks at 1.2 rad/s). Faster hands
-make the tracker lose the hand, and a policy trained with the ideal sensor at the env's
-full speed is useless through the tracker."""
+palm a few cm/s, index joints below ~0.6 rad/s, clicks at 1.2 rad/s). Faster hands make the
+tracker lose the hand, and a policy trained with the ideal sensor at the env's full speed
+is useless through the tracker. States the pointing task does not need (palm rotation,
+index pip and dip, the little finger) are held still (0), as the scripted user holds them."""
 
 
 @dataclass(frozen=True)
 class LearnedUserConfig:
     """What stands between a learned policy and the env: the user's perception and body.
 
-    Both are the user's, not the interface's, so they travel with the model (saved in its zip
-    as ``model.learned_user_config``) and `LearnedUser` applies them whatever env it acts in.
+    Both are the user's, not the interface's: they are stored with the model (its `UserView`
+    in the zip) and `LearnedUser` applies them whatever env it acts in.
     """
 
     relative_target: bool = True
@@ -72,33 +74,43 @@ class LearnedUserConfig:
     max_speed: tuple[tuple[str, float], ...] = tuple(TRACKER_SAFE_SPEED.items())
     """(state, peak speed) pairs: the policy's ±1 moves that state at this speed (m/s or
     rad/s), capped at the env's own maximum; states not named move at the env's maximum."""
+    click: bool = True
+    """The thumb's action channel triggers a click instead of moving the thumb: above
+    `click_trigger` (with the thumb at rest) the thumb abducts to `click_angle` at
+    `click_speed` and comes back (a ballistic motor program; the select button's press
+    threshold is 0.45 rad); meanwhile and at rest it is servoed by the program alone, and the
+    observation gets a 0/1 "clicking" entry. A click is then one decision, not seven steps of
+    consistent thumb velocity that exploration would have to find."""
+    click_trigger: float = 0.5
+    """Thumb action above which a click starts."""
+    click_angle: float = 0.6
+    """Thumb abduction a click goes to (rad)."""
+    click_speed: float = 1.2
+    """Thumb speed of a click (rad/s)."""
 
     def to_dict(self) -> dict[str, Any]:
-        return {"relative_target": self.relative_target, "max_speed": [list(p) for p in self.max_speed]}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any] | None) -> LearnedUserConfig:
-        """From `to_dict`; None (a model saved without one): the identity (raw obs, full speed)."""
-        if d is None:
-            return cls(relative_target=False, max_speed=())
-        return cls(relative_target=bool(d["relative_target"]), max_speed=tuple((str(n), float(v))
-                                                                             for n, v in d["max_speed"]))
+        return dataclasses.asdict(self)
 
 
 class UserView:
     """The transforms a `LearnedUserConfig` makes for one env: observation -> policy input and
-    policy output -> env action. Shared by the training wrapper (`UserViewWrapper`) and
-    `LearnedUser`, so both see exactly the same thing; stored with the model (`to_dict`), so
-    a saved user needs no env to act.
+    policy output -> env action (with the click program's state: call `reset` every episode).
+    Shared by the training wrapper (`UserViewWrapper`) and `LearnedUser`, so both see exactly
+    the same thing; stored with the model (`to_dict`), so a saved user needs no env to act.
 
-    action_scale: (n_actions,) factor from the policy's action to the env's (its user speed
-    over the env's maximum speed, per state). relative: (cursor indices (3), target indices (3),
-    radius index) in the env's observation, or None (no relative-target features).
+    Fields (all from `for_env`): action_scale (n_actions,): policy action -> env action factor
+    per state (user speed over env speed); relative: (cursor indices (3), target indices (3),
+    radius index) in the env's observation, or None; click: None, or a dict with the thumb's
+    action index, its observation index and limits (to read the angle back from the scaled
+    observation), rest angle, env speed, dt and the config's click settings.
     """
 
-    def __init__(self, action_scale: np.ndarray, relative: tuple[list[int], list[int], int] | None = None) -> None:
+    def __init__(self, action_scale: np.ndarray, relative: tuple[list[int], list[int], int] | None = None,
+                 click: dict[str, float] | None = None) -> None:
         self.action_scale = np.asarray(action_scale, dtype=np.float32)
         self.relative = relative
+        self.click = click
+        self.reset()
 
     @classmethod
     def for_env(cls, env: gym.Env, config: LearnedUserConfig) -> UserView:
@@ -109,42 +121,78 @@ class UserView:
             relative = ([names.index(n) for n in ("cursor_x", "cursor_y", "cursor_z")],
                         [names.index(n) for n in ("task_target_x", "task_target_y", "task_target_z")],
                         names.index("task_target_radius"))
-        state_names = base.model.state_names
+        model = base.model
         limits = dict(config.max_speed)
-        unknown = set(limits) - set(state_names)
+        unknown = set(limits) - set(model.state_names)
         if unknown:
             raise ValueError(f"LearnedUserConfig.max_speed names unknown states {sorted(unknown)}; "
-                             f"the hand has {state_names}")
+                             f"the hand has {model.state_names}")
         env_speed = np.asarray(base.hand.max_speed, dtype=float)
-        wanted = np.array([limits.get(n, np.inf) for n in state_names])
-        return cls(np.minimum(wanted, env_speed) / env_speed, relative)
+        wanted = np.array([limits.get(n, np.inf) for n in model.state_names])
+        click = None
+        if config.click:
+            i = model.state_index("thumb_abd")
+            click = {"action_index": i, "obs_index": names.index("hand_thumb_abd"),
+                     "low": float(model.lower[i]), "high": float(model.upper[i]),
+                     "rest": float(model.start_state()[i]), "env_speed": float(env_speed[i]),
+                     "dt": float(base.dt), "trigger": config.click_trigger, "angle": config.click_angle,
+                     "speed": min(config.click_speed, float(env_speed[i]))}
+        return cls(np.minimum(wanted, env_speed) / env_speed, relative, click)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"action_scale": self.action_scale.tolist(), "relative": self.relative}
+        return {"action_scale": self.action_scale.tolist(), "relative": self.relative, "click": self.click}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> UserView:
         rel = d.get("relative")
-        return cls(np.asarray(d["action_scale"]), None if rel is None else (list(rel[0]), list(rel[1]), int(rel[2])))
+        return cls(np.asarray(d["action_scale"]), None if rel is None else (list(rel[0]), list(rel[1]), int(rel[2])),
+                   d.get("click"))
+
+    def reset(self) -> None:
+        """Start an episode: no click in progress."""
+        self.phase = "rest"  # rest | press | release
 
     def observation_space(self, space: spaces.Box) -> spaces.Box:
-        if self.relative is None:
-            return space
-        low = np.concatenate([space.low, [-0.5, -0.5, -0.5, 0.0]]).astype(np.float32)
-        high = np.concatenate([space.high, [0.5, 0.5, 0.5, 10.0]]).astype(np.float32)
-        return spaces.Box(low, high, dtype=np.float32)
+        low, high = [space.low], [space.high]
+        if self.relative is not None:
+            low.append(np.array([-0.5, -0.5, -0.5, 0.0]))
+            high.append(np.array([0.5, 0.5, 0.5, 10.0]))
+        if self.click is not None:
+            low.append(np.zeros(1))
+            high.append(np.ones(1))
+        return spaces.Box(np.concatenate(low).astype(np.float32), np.concatenate(high).astype(np.float32),
+                          dtype=np.float32)
 
     def observation(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
-        if self.relative is None:
-            return obs
-        cursor_i, target_i, radius_i = self.relative
-        rel = obs[target_i] - obs[cursor_i]
-        ratio = min(float(np.linalg.norm(rel)) / max(float(obs[radius_i]), 1e-6), 10.0)
-        return np.concatenate([obs, rel, [ratio]]).astype(np.float32)
+        parts = [obs]
+        if self.relative is not None:
+            cursor_i, target_i, radius_i = self.relative
+            rel = obs[target_i] - obs[cursor_i]
+            ratio = min(float(np.linalg.norm(rel)) / max(float(obs[radius_i]), 1e-6), 10.0)
+            parts.append(np.array([*rel, ratio], dtype=np.float32))
+        if self.click is not None:
+            parts.append(np.array([float(self.phase != "rest")], dtype=np.float32))
+        return np.concatenate(parts).astype(np.float32)
 
-    def action(self, action: np.ndarray) -> np.ndarray:
-        return (np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0) * self.action_scale).astype(np.float32)
+    def action(self, action: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """The env action for a policy action, given the env observation it was chosen on."""
+        a = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
+        out = a * self.action_scale
+        c = self.click
+        if c is not None:
+            scaled = float(np.asarray(obs, dtype=np.float64)[int(c["obs_index"])])
+            thumb = (c["low"] + c["high"]) / 2 + scaled * (c["high"] - c["low"]) / 2  # proprioception
+            if self.phase == "rest" and a[int(c["action_index"])] > c["trigger"]:
+                self.phase = "press"
+            if self.phase == "press" and thumb >= c["angle"] - 1e-6:
+                self.phase = "release"
+            if self.phase == "release" and thumb <= c["rest"] + 0.05:
+                self.phase = "rest"
+            goal = c["angle"] if self.phase == "press" else c["rest"]
+            velocity = np.clip((goal - thumb) / c["dt"], -c["speed"], c["speed"])
+            out[int(c["action_index"])] = velocity / c["env_speed"]
+        return out.astype(np.float32)
 
 
 class UserViewWrapper(gym.Wrapper):
@@ -158,10 +206,13 @@ class UserViewWrapper(gym.Wrapper):
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict]:
         obs, info = self.env.reset(**kwargs)
+        self.view.reset()
+        self._obs = obs
         return self.view.observation(obs), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        obs, reward, terminated, truncated, info = self.env.step(self.view.action(action))
+        obs, reward, terminated, truncated, info = self.env.step(self.view.action(action, self._obs))
+        self._obs = obs
         return self.view.observation(obs), reward, terminated, truncated, info
 
 
@@ -405,11 +456,12 @@ class LearnedUser:
 
     def reset(self, obs: np.ndarray, info: dict) -> None:
         self._state = None
+        self.view.reset()
 
     def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
         action, self._state = self.model.predict(self.policy_input(obs), state=self._state,
                                                  deterministic=self.deterministic)
-        return self.view.action(np.asarray(action, dtype=np.float32).reshape(-1))
+        return self.view.action(np.asarray(action, dtype=np.float32).reshape(-1), obs)
 
 
 # ---------------------------------------------------------------------- evaluation

@@ -59,7 +59,7 @@ class ScriptedUserConfig:
     the target's diameter (or the goal tolerance's, carrying the sphere)."""
     min_movement_time: float = 0.3
     """Shortest submovement (s)."""
-    max_palm_speed: float = 0.04
+    max_palm_speed: float = 0.06
     """Peak palm speed a plan may reach (m/s, hand metres). A minimum-jerk movement of
     length L in time T peaks at 1.875·L/T, so T >= 1.875·L / max_palm_speed. The tracker
     follows the palm at a few cm/s at the paper's 10 Hz camera."""
@@ -89,7 +89,7 @@ class ScriptedUserConfig:
     click_max_angle: float = 0.85
     """If the display does not show the button down at `click_angle`, the thumb presses on up
     to this angle (rad) before giving up and releasing."""
-    click_speed: float = 1.2
+    click_speed: float = 1.5
     """Peak thumb speed of the minimum-jerk press and release strokes (rad/s)."""
     click_margin: float = 0.05
     """Releasing, the thumb goes back to within this of its rest angle (rad), well below the

@@ -15,8 +15,9 @@ Sections:
            floor of the tracker mode (render + Tracker.update alone on the same hand states).
            Targets: ideal >= 10,000 steps/s; the env adds <= 25% over the floor.
 
-The process pins itself to one CPU core and asks Mesa's llvmpipe for one thread, so the
-numbers read as "per core". Results go to OUT/bench.json (each section written as it ends).
+The process pins itself to one CPU core and asks Mesa's llvmpipe for one thread, and times
+with its own CPU time (`--wall` for wall time), so the numbers read as "per core" even while
+the machine is shared. Results go to OUT/bench.json (each section written as it ends).
 """
 
 from __future__ import annotations
@@ -41,16 +42,20 @@ from tracker import Camera, HandModel, Tracker
 
 SIZES = ((160, 120), (320, 240), (640, 480))
 
+clock = time.process_time
+"""The benchmark clock: CPU seconds of this process (all its threads). On a shared machine
+wall time mostly measures the neighbours; `--wall` switches to wall time."""
+
 
 def rate(step: Callable[[int], object], seconds: float, min_calls: int = 20) -> float:
     """Calls per second of step(i), after a warm-up, over at least `seconds`."""
     for i in range(5):
         step(i)
-    calls, start = 0, time.perf_counter()
-    while calls < min_calls or time.perf_counter() - start < seconds:
+    calls, start = 0, clock()
+    while calls < min_calls or clock() - start < seconds:
         step(calls)
         calls += 1
-    return calls / (time.perf_counter() - start)
+    return calls / (clock() - start)
 
 
 def trivial_scene_fps(width: int, height: int, seconds: float) -> float:
@@ -121,9 +126,9 @@ def _track_timed(model: HandModel, cameras: list[Camera], q0: np.ndarray, images
     trk = Tracker(model, cameras, q0)
     estimates, seconds, lost = [], [], []
     for frame in images:
-        start = time.perf_counter()
+        start = clock()
         estimates.append(trk.update(frame))
-        seconds.append(time.perf_counter() - start)
+        seconds.append(clock() - start)
         lost.append(trk.report is not None and trk.report.lost)
     return np.array(estimates), np.array(seconds), np.array(lost)
 
@@ -136,7 +141,7 @@ def _peer_timed(model: HandModel, cameras: list[Camera], q0: np.ndarray, images:
     q = model.clip(q0)
     estimates, seconds, nfev = [], [], []
     for images_now in images:
-        start = time.perf_counter()
+        start = clock()
         frames = trk.check_images(images_now)
         measured, _ = trk.measure(frames, q)
 
@@ -150,7 +155,7 @@ def _peer_timed(model: HandModel, cameras: list[Camera], q0: np.ndarray, images:
             nfev.append(solution.nfev + (solution.njev or 0) * model.n_states)
         else:
             nfev.append(0)
-        seconds.append(time.perf_counter() - start)
+        seconds.append(clock() - start)
         estimates.append(q.copy())
     return np.array(estimates), np.array(seconds), np.array(nfev)
 
@@ -169,8 +174,8 @@ def bench_tracker(seconds: float, seed: int) -> dict:
             rig.close()
         _track_timed(model, cameras, truth[0], images[:5])  # warm-up
         # The tracker is deterministic: repeats only lengthen the timing window.
-        per_frame, repeats, start = np.zeros(len(images)), 0, time.perf_counter()
-        while repeats == 0 or time.perf_counter() - start < seconds:
+        per_frame, repeats, start = np.zeros(len(images)), 0, clock()
+        while repeats == 0 or clock() - start < seconds:
             estimate, dt, lost = _track_timed(model, cameras, truth[0], images)
             per_frame += dt
             repeats += 1
@@ -253,13 +258,13 @@ def _env_steps_per_s(sensor: str, actions: np.ndarray, seed: int) -> tuple[float
     env = gym.make(ENV_ID, sensor=sensor)
     env.reset(seed=seed)
     states = []
-    start = time.perf_counter()
+    start = clock()
     for action in actions:
         _, _, terminated, truncated, info = env.step(action)
         states.append(info["hand_true"])
         if terminated or truncated:
             env.reset()
-    elapsed = time.perf_counter() - start
+    elapsed = clock() - start
     env.close()
     return len(actions) / elapsed, np.array(states)
 
@@ -277,10 +282,10 @@ def bench_env(seconds: float, seed: int) -> dict:
     tracker_rate, states = _env_steps_per_s("tracker", actions, seed)
     rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=seed)
     trk = Tracker(rig.model, rig.cameras, rig.model.start_state())
-    start = time.perf_counter()
+    start = clock()
     for q in states:
         trk.update(rig.render(q))
-    floor_rate = len(states) / (time.perf_counter() - start)
+    floor_rate = len(states) / (clock() - start)
     rig.close()
     return {"env": ENV_ID, "ideal_steps_per_s": ideal_rate, "tracker_steps_per_s": tracker_rate,
             "floor_render_plus_tracker_per_s": floor_rate, "tracker_overhead": floor_rate / tracker_rate - 1.0,
@@ -307,7 +312,11 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=1.5, help="timing window per measurement")
     parser.add_argument("--seed", type=int, default=0, help="seed of the benchmark states")
     parser.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
+    parser.add_argument("--wall", action="store_true", help="time with the wall clock instead of CPU time")
     args = parser.parse_args()
+    if args.wall:
+        global clock
+        clock = time.perf_counter
     if not args.all_cores and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     args.out.mkdir(parents=True, exist_ok=True)

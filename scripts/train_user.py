@@ -96,6 +96,8 @@ class Args:
     """Give the policy the target relative to the cursor and distance / radius (agents.learned.LearnedUserConfig)."""
     full_speed: bool = False
     """Let the policy move the hand at the env's full speeds, not at TRACKER_SAFE_SPEED (which the tracker follows)."""
+    click: bool = True
+    """The policy's thumb channel triggers a ballistic click (agents.learned.LearnedUserConfig.click)."""
     normalize: bool = True
     """Wrap the envs in VecNormalize (running mean/std of observations and of returns)."""
     learning_rate: float = 3e-4
@@ -241,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     #    policy sees and moves through the user's view (relative target, tracker-safe speeds)
     task = dataclasses.replace(LEARNING_TASK, trials_per_episode=args.trials_per_episode)
     env_kwargs = dict(sensor=args.sensor, task=task, mapping=args.mapping, control_hz=args.control_hz)
-    user_config = LearnedUserConfig(relative_target=args.relative_target,
+    user_config = LearnedUserConfig(relative_target=args.relative_target, click=args.click,
                                     **({"max_speed": ()} if args.full_speed else {}))
     train_env: VecEnv = make_vec_env(args.env, args.n_envs, seed=args.seed, vec_env=args.vec_env,
                                      monitor_dir=str(out / "monitor"), user=user_config, **env_kwargs)

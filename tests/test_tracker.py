@@ -308,3 +308,20 @@ def test_update_keeps_states_in_limits_and_unit_quaternion(rig_name: str, rigs) 
         assert rep.iterations <= trk.config.iterations * trk.config.detection_passes
         assert rep.features_expected >= 0 and np.isfinite(rep.step_norm)
         assert len(rep.links_found) == len(r.cameras) == len(rep.tips_found)
+
+
+@pytest.mark.parametrize("rig_name", ["mouse", "full-stereo"])
+def test_fused_projection_equals_the_camera_model(rig_name: str) -> None:
+    """The tracker's inner-loop projection is Camera.project and Camera.pixel_jacobian fused."""
+    from tracker.tracker import _project
+
+    r = digiteyes_env.rig(rig_name)
+    model = r.model
+    q = model.start_state()
+    pose = model.forward(q)
+    points = model.tips(pose)
+    dp = model.point_jacobian(q, pose, np.arange(len(model.chains)), model.tip_frame, points)
+    for cam in r.cameras:
+        uv, duv = _project(cam, points, dp)
+        np.testing.assert_allclose(uv, cam.project(points), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(duv, cam.pixel_jacobian(cam.to_camera(points), dp), rtol=1e-12, atol=1e-9)

@@ -117,6 +117,9 @@ class Tracker:
         self._link_fractions = np.tile(fractions, model.n_links)
         self._link_of_point = np.repeat(np.arange(model.n_links), len(fractions))
         self._tip_radius = model.link_radius[model.tip_link]
+        # Residual points: link-axis points, then the tips; the DH frame that carries each.
+        self._point_chain = np.concatenate([model.link_chain[self._link_of_point], np.arange(len(model.chains))])
+        self._point_frame = np.concatenate([model.link_frame[self._link_of_point], model.tip_frame])
 
     def _make_stabiliser(self) -> np.ndarray:
         cfg, model = self.config, self.model
@@ -271,28 +274,21 @@ class Tracker:
         frac = self._link_fractions
         link_points = (1 - frac)[:, None] * segments[self._link_of_point, 0] + frac[:, None] * segments[
             self._link_of_point, 1]
-        tips = model.tips(pose)
-        points = np.concatenate([link_points, tips])
-        chain = np.concatenate([model.link_chain[self._link_of_point], np.arange(len(model.chains))])
-        frame = np.concatenate([model.link_frame[self._link_of_point], model.tip_frame])
-        dp = model.point_jacobian(q, pose, chain, frame, points) if with_jacobian else None
+        points = np.concatenate([link_points, model.tips(pose)])
+        dp = model.point_jacobian(q, pose, self._point_chain, self._point_frame, points) if with_jacobian else None
         n_per_link = len(self.config.link_points)
         n_link_pts = len(link_points)
         res_parts, jac_parts = [], []
         for cam, m in zip(self.cameras, measured, strict=True):
             rows = (m.link_index[:, None] * n_per_link + np.arange(n_per_link)[None, :]).ravel()
-            tip_rows = n_link_pts + m.tip_chain
-            sel = np.concatenate([rows, tip_rows])
-            in_cam = cam.to_camera(points[sel])
-            uv = cam.project_camera_points(in_cam)
+            sel = np.concatenate([rows, n_link_pts + m.tip_chain])
+            uv, duv = _project(cam, points[sel], None if dp is None else dp[sel])
             normal = np.repeat(m.normal, n_per_link, axis=0)
-            rho = np.repeat(m.rho, n_per_link)
             n_rows = len(rows)
-            link_res = (normal * uv[:n_rows]).sum(axis=1) - rho
+            link_res = (normal * uv[:n_rows]).sum(axis=1) - np.repeat(m.rho, n_per_link)
             tip_res = (uv[n_rows:] - m.tip_point) * self.config.tip_weight
             res_parts += [link_res, tip_res.ravel()]
-            if dp is not None:
-                duv = cam.pixel_jacobian(in_cam, dp[sel])  # (k, 2, n_states)
+            if duv is not None:  # eq. 8 for the links (normal · duv), eq. 7 for the tips
                 jac_parts += [np.einsum("na,nas->ns", normal, duv[:n_rows]),
                               duv[n_rows:].reshape(-1, model.n_states) * self.config.tip_weight]
         residual = np.concatenate(res_parts)
@@ -316,6 +312,27 @@ class Tracker:
         if not np.isfinite(step).all():
             return None
         return step, residual - jacobian @ step
+
+
+def _project(cam: Camera, points: np.ndarray, dp_world: np.ndarray | None
+             ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Pixels H[P] (n, 2) of world points in front of `cam` and, given dP/dq (n, 3, s), the
+    pixel Jacobians C·A·R·dP/dq (n, 2, s) of eq. 5–7: `Camera.project` and
+    `Camera.pixel_jacobian` fused, for the tracker's inner loop (tests pin them equal)."""
+    rotation, translation = cam.cam_from_world[:3, :3], cam.cam_from_world[:3, 3]
+    in_cam = points @ rotation.T + translation
+    scale = np.array([cam.alpha_u, cam.alpha_v])
+    dp_cam = None if dp_world is None else np.einsum("ab,nbs->nas", rotation, dp_world)
+    if cam.is_perspective:
+        inv_z = 1.0 / in_cam[:, 2:3]
+        ideal = in_cam[:, :2] * inv_z  # (X/Z, Y/Z)
+        uv = ideal * scale + (cam.u0, cam.v0)
+        if dp_cam is None:
+            return uv, None
+        duv = (dp_cam[:, :2, :] - ideal[:, :, None] * dp_cam[:, 2:3, :]) * (inv_z[:, :, None] * scale[None, :, None])
+        return uv, duv
+    uv = in_cam[:, :2] * scale + (cam.u0, cam.v0)
+    return uv, None if dp_cam is None else dp_cam[:, :2, :] * scale[None, :, None]
 
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
