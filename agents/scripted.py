@@ -61,8 +61,9 @@ class ScriptedUserConfig:
     """Shortest submovement (s)."""
     max_palm_speed: float = 0.06
     """Peak palm speed a plan may reach (m/s, hand metres). A minimum-jerk movement of
-    length L in time T peaks at 1.875·L/T, so T >= 1.875·L / max_palm_speed. The tracker
-    follows the palm at a few cm/s at the paper's 10 Hz camera."""
+    length L in time T peaks at 1.875·L/T, so T >= 1.875·L / max_palm_speed. At the
+    paper's 10 Hz camera the tracker followed palm moves peaking at 6 cm/s in pointing runs
+    (no track losses in 360 trials); faster users lose it more often."""
     max_finger_speed: float = 0.45
     """Peak index-joint speed a plan may reach (rad/s); the tracker loses the index finger
     above ~0.6 rad/s at 10 Hz."""
@@ -90,7 +91,9 @@ class ScriptedUserConfig:
     """If the display does not show the button down at `click_angle`, the thumb presses on up
     to this angle (rad) before giving up and releasing."""
     click_speed: float = 1.5
-    """Peak thumb speed of the minimum-jerk press and release strokes (rad/s)."""
+    """Peak thumb speed of the minimum-jerk press and release strokes (rad/s). Fast strokes
+    (constant 2 rad/s, or abrupt starts and stops) disturb the tracker's estimates of the
+    other fingers: the paper's thumb-to-height coupling."""
     click_margin: float = 0.05
     """Releasing, the thumb goes back to within this of its rest angle (rad), well below the
     button's release threshold."""
