@@ -22,7 +22,8 @@ Each reach is a sequence of submovements (Meyer et al. 1988; Woodworth's two com
 
 When a look finds the cursor inside the target (a margin inside its radius) on
 ``dwell_steps`` consecutive steps, the user clicks: the thumb abducts beyond the select
-button's press threshold (further if the display does not show the button down) and back.
+button's press threshold (further if the display does not show the button down) and back,
+in minimum-jerk strokes (abrupt thumb strokes make the tracker misjudge the other fingers).
 For the sphere task the same reach brings the cursor into the sphere, the thumb presses and
 holds (grab), the reach carries the sphere to the goal (aiming the cursor so that the
 sphere's centre lands on the goal's), and the thumb comes back (release).
@@ -252,7 +253,9 @@ class ScriptedUser:
     DigitEyes/SphereManipulation-v0 (on DigitEyes/Free-v0 it holds the hand still).
 
     env: the (wrapped) env it acts in, read once for the layout of its observation, the
-    interface mapping's gains, the hand model, the hand's maximum speeds and the time step.
+    interface mapping's gains and button thresholds, the hand model, the hand's maximum
+    speeds, the time step and (sphere task) the sizes of the sphere and the goal, which the
+    display shows. Per step it reads only the observation, never ``info``.
     seed: of the user's own noise (perception, planning, motor).
 
     Counters for bookkeeping: `submovements` (planned for the current target), `clicks`.

@@ -16,8 +16,8 @@ DigitEyes tracker -> mapping, or the ideal sensor):
   by a band-limited random hand motion (palm x, palm z and index height at once: sums of
   sinusoids of random phase between 0.1 and 1 Hz, small and slow enough for the tracker to follow);
   the lag of the cursor (``info["cursor"]``) behind the cursor the unfiltered mapping gives
-  for the true hand is estimated by cross-correlation (`tasks.metrics.latency_from_signals`,
-  3 channels, sub-sample parabola refinement). This is the end-to-end latency: camera rate,
+  for the true hand is estimated by cross-correlating their first differences
+  (`tasks.metrics.latency_from_signals`, 3 channels, sub-sample parabola refinement). This is the end-to-end latency: camera rate,
   processing delay, tracker lag and cursor filter together. ``latency_sensor_s`` is the lag
   behind ``info["cursor_true"]`` (the same mapping, filter included, on the true hand): the
   sensor's share alone.
@@ -214,16 +214,21 @@ class HandDriver:
                                                          ("palm_x", "palm_z", "index_mcp", "thumb_abd"))
         self.rest = m.start_state()
         mcp = np.linspace(-0.95, -0.3, 131)  # fingertip well above the table, well inside the limits
-        heights = np.array([self.nominal.raw_cursor(self._with(self.rest, index_mcp=v))[1] for v in mcp])
+        heights = []
+        for v in mcp:
+            q = self.rest.copy()
+            q[self.i_mcp] = v
+            heights.append(self.nominal.raw_cursor(q)[1])
+        heights = np.array(heights)
         order = np.argsort(heights)
         if not np.all(np.diff(heights[order]) > 0):
             raise RuntimeError("cursor height is not monotone in index_mcp: cannot invert the mapping")
         self._y_grid, self._mcp_grid = heights[order], mcp[order]
         ws = self.scaling.workspace
-        c, g = self.scaling, self.scaling.gain
+        c = self.scaling
         reach_x = [c.gain * c.palm_gain[0] * (v - c.palm_centre[0]) + ws.centre[0]
                    for v in (m.lower[self.i_x], m.upper[self.i_x])]
-        reach_z = [g * c.palm_gain[1] * (v - c.palm_centre[1]) + ws.centre[2]
+        reach_z = [c.gain * c.palm_gain[1] * (v - c.palm_centre[1]) + ws.centre[2]
                    for v in (m.lower[self.i_z], m.upper[self.i_z])]
         reach = np.array([sorted(reach_x), [self._y_grid[0], self._y_grid[-1]], sorted(reach_z)])
         inner = np.stack([np.asarray(ws.low) + 0.02, np.asarray(ws.high) - 0.02], axis=1)
@@ -232,16 +237,6 @@ class HandDriver:
         """Centre (3,) of the intended-cursor box every path stays in (display m)."""
         self.half_range = (high - low) / 2
         """Half sizes (3,) of that box: the hand can reach it and the cursor is not clipped there."""
-
-    @staticmethod
-    def _with(q: np.ndarray, **values: float) -> np.ndarray:
-        from tracker import HandModel
-
-        out = q.copy()
-        names = HandModel.mouse().state_names
-        for name, v in values.items():
-            out[names.index(name)] = v
-        return out
 
     def nominal_cursor(self, q: np.ndarray) -> np.ndarray:
         """The intended cursor (3,) of a hand state: the mapping without coupling, filter, clipping."""
@@ -386,7 +381,8 @@ def measure_noise(env: gym.Env, seed: int, seconds: float = 20.0, settle: float 
     cursor = rec["cursor"][keep]
     sd_in, sd_out = np.std(u, axis=0, ddof=1), np.std(cursor, axis=0, ddof=1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(sd_in > 1e-12, sd_out / np.where(sd_in > 1e-12, sd_in, 1.0), np.nan)
+        still = sd_in <= 1e-9  # below a nanometre: the estimate does not jitter (rounding only)
+        ratio = np.where(still, np.nan, sd_out / np.where(still, 1.0, sd_in))
     return {"noise_amplification": ratio, "jitter_mm": 1000.0 * sd_out}
 
 

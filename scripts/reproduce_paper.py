@@ -58,7 +58,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--sensor", choices=("tracker", "ideal"), default="tracker",
                         help="tracker: render and track (the paper); ideal: the true state")
     parser.add_argument("--image-noise", type=float, default=2.0, help="camera sensor noise (grey levels)")
-    parser.add_argument("--mapping", default="plain", help="interface mapping preset (default: the paper's plain scaling)")
+    parser.add_argument("--mapping", default="plain",
+                        help="interface mapping preset (default: the paper's plain scaling)")
     parser.add_argument("--no-figures", action="store_true", help="skip the figures (frames.csv and summary.json only)")
     args = parser.parse_args(argv)
     if args.frames < 2:
@@ -181,10 +182,11 @@ def summarise(c: dict[str, np.ndarray], state_names: tuple[str, ...], elapsed: f
 
     # The coupling the paper saw: "The largest coupling error occurs around frame 150 when the
     # pole height drops as the thumb is actuated." Reference: the frame the thumb starts.
+    summary["coupling_thumb"] = None  # None: the run is too short to reach the phase
     w = _window(n, THUMB_WINDOW)
     if w is not None:
         dt = float(np.median(np.diff(c["time"]))) if n > 1 else 0.1
-        ref = min(int(round(THUMB_EVENT[0] / dt)), n - 1)
+        ref = min(round(THUMB_EVENT[0] / dt), n - 1)
         win = slice(ref, w.stop)
         coupling = {"frames": [ref, w.stop]}
         if win.stop - win.start >= 3:
@@ -205,7 +207,7 @@ def summarise(c: dict[str, np.ndarray], state_names: tuple[str, ...], elapsed: f
     # Noise amplification. (a) The still-finger segment: the true index (so the true height)
     # does not move, whatever the estimate's jitter is there is noise, before and after the
     # mapping's scaling. (b) Over the whole run: cursor errors against hand-state errors.
-    noise: dict = {}
+    noise: dict = {"still_finger": None}
     w = _window(n, STILL_FINGER)
     if w is not None:
         tip_err = c["est_tip_height"][w] - c["true_tip_height"][w]
@@ -228,6 +230,7 @@ def summarise(c: dict[str, np.ndarray], state_names: tuple[str, ...], elapsed: f
 
     # Decoupling: cursor (x, height, z) changes per true hand (palm x, tip height, palm z)
     # change over 10-frame segments; the true mapping is diagonal (the gains).
+    summary["decoupling"] = None
     starts = np.arange(0, n - 10, 10)
     if starts.size >= 4:
         segments = [(int(s), int(s) + 10) for s in starts]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -12,9 +14,13 @@ from stable_baselines3.common.vec_env import VecNormalize
 import digiteyes_env  # noqa: F401  (registers the envs)
 from agents.learned import (
     LEARNING_TASK,
+    TRACKER_SAFE_SPEED,
     LearnedUser,
+    LearnedUserConfig,
     TrialEvalCallback,
     TrialStats,
+    UserView,
+    attach_view,
     make_env,
     make_vec_env,
     run_episodes,
@@ -39,12 +45,15 @@ class RandomUser:
         return self.space.sample()
 
 
-def tiny_model(steps: int = 256, normalize: bool = True) -> tuple[PPO, VecNormalize | None]:
-    venv = make_vec_env(ENV_ID, 2, seed=3, sensor="ideal")
+def tiny_model(steps: int = 256, normalize: bool = True,
+               user: LearnedUserConfig | None = None) -> tuple[PPO, VecNormalize | None]:
+    venv = make_vec_env(ENV_ID, 2, seed=3, sensor="ideal", user=user)
     env = VecNormalize(venv, gamma=0.98) if normalize else venv
     model = PPO("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=1, seed=3, device="cpu",
                 policy_kwargs=dict(net_arch=[32, 32]))
     model.learn(steps)
+    if user is not None:
+        attach_view(model, venv.get_attr("view", [0])[0])
     return model, model.get_vec_normalize_env()
 
 
@@ -79,6 +88,67 @@ def test_learned_user_save_load_round_trip_gives_identical_actions(tmp_path) -> 
     loaded.save(tmp_path / "again" / "model.zip")
     again = LearnedUser.load(tmp_path / "again")
     np.testing.assert_array_equal(again.act(obs, {}), loaded.act(obs, {}))
+    env.close()
+
+
+def test_round_trip_with_the_user_view_along_a_rollout(tmp_path) -> None:
+    """Trained through the default view (features, speeds, click program: state), saved and
+    loaded, the user acts identically step by step along a whole episode."""
+    torch.set_num_threads(1)
+    model, normalizer = tiny_model(user=LearnedUserConfig(click_trigger=0.0))
+    user = LearnedUser(model, normalizer)
+    assert user.view.click is not None and user.view.relative is not None
+    user.save(tmp_path / "model.zip")
+    loaded = LearnedUser.load(tmp_path / "model.zip")
+    env = gym.make(ENV_ID, sensor="ideal", task=LEARNING_TASK)
+    obs, info = env.reset(seed=4)
+    user.reset(obs, info)
+    loaded.reset(obs, info)
+    phases = set()
+    for _ in range(100):
+        a = user.act(obs, info)
+        np.testing.assert_array_equal(a, loaded.act(obs, info))
+        phases.add(loaded.view.phase)
+        obs, _, terminated, truncated, info = env.step(a)
+        if terminated or truncated:
+            break
+    assert phases == {"rest", "press", "release"}  # the click program ran, and ran the same
+    env.close()
+
+
+def test_user_view_features_speeds_and_click_program() -> None:
+    env = gym.make(ENV_ID, sensor="ideal", task=LEARNING_TASK)
+    view = UserView.for_env(env, LearnedUserConfig())
+    assert view.observation_space(env.observation_space).shape == (env.observation_space.shape[0] + 5,)
+    names = env.unwrapped.model.state_names
+    speeds = env.unwrapped.hand.max_speed
+    for name, speed in TRACKER_SAFE_SPEED.items():
+        if name != "thumb_abd":  # the click program drives the thumb
+            assert view.action_scale[names.index(name)] == pytest.approx(min(speed, speeds[names.index(name)])
+                                                                         / speeds[names.index(name)])
+    again = UserView.from_dict(json.loads(json.dumps(view.to_dict())))  # plain JSON: stored in the zip
+    np.testing.assert_array_equal(again.action_scale, view.action_scale)
+
+    obs, info = env.reset(seed=0)
+    features = view.observation(obs)
+    rel = obs[5:8] - obs[0:3]
+    np.testing.assert_allclose(features[-5:-2], rel, rtol=1e-6)
+    assert features[-2] == pytest.approx(min(np.linalg.norm(rel) / obs[8], 10.0), rel=1e-5)
+    assert features[-1] == 0.0
+
+    thumb = names.index("thumb_abd")
+    trigger = np.zeros(8, dtype=np.float32)
+    trigger[thumb] = 1.0
+    pressed_at, selections = None, 0
+    for k in range(20):
+        a = view.action(trigger, obs)  # keep asking: one click at a time, then another
+        assert np.all(np.abs(a) <= 1.0)
+        obs, _, _, _, info = env.step(a)
+        selections += "trial" in info
+        if pressed_at is None and info["buttons"][0]:
+            pressed_at = k
+    assert pressed_at == 3  # 0 -> 0.48 rad at 1.2 rad/s: the fourth step crosses the 0.45 press threshold
+    assert selections == 2  # two whole clicks (press 5 steps, release 5, then the next) in 20 steps
     env.close()
 
 
@@ -125,22 +195,27 @@ def test_make_env_is_monitored_and_seeded() -> None:
 
 @pytest.mark.slow
 def test_short_ppo_run_beats_a_random_user() -> None:
-    """~25 s: 30k steps of PPO with the ideal sensor must clearly out-score random actions."""
+    """~25 s: PPO with the ideal sensor, through the learned user's default view (relative
+    target, tracker-safe speeds, click trigger), must clearly out-score random actions."""
     torch.set_num_threads(1)
-    venv = VecNormalize(make_vec_env(ENV_ID, 8, seed=11, sensor="ideal"), gamma=0.98)
+    venv = VecNormalize(make_vec_env(ENV_ID, 8, seed=11, sensor="ideal", user=LearnedUserConfig()), gamma=0.98)
     model = PPO("MlpPolicy", venv, n_steps=256, batch_size=256, n_epochs=10, gamma=0.98, learning_rate=3e-4,
                 seed=11, device="cpu", policy_kwargs=dict(net_arch=[64, 64], log_std_init=-0.5))
-    model.learn(30_000)
+    model.learn(STEPS)
+    attach_view(model, venv.get_attr("view", [0])[0])
     learned = LearnedUser(model, model.get_vec_normalize_env())
     env = gym.make(ENV_ID, sensor="ideal", task=LEARNING_TASK)
     learned_result = run_episodes(learned, env, 8, seed=1000)
     random_result = run_episodes(RandomUser(env, 0), env, 8, seed=1000)
     learned_mean = float(np.mean(learned_result["episode_rewards"]))
     random_mean = float(np.mean(random_result["episode_rewards"]))
+    print(f"learned {learned_mean:.2f}, random {random_mean:.2f}")
     assert learned_mean > random_mean + MARGIN, (learned_mean, random_mean)
     env.close()
 
 
-MARGIN = 3.0
+STEPS = 30_000
+"""PPO steps of the learning test (8 envs)."""
+MARGIN = 5.0
 """Episode reward margin over the random user (6 trials; each miss/timeout costs 1, each
 hit earns 1, and progress towards the targets earns 10 per metre)."""

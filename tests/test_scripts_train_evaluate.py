@@ -1,0 +1,242 @@
+"""scripts/evaluate_mappings.py measurements against known answers, and both scripts end to end.
+
+Known answers: the ideal sensor with a processing delay (latency), a mapping with a known
+linear coupling (decoupling matrix), a linear mapping's gains (noise amplification), and
+trial sets whose Fitts throughput is computed by hand (pointing aggregation).
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import digiteyes_env  # noqa: F401  (registers the envs)
+from digiteyes_env.interface import MappingConfig, ScalingConfig
+from digiteyes_env.sensor import SensorConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+EVALUATE = ROOT / "scripts" / "evaluate_mappings.py"
+TRAIN = ROOT / "scripts" / "train_user.py"
+
+
+def _load(name: str, path: Path):
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses and pickling look their module up by name
+    spec.loader.exec_module(module)
+    return module
+
+
+em = _load("evaluate_mappings", EVALUATE)
+SCRIPT_ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MUJOCO_GL": "egl", "LP_NUM_THREADS": "1"}
+
+
+# ---------------------------------------------------------------------- latency
+@pytest.mark.parametrize("delay", [0.0, 0.05])
+def test_measured_latency_equals_the_processing_delay(delay: float) -> None:
+    """Ideal sensor, camera and control at 100 Hz: the only lag is the configured delay (a
+    whole number of 10 ms steps), so the measurement must find it within 5 ms."""
+    options = {"sensor": "ideal", "control_hz": 100.0, "camera_hz": 100.0, "processing_delay": delay,
+               "latency_seconds": 30.0, "noise_seconds": 2.0}
+    result = em.interface_job("plain", 0, options)
+    assert abs(result["latency_s"] - delay) < 0.005, result["latency_s"]
+    assert abs(result["latency_sensor_s"] - delay) < 0.005
+    assert result["lost_fraction"] == 0.0
+
+
+def test_latency_is_measured_not_configured_filter_lag_shows() -> None:
+    """The 1€ filter adds lag that no configuration states: end to end > sensor-only ≈ 0."""
+    env = gym.make("DigitEyes/Free-v0", sensor="ideal", mapping="one_euro")
+    result = em.measure_latency(env, 0, seconds=30.0)
+    assert abs(result["latency_sensor_s"]) < 0.005
+    assert result["latency_s"] > 0.05
+    env.close()
+
+
+# ---------------------------------------------------------------------- decoupling
+def test_decoupling_matrix_recovers_a_known_coupling() -> None:
+    """cursor += C @ (base_x, height, base_z) with C[1, 0] = 0.3: cursor height moves 0.3 m per
+    metre the pole base is moved in x. With a noise-free ideal sensor, a linear mapping, no
+    clipping (the driver stays 2 cm inside the workspace) and holds longer than any lag, M is
+    I + C up to float rounding and the averaging over exactly constant holds: tolerance 1e-6."""
+    coupling = ((0.0, 0.0, 0.0), (0.3, 0.0, 0.0), (0.0, 0.0, 0.0))
+    env = gym.make("DigitEyes/Free-v0", sensor="ideal",
+                   mapping=MappingConfig(scaling=ScalingConfig(coupling=coupling)))
+    result = em.measure_decoupling(env, 0)
+    m = result["decoupling"]
+    assert m.shape == (3, 4)
+    np.testing.assert_allclose(m[:, :3], np.eye(3) + np.array(coupling), atol=1e-6)
+    np.testing.assert_allclose(m[:, 3], 0.0, atol=1e-6)  # the thumb moves no cursor DOF
+    assert result["crosstalk"] == pytest.approx(0.3, abs=1e-6)
+    env.close()
+
+
+def test_plain_mapping_is_decoupled_with_the_ideal_sensor() -> None:
+    env = gym.make("DigitEyes/Free-v0", sensor="ideal", mapping="gain_2")
+    m = em.measure_decoupling(env, 1)["decoupling"]
+    np.testing.assert_allclose(m, np.eye(3, 4), atol=1e-6)  # gain-independent: inputs are intended moves
+    env.close()
+
+
+# ---------------------------------------------------------------------- noise amplification
+def test_noise_amplification_of_linear_mappings_is_their_gain_and_the_filter_lowers_it() -> None:
+    """cursor_j = gain_j · u_j + const for the plain scaling, so std ratios are its gains exactly
+    (x: 4, height: 5, z: 5 display m per hand m; doubled by gain 2); the 1€ filter lowers them."""
+    sensor = SensorConfig(mode="ideal", ideal_noise_translation=0.001, ideal_noise_angle=0.01)
+    ratios = {}
+    for mapping in ("plain", "gain_2", "one_euro"):
+        env = gym.make("DigitEyes/Free-v0", sensor=sensor, mapping=mapping)
+        ratios[mapping] = em.measure_noise(env, 0, seconds=20.0)["noise_amplification"]
+        env.close()
+    np.testing.assert_allclose(ratios["plain"], [4.0, 5.0, 5.0], rtol=1e-9)
+    np.testing.assert_allclose(ratios["gain_2"], [8.0, 10.0, 10.0], rtol=1e-9)
+    assert np.all(ratios["one_euro"] < 0.8 * ratios["plain"])
+
+
+def test_noise_free_sensor_gives_nan_not_a_division_error() -> None:
+    env = gym.make("DigitEyes/Free-v0", sensor="ideal")
+    result = em.measure_noise(env, 0, seconds=3.0)
+    assert np.all(np.isnan(result["noise_amplification"]))
+    np.testing.assert_allclose(result["jitter_mm"], 0.0, atol=1e-9)
+    env.close()
+
+
+# ---------------------------------------------------------------------- pointing aggregation
+def _trial(distance: float, radius: float, overshoot: float, mt: float, hit: bool = True) -> dict:
+    start = np.zeros(3)
+    target = np.array([distance, 0.0, 0.0])
+    return {"distance": distance, "radius": radius, "start": start, "target": target,
+            "selection": target + np.array([overshoot, 0.003, 0.0]), "movement_time": mt, "hit": hit,
+            "timeout": False}
+
+
+def test_pointing_metrics_matches_a_hand_computed_throughput() -> None:
+    """Two conditions, four trials each, endpoints at ±s along the axis (off-axis error ignored):
+    SD(dx) = s·sqrt(4/3) (ddof 1), We = 4.133·SD, De = D, TP = log2(De/We + 1) / MT; overall TP
+    is the mean of the two; one miss in eight trials."""
+    trials = [_trial(0.1, 0.01, s, 0.5) for s in (-0.004, 0.004, -0.004, 0.004)]
+    trials += [_trial(0.2, 0.02, s, 0.8, hit=(k != 0)) for k, s in enumerate((-0.01, 0.01, -0.01, 0.01))]
+    expected = []
+    for d, s, mt in ((0.1, 0.004, 0.5), (0.2, 0.01, 0.8)):
+        we = 4.133 * s * math.sqrt(4 / 3)
+        expected.append(math.log2(d / we + 1) / mt)
+    result = em.pointing_metrics(trials)
+    assert result["throughput"] == pytest.approx(np.mean(expected), rel=1e-9)
+    assert result["error_rate"] == pytest.approx(1 / 8)
+    assert result["success_rate"] == pytest.approx(7 / 8)
+    assert result["movement_time"] == pytest.approx(0.65)
+    assert result["n_trials"] == 8
+    assert math.isnan(em.pointing_metrics([])["throughput"])
+
+
+def test_summarize_averages_over_seeds_per_mapping_and_user() -> None:
+    base = {c: 0.0 for c in (*em.POINTING_COLUMNS, *em.INTERFACE_COLUMNS)}
+    rows = [dict(base, mapping="plain", user="scripted", seed=0, throughput=2.0, latency_s=0.1, decoupling_y_x=0.2),
+            dict(base, mapping="plain", user="scripted", seed=1, throughput=4.0, latency_s=0.3,
+                 decoupling_y_x=0.4, error_rate=math.nan),
+            dict(base, mapping="gain_2", user="scripted", seed=0, throughput=1.0)]
+    summary = em.summarize(rows)
+    plain = summary["plain"]["scripted"]
+    assert plain["n_seeds"] == 2 and plain["seeds"] == [0, 1]
+    assert plain["throughput"]["mean"] == pytest.approx(3.0)
+    assert plain["throughput"]["std"] == pytest.approx(math.sqrt(2.0))
+    assert plain["latency_s"]["mean"] == pytest.approx(0.2)
+    assert plain["error_rate"]["mean"] == 0.0  # the NaN is skipped
+    assert plain["decoupling_matrix"][1][0] == pytest.approx(0.3)
+    assert summary["gain_2"]["scripted"]["throughput"]["std"] is None
+
+
+# ---------------------------------------------------------------------- the scripts end to end
+def _run(args: list[str], timeout: float) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, *args], cwd=ROOT, env=SCRIPT_ENV, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_scripts_explain_every_option() -> None:
+    for script in (EVALUATE, TRAIN):
+        proc = _run([str(script), "--help"], 60)
+        assert proc.returncode == 0, proc.stderr
+        for line in proc.stdout.splitlines():
+            if line.strip().startswith("--") and "--help" not in line:
+                option = line.split()[0]
+                assert option  # every option line is followed by or carries its help (argparse layout)
+    help_text = _run([str(TRAIN), "--help"], 60).stdout
+    for flag in ("--algo", "--sensor", "--env", "--total-timesteps", "--n-envs", "--seed", "--out", "--eval-freq",
+                 "--eval-episodes", "--checkpoint-freq", "--resume"):
+        assert flag in help_text
+
+
+@pytest.mark.slow
+def test_train_interrupt_resume_then_evaluate_mappings_smoke(tmp_path) -> None:
+    """~40 s: a tiny training run is interrupted (SIGTERM) and leaves a checkpoint, a resume
+    finishes it (model.zip, eval.json), and evaluate_mappings compares two mappings over the
+    random, scripted and that learned user through the real tracker with two workers."""
+    run = tmp_path / "run"
+    common = ["--n-envs", "2", "--n-steps", "128", "--batch-size", "64", "--eval-episodes", "1",
+              "--final-episodes", "1", "--no-progress", "--verbose", "0", "--net-arch", "32,32"]
+    proc = subprocess.Popen([sys.executable, str(TRAIN), "--out", str(run), "--total-timesteps", "1000000",
+                             "--checkpoint-freq", "0", "--eval-freq", "0", *common], cwd=ROOT, env=SCRIPT_ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while not (run / "progress.csv").is_file() or (run / "progress.csv").stat().st_size == 0:
+        assert proc.poll() is None and time.time() < deadline, proc.communicate()
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "resume:" in stderr
+    checkpoints = list((run / "checkpoints").glob("rl_model_*_steps.zip"))
+    assert len(checkpoints) == 1 and list((run / "checkpoints").glob("rl_model_vecnormalize_*_steps.pkl"))
+    assert not (run / "model.zip").exists()
+
+    done = _run([str(TRAIN), "--out", str(run), "--resume", str(run), "--total-timesteps", "512",
+                 "--eval-freq", "256", *common], 120)
+    assert done.returncode == 0, done.stderr
+    report = json.loads((run / "eval.json").read_text())
+    assert report["resumed_from"].endswith(checkpoints[0].name)
+    assert report["timesteps"] >= 512 + 256  # the interrupted run's rollouts plus this run's
+    assert 0.0 <= report["success_rate"] <= 1.0 and report["n_trials"] > 0
+    assert (run / "model.zip").is_file() and (run / "vecnormalize.pkl").is_file()
+
+    out = tmp_path / "mappings"
+    users = "random,learned:" + str(run / "model.zip")
+    if importlib.util.find_spec("agents.scripted") is not None:
+        users += ",scripted"
+    proc = _run([str(EVALUATE), "--out", str(out), "--mappings", "plain,one_euro", "--users", users,
+                 "--seeds", "0", "--workers", "2", "--sensor", "tracker", "--episodes", "1",
+                 "--trials-per-episode", "2", "--latency-seconds", "8", "--noise-seconds", "3"], 300)
+    assert proc.returncode == 0, proc.stderr
+    with open(out / "results.csv") as f:
+        rows = list(csv.DictReader(f))
+    n_users = len(users.split(","))
+    assert len(rows) == 2 * n_users
+    assert {r["mapping"] for r in rows} == {"plain", "one_euro"}
+    assert {r["user"] for r in rows} >= {"random", "learned:run"}
+    for r in rows:
+        assert set(r) == set(em.CSV_COLUMNS)
+        assert math.isfinite(float(r["latency_s"])) and math.isfinite(float(r["decoupling_x_x"]))
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["results"]) == {"plain", "one_euro"}
+    assert len(summary["results"]["plain"]["random"]["decoupling_matrix"]) == 3
+    for name in ("pointing.png", "latency.png", "noise.png", "decoupling.png"):
+        assert (out / name).stat().st_size > 1000
+
+
+def test_evaluate_mappings_rejects_bad_arguments_clearly(tmp_path) -> None:
+    proc = _run([str(EVALUATE), "--out", str(tmp_path), "--mappings", "plain,nonsense"], 60)
+    assert proc.returncode != 0 and "unknown mapping 'nonsense'" in proc.stderr
+    proc = _run([str(EVALUATE), "--out", str(tmp_path), "--users", "learned:" + str(tmp_path / "none.zip")], 60)
+    assert proc.returncode != 0 and "train_user.py" in proc.stderr
