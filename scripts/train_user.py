@@ -71,7 +71,7 @@ class Args:
     trials_per_episode: int = LEARNING_TASK.trials_per_episode
     """Pointing trials per training episode (the task's other settings are the defaults)."""
     total_timesteps: int = 1_500_000
-    """Env steps to train in this run (with --resume: steps on top of the resumed model's)."""
+    """Env steps to train in this run (--resume: on top of the resumed model's; 0 with --resume: evaluate only)."""
     n_envs: int = 8
     """Parallel training envs."""
     vec_env: str = "dummy"
@@ -162,8 +162,10 @@ def parse_args(argv: list[str] | None = None) -> Args:
             choices = {"algo": sorted(ALGOS), "sensor": ["ideal", "tracker"], "vec_env": ["dummy", "subproc"]}
             parser.add_argument(flag, type=type(default), default=default, choices=choices.get(f.name), help=help_text)
     args = Args(**vars(parser.parse_args(argv)))
-    if args.total_timesteps < 1 or args.n_envs < 1 or args.eval_episodes < 1 or args.final_episodes < 0:
-        parser.error("--total-timesteps, --n-envs and --eval-episodes must be >= 1, --final-episodes >= 0")
+    if args.total_timesteps < 0 or args.n_envs < 1 or args.eval_episodes < 1 or args.final_episodes < 0:
+        parser.error("--n-envs and --eval-episodes must be >= 1, --total-timesteps and --final-episodes >= 0")
+    if args.total_timesteps == 0 and args.resume is None:
+        parser.error("--total-timesteps 0 (evaluate only) needs --resume PATH")
     return args
 
 
@@ -299,7 +301,8 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     start_steps, start = model.num_timesteps, time.perf_counter()
     try:
-        model.learn(args.total_timesteps, callback=CallbackList(callbacks), reset_num_timesteps=resume is None)
+        if args.total_timesteps > 0:
+            model.learn(args.total_timesteps, callback=CallbackList(callbacks), reset_num_timesteps=resume is None)
     except KeyboardInterrupt:
         path = save_checkpoint(model, out)
         done = model.num_timesteps - start_steps
