@@ -36,7 +36,7 @@ from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
-from tasks import PointingConfig
+from tasks import PointingConfig, SphereConfig
 
 ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 """Algorithms a learned user can be trained with, by their command-line name."""
@@ -256,7 +256,7 @@ def make_env(
     sensor: str = "ideal",
     seed: int = 0,
     rank: int = 0,
-    task: PointingConfig | None = LEARNING_TASK,
+    task: PointingConfig | SphereConfig | None = LEARNING_TASK,
     monitor_path: str | None = None,
     user: LearnedUserConfig | None = None,
     **env_kwargs: Any,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from tracker import HandModel
@@ -19,6 +21,15 @@ def table_clearance(model: HandModel, q: np.ndarray, links: np.ndarray | None = 
     return float((heights if links is None else heights[links]).min())
 
 
+@lru_cache(maxsize=8)
+def _flexion_masks(model: HandModel) -> tuple[np.ndarray, np.ndarray]:
+    """The PIP/DIP flexion states, and the links of the fingers that have them."""
+    flexion = np.array([n.endswith(("_pip", "_dip")) for n in model.state_names])
+    flexing = [c for c, chain in enumerate(model.chains)
+               if any(j.actuated and j.name in ("pip", "dip") for j in chain.joints)]
+    return flexion, np.isin(model.link_chain, flexing)
+
+
 def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6) -> np.ndarray:
     """q with the hand above the table (the table constraint): finger flexion scaled back
     (the mouse hand, whose palm rests on the table) or the palm raised (the full hand) until
@@ -31,9 +42,7 @@ def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6) -> 
         out = q.copy()
         out[model.state_index("palm_y")] += clearance - table_clearance(model, q)
         return model.clip(out)
-    flexion = np.array([n.endswith(("_pip", "_dip")) for n in model.state_names])
-    flexing = [c.name for c in model.chains if any(j.actuated and j.name in ("pip", "dip") for j in c.joints)]
-    links = np.isin(model.link_chain, [model.chain_names.index(n) for n in flexing])
+    flexion, links = _flexion_masks(model)
 
     def margin(keep: float) -> float:
         # Only the flexing fingers' distal link ends: resting fingers and finger bases sit on

@@ -17,8 +17,9 @@ DigitEyes tracker -> mapping, or the ideal sensor):
   sinusoids of random phase between 0.1 and 1 Hz, small and slow enough for the tracker to follow);
   the lag of the cursor (``info["cursor"]``) behind the cursor the unfiltered mapping gives
   for the true hand is estimated by cross-correlating their first differences
-  (`tasks.metrics.latency_from_signals`, 3 channels, sub-sample parabola refinement). This is the end-to-end latency: camera rate,
-  processing delay, tracker lag and cursor filter together. ``latency_sensor_s`` is the lag
+  (`tasks.metrics.latency_from_signals`, 3 channels, sub-sample parabola refinement). This
+  is the end-to-end latency: camera rate, processing delay, tracker lag and cursor filter
+  together. ``latency_sensor_s`` is the lag
   behind ``info["cursor_true"]`` (the same mapping, filter included, on the true hand): the
   sensor's share alone.
 - **decoupling matrix** M (3 × 4): the hand is moved in separate segments, one controlled

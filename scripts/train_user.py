@@ -243,7 +243,8 @@ def main(argv: list[str] | None = None) -> int:
 
     # -- envs: the env's own reward; Monitor (episode stats, hits, trials) inside every env; the
     #    policy sees and moves through the user's view (relative target, tracker-safe speeds)
-    task = dataclasses.replace(LEARNING_TASK, trials_per_episode=args.trials_per_episode)
+    task = dataclasses.replace(LEARNING_TASK, trials_per_episode=args.trials_per_episode) \
+        if "Pointing" in args.env else None  # other envs: their default task config
     env_kwargs = dict(sensor=args.sensor, task=task, mapping=args.mapping, control_hz=args.control_hz)
     user_config = LearnedUserConfig(relative_target=args.relative_target, click=args.click,
                                     **({"max_speed": ()} if args.full_speed else {}))
@@ -307,7 +308,8 @@ def main(argv: list[str] | None = None) -> int:
         path = save_checkpoint(model, out)
         done = model.num_timesteps - start_steps
         print(f"\ninterrupted after {done} steps; checkpoint {path}\nresume: python scripts/train_user.py "
-              f"--out {out} --sensor {args.sensor} --resume {out} --total-timesteps {args.total_timesteps - done}",
+              f"--out {out} --sensor {args.sensor} --resume {out} --total-timesteps {args.total_timesteps - done} "
+              "(and this run's other options)",
               file=sys.stderr)
         train_env.close()
         eval_env.close()
