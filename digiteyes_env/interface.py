@@ -128,7 +128,8 @@ class ScalingMapping:
 
     def __call__(self, q: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
         cursor = np.minimum(np.maximum(self.raw_cursor(q), self._low), self._high)
-        buttons = np.array([b(q[s]) for b, s in zip(self._buttons, self._button_states, strict=True)])
+        (thumb, little), (s_thumb, s_little) = self._buttons, self._button_states
+        buttons = np.array([thumb(q[s_thumb]), little(q[s_little])])
         return cursor, buttons
 
 

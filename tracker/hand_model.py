@@ -267,7 +267,9 @@ class HandModel:
 
         The last result is cached (the interface loop asks for the same state several times
         a step); callers must treat the returned arrays as read-only."""
-        q = self.check_state(q)
+        if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (self.n_states,)
+                and np.isfinite(q).all()):  # the fast path skips conversions, not the checks
+            q = self.check_state(q)
         key = q.tobytes()
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
