@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 import time
 from pathlib import Path
 
@@ -40,6 +39,7 @@ from tqdm import tqdm
 import digiteyes_env  # noqa: F401  (registers the envs)
 from agents.paper import FIGURE6_FRAMES, PAPER_FRAMES, PHASES, THUMB_EVENT, PaperUser, paper_motion
 from tasks.metrics import decoupling_matrix, noise_amplification, segment_deltas
+from tasks.records import json_ready
 
 POLE = ("base_x", "base_z", "height")
 """Pole states, as the paper's Fig. 10 names them (cursor x, z and y)."""
@@ -130,21 +130,6 @@ def run_loop(args: argparse.Namespace, out: Path) -> tuple[dict[str, np.ndarray]
 
 
 # ---------------------------------------------------------------------------- summary
-def _clean(x):
-    """JSON-ready: numpy to Python, non-finite floats to None."""
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_clean(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
-
-
 def _rms(a: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(a)))) if a.size else float("nan")
 
@@ -245,7 +230,7 @@ def summarise(c: dict[str, np.ndarray], state_names: tuple[str, ...], elapsed: f
                 out[kind] = None
         summary["decoupling"] = {"rows": ["cursor_x", "cursor_height", "cursor_z"],
                                  "columns": ["palm_x", "tip_height", "palm_z"], **out}
-    return _clean(summary)
+    return json_ready(summary)
 
 
 # ---------------------------------------------------------------------------- figures

@@ -38,6 +38,7 @@ from tqdm import tqdm
 import digiteyes_env  # noqa: F401  (registers the envs)
 from agents.scripted import ScriptedUser, ScriptedUserConfig
 from tasks import PointingConfig, fitts_analysis
+from tasks.records import json_ready
 
 TRIAL_CSV_FIELDS = (
     "trial", "episode", "index", "distance", "radius", "id_nominal",
@@ -164,21 +165,6 @@ def run_trials(args: argparse.Namespace, out: Path) -> tuple[list[dict], dict]:
     return records, stats
 
 
-def _clean(x):
-    """JSON-ready: numpy to Python, non-finite floats to None."""
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_clean(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
-
-
 def plot_mt_vs_ide(path: Path, analysis) -> None:
     import matplotlib
 
@@ -237,7 +223,7 @@ def main(argv: list[str] | None = None) -> dict:
         "lost_fraction": stats["lost_steps"] / max(stats["steps"], 1), **stats,
         "seconds": time.perf_counter() - started,
     }
-    summary = _clean(summary)
+    summary = json_ready(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     plot_mt_vs_ide(out / "mt_vs_ide.png", analysis)
     tp = summary["throughput"]
