@@ -9,11 +9,19 @@ for a scripted user::
     user.reset(obs, info)
     obs, reward, terminated, truncated, info = env.step(user.act(obs, info))
 
+Between the policy and the env stands the user's own perception and body
+(`LearnedUserConfig`, applied by a `UserView` that is saved inside the model zip): the
+target relative to the cursor as extra observations, peak hand speeds the DigitEyes tracker
+can follow (`TRACKER_SAFE_SPEED`), and clicks as one ballistic thumb program triggered by
+the policy's thumb channel. Without the last, PPO settles on never clicking (the thumb must
+travel 0.45 rad with consistent sign for several steps, which exploration does not find);
+without the speeds, a policy trained with the ideal sensor makes the tracker lose the hand.
+
 The rest are the pieces `scripts/train_user.py` builds its training on: `make_env` (one
-env factory with `Monitor` and `TrialStats`), `make_vec_env`, `LEARNING_TASK` (a pointing
-task suited to learning), `TrialEvalCallback` (SB3's `EvalCallback` recording the pointing
-success rate, hits / trials) and `run_episodes` (a User through a plain env, for final
-evaluations).
+env factory with `TrialStats`, `Monitor` and `UserViewWrapper`), `make_vec_env`,
+`LEARNING_TASK` (a pointing task suited to learning), `TrialEvalCallback` (SB3's
+`EvalCallback` recording the pointing success rate, hits / trials) and `run_episodes` (a
+User through a plain env, for final evaluations).
 """
 
 from __future__ import annotations

@@ -173,7 +173,7 @@ class MouseEnv(gym.Env):
             "buttons_true": self._buttons_true.copy(),
             "frame_fresh": reading.fresh,
             "capture_time": reading.capture_time,
-            "tracker": reading.diagnostics,
+            "tracker": dict(reading.diagnostics),
             "lost": bool(reading.diagnostics.get("lost", False)),
             "reward_terms": dict(reward_terms),
         }

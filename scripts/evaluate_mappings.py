@@ -530,7 +530,7 @@ def plot(summary: dict[str, Any], mappings: Sequence[str], users: Sequence[str],
 
 
 # ---------------------------------------------------------------------- command line
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", required=True, help="output folder (results.csv, summary.json, *.png)")
     p.add_argument("--mappings", default=",".join(MAPPING_PRESETS),
@@ -559,6 +559,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--noise-seconds", type=float, default=20.0,
                    help="length of the still-hand recording for noise amplification (s) (default: 20)")
     p.add_argument("--no-plots", action="store_true", help="skip the plots")
+    return p
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = build_parser()
     args = p.parse_args(argv)
     args.mapping_list = [m.strip() for m in args.mappings.split(",") if m.strip()]
     args.user_list = [u.strip() for u in args.users.split(",") if u.strip()]

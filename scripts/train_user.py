@@ -1,9 +1,14 @@
 """Train a simulated user of the 3D mouse with stable-baselines3 (PPO by default, or SAC).
 
-    python scripts/train_user.py --out runs/ppo_ideal                       # ideal sensor, fast
-    python scripts/train_user.py --out runs/ppo_tracker --sensor tracker \\
-        --resume runs/ppo_ideal/model.zip --n-envs 2 --total-timesteps 40000   # fine-tune on the tracker
-    python scripts/train_user.py --out runs/ppo_ideal --resume runs/ppo_ideal  # continue after an interruption
+    # ideal sensor: 300k steps, 8 envs (measured: 97.8% success, 150 s of training, 2 cores)
+    python scripts/train_user.py --out runs/ppo_ideal
+    # fine-tune it through the real tracker (measured: 94.2% success, 175 s of training)
+    python scripts/train_user.py --out runs/ppo_tracker --sensor tracker --resume runs/ppo_ideal/model.zip \
+        --n-envs 2 --vec-env subproc --total-timesteps 60000 --learning-rate 1e-4 --eval-freq 20000 \
+        --eval-episodes 5 --checkpoint-freq 20000 --final-episodes 20
+    # continue after an interruption (its message prints the command); evaluate only
+    python scripts/train_user.py --out runs/ppo_ideal --resume runs/ppo_ideal --total-timesteps 100000
+    python scripts/train_user.py --out runs/ppo_ideal_eval --sensor tracker --resume runs/ppo_ideal --total-timesteps 0
 
 Reads top to bottom: arguments -> envs (Monitor, optional VecNormalize) -> model (new or
 resumed) -> callbacks (periodic evaluation with the pointing success rate, checkpoints,
@@ -29,7 +34,6 @@ import importlib.util
 import inspect
 import json
 import os
-import re
 import signal
 import sys
 import time
@@ -70,7 +74,7 @@ class Args:
     """Interface mapping preset (digiteyes_env.interface.MAPPING_PRESETS)."""
     trials_per_episode: int = LEARNING_TASK.trials_per_episode
     """Pointing trials per training episode (the task's other settings are the defaults)."""
-    total_timesteps: int = 1_500_000
+    total_timesteps: int = 300_000
     """Env steps to train in this run (--resume: on top of the resumed model's; 0 with --resume: evaluate only)."""
     n_envs: int = 8
     """Parallel training envs."""
@@ -80,13 +84,13 @@ class Args:
     """Seed of the envs, the model and torch."""
     out: str = "runs/train_user"
     """Output folder (model, logs, checkpoints, eval.json)."""
-    eval_freq: int = 100_000
+    eval_freq: int = 50_000
     """Evaluate every this many env steps (all envs together); 0: never during training."""
     eval_episodes: int = 10
     """Episodes per periodic evaluation."""
-    final_episodes: int = 20
+    final_episodes: int = 30
     """Episodes of the final evaluation of the saved model (written to eval.json)."""
-    checkpoint_freq: int = 200_000
+    checkpoint_freq: int = 100_000
     """Save a checkpoint every this many env steps (all envs together); 0: never."""
     resume: str | None = None
     """Continue from a saved model: a .zip (model.zip or a checkpoint; its normaliser beside it is
@@ -170,17 +174,15 @@ def parse_args(argv: list[str] | None = None) -> Args:
 
 
 def resolve_resume(path: str) -> Path:
-    """The .zip to resume from: the path itself, or in a run folder its latest checkpoint, else model.zip."""
+    """The .zip to resume from: the path itself, or in a run folder the newest of its
+    checkpoints and its model.zip (an interrupted run has no model.zip; a finished one's is newest)."""
     p = Path(path)
     if p.is_file():
         return p
     if p.is_dir():
-        checkpoints = sorted((p / "checkpoints").glob("rl_model_*_steps.zip"),
-                             key=lambda c: int(re.findall(r"_(\d+)_steps", c.name)[-1]))
-        if checkpoints:
-            return checkpoints[-1]
-        if (p / "model.zip").is_file():
-            return p / "model.zip"
+        candidates = list((p / "checkpoints").glob("rl_model_*_steps.zip")) + list(p.glob("model.zip"))
+        if candidates:
+            return max(candidates, key=lambda c: c.stat().st_mtime)
     raise FileNotFoundError(f"--resume {path}: no model .zip there (give a model.zip, a checkpoint or a run folder)")
 
 

@@ -207,11 +207,15 @@ def projected_endpoints(trials: Sequence[Mapping[str, Any]]) -> tuple[np.ndarray
 
 
 # ---------------------------------------------------------------------------- latency
-def latency_from_signals(t: np.ndarray, input: np.ndarray, output: np.ndarray, max_lag: float | None = None) -> float:
+def latency_from_signals(t: np.ndarray, input: np.ndarray, output: np.ndarray, max_lag: float | None = None,
+                         whiten: bool = True) -> float:
     """Delay d (s) such that output(t) ≈ input(t - d), by cross-correlation; positive: output lags.
 
     t: sample times (n,), uniformly spaced by dt (s). input, output: shape (n,) or (n, k) (k
-    paired channels, e.g. hand height and cursor height). With means removed, the unbiased
+    paired channels, e.g. hand height and cursor height). With `whiten` (the default) both
+    signals are first differenced: slow motion sampled fast has a correlation peak so broad
+    that window effects bias it by tens of milliseconds, and differencing sharpens it (the
+    delay is unchanged by it). With means removed, the unbiased
     cross-correlation ``c[k] = Σ_j out[j + k] · in[j] / (n - |k|)`` (summed over channels) is
     maximised over integer lags |k| <= max_lag / dt (default n / 2), then refined to sub-sample
     precision by the vertex of the parabola through c[k-1], c[k], c[k+1]. Returns (k + δ) · dt.
@@ -233,6 +237,8 @@ def latency_from_signals(t: np.ndarray, input: np.ndarray, output: np.ndarray, m
         raise ValueError("input and output must be finite (drop or interpolate lost samples)")
     x = x.reshape(t.size, -1)
     y = y.reshape(t.size, -1)
+    if whiten:
+        x, y, t = np.diff(x, axis=0), np.diff(y, axis=0), t[1:]
     x = x - x.mean(axis=0)
     y = y - y.mean(axis=0)
     n = t.size

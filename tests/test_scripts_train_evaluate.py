@@ -8,6 +8,7 @@ trial sets whose Fitts throughput is computed by hand (pointing aggregation).
 from __future__ import annotations
 
 import csv
+import dataclasses
 import importlib.util
 import json
 import math
@@ -166,17 +167,19 @@ def _run(args: list[str], timeout: float) -> subprocess.CompletedProcess:
 
 
 def test_scripts_explain_every_option() -> None:
-    for script in (EVALUATE, TRAIN):
-        proc = _run([str(script), "--help"], 60)
-        assert proc.returncode == 0, proc.stderr
-        for line in proc.stdout.splitlines():
-            if line.strip().startswith("--") and "--help" not in line:
-                option = line.split()[0]
-                assert option  # every option line is followed by or carries its help (argparse layout)
-    help_text = _run([str(TRAIN), "--help"], 60).stdout
+    for action in em.build_parser()._actions:
+        assert action.help and len(action.help) > 10, action.option_strings
+    train = _load("train_user", TRAIN)
+    docs = train.field_docs(train.Args)
+    assert set(docs) == {f.name for f in dataclasses.fields(train.Args)}  # one docstring per field
+    assert all(len(d) > 10 for d in docs.values())
+    proc = _run([str(TRAIN), "--help"], 60)
+    assert proc.returncode == 0, proc.stderr
     for flag in ("--algo", "--sensor", "--env", "--total-timesteps", "--n-envs", "--seed", "--out", "--eval-freq",
                  "--eval-episodes", "--checkpoint-freq", "--resume"):
-        assert flag in help_text
+        assert flag in proc.stdout
+    proc = _run([str(EVALUATE), "--help"], 60)
+    assert proc.returncode == 0 and "--workers" in proc.stdout, proc.stderr
 
 
 @pytest.mark.slow
