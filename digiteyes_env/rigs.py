@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tracker import Camera, HandModel
+from tracker import Camera, FeatureConfig, HandModel, TrackerConfig
 
 RIG_NAMES = ("mouse", "full-mono", "full-stereo")
 
@@ -57,10 +57,15 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
     ]
 
 
-_RIGS: dict[str, tuple[Callable[[], HandModel], Callable[[int, int], list[Camera]]]] = {
-    "mouse": (HandModel.mouse, _mouse_cameras),
-    "full-mono": (HandModel.full, _full_mono_cameras),
-    "full-stereo": (HandModel.full, _full_stereo_cameras),
+# The mouse rig drives a real-time interface: coarser profiles (8 normals a link, 31 samples
+# each) run 20% faster at the same accuracy there, while the full hand's short, edge-on links
+# need the finer defaults (README, "Tracker settings per rig").
+MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31))
+
+_RIGS: dict[str, tuple[Callable[[], HandModel], Callable[[int, int], list[Camera]], TrackerConfig]] = {
+    "mouse": (HandModel.mouse, _mouse_cameras, MOUSE_TRACKER),
+    "full-mono": (HandModel.full, _full_mono_cameras, TrackerConfig()),
+    "full-stereo": (HandModel.full, _full_stereo_cameras, TrackerConfig()),
 }
 
 
@@ -74,6 +79,8 @@ class Rig:
     """The hand model the cameras see."""
     cameras: list[Camera]
     """Calibrated cameras; `render` returns one image per camera, in this order."""
+    tracker_config: TrackerConfig = field(default_factory=TrackerConfig)
+    """The tracker settings recommended for this rig (`Tracker(..., rig.tracker_config)`)."""
     noise_sigma: float = 0.0
     """Gaussian sensor noise (grey levels)."""
     seed: int | None = None
@@ -106,9 +113,9 @@ def rig(name: str, *, width: int = 320, height: int = 240, noise_sigma: float = 
         raise ValueError(f"unknown rig {name!r}; choose one of {RIG_NAMES}")
     if not (isinstance(width, int | np.integer) and isinstance(height, int | np.integer)) or width < 16 or height < 16:
         raise ValueError(f"image size must be integers of at least 16x16 pixels, got {width!r}x{height!r}")
-    make_model, make_cameras = _RIGS[name]
+    make_model, make_cameras, tracker_config = _RIGS[name]
     return Rig(name=name, model=make_model(), cameras=make_cameras(int(width), int(height)),
-               noise_sigma=noise_sigma, seed=seed)
+               tracker_config=tracker_config, noise_sigma=noise_sigma, seed=seed)
 
 
 def asset_path(name: str) -> str:

@@ -9,7 +9,7 @@ recent available estimate. The tracker only ever sees the images.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -36,8 +36,8 @@ class SensorConfig:
     """Ideal mode: noise std added to palm translation states (m)."""
     ideal_noise_angle: float = 0.0
     """Ideal mode: noise std added to angle states (rad)."""
-    tracker: TrackerConfig = field(default_factory=TrackerConfig)
-    """Settings of the tracker (mode "tracker")."""
+    tracker: TrackerConfig | None = None
+    """Settings of the tracker (mode "tracker"); None: the rig's recommended settings."""
 
     def __post_init__(self) -> None:
         if self.mode not in SENSOR_MODES:
@@ -71,7 +71,8 @@ class Sensor:
         self.config = config or SensorConfig()
         self.tracker: Tracker | None = None
         if self.config.mode == "tracker":
-            self.tracker = Tracker(self.model, rig.cameras, self.model.start_state(), self.config.tracker)
+            self.tracker = Tracker(self.model, rig.cameras, self.model.start_state(),
+                                   self.config.tracker or rig.tracker_config)
         is_translation = np.array([n in ("palm_x", "palm_y", "palm_z") for n in self.model.state_names])
         self._ideal_sigma = np.where(is_translation, self.config.ideal_noise_translation,
                                      self.config.ideal_noise_angle)

@@ -15,7 +15,8 @@ Sections:
            floor of the tracker mode (render + Tracker.update alone on the same hand states).
            Targets: ideal >= 10,000 steps/s; the env adds <= 25% over the floor.
 
-The process pins itself to one CPU core and asks Mesa's llvmpipe for one thread, and times
+The process pins itself to one CPU core, asks Mesa's llvmpipe, OpenBLAS and OpenCV for one
+thread each (more would only spin on the one core), and times
 with its own CPU time (`--wall` for wall time), so the numbers read as "per core" even while
 the machine is shared. Results go to OUT/bench.json (each section written as it ends).
 """
@@ -30,6 +31,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 os.environ.setdefault("LP_NUM_THREADS", "1")  # llvmpipe threads; must precede the GL context
+# One core: helper threads would only spin on it (set before numpy loads its BLAS).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
@@ -38,7 +42,7 @@ from scipy.optimize import least_squares
 
 import digiteyes_env
 from digiteyes_env.render import HandRenderer
-from tracker import Camera, HandModel, Tracker
+from tracker import Camera, HandModel, Tracker, TrackerConfig
 
 SIZES = ((160, 120), (320, 240), (640, 480))
 
@@ -120,10 +124,10 @@ ACCURACY_TOLERANCE = 1.1
 """The tracker's error may be this many times the peer's and still count as equal."""
 
 
-def _track_timed(model: HandModel, cameras: list[Camera], q0: np.ndarray, images: list[list[np.ndarray]]
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _track_timed(model: HandModel, cameras: list[Camera], q0: np.ndarray, images: list[list[np.ndarray]],
+                 config: TrackerConfig | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Estimates (n, n_states), seconds per Tracker.update (n,) and lost flags (n,)."""
-    trk = Tracker(model, cameras, q0)
+    trk = Tracker(model, cameras, q0, config)
     estimates, seconds, lost = [], [], []
     for frame in images:
         start = clock()
@@ -133,11 +137,11 @@ def _track_timed(model: HandModel, cameras: list[Camera], q0: np.ndarray, images
     return np.array(estimates), np.array(seconds), np.array(lost)
 
 
-def _peer_timed(model: HandModel, cameras: list[Camera], q0: np.ndarray, images: list[list[np.ndarray]]
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _peer_timed(model: HandModel, cameras: list[Camera], q0: np.ndarray, images: list[list[np.ndarray]],
+                config: TrackerConfig | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The least-squares peer: estimates, seconds per frame (measure + least_squares) and
     residual evaluations per frame, finite-difference ones included."""
-    trk = Tracker(model, cameras, q0)
+    trk = Tracker(model, cameras, q0, config)
     q = model.clip(q0)
     estimates, seconds, nfev = [], [], []
     for images_now in images:
@@ -172,15 +176,15 @@ def bench_tracker(seconds: float, seed: int) -> dict:
             images = [rig.render(q) for q in truth[1:]]  # rendered before timing: not tracker speed
         finally:
             rig.close()
-        _track_timed(model, cameras, truth[0], images[:5])  # warm-up
+        _track_timed(model, cameras, truth[0], images[:5], rig.tracker_config)  # warm-up
         # The tracker is deterministic: repeats only lengthen the timing window.
         per_frame, repeats, start = np.zeros(len(images)), 0, clock()
         while repeats == 0 or clock() - start < seconds:
-            estimate, dt, lost = _track_timed(model, cameras, truth[0], images)
+            estimate, dt, lost = _track_timed(model, cameras, truth[0], images, rig.tracker_config)
             per_frame += dt
             repeats += 1
         per_frame /= repeats
-        peer_estimate, peer_dt, nfev = _peer_timed(model, cameras, truth[0], images[:PEER_FRAMES])
+        peer_estimate, peer_dt, nfev = _peer_timed(model, cameras, truth[0], images[:PEER_FRAMES], rig.tracker_config)
         head = slice(0, PEER_FRAMES)
         tracker_fps = len(images) / per_frame.sum()
         tracker_head_fps = PEER_FRAMES / per_frame[head].sum()
@@ -281,7 +285,7 @@ def bench_env(seconds: float, seed: int) -> dict:
     ideal_rate, _ = _env_steps_per_s("ideal", ideal_actions, seed)
     tracker_rate, states = _env_steps_per_s("tracker", actions, seed)
     rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=seed)
-    trk = Tracker(rig.model, rig.cameras, rig.model.start_state())
+    trk = Tracker(rig.model, rig.cameras, rig.model.start_state(), rig.tracker_config)
     start = clock()
     for q in states:
         trk.update(rig.render(q))
@@ -319,6 +323,9 @@ def main() -> None:
         clock = time.perf_counter
     if not args.all_cores and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+        import cv2
+
+        cv2.setNumThreads(1)
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "bench.json"
     report = json.loads(path.read_text()) if path.exists() else {}

@@ -30,7 +30,7 @@ from tqdm import tqdm
 
 import digiteyes_env
 from digiteyes_env.motion import smooth_sequence
-from tracker import Camera, HandModel, Tracker
+from tracker import Camera, HandModel, Tracker, TrackerConfig
 
 NOISE_SIGMAS = (0.0, 2.0, 5.0, 10.0, 20.0, 40.0)
 MOTION_STEPS = (1, 2, 4, 8, 16)
@@ -113,11 +113,11 @@ def max_steps(model: HandModel, states: np.ndarray) -> dict[str, float]:
             "max_palm_turn_deg": float(np.degrees(turn))}
 
 
-def track(model: HandModel, cameras: Sequence[Camera], q0: np.ndarray, images: Sequence[Sequence[np.ndarray]]
-          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+def track(model: HandModel, cameras: Sequence[Camera], q0: np.ndarray, images: Sequence[Sequence[np.ndarray]],
+          config: TrackerConfig | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Track pre-rendered frames from the known state q0. Returns the estimates (n, n_states),
     the lost flags (n,), the residual RMS (n,) and the seconds spent in `Tracker.update`."""
-    trk = Tracker(model, cameras, q0)
+    trk = Tracker(model, cameras, q0, config)
     estimates, lost, rms = [], [], []
     start = time.perf_counter()
     for frame in images:
@@ -136,7 +136,7 @@ def run_condition(name: str, truth: np.ndarray, sigma: float, seed: int) -> dict
     finally:
         rig.close()
     model = rig.model
-    estimate, lost, rms, seconds = track(model, rig.cameras, truth[0], images)
+    estimate, lost, rms, seconds = track(model, rig.cameras, truth[0], images, rig.tracker_config)
     acc = accuracy(model, truth[1:], estimate)
     metric = PRIMARY_METRIC[model.palm]
     finite = rms[np.isfinite(rms)]

@@ -31,7 +31,7 @@ def _track(rig_name: str, seq: np.ndarray, seed: int) -> tuple[np.ndarray, list]
     """Render `seq` through the rig with sensor noise and track it from seq[0]."""
     r = digiteyes_env.rig(rig_name, noise_sigma=NOISE_SIGMA, seed=seed)
     try:
-        trk = Tracker(r.model, r.cameras, seq[0])
+        trk = Tracker(r.model, r.cameras, seq[0], r.tracker_config)  # the rig's recommended settings
         estimates, reports = [], []
         for q in seq:
             estimates.append(trk.update(r.render(q)))

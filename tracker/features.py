@@ -102,15 +102,15 @@ OUTLIER_DISTANCE = 1.5
 """Midpoints farther than this (pixels) from a link's first line fit are dropped."""
 
 
-def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Bilinear samples (float32) of a uint8 or float32 image at (u, v) (any shape (..., k)). Outside the image
-    the border is replicated: a flat continuation holds no edge, so a profile that leaves
-    the image finds nothing there rather than a false boundary at the image's rim."""
-    coords = np.stack([u, v], axis=-1).astype(np.float32).reshape(-1, u.shape[-1], 2)
-    values = cv2.remap(image, coords, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+def _sample(image: np.ndarray, coords: np.ndarray) -> np.ndarray:
+    """Bilinear samples (float32, shape (m, k)) of a uint8 or float32 image at pixel
+    coordinates (m, k, 2) = (u, v). Outside the image the border is replicated: a flat
+    continuation holds no edge, so a profile that leaves the image finds nothing there
+    rather than a false boundary at the image's rim."""
+    values = cv2.remap(image, coords.astype(np.float32), None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     # uint8 images are sampled as they are (converting a few thousand samples is cheaper
     # than the whole image; the interpolated values round to whole grey levels).
-    return values.reshape(u.shape).astype(np.float32, copy=False)
+    return values.astype(np.float32, copy=False)
 
 
 def _nearest_edges(gradient: np.ndarray, offsets: np.ndarray, expected: np.ndarray, allowed: np.ndarray,
@@ -174,7 +174,7 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
               + lateral[..., None] * tip_normal[:, None, None, :])  # (t, l, k, 2)
 
     coords = np.concatenate([link_uv.reshape(n * s, k, 2), tip_uv.reshape(t * n_lat, k, 2)])
-    profiles = _sample(image, coords[..., 0], coords[..., 1])  # (n s + t l, k)
+    profiles = _sample(image, coords)  # (n s + t l, k)
     steps = np.concatenate([np.repeat(reach, s), np.repeat(tip_reach, n_lat)]) * (2.0 / (k - 1))
     gradient = np.zeros_like(profiles)
     gradient[:, 1:-1] = (profiles[:, 2:] - profiles[:, :-2]) / (2 * steps[:, None])

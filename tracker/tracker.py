@@ -131,6 +131,13 @@ class Tracker:
             s[0:2] = cfg.stabiliser_translation
         return np.diag(s)
 
+    def _clip(self, q: np.ndarray) -> np.ndarray:
+        """HandModel.clip for the tracker's own finite (n_states,) states, without re-checking."""
+        out = np.minimum(np.maximum(q, self.model.lower), self.model.upper)
+        if self.model.palm == "free":  # normalised, not clamped: clamping would turn the palm
+            out[:4] = q[:4] / np.sqrt(q[:4] @ q[:4])
+        return out
+
     def reset(self, q0: np.ndarray) -> None:
         """Start tracking again from the known state q0."""
         self.q = self.model.clip(q0)
@@ -175,7 +182,7 @@ class Tracker:
         cfg = self.config
         q = self.q.copy()
         if cfg.velocity_prediction and self._q_previous is not None:
-            q = self.model.clip(q + cfg.velocity_prediction * (q - self._q_previous))
+            q = self._clip(q + cfg.velocity_prediction * (q - self._q_previous))
         self._q_previous = self.q.copy()
         links_found, tips_found, expected, steps, step_norm = [0] * len(frames), [0] * len(frames), 0, 0, 0.0
         residual_after = np.zeros(0)
@@ -191,8 +198,8 @@ class Tracker:
                 if solved is None:
                     break
                 step, residual_after = solved
-                q = self.model.clip(q - step)
-                step_norm = float(np.linalg.norm(step))
+                q = self._clip(q - step)
+                step_norm = float(np.sqrt(step @ step))
                 steps += 1
         found = sum(links_found) + sum(tips_found)
         if found == 0:
