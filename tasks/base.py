@@ -60,7 +60,7 @@ def as_cursor(cursor: np.ndarray) -> np.ndarray:
     p = np.array(cursor, dtype=float)
     if p.shape != (3,):
         raise ValueError(f"cursor must have shape (3,) (x, y, z in metres), got shape {p.shape}")
-    if not np.all(np.isfinite(p)):
+    if not np.isfinite(p).all():
         raise ValueError(f"cursor must be finite, got {p.tolist()}")
     return p
 

@@ -179,7 +179,8 @@ class PointingTask:
             return TaskStep(reward_terms=terms, trial=None, done=True)
 
         trial = self._trial
-        distance = float(np.linalg.norm(cursor - trial.target))
+        offset = cursor - trial.target
+        distance = float(np.sqrt(offset @ offset))
         terms["progress"] = self.config.progress_weight * (trial.previous_distance - distance)
         trial.previous_distance = distance
         terms["time"] = -self.config.time_weight
