@@ -52,5 +52,6 @@ class HandSimulation:
         velocity = np.minimum(np.maximum(action, -1.0), 1.0) * self.max_speed
         if self.config.motor_noise > 0:
             velocity = velocity * (1.0 + self.config.motor_noise * rng.standard_normal(len(velocity)))
-        self.q = respect_table(self.model, self.q + velocity * dt)  # clips to the limits too
+        # Clipped to the limits; flexion that would press into the table stops at it.
+        self.q = respect_table(self.model, self.q + velocity * dt, previous=self.q)
         return self.q.copy()

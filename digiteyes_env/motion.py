@@ -30,11 +30,14 @@ def _flexion_masks(model: HandModel) -> tuple[np.ndarray, np.ndarray]:
     return flexion, np.isin(model.link_chain, flexing)
 
 
-def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6) -> np.ndarray:
-    """q with the hand above the table (the table constraint): finger flexion scaled back
-    (the mouse hand, whose palm rests on the table) or the palm raised (the full hand) until
-    every link clears it by `clearance` (m; the mouse fingers rest on the table at clearance
-    0, hence the tolerance). q is clipped to the limits first."""
+def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6,
+                  previous: np.ndarray | None = None) -> np.ndarray:
+    """q with the hand above the table (the table constraint). The mouse hand's palm rests
+    on the table, so its finger flexion is turned back along the way from `previous` (a state
+    known to clear the table, e.g. the last simulated one; default: the straight finger)
+    until every link clears it by `clearance` (m; the mouse fingers rest on the table at
+    clearance 0, hence the tolerance); the full hand's palm is raised instead. q is clipped
+    to the limits first."""
     q = model.clip(q)
     if table_clearance(model, q) >= clearance:
         return q
@@ -43,20 +46,24 @@ def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6) -> 
         out[model.state_index("palm_y")] += clearance - table_clearance(model, q)
         return model.clip(out)
     flexion, links = _flexion_masks(model)
+    start = np.zeros_like(q) if previous is None else np.asarray(previous, dtype=float)
 
-    def margin(keep: float) -> float:
+    def along(t: float) -> np.ndarray:
+        return np.where(flexion, start + t * (q - start), q)
+
+    def margin(t: float) -> float:
         # Only the flexing fingers' distal link ends: resting fingers and finger bases sit on
         # the table at clearance 0, which would flatten this function and stall the search.
-        return table_clearance(model, np.where(flexion, q * keep, q), links, distal_only=True) - clearance
+        return table_clearance(model, along(t), links, distal_only=True) - clearance
 
-    # Regula falsi (Illinois) on the fraction of flexion kept: margin(0) >= 0 (a straight
-    # finger clears the table), margin(1) < 0; converges in a few evaluations where plain
-    # bisection needs ten. The feasible end is returned, so the hand never ends in the table.
+    # Regula falsi (Illinois) along the flexion path: margin(0) >= 0 at its start, margin(1)
+    # < 0; a few evaluations where bisection needs ten, fewer still from the last state. The
+    # feasible end is returned, so the hand never ends in the table.
     lo, hi, m_lo, m_hi = 0.0, 1.0, margin(0.0), margin(1.0)
-    if m_lo < 0:
-        return np.where(flexion, 0.0, q)
+    if m_lo < 0:  # the start itself is in the table (a bad `previous`): straighten the finger
+        return respect_table(model, q, clearance) if previous is not None else np.where(flexion, 0.0, q)
     side = 0
-    for _ in range(4):
+    for _ in range(3 if previous is not None else 4):
         mid = hi - m_hi * (hi - lo) / (m_hi - m_lo)
         m_mid = margin(mid)
         if m_mid >= 0:
@@ -69,7 +76,7 @@ def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6) -> 
             if side == -1:
                 m_lo /= 2
             side = -1
-    return np.where(flexion, q * lo, q)
+    return along(lo)
 
 
 def smooth_sequence(model: HandModel, n_frames: int, seed: int, amplitude: float = 0.25,
