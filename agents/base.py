@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Protocol
 
+import gymnasium as gym
 import numpy as np
 
 
@@ -21,3 +22,18 @@ class User(Protocol):
     def reset(self, obs: np.ndarray, info: dict) -> None: ...
 
     def act(self, obs: np.ndarray, info: dict) -> np.ndarray: ...
+
+
+class RandomUser:
+    """Uniform random actions (seeded): the floor of the pointing metrics, the baseline a
+    learner must beat, and a driver for smoke tests."""
+
+    def __init__(self, env: gym.Env, seed: int | None = None) -> None:
+        self.space = env.action_space
+        self.space.seed(seed)
+
+    def reset(self, obs: np.ndarray, info: dict) -> None:
+        pass
+
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        return self.space.sample()

@@ -73,6 +73,7 @@ import numpy as np
 from tqdm import tqdm
 
 import digiteyes_env  # noqa: F401  (registers the envs)
+from agents.base import RandomUser
 from digiteyes_env.interface import MAPPING_PRESETS, MappingConfig, ScalingMapping
 from digiteyes_env.sensor import SensorConfig
 from tasks import PointingConfig, decoupling_matrix, fitts_analysis, latency_from_signals, segment_deltas
@@ -91,20 +92,6 @@ CSV_COLUMNS = ("mapping", "user", "seed", "sensor", *POINTING_COLUMNS, *INTERFAC
 
 
 # ---------------------------------------------------------------------- users
-class RandomUser:
-    """Uniform random actions (seeded): a floor for the pointing metrics and for smoke tests."""
-
-    def __init__(self, env: gym.Env, seed: int | None = None) -> None:
-        self.space = env.action_space
-        self.space.seed(seed)
-
-    def reset(self, obs: np.ndarray, info: dict) -> None:
-        pass
-
-    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
-        return self.space.sample()
-
-
 def check_user_spec(spec: str) -> None:
     """Fail early, in the main process, on a user that cannot be made (missing module or model)."""
     kind, _, arg = spec.partition(":")

@@ -12,6 +12,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
 import digiteyes_env  # noqa: F401  (registers the envs)
+from agents.base import RandomUser
 from agents.learned import (
     LEARNING_TASK,
     TRACKER_SAFE_SPEED,
@@ -29,20 +30,6 @@ from agents.learned import (
 )
 
 ENV_ID = "DigitEyes/Pointing-v0"
-
-
-class RandomUser:
-    """Uniform random actions (seeded): the baseline a learner must beat."""
-
-    def __init__(self, env: gym.Env, seed: int) -> None:
-        self.space = env.action_space
-        self.space.seed(seed)
-
-    def reset(self, obs: np.ndarray, info: dict) -> None:
-        pass
-
-    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
-        return self.space.sample()
 
 
 def tiny_model(steps: int = 256, normalize: bool = True,
