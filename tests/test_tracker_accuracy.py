@@ -149,8 +149,7 @@ def test_full_hand_estimates_are_finite(rig_name: str) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("rig_name", [pytest.param("full-stereo", marks=NOT_MET_YET),
-                                      pytest.param("full-mono", marks=NOT_MET_YET)])
+@pytest.mark.parametrize("rig_name", ["full-stereo", pytest.param("full-mono", marks=NOT_MET_YET)])
 def test_full_hand_joint_angles(rig_name: str) -> None:
     run = _full_run(rig_name)
     assert run["joint_rms_deg"] <= FULL_JOINT_RMS_DEG[rig_name], run["summary"]
