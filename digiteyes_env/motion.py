@@ -60,8 +60,13 @@ def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6,
     # < 0; a few evaluations where bisection needs ten, fewer still from the last state. The
     # feasible end is returned, so the hand never ends in the table.
     lo, hi, m_lo, m_hi = 0.0, 1.0, margin(0.0), margin(1.0)
-    if m_lo < 0:  # the start itself is in the table (a bad `previous`): straighten the finger
-        return respect_table(model, q, clearance) if previous is not None else np.where(flexion, 0.0, q)
+    if m_lo < 0 and previous is not None:
+        # The last flexion no longer clears the table (the MCP lowered the finger): start
+        # from the straight finger instead.
+        start = np.zeros_like(q)
+        m_lo = margin(0.0)
+    if m_lo < 0:
+        return np.where(flexion, 0.0, q)
     side = 0
     for _ in range(3 if previous is not None else 4):
         mid = hi - m_hi * (hi - lo) / (m_hi - m_lo)

@@ -227,7 +227,7 @@ class HandModel:
         """The documented rule for out-of-range states: clamp to [lower, upper], normalise
         the palm quaternion. Raises ValueError for malformed states or a zero quaternion."""
         q = self.check_state(q)
-        out = np.clip(q, self.lower, self.upper)
+        out = np.minimum(np.maximum(q, self.lower), self.upper)  # np.clip, at a third of its overhead
         if self.palm == "free":
             norm = np.linalg.norm(q[:4])  # normalise, not clamp: clamping would change the rotation
             if norm < 1e-9:
