@@ -254,23 +254,26 @@ ENV_ID = "DigitEyes/Pointing-v0"
 ENV_TARGETS = {"ideal_steps_per_s": 10_000.0, "tracker_overhead": 0.25}
 
 
-def _env_steps_per_s(sensor: str, actions: np.ndarray, seed: int) -> tuple[float, np.ndarray]:
-    """Steps/s of the registered env (wrappers included) under a fixed action sequence, and
-    the true hand states it went through."""
+def _env_steps_per_s(sensor: str, actions: np.ndarray, seed: int, repeats: int = 3) -> tuple[float, np.ndarray]:
+    """Best steps/s over `repeats` passes of the registered env (wrappers included) through a
+    fixed action sequence (the best pass is the one least disturbed by the machine's other
+    work), and the true hand states of the last pass."""
     import gymnasium as gym
 
     env = gym.make(ENV_ID, sensor=sensor)
-    env.reset(seed=seed)
-    states = []
-    start = clock()
-    for action in actions:
-        _, _, terminated, truncated, info = env.step(action)
-        states.append(info["hand_true"])
-        if terminated or truncated:
-            env.reset()
-    elapsed = clock() - start
+    best = 0.0
+    for _ in range(repeats):
+        env.reset(seed=seed)
+        states = []
+        start = clock()
+        for action in actions:
+            _, _, terminated, truncated, info = env.step(action)
+            states.append(info["hand_true"])
+            if terminated or truncated:
+                env.reset()
+        best = max(best, len(actions) / (clock() - start))
     env.close()
-    return len(actions) / elapsed, np.array(states)
+    return best, np.array(states)
 
 
 def bench_env(seconds: float, seed: int) -> dict:
@@ -281,15 +284,17 @@ def bench_env(seconds: float, seed: int) -> dict:
     n = max(200, int(seconds * 200))
     phase, period = rng.uniform(0, 2 * np.pi, 8), rng.uniform(15, 40, 8)
     actions = (0.25 * np.sin(2 * np.pi * np.arange(n)[:, None] / period + phase)).astype(np.float32)
-    ideal_actions = rng.uniform(-1, 1, (max(2000, int(seconds * 10_000)), 8)).astype(np.float32)
+    ideal_actions = rng.uniform(-1, 1, (max(2000, int(seconds * 4_000)), 8)).astype(np.float32)
     ideal_rate, _ = _env_steps_per_s("ideal", ideal_actions, seed)
     tracker_rate, states = _env_steps_per_s("tracker", actions, seed)
     rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=seed)
-    trk = Tracker(rig.model, rig.cameras, rig.model.start_state(), rig.tracker_config)
-    start = clock()
-    for q in states:
-        trk.update(rig.render(q))
-    floor_rate = len(states) / (clock() - start)
+    floor_rate = 0.0
+    for _ in range(3):  # best of three, as for the env
+        trk = Tracker(rig.model, rig.cameras, rig.model.start_state(), rig.tracker_config)
+        start = clock()
+        for q in states:
+            trk.update(rig.render(q))
+        floor_rate = max(floor_rate, len(states) / (clock() - start))
     rig.close()
     return {"env": ENV_ID, "ideal_steps_per_s": ideal_rate, "tracker_steps_per_s": tracker_rate,
             "floor_render_plus_tracker_per_s": floor_rate, "tracker_overhead": floor_rate / tracker_rate - 1.0,

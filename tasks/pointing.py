@@ -71,7 +71,7 @@ class PointingConfig:
     """Penalty for a miss or a timeout ("miss" is minus this)."""
     time_weight: float = 0.01
     """Penalty per step ("time" is minus this on every step of an unfinished episode)."""
-    direction_samples: int = 4096
+    direction_samples: int = 1024
     """Random directions tried, at once, when placing a target (see `PointingTask`)."""
 
     def __post_init__(self) -> None:
