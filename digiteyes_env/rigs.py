@@ -36,8 +36,15 @@ def _mouse_cameras(width: int, height: int) -> list[Camera]:
 
 
 def _full_mono_cameras(width: int, height: int) -> list[Camera]:
-    target = np.array([0.05, 0.10, -0.03])  # the centre of the hand over its test motions
-    eye = orbit_eye(target, 0.40, np.radians(60), np.radians(-150))
+    # High above the fingertips (elevation 80 degrees, a little to the thumb side of the
+    # fingers' direction). No single view sees the flexion planes face-on without making the
+    # fingers overlap, so flexion shows here as foreshortening and depth; from above the
+    # fingers stay apart, the palm hides no finger base and the perspective is strong. The
+    # target and distance frame the hand over its test motions with a 30 px border at
+    # 640x480. Chosen by tracking 24 motions from 60+ poses (README, "Choosing the
+    # full-hand cameras").
+    target = np.array([0.055, 0.10, -0.035])
+    eye = orbit_eye(target, 0.375, np.radians(80), np.radians(10))
     return [Camera.look_at("mono_cam", eye, target, width=width, height=height, fovy=np.radians(45))]
 
 
@@ -62,10 +69,14 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 # need the finer defaults (README, "Tracker settings per rig").
 MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31))
 
-_RIGS: dict[str, tuple[Callable[[], HandModel], Callable[[int, int], list[Camera]], TrackerConfig]] = {
-    "mouse": (HandModel.mouse, _mouse_cameras, MOUSE_TRACKER),
-    "full-mono": (HandModel.full, _full_mono_cameras, TrackerConfig()),
-    "full-stereo": (HandModel.full, _full_stereo_cameras, TrackerConfig()),
+# Native image sizes: the mouse rig's real-time loop renders 320x240; the full hand's
+# fingers are only ~12 px wide there, and at 640x480 both full-hand rigs track about 1.5x
+# more accurately (README, "Choosing the full-hand cameras").
+RigSpec = tuple[Callable[[], HandModel], Callable[[int, int], list[Camera]], TrackerConfig, tuple[int, int]]
+_RIGS: dict[str, RigSpec] = {
+    "mouse": (HandModel.mouse, _mouse_cameras, MOUSE_TRACKER, (320, 240)),
+    "full-mono": (HandModel.full, _full_mono_cameras, TrackerConfig(), (640, 480)),
+    "full-stereo": (HandModel.full, _full_stereo_cameras, TrackerConfig(), (640, 480)),
 }
 
 
@@ -106,20 +117,34 @@ class Rig:
             self._renderer.close()
 
 
-def rig(name: str, *, width: int = 320, height: int = 240, noise_sigma: float = 0.0,
-        seed: int | None = None) -> Rig:
-    """The rig `name` ("mouse", "full-mono" or "full-stereo") at the given image size."""
+def native_size(name: str) -> tuple[int, int]:
+    """The image size (width, height) rig `name` renders by default: 320x240 for "mouse",
+    640x480 for the full-hand rigs."""
     if name not in _RIGS:
         raise ValueError(f"unknown rig {name!r}; choose one of {RIG_NAMES}")
+    return _RIGS[name][3]
+
+
+def rig(name: str, *, width: int | None = None, height: int | None = None, noise_sigma: float = 0.0,
+        seed: int | None = None) -> Rig:
+    """The rig `name` ("mouse", "full-mono" or "full-stereo"), rendering images of
+    `width` x `height` pixels (give both, or neither for the rig's `native_size`)."""
+    native = native_size(name)
+    if (width is None) != (height is None):
+        raise ValueError(f"image size: give both width and height, or neither for the native {native[0]}x{native[1]}; "
+                         f"got width={width!r}, height={height!r}")
+    if width is None:
+        width, height = native
     if not (isinstance(width, int | np.integer) and isinstance(height, int | np.integer)) or width < 16 or height < 16:
         raise ValueError(f"image size must be integers of at least 16x16 pixels, got {width!r}x{height!r}")
-    make_model, make_cameras, tracker_config = _RIGS[name]
+    make_model, make_cameras, tracker_config, _ = _RIGS[name]
     return Rig(name=name, model=make_model(), cameras=make_cameras(int(width), int(height)),
                tracker_config=tracker_config, noise_sigma=noise_sigma, seed=seed)
 
 
 def asset_path(name: str) -> str:
-    """Path of the shipped MJCF scene of rig `name` (320x240 cameras), for MuJoCo's viewer."""
+    """Path of the shipped MJCF scene of rig `name` (cameras of its native size), for
+    MuJoCo's viewer."""
     from importlib.resources import files
 
     if name not in _RIGS:

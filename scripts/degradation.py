@@ -210,7 +210,7 @@ def plot(rows: list[dict], out: Path) -> list[Path]:
     return written
 
 
-def _csv_list(kind: type, choices: Sequence | None = None) -> Callable[[str], list]:
+def csv_list(kind: type, choices: Sequence | None = None) -> Callable[[str], list]:
     """An argparse type: comma-separated values of `kind`, each one of `choices` if given."""
     def parse(text: str) -> list:
         try:
@@ -229,13 +229,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, required=True,
                         help="output folder (created); gets degradation.csv/.json, noise.png, motion.png")
-    parser.add_argument("--rigs", type=_csv_list(str, digiteyes_env.RIG_NAMES),
+    parser.add_argument("--rigs", type=csv_list(str, digiteyes_env.RIG_NAMES),
                         default=",".join(digiteyes_env.RIG_NAMES), help="comma-separated rigs (default: %(default)s)")
     parser.add_argument("--frames", type=int, default=200, help="tracked frames per condition (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the motion and the sensor noise")
-    parser.add_argument("--sigmas", type=_csv_list(float), default=",".join(f"{v:g}" for v in NOISE_SIGMAS),
+    parser.add_argument("--sigmas", type=csv_list(float), default=",".join(f"{v:g}" for v in NOISE_SIGMAS),
                         help="noise sweep, grey levels (default: %(default)s)")
-    parser.add_argument("--steps", type=_csv_list(int), default=",".join(map(str, MOTION_STEPS)),
+    parser.add_argument("--steps", type=csv_list(int), default=",".join(map(str, MOTION_STEPS)),
                         help=f"motion sweep: take every k-th frame of one trajectory, at sigma {MOTION_SIGMA:g} "
                         "(default: %(default)s)")
     args = parser.parse_args()

@@ -18,12 +18,14 @@ import digiteyes_env
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, required=True, help="output folder (created)")
-    parser.add_argument("--width", type=int, default=320, help="image width (pixels)")
-    parser.add_argument("--height", type=int, default=240, help="image height (pixels)")
+    parser.add_argument("--width", type=int, default=None, help="image width (pixels; default: each rig's native size)")
+    parser.add_argument("--height", type=int, default=None, help="image height (pixels; with --width)")
     parser.add_argument("--noise", type=float, default=2.0, help="sensor noise sigma (grey levels)")
     parser.add_argument("--random", type=int, default=2, help="random states per rig besides the start state")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random states and the noise")
     args = parser.parse_args()
+    if (args.width is None) != (args.height is None):
+        parser.error("give both --width and --height, or neither")
     args.out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(args.seed)
     written = []

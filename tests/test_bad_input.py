@@ -9,6 +9,7 @@ import pytest
 import digiteyes_env
 from digiteyes_env.mjcf import mujoco_camera_attributes
 from digiteyes_env.render import HandRenderer
+from digiteyes_env.rigs import native_size
 from tracker import Camera, HandModel
 
 
@@ -145,20 +146,31 @@ def test_unknown_rig_raises() -> None:
         dict(width=320.0),
         dict(height=240.5),
         dict(width="320"),
-        dict(width=None),
+        dict(width=[320]),
         dict(height=8),
         dict(width=15),
     ],
 )
 def test_bad_image_size_raises(size: dict) -> None:
-    with pytest.raises(ValueError, match="image size"):
-        digiteyes_env.rig("mouse", **size)
+    with pytest.raises(ValueError, match="image size must be integers"):
+        digiteyes_env.rig("mouse", **({"width": 320, "height": 240} | size))
 
 
 def test_integer_like_image_sizes_accepted() -> None:
     r = digiteyes_env.rig("mouse", width=np.int64(64), height=np.int32(48))
     assert (r.cameras[0].width, r.cameras[0].height) == (64, 48)
     assert type(r.cameras[0].width) is int
+
+
+def test_image_size_defaults_to_the_rigs_native_size() -> None:
+    assert native_size("mouse") == (320, 240) and native_size("full-mono") == native_size("full-stereo") == (640, 480)
+    for name in digiteyes_env.RIG_NAMES:
+        for cam in digiteyes_env.rig(name, width=None, height=None).cameras:
+            assert (cam.width, cam.height) == native_size(name)
+    with pytest.raises(ValueError, match="both width and height"):
+        digiteyes_env.rig("full-mono", width=320)
+    with pytest.raises(ValueError, match="unknown rig"):
+        native_size("quad")
 
 
 def test_negative_noise_raises() -> None:

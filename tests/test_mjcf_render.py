@@ -11,6 +11,7 @@ import pytest
 import digiteyes_env
 from digiteyes_env.mjcf import hand_mjcf
 from digiteyes_env.render import HandRenderer, mujoco
+from digiteyes_env.rigs import native_size
 from tracker import Camera, HandModel
 
 NAMED_TAGS = ("body", "joint", "freejoint", "geom", "site", "camera", "light", "material", "key")
@@ -244,7 +245,7 @@ def test_render_shapes_and_hand_contrast(rig_name: str, rigs) -> None:
         images = r.render(q)
         assert isinstance(images, list) and len(images) == len(r.cameras)
         for cam, img in zip(r.cameras, images, strict=True):
-            assert img.dtype == np.uint8 and img.shape == (240, 320) == (cam.height, cam.width)
+            assert img.dtype == np.uint8 and img.shape == (cam.height, cam.width) == native_size(rig_name)[::-1]
             median = float(np.median(img))
             uv = _visible_tips(r.model, cam, q)
             if i == 0:

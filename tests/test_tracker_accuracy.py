@@ -25,6 +25,9 @@ MOUSE_ABDUCTION_RMS_DEG = 2.0
 FULL_FRAMES = 180
 FULL_JOINT_RMS_DEG = {"full-stereo": 3.0, "full-mono": 5.0}
 FULL_TIP_MEAN_MM = 5.0
+FULL_MOTION = {"amplitude": 0.08, "palm_amplitude": 0.04, "rotation_amplitude": 0.12}
+"""Every joint within 8% of its range around the start, the palm by 4% of its range and
+turning by up to 0.12 rad (`smooth_sequence`)."""
 
 
 def _track(rig_name: str, seq: np.ndarray, seed: int) -> tuple[np.ndarray, list]:
@@ -43,11 +46,6 @@ def _track(rig_name: str, seq: np.ndarray, seed: int) -> tuple[np.ndarray, list]
 
 def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x))))
-
-
-# Bars the tracker does not meet yet (issue 3 stays open): strict xfail, so each still runs
-# and asserts its real threshold, and a pass turns red until the marker is removed.
-NOT_MET_YET = pytest.mark.xfail(strict=True, reason="accuracy bar not met yet; see README 'Tracker accuracy'")
 
 
 @functools.cache
@@ -102,14 +100,12 @@ def test_mouse_abduction() -> None:
 
 @functools.cache
 def _full_run(rig_name: str) -> dict:
-    # Motions without self-occlusion (the paper's tracker assumes none): the amplitude per rig
-    # is the largest of 0.06/0.08 whose sequence keeps every finger apart in every camera.
-    seq_seed, noise_seed, amplitude = {"full-stereo": (303, 404, 0.08), "full-mono": (1, 606, 0.06)}[rig_name]
+    # A motion without self-occlusion (the paper's tracker assumes none), checked below;
+    # `scripts/tracker_accuracy.py` measures the same on many motions.
+    seq_seed, noise_seed = {"full-stereo": (303, 404), "full-mono": (1, 606)}[rig_name]
     r = digiteyes_env.rig(rig_name)
     model = r.model
-    seq = smooth_sequence(
-        model, FULL_FRAMES, seed=seq_seed, amplitude=amplitude, palm_amplitude=0.04, rotation_amplitude=0.12
-    )
+    seq = smooth_sequence(model, FULL_FRAMES, seed=seq_seed, **FULL_MOTION)
     gaps = [finger_separation(model, r.cameras, q) for q in seq[::3]]
     assert min(gaps) >= 0, f"test motion has self-occlusion (finger gap {min(gaps):.1f} px)"
     est, reports = _track(rig_name, seq, seed=noise_seed)
@@ -149,14 +145,14 @@ def test_full_hand_estimates_are_finite(rig_name: str) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("rig_name", ["full-stereo", pytest.param("full-mono", marks=NOT_MET_YET)])
+@pytest.mark.parametrize("rig_name", ["full-stereo", "full-mono"])
 def test_full_hand_joint_angles(rig_name: str) -> None:
     run = _full_run(rig_name)
     assert run["joint_rms_deg"] <= FULL_JOINT_RMS_DEG[rig_name], run["summary"]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("rig_name", ["full-stereo", pytest.param("full-mono", marks=NOT_MET_YET)])
+@pytest.mark.parametrize("rig_name", ["full-stereo", "full-mono"])
 def test_full_hand_fingertips(rig_name: str) -> None:
     run = _full_run(rig_name)
     assert run["tip_mean_mm"] <= FULL_TIP_MEAN_MM, run["summary"]

@@ -4,7 +4,7 @@
   <visual>
     <quality shadowsize="0" offsamples="0" numslices="12" numstacks="6" numquads="1"/>
     <headlight ambient="0.6 0.6 0.6" diffuse="0.35 0.35 0.35" specular="0 0 0"/>
-    <global offwidth="320" offheight="240"/>
+    <global offwidth="640" offheight="480"/>
   </visual>
   <asset>
     <material name="skin" rgba="0.85 0.85 0.85 1" specular="0" shininess="0"/>
@@ -20,7 +20,7 @@
   <worldbody>
     <light name="overhead" directional="true" pos="0 1 0" dir="0 -1 0" diffuse="0.15 0.15 0.15" specular="0 0 0" castshadow="false"/>
     <geom name="table" type="plane" size="1 1 0.5" quat="0.7071067812 -0.7071067812 0 0" material="table"/>
-    <camera name="mono_cam" pos="-0.1232050808 0.4464101615 0.07" xyaxes="0.5 -0 0.8660254038 0.75 0.5 -0.4330127019" fovy="45"/>
+    <camera name="mono_cam" pos="0.1191287769 0.4693029074 -0.0463076336" xyaxes="-0.1736481777 -0 -0.984807753 -0.9698463104 0.1736481777 0.1710100717" fovy="45"/>
     <body name="palm_body" childclass="hand">
       <freejoint name="palm_free"/>
       <geom name="palm" class="skin" type="box" size="0.045 0.012 0.046" pos="0 0 0"/>

@@ -4,7 +4,7 @@
   <visual>
     <quality shadowsize="0" offsamples="0" numslices="12" numstacks="6" numquads="1"/>
     <headlight ambient="0.6 0.6 0.6" diffuse="0.35 0.35 0.35" specular="0 0 0"/>
-    <global offwidth="320" offheight="240"/>
+    <global offwidth="640" offheight="480"/>
   </visual>
   <asset>
     <material name="skin" rgba="0.85 0.85 0.85 1" specular="0" shininess="0"/>
