@@ -1,0 +1,86 @@
+"""Smoke tests of the tracker's measurement scripts, scripts/tracker_accuracy.py and
+scripts/degradation.py: the real scripts as subprocesses with tiny budgets, the files they
+write, and an interrupted run keeping what finished."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from test_scripts_reproduce_simulate import ROOT, read_csv, run_script
+
+
+@pytest.mark.parametrize("name", ["tracker_accuracy.py", "degradation.py"])
+def test_help(name: str) -> None:
+    out = run_script(name, "--help").stdout
+    assert "--out" in out and "--seed" in out and "--rigs" in out
+
+
+def test_tracker_accuracy_tiny(tmp_path: Path) -> None:
+    out = tmp_path / "acc"
+    run_script("tracker_accuracy.py", "--out", str(out), "--rigs", "mouse,full-mono", "--motions", "2",
+               "--frames", "30")
+    rows = read_csv(out / "accuracy.csv")
+    assert [(r["rig"], r["motion"]) for r in rows] == [("mouse", "0"), ("mouse", "1"), ("full-mono", "0"),
+                                                       ("full-mono", "1")]
+    for r in rows:
+        assert r["frames"] == "30"
+        for key in ("joint_rms_deg", "tip_mean_mm", "index_tip_height_rms_mm", "palm_rms_mm", "lost_fraction"):
+            assert math.isfinite(float(r[key])), (key, r)
+    # 30 frames from the true start: the tracker has barely moved off the truth.
+    for r in rows:
+        assert float(r["tip_mean_mm"]) < 3.0 and float(r["lost_fraction"]) == 0.0, r
+    report = json.loads((out / "accuracy.json").read_text())
+    assert len(report["rows"]) == 4
+    for name in ("mouse", "full-mono"):
+        summary = report["summary"][name]
+        free = [r for r in rows if r["rig"] == name and r["occlusion_free"] == "True"]
+        assert summary["motions"] == 2 and summary["occlusion_free"] == len(free)
+        assert summary["meet_bars"] == sum(r["meets_bars"] == "True" for r in free)
+        if free:
+            tips = [float(r["tip_mean_mm"]) for r in free]
+            assert summary["tip_mean_mm"]["worst"] == pytest.approx(max(tips))
+
+
+def test_tracker_accuracy_interrupted_keeps_finished_motions(tmp_path: Path) -> None:
+    out = tmp_path / "acc"
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    proc = subprocess.Popen(
+        [sys.executable, str(ROOT / "scripts" / "tracker_accuracy.py"), "--out", str(out), "--rigs", "mouse",
+         "--motions", "50", "--frames", "20"],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    csv_path = out / "accuracy.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and (not csv_path.exists() or len(csv_path.read_text().splitlines()) < 3):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr[-2000:]
+    rows = read_csv(csv_path)
+    assert 2 <= len(rows) < 50
+    report = json.loads((out / "accuracy.json").read_text())
+    assert len(report["rows"]) >= len(rows) - 1  # the JSON follows the CSV row by row
+
+
+def test_degradation_tiny(tmp_path: Path) -> None:
+    out = tmp_path / "deg"
+    run_script("degradation.py", "--out", str(out), "--rigs", "mouse", "--frames", "20", "--sigmas", "0,40",
+               "--steps", "1,4")
+    rows = read_csv(out / "degradation.csv")
+    assert [(r["sweep"], float(r["noise_sigma"]), int(r["motion_step"])) for r in rows] == [
+        ("noise", 0.0, 1), ("noise", 40.0, 1), ("motion", 2.0, 1), ("motion", 2.0, 4)]
+    clean, noisy = rows[0], rows[1]
+    # sigma = 40 buries the edges: the tracker reports it lost; clean images track.
+    assert float(clean["lost_fraction"]) == 0.0 and float(noisy["lost_fraction"]) > 0.5
+    slow, fast = rows[2], rows[3]
+    assert float(fast["true_max_joint_step_deg"]) > 3 * float(slow["true_max_joint_step_deg"])
+    assert (out / "noise.png").stat().st_size > 1000 and (out / "motion.png").stat().st_size > 1000
+    assert len(json.loads((out / "degradation.json").read_text())["rows"]) == 4
