@@ -3,13 +3,15 @@ spread of seeded motions per rig instead of one.
 
     python scripts/tracker_accuracy.py --out out/accuracy
     python scripts/tracker_accuracy.py --out /tmp/acc --rigs full-mono --motions 4 --frames 60
+    python scripts/tracker_accuracy.py --out out/acc_wide --rigs full-mono,full-stereo --amplitude 0.16
 
 Each motion is `smooth_sequence` from the rig model's start state (seed = --seed + i), the
 same kind of motion as `tests/test_tracker_accuracy.py`: the mouse moves every state, the
-full hand all 27 DOF. Images carry sigma = 2 grey-level noise; tracking starts from the true
-start state with the rig's recommended settings. The paper's tracker assumes no
-self-occlusion, so each motion is checked with `finger_separation` and the summary counts
-only the occlusion-free ones (the others are still tracked and written, flagged).
+full hand all 27 DOF (`--amplitude` widens the joints' motion). Images carry sigma = 2
+grey-level noise; tracking starts from the true start state with the rig's recommended
+settings. The paper's tracker assumes no self-occlusion, so each motion is checked with
+`finger_separation` and the summary counts only the occlusion-free ones (the others are
+still tracked and written, flagged).
 
 Results: OUT/accuracy.csv (one row per rig and motion, written as each finishes) and
 OUT/accuracy.json (the rows and, per rig, mean, median and worst of every metric over the
@@ -60,12 +62,15 @@ def _state_rms(model: HandModel, error: np.ndarray, names: tuple[str, ...]) -> f
     return max(float(np.sqrt(np.mean(error[:, model.state_index(n)] ** 2))) for n in names)
 
 
-def measure_motion(name: str, index: int, seed: int, frames: int | None) -> dict:
-    """Track motion `index` (seed `seed`) through rig `name` and measure it."""
+def measure_motion(name: str, index: int, seed: int, frames: int | None = None,
+                   amplitude: float | None = None) -> dict:
+    """Track motion `index` (seed `seed`) through rig `name` and measure it; `amplitude`
+    replaces the motion's joint amplitude (a fraction of each joint's range)."""
     rig = digiteyes_env.rig(name, noise_sigma=NOISE_SIGMA, seed=seed + 10_000)
     model = rig.model
+    motion = MOTIONS[model.palm] | ({} if amplitude is None else {"amplitude": amplitude})
     try:
-        truth = smooth_sequence(model, frames or FRAMES[model.palm], seed=seed, **MOTIONS[model.palm])
+        truth = smooth_sequence(model, frames or FRAMES[model.palm], seed=seed, **motion)
         gap = min(finger_separation(model, rig.cameras, q) for q in truth[::3])
         images = [rig.render(q) for q in truth]
     finally:
@@ -116,7 +121,12 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=None,
                         help="frames per motion (default: 500 for the mouse, 180 for the full hand, as the tests)")
     parser.add_argument("--seed", type=int, default=1, help="seed of the first motion (default: %(default)s)")
+    parser.add_argument("--amplitude", type=float, default=None,
+                        help="joint motion amplitude, a fraction of each joint's range (default: 0.25 for the mouse, "
+                        "0.08 for the full hand, as the tests)")
     args = parser.parse_args()
+    if args.amplitude is not None and not 0 < args.amplitude <= 1:
+        parser.error("--amplitude must be in (0, 1]")
     if args.motions < 1:
         parser.error("--motions must be at least 1")
     if args.frames is not None and args.frames < 2:
@@ -125,7 +135,7 @@ def main() -> None:
 
     jobs = [(name, i) for name in args.rigs for i in range(args.motions)]
     config = {"rigs": args.rigs, "motions": args.motions, "frames": args.frames, "seed": args.seed,
-              "noise_sigma": NOISE_SIGMA, "motion": MOTIONS}
+              "noise_sigma": NOISE_SIGMA, "motion": MOTIONS, "amplitude": args.amplitude}
     rows: list[dict] = []
     csv_path, json_path = args.out / "accuracy.csv", args.out / "accuracy.json"
     start, interrupted = time.perf_counter(), False
@@ -136,7 +146,7 @@ def main() -> None:
             with tqdm(jobs, unit="motion") as progress:
                 for name, i in progress:
                     progress.set_description(f"{name} motion {i}")
-                    row = measure_motion(name, i, args.seed + i, args.frames)
+                    row = measure_motion(name, i, args.seed + i, args.frames, args.amplitude)
                     rows.append(row)
                     writer.writerow(row)
                     f.flush()
