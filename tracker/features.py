@@ -29,8 +29,9 @@ class FeatureConfig:
     axis_range: tuple[float, float] = (0.18, 0.82)
     """Fractions of the link's length covered by the normals (joint regions are ambiguous)."""
     profile_points: int = 81
-    """Samples along each normal (and tip line): ~0.35 px apart on the full hand's links,
-    where edges located on denser profiles cut its joint-angle error by a quarter."""
+    """Samples along each normal (and tip line): ~0.5 px apart on the full hand's links at
+    640x480 (~0.35 px at 320x240, where these denser profiles cut the full hand's
+    joint-angle error by a quarter)."""
     search_margin: float = 7.0
     """How far (pixels) beyond the predicted boundary an edge is searched for."""
     min_contrast: float = 10.0
