@@ -41,8 +41,8 @@ def _full_mono_cameras(width: int, height: int) -> list[Camera]:
     # fingers overlap, so flexion shows here as foreshortening and depth; from above the
     # fingers stay apart, the palm hides no finger base and the perspective is strong. The
     # target and distance frame the hand over its test motions with a 30 px border at
-    # 640x480. Chosen by tracking 24 motions from 60+ poses (README, "Choosing the
-    # full-hand cameras").
+    # 640x480. Chosen from 60+ poses, tracking up to 24 motions from each (README,
+    # "Choosing the full-hand cameras").
     target = np.array([0.055, 0.10, -0.035])
     eye = orbit_eye(target, 0.375, np.radians(80), np.radians(10))
     return [Camera.look_at("mono_cam", eye, target, width=width, height=height, fovy=np.radians(45))]
@@ -70,8 +70,8 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31))
 
 # Native image sizes: the mouse rig's real-time loop renders 320x240; the full hand's
-# fingers are only ~12 px wide there, and at 640x480 both full-hand rigs track about 1.5x
-# more accurately (README, "Choosing the full-hand cameras").
+# fingers are only ~12 px wide there, and at 640x480 both full-hand rigs track more
+# accurately (stereo 1.5x; README, "Choosing the full-hand cameras").
 RigSpec = tuple[Callable[[], HandModel], Callable[[int, int], list[Camera]], TrackerConfig, tuple[int, int]]
 _RIGS: dict[str, RigSpec] = {
     "mouse": (HandModel.mouse, _mouse_cameras, MOUSE_TRACKER, (320, 240)),

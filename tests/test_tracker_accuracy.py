@@ -26,8 +26,8 @@ FULL_FRAMES = 180
 FULL_JOINT_RMS_DEG = {"full-stereo": 3.0, "full-mono": 5.0}
 FULL_TIP_MEAN_MM = 5.0
 FULL_MOTION = {"amplitude": 0.08, "palm_amplitude": 0.04, "rotation_amplitude": 0.12}
-"""Every joint within 8% of its range around the start, the palm by 4% of its range and
-turning by up to 0.12 rad (`smooth_sequence`)."""
+"""`smooth_sequence` amplitudes: every joint swings by 8% of its range, the palm translates
+by 4% of its range and turns by up to 0.12 rad."""
 
 
 def _track(rig_name: str, seq: np.ndarray, seed: int) -> tuple[np.ndarray, list]:
