@@ -24,6 +24,7 @@ import json
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -210,6 +211,34 @@ def plot(rows: list[dict], out: Path) -> list[Path]:
     return written
 
 
+def run_rows(jobs: Sequence, run: Callable[[Any], dict], csv_path: Path, fields: Sequence[str],
+             report: Callable[[list[dict]], dict], describe: Callable[[Any], str], unit: str,
+             postfix: Callable[[dict], dict] | None = None) -> tuple[list[dict], bool]:
+    """Run every job with a progress bar, appending each result row to `csv_path` (flushed)
+    and rewriting the JSON file next to it with `report(rows)` as each finishes, so results
+    survive an interrupted run. Ctrl-C stops early and keeps what finished. Returns (rows,
+    interrupted)."""
+    rows: list[dict] = []
+    json_path = csv_path.with_suffix(".json")
+    with open(csv_path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        try:
+            with tqdm(jobs, unit=unit) as progress:
+                for job in progress:
+                    progress.set_description(describe(job))
+                    row = run(job)
+                    rows.append(row)
+                    writer.writerow(row)
+                    f.flush()
+                    json_path.write_text(json.dumps(report(rows), indent=1))
+                    if postfix is not None:
+                        progress.set_postfix(postfix(row))
+        except KeyboardInterrupt:
+            return rows, True
+    return rows, False
+
+
 def csv_list(kind: type, choices: Sequence | None = None) -> Callable[[str], list]:
     """An argparse type: comma-separated values of `kind`, each one of `choices` if given."""
     def parse(text: str) -> list:
@@ -250,26 +279,17 @@ def main() -> None:
     config = {"rigs": args.rigs, "frames": args.frames, "seed": args.seed, "sigmas": args.sigmas,
               "steps": args.steps, "motion_sigma": MOTION_SIGMA, "mouse_motion": MOUSE_MOTION,
               "full_motion": FULL_MOTION}
-    rows: list[dict] = []
+    def run(condition: tuple) -> dict:
+        name, sweep, sigma, k = condition
+        truth = ground_truth(digiteyes_env.rig(name).model, args.frames + 1, args.seed, step=k)
+        return {"sweep": sweep, "motion_step": k, **run_condition(name, truth, sigma, args.seed)}
+
     csv_path, json_path = args.out / "degradation.csv", args.out / "degradation.json"
-    start, interrupted = time.perf_counter(), False
-    with open(csv_path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=FIELDS)
-        writer.writeheader()
-        try:
-            with tqdm(conditions, unit="condition") as progress:
-                for name, sweep, sigma, k in progress:
-                    progress.set_description(f"{name} {sweep} sigma={sigma:g} k={k}")
-                    model = digiteyes_env.rig(name).model
-                    truth = ground_truth(model, args.frames + 1, args.seed, step=k)
-                    row = {"sweep": sweep, "motion_step": k, **run_condition(name, truth, sigma, args.seed)}
-                    rows.append(row)
-                    writer.writerow(row)
-                    f.flush()
-                    json_path.write_text(json.dumps({"config": config, "rows": rows}, indent=1))
-                    progress.set_postfix(error=f"{row['error']:.3g}", lost=f"{row['lost_fraction']:.2f}")
-        except KeyboardInterrupt:
-            interrupted = True  # keep and plot what finished
+    start = time.perf_counter()
+    rows, interrupted = run_rows(  # interrupted: keep and plot what finished
+        conditions, run, csv_path, FIELDS, report=lambda rows: {"config": config, "rows": rows},
+        describe=lambda c: f"{c[0]} {c[1]} sigma={c[2]:g} k={c[3]}", unit="condition",
+        postfix=lambda row: {"error": f"{row['error']:.3g}", "lost": f"{row['lost_fraction']:.2f}"})
     plots = plot(rows, args.out)
     print(f"{'rig':12s} {'sweep':6s} {'sigma':>5s} {'k':>3s} {'step deg':>8s} {'est step':>8s} {'error':>8s}  "
           f"{'metric':26s} {'joint deg':>9s} {'lost':>5s} {'in view':>7s}")

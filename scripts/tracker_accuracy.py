@@ -21,14 +21,11 @@ occlusion-free motions, and how many meet the bars).
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import time
 from pathlib import Path
 
 import numpy as np
-from degradation import accuracy, csv_list, track  # scripts/ is on sys.path
-from tqdm import tqdm
+from degradation import accuracy, csv_list, run_rows, track  # scripts/ is on sys.path
 
 import digiteyes_env
 from digiteyes_env.motion import finger_separation, smooth_sequence
@@ -136,24 +133,12 @@ def main() -> None:
     jobs = [(name, i) for name in args.rigs for i in range(args.motions)]
     config = {"rigs": args.rigs, "motions": args.motions, "frames": args.frames, "seed": args.seed,
               "noise_sigma": NOISE_SIGMA, "motion": MOTIONS, "amplitude": args.amplitude}
-    rows: list[dict] = []
     csv_path, json_path = args.out / "accuracy.csv", args.out / "accuracy.json"
-    start, interrupted = time.perf_counter(), False
-    with open(csv_path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=FIELDS)
-        writer.writeheader()
-        try:
-            with tqdm(jobs, unit="motion") as progress:
-                for name, i in progress:
-                    progress.set_description(f"{name} motion {i}")
-                    row = measure_motion(name, i, args.seed + i, args.frames, args.amplitude)
-                    rows.append(row)
-                    writer.writerow(row)
-                    f.flush()
-                    json_path.write_text(json.dumps({"config": config, "summary": summarise(rows), "rows": rows},
-                                                    indent=1))
-        except KeyboardInterrupt:
-            interrupted = True  # keep what finished
+    start = time.perf_counter()
+    rows, interrupted = run_rows(
+        jobs, lambda job: measure_motion(job[0], job[1], args.seed + job[1], args.frames, args.amplitude),
+        csv_path, FIELDS, report=lambda rows: {"config": config, "summary": summarise(rows), "rows": rows},
+        describe=lambda job: f"{job[0]} motion {job[1]}", unit="motion")
     print(f"{'rig':12s} {'motion':>6s} {'free':>5s} {'joint deg':>9s} {'tip mm':>7s} {'tip h mm':>8s} "
           f"{'palm mm':>7s} {'abd deg':>7s} {'lost':>5s} bars")
     for r in rows:
