@@ -373,17 +373,8 @@ def _fit_only(trk: Tracker, images: list[list[np.ndarray]]) -> None:
     """The per-frame path alone, as the tracker ran before it verified itself: prediction
     from the last two estimates and the Gauss-Newton fit (`Tracker._fit`), no verification,
     no search."""
-    cfg = trk.config
-    previous = None
     for frame in images:
-        frames = trk.check_images(frame)
-        predicted = trk.q.copy()
-        if cfg.velocity_prediction and previous is not None:
-            predicted = trk._clip(predicted + cfg.velocity_prediction * (predicted - previous))
-        previous = trk.q.copy()
-        fit = trk._fit(frames, predicted, cfg.detection_passes, cfg.iterations)
-        if sum(fit.links_found) + sum(fit.tips_found):
-            trk.q = fit.q
+        trk._fit(trk.check_images(frame))
 
 
 def bench_confidence(seconds: float, seed: int) -> dict:

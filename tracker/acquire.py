@@ -15,11 +15,13 @@ finds the hand from the images without any prior state:
 3. **Fingers from the elongated parts**: each finger's states are searched on a coarse grid,
    finger by finger, for the predicted silhouette that best overlaps the blob (intersection
    over union); the palm is re-solved after the fingers moved.
-4. **Refine and verify**: the best few hypotheses (and any candidates the caller passes,
-   e.g. the per-frame estimate) are refined by the tracker's own Gauss-Newton fit over
-   several detection passes and verified against the image; the most confident one wins.
+4. **Refine and verify**: the caller's start (the per-frame estimate), then the best few
+   hypotheses one by one, are refined by the tracker's own Gauss-Newton fit over several
+   detection passes and verified against the image; the first whose confidence clears
+   `AcquireConfig.accept_above` ends the search (the later hypotheses are never built), else
+   the most confident one is returned.
 
-The tracker accepts the winner only when its confidence clears `AcquireConfig.accept_above`.
+The tracker accepts the result only when its confidence clears `AcquireConfig.accept_above`.
 Generic over hand models and cameras; on the full hand (27 DOF) the finger grid is skipped
 and the search is weaker (README).
 """
@@ -27,7 +29,7 @@ and the search is weaker (README).
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -311,40 +313,41 @@ class Acquirer:
             steps = {s: h / 2 for s, h in steps.items()}
         return iou, q
 
-    def hypotheses(self, blobs: list[Blob]) -> list[tuple[float, np.ndarray]]:
-        """(silhouette IoU, state) hypotheses from the blobs, best first: for each palm turn
-        the palm placed on the blob's centroid; the best `hypotheses` of those get their
-        fingers searched and the palm matched again (turn included)."""
+    def hypotheses(self, blobs: list[Blob]) -> Iterator[tuple[float, np.ndarray]]:
+        """(silhouette IoU, state) hypotheses from the blobs, lazily, most promising first: the
+        palm placed on the blob's centroid from each palm turn, ranked by overlap; for the best
+        `hypotheses` of those in turn, the fingers searched, the palm matched again (turn
+        included) and everything polished. Lazily, so that a search that accepts an early
+        hypothesis pays nothing for the later ones."""
         cfg = self.config
         placed = [self.match_palm(start, blobs, turn=False) for start in self._palm_starts()]
         ranked = sorted(((self._iou(q, blobs), q) for q in placed), key=lambda t: -t[0])
-        scored: list[tuple[float, np.ndarray]] = []
         for _, q in ranked[: cfg.hypotheses]:
             for _ in range(cfg.finger_sweeps if self._finger_values else 0):
                 q = self._search_fingers(q, blobs)
                 q = self.match_palm(q, blobs)
-            scored.append(self._polish(q, blobs))
-        scored.sort(key=lambda t: -t[0])
-        return scored
+            yield self._polish(q, blobs)
 
     # ------------------------------------------------------------------ search
     def search(self, frames: Sequence[np.ndarray], refine: Callable[[np.ndarray], np.ndarray],
-               verify: Callable[[np.ndarray], Verification], candidates: Sequence[np.ndarray] = ()
+               verify: Callable[[np.ndarray], Verification], start: np.ndarray | None = None
                ) -> tuple[np.ndarray, Verification] | None:
-        """The most confident of the refined hypotheses and the caller's `candidates` (taken
-        as they are), with its verification; None when the images hold no hand. `refine(q)`
-        runs the tracker's fit from q, `verify(q)` its verification."""
+        """The first refined state whose verified confidence reaches `accept_above`, else the
+        most confident one tried, with its verification; None when the images hold no hand.
+        Tried in order of cost: `start` (the per-frame estimate, if given) refined, then the
+        blob's hypotheses refined one by one (`hypotheses`). `refine(q)` runs the tracker's
+        fit from q, `verify(q)` its verification. Stopping at the first accepted state keeps
+        a lost frame's cost low where the continued fit or the first hypothesis finds the hand."""
         blobs = self.segment(frames)
         if blobs is None:
             return None
         best: tuple[np.ndarray, Verification] | None = None
-        for _, q in self.hypotheses(blobs)[: self.config.hypotheses]:
+        tries = itertools.chain([] if start is None else [start], (q for _, q in self.hypotheses(blobs)))
+        for q in tries:
             refined = refine(q)
             evidence = verify(refined)
             if best is None or evidence.confidence > best[1].confidence:
                 best = (refined, evidence)
-        for q in candidates:  # the caller's own, already refined; the hypotheses win ties
-            evidence = verify(q)
-            if best is None or evidence.confidence > best[1].confidence:
-                best = (q, evidence)
+            if best[1].confidence >= self.config.accept_above:
+                break
         return best

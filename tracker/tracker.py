@@ -29,6 +29,10 @@ MAX_REFINEMENTS = 2
 large steps (`TrackerConfig.refine_motion`); a redone first pass (`wide_search_found`) takes
 no step of its own."""
 
+REFINE_CONVERGED = 0.1
+"""A refinement of the global search (`Tracker._refine`) stops early once a step moves no
+feature by more than this (pixels): measuring again around it would find the same features."""
+
 
 @dataclass(frozen=True)
 class TrackerConfig:
@@ -283,10 +287,9 @@ class Tracker:
         evidence = None
         if self.acquirer is not None and report.lost and (self._failed_searches < 3 or self.frame % 3 == 0):
             acq = self.acquirer.config
-            candidates = [self._refine(frames, q, acq.refine_passes)] if self.acquired else []
             found = self.acquirer.search(
                 frames, refine=lambda start: self._refine(frames, start, acq.refine_passes),
-                verify=lambda state: self.verifier.verify(frames, state), candidates=candidates)
+                verify=lambda state: self.verifier.verify(frames, state), start=q if self.acquired else None)
             if found is not None and acq.accept_above <= found[1].confidence > report.confidence:
                 q, evidence = found
                 self.acquired = True
@@ -302,8 +305,9 @@ class Tracker:
         return q.copy()
 
     def _refine(self, frames: list[np.ndarray], q: np.ndarray, passes: int) -> np.ndarray:
-        """The Gauss-Newton fit from state q over `passes` detection passes (one step each),
-        for the global search's hypotheses; the tracker's own state is left alone."""
+        """The Gauss-Newton fit from state q over up to `passes` detection passes (one step
+        each; fewer once converged, `REFINE_CONVERGED`), for the global search's hypotheses;
+        the tracker's own state is left alone."""
         for _ in range(passes):
             measured, _ = self.measure(frames, q, search="near", remember=False)
             if sum(len(m.link_index) + len(m.tip_chain) for m in measured) == 0:
@@ -312,14 +316,28 @@ class Tracker:
             if solved is None:
                 break
             q = self._clip(q - solved[0])
+            if solved[3] < REFINE_CONVERGED:
+                break
         return q
 
     def _track(self, frames: list[np.ndarray]) -> np.ndarray:
-        """The per-frame fit from the last estimate, verified; sets `report`.
+        """The per-frame fit from the last estimate (`_fit`), verified; sets `report`.
 
         Malformed images raise ValueError; bad content (no hand, a hand out of view) keeps
         the last estimate where nothing is measured; `report.confidence` says how well the
         image supports the estimate and `report.lost` that it does not."""
+        q = self._fit(frames)
+        report = self.report
+        assert report is not None
+        evidence = self.verifier.verify(frames, q)
+        report.lost = evidence.confidence < self.config.verify.lost_below
+        report.confidence, report.finger_confidence = evidence.confidence, evidence.finger_confidence()
+        return q
+
+    def _fit(self, frames: list[np.ndarray]) -> np.ndarray:
+        """The per-frame fit alone (prediction, detection passes, Gauss-Newton steps): sets the
+        estimate and a `report` that is not yet verified (not lost, confidence 0); the
+        benchmark's "fit only" path."""
         cfg = self.config
         q = self.q.copy()
         if cfg.velocity_prediction and self._q_previous is not None:
@@ -375,14 +393,10 @@ class Tracker:
         # The residual after the last step, linearised (R - J step): the fit's quality
         # without another evaluation of the residuals.
         rms = float(np.sqrt(np.mean(residual_after**2))) if found and steps else 0.0
-        evidence = self.verifier.verify(frames, q)
         self.q = q
         self.frame += 1
-        self.report = FrameReport(
-            residual_rms=rms, links_found=links_found, tips_found=tips_found, features_expected=expected,
-            iterations=steps, lost=evidence.confidence < cfg.verify.lost_below, step_norm=step_norm,
-            confidence=evidence.confidence, finger_confidence=evidence.finger_confidence(),
-        )
+        self.report = FrameReport(residual_rms=rms, links_found=links_found, tips_found=tips_found,
+                                  features_expected=expected, iterations=steps, lost=False, step_norm=step_norm)
         return q.copy()
 
     # ------------------------------------------------------------------ prediction and measurement
