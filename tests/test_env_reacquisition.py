@@ -14,6 +14,16 @@ LOST_AT_MOST_30HZ = 0.10
 """At camera_hz=30 at most this fraction of steps may be lost (the issue's bar)."""
 WITHIN_2MM_AT_LEAST_30HZ = 0.85
 """...and at least this fraction within 2 mm (index tip height and palm)."""
+GOOD_WITHIN_STEPS = 5
+"""At the default 10 Hz camera a lost stretch must end in an estimate within 2 mm (and not
+lost) at most this many steps after its last lost step, before the episode ends (as bar (a)
+allows 5 frames from the hand's return)."""
+
+
+def lost_stretches(lost: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) step of every maximal run of lost steps."""
+    edges = np.diff(np.concatenate([[0], lost.astype(int), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1, strict=True))
 
 
 def random_episode(seed: int, steps: int, **env_kwargs) -> tuple[np.ndarray, np.ndarray]:
@@ -49,3 +59,18 @@ def test_random_actions_at_30hz_lose_few_steps_and_every_lost_stretch_ends() -> 
     print(f"30 Hz: lost {lost.mean():.3f}, within 2 mm {good.mean():.3f}")
     assert lost.mean() <= LOST_AT_MOST_30HZ
     assert good.mean() >= WITHIN_2MM_AT_LEAST_30HZ
+
+
+@pytest.mark.slow
+def test_random_actions_at_10hz_every_lost_stretch_ends_in_a_good_estimate() -> None:
+    stretches = 0
+    for seed in range(2):
+        lost, good = random_episode(seed, 400, control_hz=10.0, processing_delay=0.0)  # the default 10 Hz camera
+        assert lost.any(), f"seed {seed}: never lost, nothing to recover from"
+        for first, last in lost_stretches(lost):
+            window = slice(last + 1, last + 1 + GOOD_WITHIN_STEPS)  # empty where the episode ended lost
+            assert (good[window] & ~lost[window]).any(), (
+                f"seed {seed}: lost stretch {first}-{last} not followed by a good estimate within "
+                f"{GOOD_WITHIN_STEPS} steps (episode of {len(lost)} steps)")
+            stretches += 1
+    print(f"10 Hz: {stretches} lost stretches, every one ended in a good estimate")
