@@ -334,3 +334,24 @@ def test_fused_projection_equals_the_camera_model(rig_name: str) -> None:
         uv, duv = _project(cam, points, dp)
         np.testing.assert_allclose(uv, cam.project(points), rtol=0, atol=1e-9)
         np.testing.assert_allclose(duv, cam.pixel_jacobian(cam.to_camera(points), dp), rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("rig_name", ["mouse", "full-stereo"])
+def test_public_stabiliser_and_clip(rig_name: str, rigs) -> None:
+    """What a batch fit on the tracker's residuals (calibration) reads: S of eq. 1 from the
+    config (a copy, so the tracker cannot be changed through it) and the tracker's clip."""
+    r = rigs[rig_name]
+    cfg = TrackerConfig(stabiliser_angle=7.0, stabiliser_translation=900.0, stabiliser_quaternion=33.0)
+    trk = Tracker(r.model, r.cameras, r.model.start_state(), cfg)
+    s = np.diag(trk.stabiliser)
+    assert s.shape == (r.model.n_states,)
+    palm = r.model.n_palm_states
+    expected_palm = [33.0] * 4 + [900.0] * 3 if r.model.palm == "free" else [900.0, 900.0, 7.0]
+    np.testing.assert_array_equal(s[:palm], expected_palm)
+    np.testing.assert_array_equal(s[palm:], 7.0)
+    trk.stabiliser[0, 0] = -1.0
+    assert trk.stabiliser[0, 0] > 0
+    q = r.model.start_state() + 5.0  # far outside the joint limits
+    if r.model.palm == "free":
+        q[:4] = (2.0, 0.0, 0.0, 0.0)
+    np.testing.assert_allclose(trk.clip(q), r.model.clip(q), atol=1e-12)

@@ -281,6 +281,7 @@ def calibrate(model: HandModel, cameras: Sequence[Camera], frames: Sequence[Sequ
     for free, remeasure in schedule:
         current = model.with_shape(_shape_from(base_shape, model, mixing @ phi))
         trk = Tracker(current, cameras, q0, config.tracker)
+        stabiliser = trk.stabiliser
         if remeasure:
             # The first stage fits the start frame alone: its state is known, so hand length
             # and breadth come out without the other frames' states wandering meanwhile.
@@ -306,7 +307,7 @@ def calibrate(model: HandModel, cameras: Sequence[Camera], frames: Sequence[Sequ
             if model.palm == "free":  # quaternion steps tangent to the unit sphere, as the tracker's
                 quat = states[t, :4]
                 j_q[:, :4] -= np.outer(j_q[:, :4] @ quat, quat)
-            a = j_q.T @ j_q + trk._stabiliser  # the tracker's own damping of each state
+            a = j_q.T @ j_q + stabiliser  # the tracker's own damping of each state
             b, grad = j_q.T @ j_s, j_q.T @ residual
             solved = np.linalg.solve(a, np.column_stack([b, grad]))
             a_inv_b, a_inv_g = solved[:, :-1], solved[:, -1]
@@ -340,7 +341,7 @@ def calibrate(model: HandModel, cameras: Sequence[Camera], frames: Sequence[Sequ
         for t, block in enumerate(blocks):
             if block is not None:
                 a_inv_b, a_inv_g = block
-                states[t] = trk._clip(states[t] - (a_inv_g - a_inv_b @ step))
+                states[t] = trk.clip(states[t] - (a_inv_g - a_inv_b @ step))
 
     theta = mixing @ phi
     shape = _shape_from(base_shape, model, theta)

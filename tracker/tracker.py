@@ -217,6 +217,19 @@ class Tracker:
             out[:4] = q[:4] / np.sqrt(q[:4] @ q[:4])
         return out
 
+    @property
+    def stabiliser(self) -> np.ndarray:
+        """S of eq. 1 (n_states, n_states), the damping of each state's step (pixels² per
+        state unit²), a copy: what a batch fit on the tracker's residuals (calibration) adds
+        to each frame's normal equations to damp its states as the tracker does."""
+        return self._stabiliser.copy()
+
+    def clip(self, q: np.ndarray) -> np.ndarray:
+        """A finite state (n_states,) within the model's limits, the palm quaternion
+        normalised: how the tracker keeps its own steps valid (`HandModel.clip` without its
+        input checks)."""
+        return self._clip(q)
+
     def reset(self, q0: np.ndarray | None = None) -> None:
         """Start tracking again from the known state q0, or (q0=None) search for the hand in
         the coming frames (the estimate is the model's start state until it is found)."""
