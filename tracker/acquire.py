@@ -15,8 +15,8 @@ finds the hand from the images without any prior state:
 3. **Fingers from the elongated parts**: each finger's states are searched on a coarse grid,
    finger by finger, for the predicted silhouette that best overlaps the blob (intersection
    over union); the palm is re-solved after the fingers moved.
-4. **Refine and verify**: the caller's start (the per-frame estimate), then the best few
-   hypotheses one by one, are refined by the tracker's own Gauss-Newton fit over several
+4. **Refine and verify**: the caller's start (the per-frame estimate) if its silhouette
+   overlaps the blob, then the best few hypotheses one by one, are refined by the tracker's own Gauss-Newton fit over several
    detection passes and verified against the image; the first whose confidence clears
    `AcquireConfig.accept_above` ends the search (the later hypotheses are never built), else
    the most confident one is returned.
@@ -68,13 +68,17 @@ class AcquireConfig:
     """Detection passes (one Gauss-Newton step each) of each refinement."""
     accept_above: float = 0.85
     """A hypothesis is accepted when its verified confidence is at least this."""
+    start_overlap: float = 0.5
+    """The caller's start state is refined before the hypotheses when its predicted
+    silhouette overlaps the blob at least this much (intersection over union), else after
+    them: a hand that jumped far from the estimate is not worth refining from there."""
 
     def __post_init__(self) -> None:
         if self.hypotheses < 1 or self.refine_passes < 1 or self.finger_grid < 2 or self.palm_iterations < 1:
             raise ValueError(f"AcquireConfig needs hypotheses, refine_passes, palm_iterations >= 1 and "
                              f"finger_grid >= 2, got {self}")
-        if not 0.0 <= self.accept_above <= 1.0:
-            raise ValueError(f"accept_above must be in [0, 1], got {self.accept_above}")
+        if not (0.0 <= self.accept_above <= 1.0 and 0.0 <= self.start_overlap <= 1.0):
+            raise ValueError(f"accept_above and start_overlap must be in [0, 1], got {self}")
 
 
 @dataclass
@@ -138,8 +142,8 @@ class Acquirer:
         n = model.n_links
         segments = fixed[: 2 * n].reshape(n, 2, 2)
         thickness = np.maximum(np.round(radius), 1).astype(int)  # half the diameter at half scale
-        for t in np.unique(thickness):  # one call per line width (links of a hand differ little)
-            cv2.polylines(mask, list(segments[thickness == t]), False, 1, int(t), cv2.LINE_8, 3)
+        for t in set(thickness.tolist()):  # one call per line width (links of a hand differ little)
+            cv2.polylines(mask, list(segments[thickness == t]), False, 1, t, cv2.LINE_8, 3)
         cv2.fillConvexPoly(mask, cv2.convexHull(fixed[2 * n:]), 1, cv2.LINE_8, 3)
         return mask
 
@@ -334,15 +338,19 @@ class Acquirer:
                ) -> tuple[np.ndarray, Verification] | None:
         """The first refined state whose verified confidence reaches `accept_above`, else the
         most confident one tried, with its verification; None when the images hold no hand.
-        Tried in order of cost: `start` (the per-frame estimate, if given) refined, then the
-        blob's hypotheses refined one by one (`hypotheses`). `refine(q)` runs the tracker's
+        Tried in order of promise: `start` (the per-frame estimate, if given) when it overlaps
+        the blob (`AcquireConfig.start_overlap`), the blob's hypotheses one by one
+        (`hypotheses`), then a `start` that did not overlap. `refine(q)` runs the tracker's
         fit from q, `verify(q)` its verification. Stopping at the first accepted state keeps
         a lost frame's cost low where the continued fit or the first hypothesis finds the hand."""
         blobs = self.segment(frames)
         if blobs is None:
             return None
         best: tuple[np.ndarray, Verification] | None = None
-        tries = itertools.chain([] if start is None else [start], (q for _, q in self.hypotheses(blobs)))
+        first, last = [], []
+        if start is not None:  # near the blob: tried first; far from it (the hand jumped): last
+            (first if self._iou(start, blobs) >= self.config.start_overlap else last).append(start)
+        tries = itertools.chain(first, (q for _, q in self.hypotheses(blobs)), last)
         for q in tries:
             refined = refine(q)
             evidence = verify(refined)
