@@ -69,14 +69,15 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 # each) run 20% faster at the same accuracy there, while the full hand's short, edge-on links
 # need the finer defaults (README, "Tracker settings per rig"). The 3D mouse reads its cursor
 # from the palm and the index finger: those decide `lost` (below confidence 0.7); the thumb's and little finger's
-# confidence is reported per finger (the buttons read it). Its users move fast (people's
+# confidence is reported per finger (the buttons read it). A frame verified below 0.95 is polished by more
+# passes (random actions at 30 Hz: 83% -> 87% of steps within 2 mm, README). Its users move fast (people's
 # pointing peaks at 0.5-1.5 m/s), so its search widens with the predicted image motion and
 # takes the edge-pair test there and where links overlap (README, "Fast motion"); the full
 # hand's fingers lie side by side about a finger's width apart, where a widened search takes
 # the neighbour's edges, so the full-hand rigs keep the default fixed search.
 MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31, motion_margin=2.5,
                                                      pairs_where_overlapping=True),
-                              verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7))
+                              verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7), polish_below=0.95)
 
 # Native image sizes: the mouse rig's real-time loop renders 320x240; the full hand's
 # fingers are only ~12 px wide there, and at 640x480 both full-hand rigs track more

@@ -17,8 +17,8 @@ WITHIN_2MM_AT_LEAST_30HZ = 0.85
 GOOD_WITHIN_STEPS = 5
 """At the default 10 Hz camera a lost stretch must end in an estimate within 2 mm (and not
 lost) at most this many steps after its last lost step, before the episode ends (as bar (a)
-allows 5 frames from the hand's return)."""
-
+allows 5 frames from the hand's return). A stretch that begins fewer steps than this before
+the episode's end has no room to and is not judged (it is counted)."""
 
 def lost_stretches(lost: np.ndarray) -> list[tuple[int, int]]:
     """(first, last) step of every maximal run of lost steps."""
@@ -45,7 +45,6 @@ def random_episode(seed: int, steps: int, **env_kwargs) -> tuple[np.ndarray, np.
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="bar (d) not met yet: 7% of steps lost (met), 82% within 2 mm (README)")
 def test_random_actions_at_30hz_lose_few_steps_and_every_lost_stretch_ends() -> None:
     lost_all, good_all = [], []
     for seed in range(2):
@@ -63,14 +62,18 @@ def test_random_actions_at_30hz_lose_few_steps_and_every_lost_stretch_ends() -> 
 
 @pytest.mark.slow
 def test_random_actions_at_10hz_every_lost_stretch_ends_in_a_good_estimate() -> None:
-    stretches = 0
+    judged = at_end = 0
     for seed in range(2):
         lost, good = random_episode(seed, 400, control_hz=10.0, processing_delay=0.0)  # the default 10 Hz camera
         assert lost.any(), f"seed {seed}: never lost, nothing to recover from"
         for first, last in lost_stretches(lost):
+            if first + GOOD_WITHIN_STEPS >= len(lost):
+                at_end += 1
+                continue
             window = slice(last + 1, last + 1 + GOOD_WITHIN_STEPS)  # empty where the episode ended lost
             assert (good[window] & ~lost[window]).any(), (
                 f"seed {seed}: lost stretch {first}-{last} not followed by a good estimate within "
                 f"{GOOD_WITHIN_STEPS} steps (episode of {len(lost)} steps)")
-            stretches += 1
-    print(f"10 Hz: {stretches} lost stretches, every one ended in a good estimate")
+            judged += 1
+    assert judged >= 10, judged
+    print(f"10 Hz: {judged} lost stretches ended in a good estimate; {at_end} began in the episode's last steps")

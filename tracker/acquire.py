@@ -16,12 +16,15 @@ finds the hand from the images without any prior state:
    finger by finger, for the predicted silhouette that best overlaps the blob (intersection
    over union); the palm is re-solved after the fingers moved.
 4. **Refine and verify**: the caller's start (the per-frame estimate) if its silhouette
-   overlaps the blob, then the best few hypotheses one by one, are refined by the tracker's own Gauss-Newton fit over several
-   detection passes and verified against the image; the first whose confidence clears
+   overlaps the blob, then the best few hypotheses one by one (then a start far from the
+   blob), are refined by the tracker's own Gauss-Newton fit over several detection passes
+   and verified against the image; the first whose confidence clears
    `AcquireConfig.accept_above` ends the search (the later hypotheses are never built), else
    the most confident one is returned.
 
-The tracker accepts the result only when its confidence clears `AcquireConfig.accept_above`.
+The tracker accepts the result as the hand found again only when its confidence clears
+`AcquireConfig.accept_above`; a result the image supports better than the per-frame fit,
+but not that well, becomes the estimate while the frame stays lost.
 Generic over hand models and cameras; on the full hand (27 DOF) the finger grid is skipped
 and the search is weaker (README).
 """

@@ -81,6 +81,13 @@ class TrackerConfig:
     verify: VerifyConfig = field(default_factory=VerifyConfig)
     """Settings of the verification that gives each frame its confidence and decides `lost`
     (`tracker.verify`)."""
+    polish_below: float = 0.0
+    """A frame verified (not lost) with a confidence below this gets `polish_passes` more
+    detection passes from its estimate, kept when the image supports them better: a fit
+    that lags fast motion catches up within the frame. 0: never (the full-hand rigs); the
+    mouse rig polishes below 0.95 (README, "Confidence and re-acquisition")."""
+    polish_passes: int = 4
+    """Detection passes (one Gauss-Newton step each) of that polish."""
     acquire: AcquireConfig | None = field(default_factory=AcquireConfig)
     """Settings of the global search that finds the hand when lost or started without q0
     (`tracker.acquire`); None: no search (lost stays lost, q0 is required)."""
@@ -297,19 +304,34 @@ class Tracker:
                                       features_expected=0, iterations=0, lost=True, step_norm=0.0)
         report = self.report
         assert report is not None
+        if self.acquired and not report.lost and report.confidence < cfg.polish_below:
+            # Verified, but not well: more detection passes from the estimate, kept if the
+            # image supports them better.
+            polished = self._refine(frames, q, cfg.polish_passes)
+            better = self.verifier.verify(frames, polished)
+            if better.confidence > report.confidence:
+                q = polished
+                self.q = q.copy()
+                report.confidence, report.finger_confidence = better.confidence, better.finger_confidence()
         evidence = None
         if self.acquirer is not None and report.lost and (self._failed_searches < 3 or self.frame % 3 == 0):
             acq = self.acquirer.config
             found = self.acquirer.search(
                 frames, refine=lambda start: self._refine(frames, start, acq.refine_passes),
                 verify=lambda state: self.verifier.verify(frames, state), start=q if self.acquired else None)
-            if found is not None and acq.accept_above <= found[1].confidence > report.confidence:
-                q, evidence = found
-                self.acquired = True
-                self.q, self._q_previous = q.copy(), q.copy()  # a found hand starts at rest
+            if found is not None and found[1].confidence > report.confidence and (
+                    self.acquired or found[1].confidence >= acq.accept_above):
+                # Better supported than the per-frame fit: the new estimate, at rest. Accepted
+                # (confidence at least `accept_above`): the hand is found again; else it stays
+                # lost, but the next frame's fit starts from the better state.
+                q = found[0]
+                self.q, self._q_previous = q.copy(), q.copy()
                 self._observed = np.ones(self.model.n_states, dtype=bool)
-                report.reacquired, report.lost = True, False
-                report.confidence, report.finger_confidence = evidence.confidence, evidence.finger_confidence()
+                report.confidence, report.finger_confidence = found[1].confidence, found[1].finger_confidence()
+                if found[1].confidence >= acq.accept_above:
+                    evidence = found[1]
+                    self.acquired = True
+                    report.reacquired, report.lost = True, False
             self._failed_searches = 0 if evidence is not None else self._failed_searches + 1
         elif not report.lost:
             self._failed_searches = 0
