@@ -177,3 +177,38 @@ def test_without_extensions_switches_everything_off() -> None:
     assert not base.features.pairs_where_overlapping
     assert base.refine_motion == np.inf and base.hold_check_motion == np.inf and base.wide_search_found == 0.0
     assert dataclasses.replace(base, occlusion=OcclusionConfig()).occlusion.enabled
+
+
+def test_palm_masks_the_proximal_links_where_they_join_it() -> None:
+    """At the mouse start pose the thumb's proximal link runs beside the palm's corner: its
+    first normals, unmasked, pair the thumb's edge with the palm's, and the measured line is
+    off by ~1 px at the true state; with the palm's image masked it is within 0.3 px."""
+    rig = digiteyes_env.rig("mouse")
+    model, q = rig.model, rig.model.start_state()
+    image = rig.render(q)
+    rig.close()
+    thumb = _link(model, "thumb_proximal")
+    worst = {}
+    for palm in (False, True):
+        config = dataclasses.replace(rig.tracker_config,
+                                     occlusion=dataclasses.replace(rig.tracker_config.occlusion, palm=palm))
+        trk = Tracker(model, rig.cameras, q, config)
+        measured, _ = trk.measure(trk.check_images(image), q)
+        residual, _ = trk.residuals(q, measured, with_jacobian=False)
+        m = measured[0]
+        assert thumb in m.link_index
+        row = int(np.flatnonzero(m.link_index == thumb)[0]) * len(config.link_points)
+        worst[palm] = float(np.abs(residual[row:row + len(config.link_points)]).max())
+    assert worst[False] > 0.6 and worst[True] < 0.3, worst
+    # The map: only proximal links are tested against the palm, and a sample on the palm is masked.
+    pose = model.forward(q)
+    segments = model.link_segments(pose)
+    trk = Tracker(model, rig.cameras, q, rig.tracker_config)
+    start, end, hw, *_ = trk._predict(np.concatenate([segments.reshape(-1, 3), model.tips(pose)]), rig.cameras[0])
+    occ = predict_occlusion(model, segments, rig.cameras[0], start, end, hw, trk.config.occlusion,
+                            model.palm_corners(pose))
+    assert occ.masks and set(occ.palm_links.tolist()) == {
+        _link(model, n) for n in ("index_proximal", "little_proximal", "thumb_proximal")}
+    on_palm = rig.cameras[0].project(model.palm_corners(pose)).mean(axis=0)
+    assert occ.masked(on_palm[None, None], occ.palm_links[:1])[0, 0]
+    assert not occ.masked(on_palm[None, None], np.array([_link(model, "index_distal")]))[0, 0]

@@ -292,7 +292,7 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     allowed = _search_masks(m, t, k)
     seen, tip_seen, visible = np.ones((n, s), dtype=bool), np.ones(t, dtype=bool), np.ones(n)
     link_hidden = np.zeros((m, k), dtype=bool)
-    if occlusion is not None and len(occlusion.hidden):
+    if occlusion is not None and occlusion.masks:
         link_hidden = occlusion.masked(link_uv.reshape(n, s * k, 2), np.arange(n)).reshape(m, k)
         tip_hidden = occlusion.masked(tip_uv.reshape(t, n_lat * k, 2), occlusion.tip_link)
         tip_hidden = tip_hidden.reshape(t, n_lat, k).any(axis=1)

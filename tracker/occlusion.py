@@ -21,13 +21,23 @@ share their joint and are never ordered (their regions always overlap at the joi
 the link detector's profiles stay clear of the joints). Candidate pairs are culled by the
 distance between their projected axes, so a frame without overlaps costs one vectorised
 segment-distance test over all link pairs of a camera.
+
+The palm joins each finger at its proximal link's base, as neighbouring links join at a
+joint, but there the link detector's profiles do not stay clear of it: the first normals
+of a proximal link cross the palm's boundary (a strong edge beside the finger's own) or
+lie on the palm, where the finger's boundary is hidden or merges with the palm's. Such a
+profile's edge pair is biased (measured: 0.9 px on the 3D-mouse thumb, which biased the
+calibrated thumb and little finger by 1.3-1.5%). So (`OcclusionConfig.palm`) the samples
+of every finger's proximal link that lie within `edge_band` of the palm box's image (its
+projected corners' convex hull) are masked too.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
+import cv2
 import numpy as np
 
 from tracker.camera import Camera
@@ -45,6 +55,9 @@ class OcclusionConfig:
     boundary edge (blurred over ~1 px by rendering or optics) plus the prediction's error
     at a normal frame-to-frame motion."""
     outline: bool = True
+    palm: bool = True
+    """Mask the samples of each finger's proximal link within `edge_band` of the palm's
+    image (module docstring)."""
     crowd_band: float = 2.0
     """Pixels by which other links' regions are dilated when a tip search line is tested
     for crowding (`OcclusionMap.crowded`)."""
@@ -78,6 +91,15 @@ class OcclusionMap:
     """(n_chains,) the link that carries each fingertip (`HandModel.tip_link`)."""
     config: OcclusionConfig
     """The rule's settings."""
+    palm: np.ndarray | None = None
+    """(c, 2) the palm box's image, a convex polygon (pixels, in order); None: not masked."""
+    palm_links: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    """Links whose samples near the palm's image are masked (each finger's proximal link)."""
+
+    @property
+    def masks(self) -> bool:
+        """Some samples may be masked: links overlap, or the palm masks the proximal links."""
+        return len(self.hidden) > 0 or (self.palm is not None and len(self.palm_links) > 0)
 
     def masked(self, points: np.ndarray, owner: np.ndarray) -> np.ndarray:
         """Bool (r, q): which sample points (r, q, 2) of the rows of links `owner` (r,; each
@@ -107,6 +129,12 @@ class OcclusionMap:
             d_own = _point_segment_distance(pts, self.start[own][:, None], self.end[own][:, None])
             outline = (np.abs(d - self.radius[other][:, None]) <= band) & (d_own >= (self.radius[own] + band)[:, None])
             np.logical_or.at(out, rows, outline)
+        # Rows of proximal links: near the palm.
+        if self.palm is not None:
+            rows = row_of[self.palm_links]
+            rows = rows[rows >= 0]
+            if len(rows):
+                out[rows] |= _convex_distance(points[rows], self.palm) <= band
         return out
 
     def crowded(self, points: np.ndarray, owner: np.ndarray) -> np.ndarray:
@@ -143,13 +171,29 @@ def _pairs(model: HandModel) -> tuple[np.ndarray, np.ndarray]:
     return i[~neighbours], j[~neighbours]
 
 
+@lru_cache(maxsize=8)
+def _proximal_links(model: HandModel) -> np.ndarray:
+    """Each finger's link that joins the palm (its first)."""
+    return np.array([np.flatnonzero(model.link_chain == c)[0] for c in range(len(model.chains))
+                     if np.any(model.link_chain == c)], dtype=int)
+
+
 def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start: np.ndarray, end: np.ndarray,
-                      radius: np.ndarray, config: OcclusionConfig) -> OcclusionMap:
+                      radius: np.ndarray, config: OcclusionConfig, palm_corners: np.ndarray | None = None
+                      ) -> OcclusionMap:
     """The occlusion map of one camera.
 
     segments : (n_links, 2, 3) world end points of every link's axis (`HandModel.link_segments`).
     start, end : (n_links, 2) their projections (pixels); radius : (n_links,) projected radii.
+    palm_corners : (8, 3) the palm box's world corners (`HandModel.palm_corners`); None (or
+    `OcclusionConfig.palm` off, or a corner behind the camera): the palm masks nothing.
     Links behind the camera never occlude (their projections are not finite)."""
+    palm, palm_links = None, _proximal_links(model)
+    if config.palm and palm_corners is not None:
+        in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
+        if not cam.is_perspective or (in_cam[:, 2] > 1e-3).all():
+            corners = cam.project(palm_corners).astype(np.float32)
+            palm = cv2.convexHull(corners)[:, 0, :].astype(float)
     i, j = _pairs(model)
     # Bounding boxes first (cheap), then the segment distances of the pairs whose boxes meet.
     reach = radius + 0.5 * config.edge_band
@@ -161,7 +205,7 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     i, j = i[overlap], j[overlap]
     if len(i) == 0:
         empty = np.zeros(0, dtype=int)
-        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config)
+        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config, palm, palm_links)
     ci, cj = _closest_points_3d(segments[i, 0], segments[i, 1], segments[j, 0], segments[j, 1])
     link_radius = model.link_radius
     between = cj - ci
@@ -185,7 +229,7 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
         j_nearer[meet] = depth_j < depth_i
     hidden = np.where(j_nearer, i, j)
     occluder = np.where(j_nearer, j, i)
-    return OcclusionMap(start, end, radius, hidden, occluder, model.tip_link, config)
+    return OcclusionMap(start, end, radius, hidden, occluder, model.tip_link, config, palm, palm_links)
 
 
 def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -194,6 +238,18 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
     px, py = p[..., 0] - a[..., 0], p[..., 1] - a[..., 1]
     t = np.clip((px * dx + py * dy) / np.maximum(dx * dx + dy * dy, 1e-12), 0.0, 1.0)
     return np.hypot(px - t * dx, py - t * dy)
+
+
+def _convex_distance(p: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """How far points p (..., 2) lie outside the convex polygon (c, 2) (its vertices in order):
+    the largest signed distance beyond its edges' lines, <= 0 inside (so `<= band` is the
+    polygon dilated by band with mitred corners)."""
+    edge = np.roll(polygon, -1, axis=0) - polygon
+    area2 = (polygon[:, 0] * np.roll(polygon[:, 1], -1) - np.roll(polygon[:, 0], -1) * polygon[:, 1]).sum()
+    normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1) * (1.0 if area2 > 0 else -1.0)  # outward
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    offset = (normal * polygon).sum(axis=1)
+    return (p @ normal.T - offset).max(axis=-1)
 
 
 def _segment_distance_2d(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:

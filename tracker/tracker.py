@@ -440,6 +440,7 @@ class Tracker:
         pose = model.forward(q)
         segments = model.link_segments(pose)
         points = np.concatenate([segments.reshape(-1, 3), model.tips(pose)])
+        palm_corners = model.palm_corners(pose)
         last = model.tip_link
         measured, expected, image_motion = [], 0, 0.0
         for cam, image in zip(self.cameras, frames, strict=True):
@@ -460,7 +461,8 @@ class Tracker:
                     if motion is not None:
                         image_motion = max(image_motion, float(np.max(motion[0], initial=0.0)),
                                            float(np.max(motion[1], initial=0.0)))
-            occlusion = predict_occlusion(model, segments, cam, start, end, link_hw, ocfg) if ocfg.enabled else None
+            occlusion = predict_occlusion(model, segments, cam, start, end, link_hw, ocfg,
+                                          palm_corners) if ocfg.enabled else None
             polarity = self._polarity.setdefault(cam.name, np.zeros(model.n_links))
             links, tip_found, tip_point = detect_features(image, start, end, link_hw, tip_uv, tip_dir, tip_hw, fcfg,
                                                           occlusion, motion, polarity)
