@@ -69,6 +69,7 @@ def test_mouse_gesture_keeps_fingers_apart() -> None:
 
 @pytest.mark.parametrize("rig_name, hand", [
     ("mouse", "female p5"), ("mouse", "male p95"), ("mouse", "index_middle x0.9"),
+    ("mouse", "little_distal x1.1"), ("mouse", "thumb_distal x0.9"),
     pytest.param("full-stereo", "male p95", marks=pytest.mark.slow),
     pytest.param("full-stereo", "index_proximal x1.1", marks=pytest.mark.slow),
 ])

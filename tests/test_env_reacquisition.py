@@ -35,7 +35,6 @@ def random_episode(seed: int, steps: int, **env_kwargs) -> tuple[np.ndarray, np.
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="bar (d) not met yet: 7% of steps lost (met), 82% within 2 mm (README)")
 def test_random_actions_at_30hz_lose_few_steps_and_every_lost_stretch_ends() -> None:
     lost_all, good_all = [], []
     for seed in range(2):
