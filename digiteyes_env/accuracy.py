@@ -45,6 +45,15 @@ BARS = {
 TEST_MOTIONS = {"mouse": (101, 202), "full-stereo": (303, 404), "full-mono": (1, 606)}
 """(motion seed, image-noise seed) of the test suite's motion per rig; the full-hand ones are
 free of self-occlusion (the paper's tracker assumes none)."""
+WIDE_MOTIONS = {"full-stereo": 0.16, "full-mono": 0.12}
+"""Joint amplitudes (fractions of each joint's range) of the wider full-hand motions, in which
+fingers pass over and beside each other (`scripts/tracker_accuracy.py --amplitude`)."""
+WIDE_BARS = {"full-stereo": {"joint_rms_deg": 4.0, "tip_mean_mm": 5.0}, "full-mono": {"joint_rms_deg": 5.0}}
+"""The occlusion issue's bars on the wider motions: the mean over the motions, overlapping
+ones included, at most these."""
+WIDE_TEST_MOTIONS = {"full-stereo": (1, 10_001), "full-mono": (2, 10_002)}
+"""(motion seed, image-noise seed) of the test suite's wider motion per rig: both overlap
+fingers in the image (`finger_separation` < 0)."""
 PRIMARY_METRIC = {"table": "index_tip_height_rms_mm", "free": "tip_mean_mm"}
 """The headline accuracy of each palm kind: the 3D mouse reads the index tip's height."""
 ACCURACY_FIELDS = (

@@ -78,6 +78,11 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
                                                      pairs_where_overlapping=True),
                               verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7))
 
+# The one full-hand view sees flexion mostly as foreshortening and depth: the change of each
+# link's image width along it (its slope in depth, under perspective) is measured too
+# (`TrackerConfig.width_weight`; README, "Tracker accuracy").
+MONO_TRACKER = TrackerConfig(width_weight=1.0)
+
 # Native image sizes: the mouse rig's real-time loop renders 320x240; the full hand's
 # fingers are only ~12 px wide there, and at 640x480 both full-hand rigs track more
 # accurately (stereo 1.5x; README, "Choosing the full-hand cameras").
@@ -93,7 +98,7 @@ RigSpec = tuple[Callable[[], HandModel], Callable[[int, int], list[Camera]], Tra
 _FULL_CALIBRATION = CalibrationConfig(groups="fingers")
 _RIGS: dict[str, RigSpec] = {
     "mouse": (HandModel.mouse, _mouse_cameras, MOUSE_TRACKER, (320, 240), CalibrationConfig(tracker=MOUSE_TRACKER)),
-    "full-mono": (HandModel.full, _full_mono_cameras, TrackerConfig(), (640, 480), _FULL_CALIBRATION),
+    "full-mono": (HandModel.full, _full_mono_cameras, MONO_TRACKER, (640, 480), _FULL_CALIBRATION),
     "full-stereo": (HandModel.full, _full_stereo_cameras, TrackerConfig(), (640, 480), _FULL_CALIBRATION),
 }
 

@@ -64,8 +64,9 @@ def _assert_jacobian_matches(trk: Tracker, q: np.ndarray, measured, where: str) 
 @pytest.mark.parametrize("rig_name", ["mouse", "full-stereo", "full-mono"])
 @pytest.mark.parametrize(
     "config",
-    [TrackerConfig(), TrackerConfig(tip_weight=2.5, link_points=(0.1, 0.5, 0.9))],
-    ids=["default", "weighted"],
+    [TrackerConfig(), TrackerConfig(tip_weight=2.5, link_points=(0.1, 0.5, 0.9)),
+     TrackerConfig(width_weight=1.5, width_gate=50.0)],  # every width residual kept
+    ids=["default", "weighted", "widths"],
 )
 def test_residual_jacobian_matches_finite_differences(rig_name: str, config: TrackerConfig, rigs) -> None:
     r = rigs[rig_name]

@@ -10,7 +10,16 @@ import functools
 import numpy as np
 import pytest
 
-from digiteyes_env.accuracy import BARS, FRAMES, MOTIONS, TEST_MOTIONS, measure_motion
+from digiteyes_env.accuracy import (
+    BARS,
+    FRAMES,
+    MOTIONS,
+    TEST_MOTIONS,
+    WIDE_BARS,
+    WIDE_MOTIONS,
+    WIDE_TEST_MOTIONS,
+    measure_motion,
+)
 
 
 @functools.cache
@@ -45,3 +54,14 @@ def test_accuracy_bar(rig_name: str, metric: str) -> None:
 def test_full_hand_test_motion_is_free_of_self_occlusion(rig_name: str) -> None:
     row = _run(rig_name)
     assert row["occlusion_free"], f"test motion has self-occlusion (finger gap {row['finger_gap_px']:.1f} px)"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rig_name", list(WIDE_BARS))
+def test_wider_motion_with_overlapping_fingers(rig_name: str) -> None:
+    # The occlusion issue's bars, on one wider motion in which fingers overlap in the image.
+    seed, noise_seed = WIDE_TEST_MOTIONS[rig_name]
+    row = measure_motion(rig_name, seed, noise_seed, amplitude=WIDE_MOTIONS[rig_name])
+    assert not row["occlusion_free"], row
+    for metric, bar in WIDE_BARS[rig_name].items():
+        assert np.isfinite(row[metric]) and row[metric] <= bar, (metric, row)

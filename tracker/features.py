@@ -88,6 +88,9 @@ class LinkMeasurements:
     """(n_links,): sign of the gradient at each measured link's first (left) boundary,
     +1 a link brighter than its left side, 0 where not found: the link's appearance, which
     a widened search of the next frame requires again."""
+    width: np.ndarray
+    """(n_links, samples_per_link): measured link widths (pixels) at each normal (NaN where
+    no edge pair was accepted)."""
     visible: np.ndarray
     """(n_links,): fraction of each link's normals whose two predicted boundaries are not
     hidden by a nearer link (1 without an occlusion map; `tracker.occlusion`)."""
@@ -339,7 +342,7 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     links = LinkMeasurements(found=line_found & (length >= config.min_link_pixels), normal=line_normal, rho=rho,
                              direction=line_dir, midpoints=np.where(ok[..., None], midpoints, np.nan),
                              polarity=line_found * np.sign(np.where(ok, np.sign(sign[:m]).reshape(n, s), 0).sum(1)),
-                             visible=visible)
+                             width=np.where(ok, width.reshape(n, s), np.nan), visible=visible)
     tip_point = tip_centre + (pos[2 * m:] * tip_reach)[:, None] * tip_direction
     return links, found[2 * m:] & tip_seen, tip_point
 

@@ -72,6 +72,19 @@ class TrackerConfig:
     """Fractions along each link's model axis where link residuals are evaluated."""
     tip_weight: float = 1.0
     """Weight of tip residuals relative to link residuals."""
+    width_weight: float = 0.0
+    """Weight of the link-width residuals of perspective cameras (0: none, the paper's
+    tracker). A link's image width is 2 r alpha / Z, so its change along the link measures
+    the link's slope in depth, which a single view sees of flexion mostly as foreshortening.
+    Only the width's change between the link points (`link_points`) is a residual: the
+    measured widths carry a bias of their own (the dark limb of a shaded link puts its edges
+    0.1-0.3 px inside the silhouette) that is nearly the same along one link and cancels.
+    Off in the paper's tracker (`without_extensions`) and for orthographic cameras (whose
+    widths do not change with depth); the full-mono rig uses 1, chosen by tracking accuracy
+    (README, "Tracker accuracy"; at 2 the steps overshoot)."""
+    width_gate: float = 2.0
+    """Width residuals above this (pixels, before `width_weight`; ~3 times the measured
+    change's noise) are dropped from the step: a width measured on a wrong edge."""
     features: FeatureConfig = field(default_factory=FeatureConfig)
     """Settings of the link and tip detectors."""
     verify: VerifyConfig = field(default_factory=VerifyConfig)
@@ -84,14 +97,19 @@ class TrackerConfig:
     """Self-occlusion predicted from the model (`tracker.occlusion`): samples hidden by a
     nearer link are masked, mostly hidden links measure nothing."""
 
+    def __post_init__(self) -> None:
+        if not (self.width_weight >= 0 and self.width_gate > 0):
+            raise ValueError(f"width_weight must be >= 0 and width_gate > 0 pixels, got {self.width_weight}, "
+                             f"{self.width_gate}")
+
     def without_extensions(self) -> TrackerConfig:
         """These settings with the occlusion and fast-motion extensions off: no occlusion
         masks, no widened or repeated search, no held-estimate check, every state
-        extrapolated (the tracker as the 1994 paper assumes: no occlusion, slow motion).
-        The benchmark's baseline."""
+        extrapolated, no width residuals (the tracker as the 1994 paper assumes: no
+        occlusion, slow motion). The benchmark's baseline."""
         return replace(self, occlusion=replace(self.occlusion, enabled=False), refine_motion=float("inf"),
                        hold_check_motion=float("inf"),
-                       wide_search_found=0.0, observed_variance=float("inf"),
+                       wide_search_found=0.0, observed_variance=float("inf"), width_weight=0.0,
                        features=replace(self.features, motion_margin=0.0, pairs_where_overlapping=False))
 
 
@@ -154,6 +172,9 @@ class Measurements:
     rho: np.ndarray  # (n,)
     tip_chain: np.ndarray  # (t,) chains with a measured tip
     tip_point: np.ndarray  # (t, 2)
+    width_change: np.ndarray | None = None
+    """(n,) measured change of each link's image width from its first to its last link point
+    (pixels; NaN where too few widths were measured); None: no width residuals."""
     tip_projection: np.ndarray | None = None
     """(t, 2, 2) which directions of each tip residual are measured: the identity where the
     last link's line fixed the tip's side-to-side place, else the projection onto the
@@ -468,12 +489,30 @@ class Tracker:
             projection = np.where(on_line[:, None, None], np.eye(2)[None], along)[tip_ok]
             expected += int(link_visible.sum() + tip_visible.sum())
             idx = np.flatnonzero(link_ok)
+            width_change = None
+            if self.config.width_weight > 0 and cam.is_perspective:
+                width_change = self._width_change(links.width[idx], fcfg)
             measured.append(Measurements(link_index=idx, normal=links.normal[idx], rho=links.rho[idx],
                                          tip_chain=np.flatnonzero(tip_ok), tip_point=tip_point[tip_ok],
-                                         tip_projection=projection))
+                                         width_change=width_change, tip_projection=projection))
         if search == "motion" and remember:
             self._image_motion = image_motion
         return measured, expected
+
+    def _width_change(self, width: np.ndarray, fcfg: FeatureConfig) -> np.ndarray:
+        """Measured change (n,) of link widths (n, samples_per_link; NaN where not measured)
+        from the first to the last link point: the slope of a line fitted to each link's
+        widths along its axis; NaN where fewer than `min_edge_pairs` widths were measured."""
+        fractions = np.linspace(*fcfg.axis_range, fcfg.samples_per_link)
+        valid = np.isfinite(width)
+        count = valid.sum(axis=1)
+        w = np.where(valid, width, 0.0)
+        mean_f = (valid * fractions).sum(axis=1) / np.maximum(count, 1)
+        mean_w = w.sum(axis=1) / np.maximum(count, 1)
+        df = np.where(valid, fractions[None, :] - mean_f[:, None], 0.0)
+        slope = (df * (w - mean_w[:, None])).sum(axis=1) / np.maximum((df**2).sum(axis=1), 1e-12)
+        span = self.config.link_points[-1] - self.config.link_points[0]
+        return np.where(count >= fcfg.min_edge_pairs, slope * span, np.nan)
 
     # ------------------------------------------------------------------ estimation
     def residuals(self, q: np.ndarray, measured: list[Measurements], with_jacobian: bool = True,
@@ -512,8 +551,39 @@ class Tracker:
             if tip_duv is not None:  # eq. 8 for the links (normal · duv), eq. 7 for the tips
                 jac_parts += [np.einsum("na,nas->ns", normal, duv[:n_rows]),
                               tip_duv.reshape(-1, duv.shape[2]) * self.config.tip_weight]
+            if m.width_change is not None:
+                width_res, width_jac = self._width_residuals(cam, m, points, dp)
+                res_parts.append(width_res)
+                if width_jac is not None:
+                    jac_parts.append(width_jac)
         residual = np.concatenate(res_parts)
         jacobian = np.concatenate(jac_parts) if dp is not None else None
+        return residual, jacobian
+
+    def _width_residuals(self, cam: Camera, m: Measurements, points: np.ndarray, dp: np.ndarray | None
+                         ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Width residuals of one perspective camera (`TrackerConfig.width_weight`): per link
+        with a measured width change, the predicted change 2 r alpha (1/Z_last - 1/Z_first)
+        between its first and last link points minus the measured one, and its Jacobian."""
+        assert m.width_change is not None
+        has = np.isfinite(m.width_change)
+        links = m.link_index[has]
+        n_per_link = len(self.config.link_points)
+        first, last = links * n_per_link, links * n_per_link + n_per_link - 1
+        depth_row = cam.cam_from_world[2, :3]
+        depth = points[np.concatenate([first, last])] @ depth_row + cam.cam_from_world[2, 3]
+        scale = 2 * self.model.link_radius[links] * cam.alpha_u * self.config.width_weight
+        k = len(links)
+        residual = scale * (1 / depth[k:] - 1 / depth[:k]) - self.config.width_weight * m.width_change[has]
+        # A change the prediction misses by more than `width_gate` is a width measured on
+        # a wrong edge (a neighbour's, a shadow's), not a slope: it is left out.
+        keep = np.abs(residual) <= self.config.width_gate * self.config.width_weight
+        residual, scale, k = residual[keep], scale[keep], int(keep.sum())
+        first, last, depth = first[keep], last[keep], depth.reshape(2, -1)[:, keep].ravel()
+        if dp is None:
+            return residual, None
+        d_depth = np.einsum("b,nbs->ns", depth_row, dp[np.concatenate([first, last])])
+        jacobian = scale[:, None] * (d_depth[:k] / depth[:k, None] ** 2 - d_depth[k:] / depth[k:, None] ** 2)
         return residual, jacobian
 
     def _gauss_newton_step(self, q: np.ndarray, measured: list[Measurements], robust: bool = False
