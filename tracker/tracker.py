@@ -29,6 +29,10 @@ MAX_REFINEMENTS = 2
 large steps (`TrackerConfig.refine_motion`); a redone first pass (`wide_search_found`) takes
 no step of its own."""
 
+REFINE_CONVERGED = 0.1
+"""A refinement of the global search (`Tracker._refine`) stops early once a step moves no
+feature by more than this (pixels): measuring again around it would find the same features."""
+
 
 @dataclass(frozen=True)
 class TrackerConfig:
@@ -238,6 +242,19 @@ class Tracker:
             out[:4] = q[:4] / np.sqrt(q[:4] @ q[:4])
         return out
 
+    @property
+    def stabiliser(self) -> np.ndarray:
+        """S of eq. 1 (n_states, n_states), the damping of each state's step (pixels² per
+        state unit²), a copy: what a batch fit on the tracker's residuals (calibration) adds
+        to each frame's normal equations to damp its states as the tracker does."""
+        return self._stabiliser.copy()
+
+    def clip(self, q: np.ndarray) -> np.ndarray:
+        """A finite state (n_states,) within the model's limits, the palm quaternion
+        normalised: how the tracker keeps its own steps valid (`HandModel.clip` without its
+        input checks)."""
+        return self._clip(q)
+
     def reset(self, q0: np.ndarray | None = None) -> None:
         """Start tracking again from the known state q0, or (q0=None) search for the hand in
         the coming frames (the estimate is the model's start state until it is found)."""
@@ -304,10 +321,9 @@ class Tracker:
         evidence = None
         if self.acquirer is not None and report.lost and (self._failed_searches < 3 or self.frame % 3 == 0):
             acq = self.acquirer.config
-            candidates = [self._refine(frames, q, acq.refine_passes)] if self.acquired else []
             found = self.acquirer.search(
                 frames, refine=lambda start: self._refine(frames, start, acq.refine_passes),
-                verify=lambda state: self.verifier.verify(frames, state), candidates=candidates)
+                verify=lambda state: self.verifier.verify(frames, state), start=q if self.acquired else None)
             if found is not None and acq.accept_above <= found[1].confidence > report.confidence:
                 q, evidence = found
                 self.acquired = True
@@ -323,8 +339,9 @@ class Tracker:
         return q.copy()
 
     def _refine(self, frames: list[np.ndarray], q: np.ndarray, passes: int) -> np.ndarray:
-        """The Gauss-Newton fit from state q over `passes` detection passes (one step each),
-        for the global search's hypotheses; the tracker's own state is left alone."""
+        """The Gauss-Newton fit from state q over up to `passes` detection passes (one step
+        each; fewer once converged, `REFINE_CONVERGED`), for the global search's hypotheses;
+        the tracker's own state is left alone."""
         for _ in range(passes):
             measured, _ = self.measure(frames, q, search="near", remember=False)
             if sum(len(m.link_index) + len(m.tip_chain) for m in measured) == 0:
@@ -333,14 +350,28 @@ class Tracker:
             if solved is None:
                 break
             q = self._clip(q - solved[0])
+            if solved[3] < REFINE_CONVERGED:
+                break
         return q
 
     def _track(self, frames: list[np.ndarray]) -> np.ndarray:
-        """The per-frame fit from the last estimate, verified; sets `report`.
+        """The per-frame fit from the last estimate (`_fit`), verified; sets `report`.
 
         Malformed images raise ValueError; bad content (no hand, a hand out of view) keeps
         the last estimate where nothing is measured; `report.confidence` says how well the
         image supports the estimate and `report.lost` that it does not."""
+        q = self._fit(frames)
+        report = self.report
+        assert report is not None
+        evidence = self.verifier.verify(frames, q)
+        report.lost = evidence.confidence < self.config.verify.lost_below
+        report.confidence, report.finger_confidence = evidence.confidence, evidence.finger_confidence()
+        return q
+
+    def _fit(self, frames: list[np.ndarray]) -> np.ndarray:
+        """The per-frame fit alone (prediction, detection passes, Gauss-Newton steps): sets the
+        estimate and a `report` that is not yet verified (not lost, confidence 0); the
+        benchmark's "fit only" path."""
         cfg = self.config
         q = self.q.copy()
         if cfg.velocity_prediction and self._q_previous is not None:
@@ -396,14 +427,10 @@ class Tracker:
         # The residual after the last step, linearised (R - J step): the fit's quality
         # without another evaluation of the residuals.
         rms = float(np.sqrt(np.mean(residual_after**2))) if found and steps else 0.0
-        evidence = self.verifier.verify(frames, q)
         self.q = q
         self.frame += 1
-        self.report = FrameReport(
-            residual_rms=rms, links_found=links_found, tips_found=tips_found, features_expected=expected,
-            iterations=steps, lost=evidence.confidence < cfg.verify.lost_below, step_norm=step_norm,
-            confidence=evidence.confidence, finger_confidence=evidence.finger_confidence(),
-        )
+        self.report = FrameReport(residual_rms=rms, links_found=links_found, tips_found=tips_found,
+                                  features_expected=expected, iterations=steps, lost=False, step_norm=step_norm)
         return q.copy()
 
     # ------------------------------------------------------------------ prediction and measurement
