@@ -72,6 +72,7 @@ def test_mouse_gesture_keeps_fingers_apart() -> None:
     ("mouse", "little_distal x1.1"), ("mouse", "thumb_distal x0.9"),
     pytest.param("full-stereo", "male p95", marks=pytest.mark.slow),
     pytest.param("full-stereo", "index_proximal x1.1", marks=pytest.mark.slow),
+    pytest.param("full-mono", "male p95", marks=pytest.mark.slow),
 ])
 def test_calibration_meets_the_link_bar(rig_name: str, hand: str) -> None:
     shape = BAR_HANDS[hand]
@@ -86,7 +87,8 @@ def test_calibration_meets_the_link_bar(rig_name: str, hand: str) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("rig_name, hand", [("mouse", "male p95"), ("full-stereo", "female p5")])
+@pytest.mark.parametrize("rig_name, hand", [("mouse", "male p95"), ("full-stereo", "female p5"),
+                                            ("full-mono", "female p5")])
 def test_tracking_with_the_calibrated_hand_meets_the_tracker_bars(rig_name: str, hand: str) -> None:
     """The rig's test motion of a hidden hand tracked with the calibrated model meets the
     tracker's bars (`digiteyes_env.accuracy.BARS`); with the nominal model the mouse's misses
