@@ -9,7 +9,7 @@ which tends to amplify sensor noise" — hence the pluggable filters here.
 A mapping is an object with ``reset()`` and ``__call__(q, t, lost=False, unverified=())
 -> (cursor (3,), buttons (2,))`` working on the 8-state mouse hand.
 
-The hold rule (`ScalingConfig.hold_when_lost`, off by default): while the sensor is lost
+The hold rule (`ScalingConfig.hold_when_lost`, on by default): while the sensor is lost
 (``lost``: the tracker's estimate is not verified by the image) the cursor stays where it
 last was and no button changes; a button whose finger is ``unverified`` (that finger's
 confidence is low) keeps its state. So a lost
@@ -69,12 +69,10 @@ class ScalingConfig:
     coupling: tuple[tuple[float, float, float], ...] = ()
     """Optional extra linear coupling (3 × 3, cursor += C @ (base_x, height, base_z) before
     clipping; empty: none). For testing decoupling measurements with a known answer."""
-    hold_when_lost: bool = False
+    hold_when_lost: bool = True
     """The hold rule (module docstring): while the sensor is lost the cursor and buttons
-    hold, and a button whose finger is unverified holds. Off by default: with the mouse
-    camera the verification flags a raised index finger (seen nearly end-on) as unverified,
-    a third of a scripted pointing session, and holding the cursor then costs reaches to high
-    targets (README, "Confidence and re-acquisition")."""
+    hold, and a button whose finger is unverified holds. False: the estimate goes through
+    whatever the confidence (the ideal sensor's behaviour; a study of raw tracking)."""
     thumb: ButtonConfig = THUMB_BUTTON
     little: ButtonConfig = LITTLE_BUTTON
     workspace: Workspace = DEFAULT_WORKSPACE

@@ -158,7 +158,8 @@ def test_hold_rule_lost_holds_cursor_and_buttons_unverified_finger_holds_its_but
         assert buttons[0] and buttons[1]
         _, buttons = mapping(q, 0.6, unverified=("thumb", "little"))  # released, but unverified: held
         assert buttons[0] and buttons[1]
-    plain = make_mapping(model, "plain")  # the rule is off by default: the estimate goes through
+    assert ScalingConfig().hold_when_lost  # the rule is on by default
+    plain = make_mapping(model, MappingConfig(scaling=ScalingConfig(hold_when_lost=False)))  # off: the estimate passes
     plain.reset()
     cursor0, _ = plain(model.start_state(), 0.0)
     moved = model.start_state()

@@ -342,17 +342,19 @@ class Tracker:
                 verify=lambda state: self.verifier.verify(frames, state), start=q if self.acquired else None)
             if found is not None and found[1].confidence > report.confidence and (
                     self.acquired or found[1].confidence >= acq.accept_above):
-                # Better supported than the per-frame fit: the new estimate, at rest. Accepted
-                # (confidence at least `accept_above`): the hand is found again; else it stays
-                # lost, but the next frame's fit starts from the better state.
+                # Better supported than the per-frame fit: the new estimate, at rest, judged by
+                # the same rule (`lost_below`). Accepted (confidence at least `accept_above`):
+                # the hand is found again (`reacquired`); else the next frame's fit at least
+                # starts from the better state.
                 q = found[0]
                 self.q, self._q_previous = q.copy(), q.copy()
                 self._observed = np.ones(self.model.n_states, dtype=bool)
                 report.confidence, report.finger_confidence = found[1].confidence, found[1].finger_confidence()
+                report.lost = found[1].confidence < cfg.verify.lost_below
                 if found[1].confidence >= acq.accept_above:
                     evidence = found[1]
                     self.acquired = True
-                    report.reacquired, report.lost = True, False
+                    report.reacquired = True
             self._failed_searches = 0 if evidence is not None else self._failed_searches + 1
         elif not report.lost:
             self._failed_searches = 0

@@ -54,24 +54,7 @@ def _edge_faces() -> np.ndarray:
     return np.array(faces)
 
 
-def _face_corners() -> np.ndarray:
-    """Corner indices of each face in cyclic order (for the inside test)."""
-    out = []
-    for k in range(3):
-        for s in (-1, 1):
-            others = [j for j in range(3) if j != k]
-            ring = [(-1, -1), (-1, 1), (1, 1), (1, -1)]
-            idx = []
-            for p, r in ring:
-                c = np.zeros(3)
-                c[k], c[others[0]], c[others[1]] = s, p, r
-                idx.append(int(np.flatnonzero((_CORNERS == c).all(axis=1))[0]))
-            out.append(idx)
-    return np.array(out)
-
-
 _EDGE_FACES = _edge_faces()
-_FACE_CORNERS = _face_corners()
 
 
 @dataclass(frozen=True)
@@ -308,9 +291,8 @@ class Verifier:
         np.copyto(mask, k["template"])
         half = np.round((ends + pad) * 4).astype(np.int32)  # half scale, 3 fractional bits (cv2 `shift`)
         cv2.polylines(mask, list(half), False, 1, max(1, round(float(radius.mean()))), cv2.LINE_8, 3)
-        if facing.any():
-            cv2.fillPoly(mask, list(np.round((corners[_FACE_CORNERS[facing]] + pad) * 4).astype(np.int32)), 1,
-                         cv2.LINE_8, 3)
+        # The box's silhouette: the convex hull of its projected corners (one convex fill).
+        cv2.fillConvexPoly(mask, cv2.convexHull(np.round((corners + pad) * 4).astype(np.int32)), 1, cv2.LINE_8, 3)
         out = ((pts + c.outside_offset * nrm + pad) * 0.5 + 0.5).astype(np.int64).T
         ok = mask.ravel()[np.ravel_multi_index((out[1], out[0]), mask.shape, mode="clip")] == 0
         n_link = self._n_link_samples
