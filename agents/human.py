@@ -37,10 +37,17 @@ Murray-Smith 2021, ACM TOCHI 28:35; point-and-click: Do, Chang & Lee 2021, CHI):
   brief stroke on a fast interface, held longer on a slow camera. The palm is not stopped
   for it. One click per target; if the display shows neither ``click_retry`` s after a click
   (the interface missed it), the thumb comes back and the user decides again.
+- **Sphere** (DigitEyes/SphereManipulation-v0, the paper's task; the same body, belief and
+  planner): the target is first the free sphere (its radius); once the belief is inside, the
+  thumb presses as for a click and holds (grab). When the display shows the sphere held, the
+  target becomes the point that puts the sphere's centre on the goal's (the goal less the
+  grab offset seen, within the goal's tolerance), and once the belief is there the thumb
+  comes back (release). A grab the display does not show within ``click_retry`` is let go and
+  tried again; a dropped sphere is reached for again.
 
 Units: cursor metres on the display, hand metres and radians, seconds.
 
-    env = human_env("DigitEyes/Pointing-v0", sensor="ideal")
+    env = human_env("DigitEyes/Pointing-v0", sensor="ideal")   # or DigitEyes/SphereManipulation-v0
     result = rollout(env, HumanUser(env, seed=0), seeds=range(3))
 """
 
@@ -55,6 +62,7 @@ from agents.motor import HumanBody, VisualDelay
 from agents.scripted import ObservationReader
 from digiteyes_env.envs import affordances
 from digiteyes_env.motion import minimum_jerk
+from tasks import SphereConfig
 
 MINIMUM_JERK_PEAK = 1.875
 """Peak speed of a minimum-jerk movement of length L in time T is 1.875·L/T."""
@@ -137,7 +145,8 @@ class _Stroke:
 
 
 class HumanUser:
-    """The human motor model (module docstring) for DigitEyes/Pointing-v0.
+    """The human motor model (module docstring) for DigitEyes/Pointing-v0 and
+    DigitEyes/SphereManipulation-v0.
 
     env: the env it acts in, made by `agents.motor.human_env` with the same body (a
     `VisualDelay` must be in its wrappers: the user's eyes); read once for the observation's
@@ -151,8 +160,14 @@ class HumanUser:
 
     def __init__(self, env, config: HumanUserConfig | None = None, seed: int | None = None) -> None:
         offer = affordances(env)
-        if offer.observation_mode != "vector" or offer.task_name != "pointing":
-            raise ValueError("HumanUser points: make DigitEyes/Pointing-v0 with observation='vector'")
+        if offer.observation_mode != "vector" or offer.task_name not in ("pointing", "sphere"):
+            raise ValueError("HumanUser points and moves the sphere: make DigitEyes/Pointing-v0 or "
+                             "DigitEyes/SphereManipulation-v0 with observation='vector'")
+        self.task = offer.task_name
+        if self.task == "sphere":
+            assert isinstance(offer.task_config, SphereConfig)
+            self.sphere_radius = float(offer.task_config.sphere_radius)
+            self.goal_tolerance = float(offer.task_config.goal_tolerance)
         self.config = config or HumanUserConfig()
         delay = _visual_delay(env)
         if delay is None or abs(delay - self.config.body.visual_delay) > 1e-9:
@@ -208,10 +223,7 @@ class HumanUser:
         self._steps += 1
         r = self.reader
         seen = r.cursor(obs)
-        target = r.get(obs, "task_target_x", "task_target_y", "task_target_z")
-        radius = float(obs[r.index["task_target_radius"]])
-        trial_time = float(obs[r.index["task_trial_time"]])
-        key = (*np.round(target, 6), round(radius, 6))
+        target, radius, trial_time, key = self._aim(obs, seen)
         q = self.reader.hand(obs)
         if not self._history or np.any(seen != self._history[-1][1]):
             self._history.append((t, seen))  # the display showed a new cursor
@@ -226,7 +238,9 @@ class HumanUser:
             self.submovements = 0
         self._trial_time = trial_time
         missed = self._clicked_at is not None and t - self._clicked_at > self.config.click_retry
-        if self._thumb_down and (new_target or r.select(obs) or missed):
+        # A click is released once the display shows it; a grab is held until the release decision.
+        shown = new_target or r.select(obs) if self.task == "pointing" else False
+        if self._thumb_down and (shown or missed):
             self._release(t, q)
         if missed:
             self._clicked_at = None  # the click did not register: look again
@@ -245,6 +259,21 @@ class HumanUser:
             # Between clicks the thumb is held at rest by feel (proprioception), against drift.
             velocity[self.i_thumb] = (self.rest_thumb - q[self.i_thumb]) / self.config.thumb_hold_time
         return np.clip(velocity / self.max_speed, -1.0, 1.0).astype(np.float32)
+
+    def _aim(self, obs: np.ndarray, seen: np.ndarray) -> tuple[np.ndarray, float, float, tuple]:
+        """What the display asks for now: (target point for the cursor, its radius, the trial's
+        time (pointing; inf for the sphere), a key that changes with the target)."""
+        r = self.reader
+        if self.task == "pointing":
+            target = r.get(obs, "task_target_x", "task_target_y", "task_target_z")
+            radius = float(obs[r.index["task_target_radius"]])
+            return target, radius, float(obs[r.index["task_trial_time"]]), (*np.round(target, 6), round(radius, 6))
+        sphere = r.get(obs, "task_sphere_x", "task_sphere_y", "task_sphere_z")
+        if obs[r.index["task_held"]] > 0.5:
+            goal = r.get(obs, "task_goal_x", "task_goal_y", "task_goal_z")
+            # The sphere keeps the offset it had from the cursor at the grab.
+            return goal - (sphere - seen), self.goal_tolerance, np.inf, ("carry", *np.round(goal, 6))
+        return sphere, self.sphere_radius, np.inf, ("reach", *np.round(sphere, 6))
 
     # ------------------------------------------------------------------ the forward model
     def commanded_path(self, t: float) -> np.ndarray:
@@ -337,7 +366,11 @@ class HumanUser:
         inside = 1.0 if spread < 1e-9 else 0.5 * float(erfc((distance - radius) / (spread * np.sqrt(2.0)))
                                                       - erfc((distance + radius) / (spread * np.sqrt(2.0))))
         if inside >= self.config.click_confidence and remaining <= self.config.click_press_time + 1e-9:
-            self._click(t, q)
+            if self.task == "sphere" and self._target_key[0] == "carry":
+                self._release(t, q)  # the sphere is where it should be: let go
+                self._clicked_at = t
+            else:
+                self._click(t, q)  # a click, or the grab
         else:
             self._next_decision = t + self.dt  # on target: wait until sure, time the press to the end
 

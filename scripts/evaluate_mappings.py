@@ -3,7 +3,7 @@ users × seeds, on local processes or Ray (`agents.study`).
 
     python scripts/evaluate_mappings.py --out out/mappings                      # every mapping preset
     python scripts/evaluate_mappings.py --out out/mappings --sensors ideal --seeds 0,1,2 \\
-        --users scripted,learned:runs/ppo_ideal/model.zip --workers 2
+        --users human,learned:runs/ppo_ideal/model.zip --workers 2
     python scripts/evaluate_mappings.py --out out/rates --mappings plain --camera-hz 10,30 \\
         --processing-delay 0,0.1 --measures pointing
     python scripts/evaluate_mappings.py --out out/study --spec study.toml --engine ray
@@ -76,9 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spec", type=Path, default=None, help="a study TOML file (replaces the grid options)")
     p.add_argument("--mappings", type=comma_separated(mapping_preset), default=list(MAPPING_PRESETS),
                    help=f"comma-separated mapping presets (default: {','.join(MAPPING_PRESETS)})")
-    p.add_argument("--users", type=comma_separated(str), default=["scripted"],
+    p.add_argument("--users", type=comma_separated(str), default=["human"],
                    help=f"comma-separated users: {', '.join(USER_KINDS)} (a model.zip from scripts/train_user.py) "
-                        "(default: scripted)")
+                        "(default: human, the motor model of agents.human)")
     p.add_argument("--seeds", type=comma_separated(int), default=[0, 1, 2],
                    help="comma-separated seeds (default: 0,1,2)")
     p.add_argument("--sensors", "--sensor", type=comma_separated(sensor_mode), default=["tracker"],

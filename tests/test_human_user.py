@@ -105,3 +105,24 @@ def test_fitts_law_emerges_and_lag_slows_people_down() -> None:
     assert 1.3 <= mt_lag / mt <= 2.0
     assert fitts_lag.fit_effective.b >= 1.1 * fitts.fit_effective.b
     assert user.adapted_delay == pytest.approx(0.225, abs=0.05)  # it learnt the lag, not told
+
+
+def test_human_user_moves_the_sphere_without_reading_info() -> None:
+    """The paper's sphere task with the same body, eyes and planner (ideal sensor): every
+    episode grabs the sphere, carries it and releases it in the goal, within 4 s, and the
+    user is given the (delayed) observation only."""
+    env = human_env("DigitEyes/SphereManipulation-v0", sensor="ideal")
+    user = HumanUser(env, seed=0)
+    for seed in range(6):
+        obs, _ = env.reset(seed=seed)
+        user.reset(obs)
+        t, success = 0.0, False
+        while t < 4.0:
+            obs, _, terminated, truncated, info = env.step(user.act(obs))
+            t = info["t"]
+            if terminated or truncated:
+                success = terminated and info.get("trial", {}).get("success", False)
+                break
+        assert success, f"seed {seed}: no success within {t:.1f} s"
+        assert 1 <= user.clicks <= 3
+    env.close()
