@@ -153,7 +153,9 @@ class FrameReport:
     what they show (the 3D mouse's buttons) is not to be trusted this frame."""
     reacquired: bool = False
     """This frame's estimate came from a global search (the hand found again, or found for
-    the first time after `Tracker(..., q0=None)`), verified by the image."""
+    the first time after `Tracker(..., q0=None)`), verified by the image at least as well as
+    `AcquireConfig.accept_above` asks. (A search result the image supports better than the
+    per-frame fit, but less than that, also becomes the estimate; it is not a re-acquisition.)"""
 
     def as_dict(self) -> dict:
         """The fields by name (lists and dicts copied): what the env's ``info["tracker"]`` carries."""
@@ -312,8 +314,10 @@ class Tracker:
         Malformed images raise ValueError. The per-frame fit (`_track`) runs from the last
         estimate and is verified (`report.confidence`); when the verification fails
         (`report.lost`), or before the hand was ever found (``q0=None``), the global search
-        (`tracker.acquire`) looks for the hand in the image alone and its best hypothesis
-        replaces the estimate when the image verifies it (`report.reacquired`)."""
+        (`tracker.acquire`) looks for the hand in the image alone and its result replaces the
+        estimate when the image supports it better (`report.reacquired` when it clears
+        `AcquireConfig.accept_above`). A frame verified below `TrackerConfig.polish_below` is
+        first polished by more detection passes."""
         frames = self.check_images(images)
         cfg = self.config
         if self.acquired:
