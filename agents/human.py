@@ -16,7 +16,15 @@ Murray-Smith 2021, ACM TOCHI 28:35; point-and-click: Do, Chang & Lee 2021, CHI):
   since that moment, not yet seen. The user knows its own delay, not the system's: a
   processing delay makes the seen cursor lag the belief, and the user corrects for errors
   that are not there (overshoot, extra submovements), as people do under lag (MacKenzie &
-  Ware 1993, CHI).
+  Ware 1993, CHI). How old the seen cursor is, is an interval the user times, and interval
+  timing obeys Weber's law (scalar timing: the error's spread is proportional to the
+  interval; Gibbon 1977, Psychol. Rev. 84:279): for each trial the user's reckoning of its
+  feedback delay, a sample of the remembered interval (one per trial, as scalar expectancy
+  theory's reference-memory sample; Gibbon, Church & Meck 1984, Ann. N. Y. Acad. Sci.
+  423:52), errs by a fraction ``timing_weber`` of it, so a moving cursor is dated, and
+  the belief placed, wrong by its speed times that error; the user knows this spread and
+  counts it in its confidence. The longer the delay (the interface's lag on top of its own),
+  the larger the error, and the more it matters for a small target.
 - **Decisions**, every ``decision_interval`` (the Model Human Processor's cognitive plus
   motor cycles, 70 + 70 ms; Card, Moran & Newell 1983), and ``decision_interval`` after a new
   target is seen: if the believed end point is outside the target, a new submovement is
@@ -111,11 +119,20 @@ class HumanUserConfig:
                      "click_overshoot", "click_retry"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"HumanUserConfig.{name} must be > 0, got {getattr(self, name)}")
+        if not self.timing_weber >= 0:
+            raise ValueError(f"HumanUserConfig.timing_weber must be >= 0, got {self.timing_weber}")
         if not 0 < self.click_confidence < 1:
             raise ValueError(f"HumanUserConfig.click_confidence must be in (0, 1), got {self.click_confidence}")
         if not self.max_submovement > self.min_submovement:
             raise ValueError("HumanUserConfig.max_submovement must exceed min_submovement")
 
+    timing_weber: float = 0.15
+    """Weber fraction of the user's timing of its feedback delay: the standard deviation of
+    each reckoning as a fraction of the delay. Interval timing is scalar, with Weber fractions
+    (coefficients of variation) of ~0.1-0.2 in people timing sub-second to second intervals
+    (Gibbon 1977, Psychol. Rev. 84:279; Rakitin, Gibbon, Penney, Malapani, Hinton & Meck 1998,
+    J. Exp. Psychol. Anim. Behav. Process. 24:15; review: Grondin 2010, Atten. Percept.
+    Psychophys. 72:561); the middle of that range."""
     seen_speed_window: float = 0.1
     """Time over which the user judges how the seen cursor moves (s): the visual system
     integrates motion over ~100 ms (Burr 1981, Proc. R. Soc. B 211:321)."""
@@ -135,10 +152,13 @@ class _Stroke:
         u = (t - self.t0) / self.duration
         return 0.0 if u <= 0.0 else 1.0 if u >= 1.0 else u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
 
-    def velocity(self, t: float) -> np.ndarray:
+    def rate(self, t: float) -> float:
+        """d progress / dt at t (1/s)."""
         u = (t - self.t0) / self.duration
-        speed = 30.0 * u * u * (1.0 - u) ** 2 if 0.0 < u < 1.0 else 0.0
-        return self.dq * (speed / self.duration)
+        return 30.0 * u * u * (1.0 - u) ** 2 / self.duration if 0.0 < u < 1.0 else 0.0
+
+    def velocity(self, t: float) -> np.ndarray:
+        return self.dq * self.rate(t)
 
     def end(self) -> float:
         return self.t0 + self.duration
@@ -152,8 +172,8 @@ class HumanUser:
     `VisualDelay` must be in its wrappers: the user's eyes); read once for the observation's
     layout, the interface's mapping and button, the hand model, the speed ceilings and the
     time step. Per step it reads only the (delayed) observation.
-    seed: unused by the model itself (its variability is the body's), kept for the User
-    protocol's callers.
+    seed: seeds the user's timing errors (`HumanUserConfig.timing_weber`); the rest of its
+    variability is the body's.
 
     `submovements` (for the current target) and `clicks` are counted for the records.
     """
@@ -174,6 +194,7 @@ class HumanUser:
             raise ValueError("HumanUser needs its eyes: make the env with agents.motor.human_env(..., body=) "
                              f"for the same body (visual delay {self.config.body.visual_delay} s, env: {delay})")
         self.seed = seed
+        self._rng = np.random.default_rng(seed)
         self.model = offer.model
         self.dt = offer.dt
         self.max_speed = np.asarray(offer.max_speed, dtype=float)
@@ -202,6 +223,7 @@ class HumanUser:
         self._steps = 0
         self._done_path = np.zeros(3)  # commanded cursor displacement of the strokes dropped
         self._history: list[tuple[float, np.ndarray]] = []  # (t, seen) whenever the seen cursor changed
+        self._delay_estimate = self.feedback_delay  # reckoned anew for each trial (`act`)
         self.submovements = 0
         self.clicks = 0
 
@@ -232,6 +254,10 @@ class HumanUser:
         if new_target:
             if self._target_key is not None:
                 self._adapt()
+            # How old the seen cursor is, reckoned once per trial from the remembered delay
+            # (scalar timing; `HumanUserConfig.timing_weber`).
+            self._delay_estimate = max(0.0, self.feedback_delay * (1.0 + self.config.timing_weber
+                                                                    * float(self._rng.standard_normal())))
             self._target_key = key
             self._next_decision = t + self.config.decision_interval
             self._clicked_at = None
@@ -291,7 +317,7 @@ class HumanUser:
         """When the hand was where the cursor now seen shows it, as the user reckons: the last
         time the seen cursor changed, minus the feedback delay (a display that updates in
         jumps shows each jump's moment, so the user dates what it sees by the jumps)."""
-        return (self._history[-1][0] if self._history else 0.0) - self.feedback_delay
+        return (self._history[-1][0] if self._history else 0.0) - self._delay_estimate
 
     def _seen_drift(self) -> np.ndarray:
         """Seen cursor velocity the user did not command, over at least `seen_speed_window`
@@ -302,7 +328,7 @@ class HumanUser:
         t2, seen2 = self._history[-1]
         earlier = [h for h in self._history[:-1] if h[0] <= t2 - self.config.seen_speed_window + 1e-9]
         t1, seen1 = earlier[-1] if earlier else self._history[0]
-        delay = self.feedback_delay
+        delay = self._delay_estimate
         commanded = self.commanded_path(t2 - delay) - self.commanded_path(t1 - delay)
         return (seen2 - seen1 - commanded) / max(t2 - t1, 1e-9)
 
@@ -316,9 +342,13 @@ class HumanUser:
 
     def unseen_spread(self, t: float) -> float:
         """Standard deviation (display m) of the believed end point: the body's spread for the
-        part of each submovement the user has not seen yet, and half the drift still to come."""
+        part of each submovement the user has not seen yet, half the drift still to come, and
+        the commanded cursor speed at the moment seen times the spread of the user's timing of
+        that moment (`HumanUserConfig.timing_weber`)."""
         then = self._shown_at()
         variance = (0.5 * float(np.linalg.norm(self._seen_drift())) * self.config.body.force_noise_decay) ** 2
+        speed = float(np.linalg.norm(sum((s.dc * s.rate(then) for s in self._strokes), np.zeros(3))))
+        variance += (speed * self.config.timing_weber * self.feedback_delay) ** 2
         for s in self._strokes:
             unseen = 1.0 - s.progress(then)
             if unseen > 0:

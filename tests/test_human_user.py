@@ -103,7 +103,7 @@ def test_fitts_law_emerges_and_lag_slows_people_down() -> None:
     lagged, fitts_lag, user = _study(0.225)
     mt_lag = np.mean([t["movement_time"] for t in lagged.trials])
     assert 1.3 <= mt_lag / mt <= 2.0
-    assert fitts_lag.fit_effective.b >= 1.1 * fitts.fit_effective.b
+    assert fitts_lag.fit_effective.b >= 1.25 * fitts.fit_effective.b  # the bar
     assert user.adapted_delay == pytest.approx(0.225, abs=0.05)  # it learnt the lag, not told
 
 
