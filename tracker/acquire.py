@@ -92,14 +92,19 @@ class Blob:
     """uint8 (h, w) 0/1 at half resolution."""
     moments: np.ndarray
     """Centroid u, v (full-resolution pixels), principal angle (rad), area (full-resolution pixels²)."""
+    area: int
+    """Pixels of `mask` (half resolution)."""
 
 
 def moments_of(mask: np.ndarray) -> np.ndarray | None:
     """(cu, cv, angle, area) of a 0/1 half-resolution mask in full-resolution pixels; None if empty."""
-    m = cv2.moments(mask, binaryImage=True)
+    x, y, w, h = cv2.boundingRect(mask)  # the moments of the mask's bounding box alone: the same, cheaper
+    if w == 0 or h == 0:
+        return None
+    m = cv2.moments(mask[y:y + h, x:x + w], binaryImage=True)
     if m["m00"] < 1:
         return None
-    cu, cv = m["m10"] / m["m00"], m["m01"] / m["m00"]
+    cu, cv = m["m10"] / m["m00"] + x, m["m01"] / m["m00"] + y
     angle = 0.5 * np.arctan2(2 * m["mu11"], m["mu20"] - m["mu02"])
     return np.array([2 * cu + 0.5, 2 * cv + 0.5, angle, 4 * m["m00"]])
 
@@ -115,38 +120,50 @@ class Acquirer:
         self.polarity = polarity
         self._palm_corners = model.palm_center + _CORNERS * model.palm_half_extents
         self._buffers = [np.zeros(((c.height + 1) // 2, (c.width + 1) // 2), np.uint8) for c in self.cameras]
-        start = model.start_state()
-        self._start_area = [float(self.silhouette(start, i).sum()) * 4 for i in range(len(self.cameras))]
+        # Per camera: rotation (transposed) and translation to the camera frame, focal scales,
+        # principal point, and each link's radius in half-scale pixels at unit depth (a
+        # perspective camera's is divided by the link's depth).
+        self._projection = [(c.cam_from_world[:3, :3].T.copy(), c.cam_from_world[:3, 3].copy(),
+                             np.array([c.alpha_u, c.alpha_v]), np.array([c.u0, c.v0]),
+                             model.link_radius * c.alpha_u * (0.5 if c.is_perspective else 1.0))
+                            for c in self.cameras]
+        self._start_area = [float(sil.sum()) * 4 for sil in self.silhouettes(model.start_state())]
         self._finger_values = self._finger_grid()
 
     # ------------------------------------------------------------------ model silhouettes
-    def silhouette(self, q: np.ndarray, camera: int) -> np.ndarray:
-        """The predicted silhouette of state q in a camera, uint8 0/1 at half resolution (a
-        fresh array)."""
-        model, cam = self.model, self.cameras[camera]
+    def silhouettes(self, q: np.ndarray) -> list[np.ndarray]:
+        """The predicted silhouettes of state q, one per camera: uint8 0/1 at half resolution
+        (fresh arrays). The hand is posed once for all cameras (the search evaluates
+        thousands of states, so this is its inner loop)."""
+        model = self.model
         pose = model.forward(q)
         rot, trans = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
         points = np.concatenate([model.link_segments(pose).reshape(-1, 3), self._palm_corners @ rot.T + trans])
-        in_cam = points @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
+        return [self._draw(points, camera) for camera in range(len(self.cameras))]
+
+    def _draw(self, points: np.ndarray, camera: int) -> np.ndarray:
+        """The silhouette of posed world points (link ends, then palm corners) in a camera."""
+        n, cam = self.model.n_links, self.cameras[camera]
+        rot_t, trans, scale, centre, radius = self._projection[camera]
+        in_cam = points @ rot_t + trans
         mask = np.zeros_like(self._buffers[camera])
         if cam.is_perspective:
-            if not (in_cam[:, 2] > 1e-3).all():
+            depth = in_cam[:, 2]
+            if not depth.min() > 1e-3:  # part of the hand behind the camera (or NaN): nothing drawn
                 return mask
-            inv = 1.0 / in_cam[:, 2]
-            uv = in_cam[:, :2] * inv[:, None] * (cam.alpha_u, cam.alpha_v) + (cam.u0, cam.v0)
-            n2 = 2 * model.n_links
-            radius = model.link_radius * 0.5 * cam.alpha_u * (inv[0:n2:2] + inv[1:n2:2])
+            inv = 1.0 / depth
+            uv = in_cam[:, :2] * inv[:, None] * scale + centre
+            radius = radius * (inv[0:2 * n:2] + inv[1:2 * n:2])
         else:
-            uv = in_cam[:, :2] * (cam.alpha_u, cam.alpha_v) + (cam.u0, cam.v0)
-            radius = model.link_radius * cam.alpha_u
-        if not np.isfinite(uv).all() or np.abs(uv).max() > 1e5:
+            uv = in_cam[:, :2] * scale + centre
+        if not np.abs(uv).max() <= 1e5:  # also catches NaN
             return mask
         fixed = np.round(uv * 4).astype(np.int32)  # half scale with 3 fractional bits
-        n = model.n_links
-        segments = fixed[: 2 * n].reshape(n, 2, 2)
         thickness = np.maximum(np.round(radius), 1).astype(int)  # half the diameter at half scale
-        for t in set(thickness.tolist()):  # one call per line width (links of a hand differ little)
-            cv2.polylines(mask, list(segments[thickness == t]), False, 1, t, cv2.LINE_8, 3)
+        # One cv2.line per link: the same pixels as a two-point open polyline, with less
+        # conversion work per call (plain Python ints).
+        for (u0, v0, u1, v1), t in zip(fixed[: 2 * n].reshape(n, 4).tolist(), thickness.tolist(), strict=True):
+            cv2.line(mask, (u0, v0), (u1, v1), 1, t, cv2.LINE_8, 3)
         cv2.fillConvexPoly(mask, cv2.convexHull(fixed[2 * n:]), 1, cv2.LINE_8, 3)
         return mask
 
@@ -173,7 +190,7 @@ class Acquirer:
             lo, hi = self.config.area_range
             if mom is None or not lo * self._start_area[i] <= mom[3] <= hi * self._start_area[i]:
                 return None
-            blobs.append(Blob(mask=mask, moments=mom))
+            blobs.append(Blob(mask=mask, moments=mom, area=int(np.count_nonzero(mask))))
         return blobs
 
     # ------------------------------------------------------------------ hypotheses
@@ -198,8 +215,8 @@ class Acquirer:
 
     def _moment_residual(self, q: np.ndarray, blobs: list[Blob], with_angle: bool) -> np.ndarray:
         res = []
-        for i, blob in enumerate(blobs):
-            mom = moments_of(self.silhouette(q, i))
+        for sil, blob in zip(self.silhouettes(q), blobs, strict=True):
+            mom = moments_of(sil)
             if mom is None:
                 mom = np.array([-1e3, -1e3, 0.0, 0.0])
             target = blob.moments
@@ -261,11 +278,10 @@ class Acquirer:
 
     def _iou(self, q: np.ndarray, blobs: list[Blob]) -> float:
         inter = union = 0
-        for i, blob in enumerate(blobs):
-            sil = self.silhouette(q, i)
+        for sil, blob in zip(self.silhouettes(q), blobs, strict=True):
             both = int(np.count_nonzero(sil & blob.mask))
             inter += both
-            union += int(np.count_nonzero(sil)) + int(np.count_nonzero(blob.mask)) - both
+            union += int(np.count_nonzero(sil)) + blob.area - both
         return inter / union if union else 0.0
 
     def _palm_starts(self) -> list[np.ndarray]:
