@@ -10,10 +10,13 @@ for a scripted user::
     obs, reward, terminated, truncated, info = env.step(user.act(obs, info))
 
 Between the policy and the env stands the user's own perception and body
-(`LearnedUserConfig`, applied by a `UserView` that is saved inside the model zip): the
-target relative to the cursor as extra observations, optional speed caps (none by default:
-the env's physiological ceilings; `TRACKER_SAFE_SPEED` for tracker fine-tuning), and clicks as
-one brief ballistic thumb program triggered by the policy's thumb channel. Without the last,
+(`LearnedUserConfig`, applied by a `UserView` that is saved inside the model zip): what a
+person has to go on, the display as the eyes deliver it (delayed) and its own last commands
+(an efference copy), not the exact joint angles; the target relative to the cursor as extra
+observations; a decision every 50 ms (three 60 Hz steps); peak speeds at the low ends of
+the physiological ranges (`TRACKER_SAFE_SPEED` for tracker fine-tuning) through a squared
+command (fine control near rest); and clicks as one brief ballistic thumb program triggered
+by the policy's thumb channel. Without the last,
 PPO settles on never clicking (the thumb must travel 0.45 rad with consistent sign for several
 steps, which exploration does not find). The body is the scripted user's: ``make_env(...,
 body=HumanBody())`` gives the env the person's hand (signal-dependent force noise, tremor) and
@@ -31,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import pickle
+import resource
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -42,7 +46,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
@@ -55,9 +59,11 @@ ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 VECNORMALIZE_NAME = "vecnormalize.pkl"
 """File name of the observation normaliser saved beside ``model.zip`` (same folder)."""
 
-LEARNING_TASK = PointingConfig(trials_per_episode=6)
-"""The pointing task the learned users train on: the default conditions and timeout, but
-6 trials an episode (shorter episodes: more resets from the start pose, quicker feedback)."""
+LEARNING_TASK = PointingConfig(trials_per_episode=6, max_trial_time=3.0)
+"""The pointing task the learned users train on: the default conditions, but 6 trials an
+episode (shorter episodes: more resets from the start pose, quicker feedback) and a 3 s
+timeout (people take 0.4-1.5 s for these targets; a long timeout only spends training time
+on a trial already failed)."""
 
 
 TRACKER_SAFE_SPEED = {"palm_x": 0.04, "palm_z": 0.04, "palm_ry": 0.0, "index_mcp": 0.45, "index_pip": 0.0,
@@ -82,12 +88,17 @@ class LearnedUserConfig:
     """Append what a person reads off the display at a glance to the observation: the target
     centre minus the cursor (3, display m) and the cursor's distance to it over the target's
     radius (1, clipped to [0, 10]; < 1: inside). Pointing envs only (others: no-op)."""
-    max_speed: tuple[tuple[str, float], ...] = (("palm_ry", 0.0), ("index_pip", 0.0), ("index_dip", 0.0),
+    max_speed: tuple[tuple[str, float], ...] = (("palm_x", 1.0), ("palm_z", 1.0), ("index_mcp", 10.0),
+                                                ("palm_ry", 0.0), ("index_pip", 0.0), ("index_dip", 0.0),
                                                 ("little_abd", 0.0))
     """(state, peak speed) pairs: the policy's ±1 moves that state at this speed (m/s or
     rad/s), capped at the env's own maximum; states not named move at the env's maximum (the
-    physiological ceilings). By default only the states pointing does not need are held (as
-    the scripted user holds them); ``tuple(TRACKER_SAFE_SPEED.items())`` caps it to what the
+    physiological ceilings). By default: the palm at 1 m/s and the index MCP joint at 10 rad/s,
+    the low ends of the physiological ranges (reaches peak at 0.5-1.5 m/s, Flash & Hogan 1985,
+    J. Neurosci. 5:1688; fast finger movements above 10 rad/s, Darling, Cole & Abbs 1988, Exp.
+    Brain Res. 73:225) and 3-5 times the peaks of people's hand movements of 1-6 cm here (so
+    none binds a human-speed movement), and the states pointing does not need held (as the
+    scripted user holds them); ``tuple(TRACKER_SAFE_SPEED.items())`` caps it to what the
     tracker follows at 10 Hz."""
     click: bool = True
     """The thumb's action channel triggers a click instead of moving the thumb: above
@@ -97,12 +108,50 @@ class LearnedUserConfig:
     observation gets a 0/1 "clicking" entry. A click is then one decision, not seven steps of
     consistent thumb velocity that exploration would have to find."""
     click_trigger: float = 0.5
-    """Thumb action above which a click starts."""
+    """Thumb action above which a click starts (about one decision in ten at the initial
+    exploration, `scripts/train_user.py --click-log-std-init`)."""
     click_angle: float = 0.6
     """Thumb abduction a click goes to (rad)."""
     click_speed: float = 6.0
     """Thumb speed of a click (rad/s): 0.6 rad in 0.1 s, the keystroke-level model's button
     press (Card, Moran & Newell 1980), as the scripted user's."""
+    proprioception: bool = False
+    """Whether the policy reads the own hand's exact state (the ``hand_*`` entries). A person
+    does not: proprioceptive position sense is ~1 cm imprecise at the hand (van Beers, Sittig
+    & Denier van der Gon 1998, Exp. Brain Res. 122:367), four to five times that on the display
+    through the interface's gains, wider than most targets; exact joint angles would also let
+    the policy read the cursor undelayed and bypass the eyes' `HumanBody.visual_delay`. So by
+    default it sees the display (delayed) and its own recent commands (`efference_copy`),
+    what the scripted user's Smith predictor uses (`agents.human`). The click program still
+    feels the thumb (it runs below the policy)."""
+    efference_copy: int = 6
+    """The policy's last this many decisions (its moving channels, [-1, 1]) among its inputs:
+    the efference copy a forward model predicts the unseen movement from (von Holst &
+    Mittelstaedt 1950; Wolpert, Ghahramani & Jordan 1995, Science 269:1880). Six decisions of
+    50 ms span the visual delay and the 10 Hz camera's frame age (0.1 + 0.1 s) with the
+    decay of a velocity error (`HumanBody.force_noise_decay`) to spare. 0: none."""
+    action_repeat: int = 3
+    """Env steps each policy decision is held for (the click program still runs every step):
+    3 at the 60 Hz display is a decision every 50 ms, within the 40-100 ms intermittent-
+    control interval of visuomotor tracking (Gawthrop, Loram, Lakie & Gollee 2011, Biol.
+    Cybern. 104:31; Card, Moran & Newell 1983: 70 ms motor cycle), at a third of the policy
+    evaluations (the training budget)."""
+
+    action_power: float = 2.0
+    """The policy's output a moves a state at ``sign(a)·|a|^action_power`` of its peak speed:
+    ±1 is still the peak (`max_speed`), but the speeds of a person's reaches with the 3D mouse
+    (hand movements of 1-6 cm in a few tenths of a second, ~0.05-0.3 m/s) lie at |a| ~ 0.2-0.5
+    rather than ~0.05-0.3, and near rest the network's resolution and its Gaussian exploration
+    move the hand by millimetres per second, not centimetres (exploration grows with the
+    commanded speed, as the body's own noise does). A reparameterisation of the command, not
+    a cap (1: linear)."""
+
+    def __post_init__(self) -> None:
+        if not self.action_power > 0:
+            raise ValueError(f"LearnedUserConfig.action_power must be > 0, got {self.action_power}")
+        if self.action_repeat < 1 or self.efference_copy < 0:
+            raise ValueError(f"LearnedUserConfig: action_repeat must be >= 1 and efference_copy >= 0, got "
+                             f"{self.action_repeat}, {self.efference_copy}")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -110,22 +159,31 @@ class LearnedUserConfig:
 
 class UserView:
     """The transforms a `LearnedUserConfig` makes for one env: observation -> policy input and
-    policy output -> env action (with the click program's state: call `reset` every episode).
-    Shared by the training wrapper (`UserViewWrapper`) and `LearnedUser`, so both see exactly
-    the same thing; stored with the model (`to_dict`), so a saved user needs no env to act.
+    policy output -> env action (`action_power`), with the user's state (the click program, the held decision,
+    the efference copy: call `reset` every episode). Shared by the training wrapper
+    (`UserViewWrapper`) and `LearnedUser`, so both see exactly the same thing; stored with the
+    model (`to_dict`), so a saved user needs no env to act.
 
     Fields (all from `for_env`): action_scale (n_actions,): policy action -> env action factor
     per state (user speed over env speed); relative: (cursor indices (3), target indices (3),
     radius index) in the env's observation, or None; click: None, or a dict with the thumb's
     action index, its observation index and limits (to read the angle back from the scaled
-    observation), rest angle, env speed, dt and the config's click settings.
+    observation), rest angle, env speed, dt and the config's click settings; keep: indices of
+    the env observation the policy reads (None: all); repeat: env steps per decision;
+    efference: past decisions in the input; moving: the action channels they carry.
     """
 
     def __init__(self, action_scale: np.ndarray, relative: tuple[list[int], list[int], int] | None = None,
-                 click: dict[str, float] | None = None) -> None:
+                 click: dict[str, float] | None = None, keep: list[int] | None = None, repeat: int = 1,
+                 efference: int = 0, moving: list[int] | None = None, power: float = 1.0) -> None:
         self.action_scale = np.asarray(action_scale, dtype=np.float32)
+        self.power = float(power)
         self.relative = relative
         self.click = click
+        self.keep = keep
+        self.repeat = int(repeat)
+        self.efference = int(efference)
+        self.moving = list(range(self.action_scale.size)) if moving is None else list(moving)
         self.reset()
 
     @classmethod
@@ -153,35 +211,63 @@ class UserView:
                      "rest": float(model.start_state()[i]), "env_speed": float(env_speed[i]),
                      "dt": offer.dt, "trigger": config.click_trigger, "angle": config.click_angle,
                      "speed": min(config.click_speed, float(env_speed[i]))}
-        return cls(np.minimum(wanted, env_speed) / env_speed, relative, click)
+        scale = np.minimum(wanted, env_speed) / env_speed
+        keep = None if config.proprioception else [i for i, n in enumerate(names) if not n.startswith("hand_")]
+        moving = [i for i in range(scale.size) if scale[i] > 0 and (click is None or i != click["action_index"])]
+        return cls(scale, relative, click, keep, config.action_repeat, config.efference_copy, moving,
+                   config.action_power)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"action_scale": self.action_scale.tolist(), "relative": self.relative, "click": self.click}
+        return {"action_scale": self.action_scale.tolist(), "relative": self.relative, "click": self.click,
+                "keep": self.keep, "repeat": self.repeat, "efference": self.efference, "moving": self.moving,
+                "power": self.power}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> UserView:
         rel = d.get("relative")
         return cls(np.asarray(d["action_scale"]), None if rel is None else (list(rel[0]), list(rel[1]), int(rel[2])),
-                   d.get("click"))
+                   d.get("click"), d.get("keep"), d.get("repeat", 1), d.get("efference", 0), d.get("moving"),
+                   d.get("power", 1.0))
 
     def reset(self) -> None:
-        """Start an episode: no click in progress."""
+        """Start an episode: no click in progress, no decision held, no commands remembered."""
         self.phase = "rest"  # rest | press | release
+        self.held: np.ndarray | None = None  # the decision being held
+        self.held_steps = 0  # env steps it has been held for
+        self.past = np.zeros((self.efference, len(self.moving)), dtype=np.float32)  # newest last
+
+    def decide(self, action: np.ndarray) -> np.ndarray:
+        """Take a new policy decision (clipped to [-1, 1]): held for `repeat` env steps and
+        remembered in the efference copy. Returns it."""
+        a = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
+        self.held, self.held_steps = a, 0
+        if self.efference:
+            self.past = np.concatenate([self.past[1:], a[self.moving][None]], axis=0)
+        return a
+
+    @property
+    def deciding(self) -> bool:
+        """Whether the next env step takes a new decision (the held one has run its steps)."""
+        return self.held is None or self.held_steps >= self.repeat
 
     def observation_space(self, space: spaces.Box) -> spaces.Box:
-        low, high = [space.low], [space.high]
+        keep = slice(None) if self.keep is None else self.keep
+        low, high = [space.low[keep]], [space.high[keep]]
         if self.relative is not None:
             low.append(np.array([-0.5, -0.5, -0.5, 0.0]))
             high.append(np.array([0.5, 0.5, 0.5, 10.0]))
         if self.click is not None:
             low.append(np.zeros(1))
             high.append(np.ones(1))
+        if self.efference:
+            low.append(-np.ones(self.past.size))
+            high.append(np.ones(self.past.size))
         return spaces.Box(np.concatenate(low).astype(np.float32), np.concatenate(high).astype(np.float32),
                           dtype=np.float32)
 
     def observation(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
-        parts = [obs]
+        parts = [obs if self.keep is None else obs[self.keep]]
         if self.relative is not None:
             cursor_i, target_i, radius_i = self.relative
             rel = obs[target_i] - obs[cursor_i]
@@ -189,12 +275,17 @@ class UserView:
             parts.append(np.array([*rel, ratio], dtype=np.float32))
         if self.click is not None:
             parts.append(np.array([float(self.phase != "rest")], dtype=np.float32))
+        if self.efference:
+            parts.append(self.past.reshape(-1))
         return np.concatenate(parts).astype(np.float32)
 
     def action(self, action: np.ndarray, obs: np.ndarray) -> np.ndarray:
-        """The env action for a policy action, given the env observation it was chosen on."""
+        """The env action for one env step of a policy action (see `decide`), given the env
+        observation of this step (the click program feels the thumb in it)."""
         a = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
-        out = a * self.action_scale
+        self.held_steps += 1
+        shaped = a if self.power == 1.0 else np.sign(a) * np.abs(a) ** self.power
+        out = shaped * self.action_scale
         c = self.click
         if c is not None:
             scaled = float(np.asarray(obs, dtype=np.float64)[int(c["obs_index"])])
@@ -212,7 +303,9 @@ class UserView:
 
 
 class UserViewWrapper(gym.Wrapper):
-    """Trains a policy through a `UserView`: the policy's observations and actions."""
+    """Trains a policy through a `UserView`: the policy's observations and actions, each action
+    held for the view's `repeat` env steps (rewards summed; the trials of every step kept in
+    ``info["trials"]``, the last in ``info["trial"]``)."""
 
     def __init__(self, env: gym.Env, config: LearnedUserConfig) -> None:
         super().__init__(env)
@@ -227,9 +320,18 @@ class UserViewWrapper(gym.Wrapper):
         return self.view.observation(obs), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        obs, reward, terminated, truncated, info = self.env.step(self.view.action(action, self._obs))
-        self._obs = obs
-        return self.view.observation(obs), reward, terminated, truncated, info
+        a = self.view.decide(action)
+        total, trials = 0.0, []
+        for _ in range(self.view.repeat):
+            obs, reward, terminated, truncated, info = self.env.step(self.view.action(a, self._obs))
+            self._obs = obs
+            total += float(reward)
+            trials += info.get("trials", [info["trial"]] if "trial" in info else [])
+            if terminated or truncated:
+                break
+        if trials:
+            info["trial"], info["trials"] = trials[-1], trials
+        return self.view.observation(obs), total, terminated, truncated, info
 
 
 def env_id_for_subprocess(env_id: str) -> str:
@@ -483,9 +585,14 @@ class LearnedUser:
         self.view.reset()
 
     def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
-        action, self._state = self.model.predict(self.policy_input(obs), state=self._state,
-                                                 deterministic=self.deterministic)
-        return self.view.action(np.asarray(action, dtype=np.float32).reshape(-1), obs)
+        """The env action for this step: a new decision every `UserView.repeat` steps (held
+        between), through the view as in training."""
+        if self.view.deciding:
+            action, self._state = self.model.predict(self.policy_input(obs), state=self._state,
+                                                     deterministic=self.deterministic)
+            self.view.decide(action)
+        assert self.view.held is not None
+        return self.view.action(self.view.held, obs)
 
 
 # ---------------------------------------------------------------------- evaluation
@@ -504,8 +611,8 @@ class TrialEvalCallback(EvalCallback):
         self.history: list[dict[str, float]] = []
 
     def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
-        trial = locals_["info"].get("trial")
-        if trial is not None:
+        info = locals_["info"]
+        for trial in info.get("trials", [info["trial"]] if "trial" in info else []):
             self._is_success_buffer.append(bool(trial["hit"]))
 
     def _on_step(self) -> bool:
@@ -517,3 +624,26 @@ class TrialEvalCallback(EvalCallback):
             self.history.append({"timesteps": int(self.num_timesteps), "success_rate": self.last_success_rate,
                                  "mean_reward": float(self.last_mean_reward), "n_trials": len(buffer)})
         return result
+
+
+def cpu_seconds() -> float:
+    """CPU time used so far by this process and its finished, waited-for children (s)."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+class CpuBudget(BaseCallback):
+    """Stops training once the process (and its children) used `budget` CPU seconds since
+    `start` (`cpu_seconds`); checked every rollout step, so it overshoots by at most one
+    PPO update. Subprocess envs count only once they have exited: use the dummy vec env."""
+
+    def __init__(self, budget: float, start: float) -> None:
+        super().__init__()
+        self.budget, self.start = budget, start
+        self.stopped = False
+
+    def _on_step(self) -> bool:
+        if cpu_seconds() - self.start >= self.budget:
+            self.stopped = True
+            return False
+        return True

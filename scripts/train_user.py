@@ -50,10 +50,12 @@ from agents.learned import (
     ALGOS,
     LEARNING_TASK,
     TRACKER_SAFE_SPEED,
+    CpuBudget,
     LearnedUser,
     LearnedUserConfig,
     TrialEvalCallback,
     attach_view,
+    cpu_seconds,
     make_env,
     make_vec_env,
     vecnormalize_path,
@@ -113,35 +115,53 @@ class Args:
     visual delay), the scripted human model's."""
     click: bool = True
     """The policy's thumb channel triggers a ballistic click (agents.learned.LearnedUserConfig.click)."""
+    proprioception: bool = False
+    """Let the policy read the hand's exact joint states (agents.learned.LearnedUserConfig.proprioception;
+    default: no, it sees the delayed display and its own recent commands)."""
+    efference_copy: int = 6
+    """Past decisions the policy gets among its inputs (agents.learned.LearnedUserConfig.efference_copy)."""
+    action_power: float = 2.0
+    """Policy output a -> sign(a)|a|^p of the peak speed (agents.learned.LearnedUserConfig.action_power)."""
+    action_repeat: int = 3
+    """Env steps each decision is held for (agents.learned.LearnedUserConfig.action_repeat): 3 at 60 Hz, 50 ms."""
+    cpu_budget: float = 1800.0
+    """Stop training once this process and its children have used this many CPU seconds
+    (resource.getrusage; 1800 = 15 min on 2 cores); 0: no budget."""
     normalize: bool = True
     """Wrap the envs in VecNormalize (running mean/std of observations and of returns)."""
     learning_rate: float = 3e-4
     """Adam learning rate (also applied to a resumed model)."""
-    n_steps: int = 512
+    n_steps: int = 128
     """PPO: steps per env per rollout (rollout = n_steps * n_envs)."""
     batch_size: int = 256
     """Minibatch size (PPO and SAC)."""
     n_epochs: int = 10
     """PPO: optimisation epochs per rollout."""
-    gamma: float = 0.98
-    """Discount factor (per 100 ms step at the default control rate)."""
+    gamma: float = 0.99
+    """Discount factor per decision (50 ms at the default rate and action repeat: 0.82 per second)."""
     gae_lambda: float = 0.95
     """PPO: GAE lambda."""
     clip_range: float = 0.2
     """PPO: clipping of the probability ratio."""
     ent_coef: float = 0.0
     """PPO: entropy bonus coefficient."""
-    log_std_init: float = -0.5
-    """Initial log std of the Gaussian policy (new models only)."""
+    log_std_init: float = -2.0
+    """Initial log std of the Gaussian policy (new models only): e^-2.5 = 0.08, through the
+    squared command (--action-power 2) ~7 mm/s of palm at rest and more in motion: exploration
+    on the scale of a person's reaches here (0.05-0.3 m/s), not of the ceiling, and still
+    enough for a click inside a 1 cm target to succeed now and then."""
+    click_log_std_init: float = -1.0
+    """PPO: initial log std of the thumb's click trigger (new models only): e^-1 = 0.37 against the
+    trigger 0.5, a click about one decision in ten."""
     net_arch: str = "256,256"
     """Hidden layer sizes of policy and value networks, comma-separated (new models only)."""
     buffer_size: int = 300_000
     """SAC: replay buffer size."""
     learning_starts: int = 5_000
     """SAC: random steps before learning starts."""
-    control_hz: float = 10.0
-    """Control (env step) rate of the env (Hz): the policy acts every 100 ms by default, a
-    person's intermittent correction rate (the env's display default is 60 Hz)."""
+    control_hz: float = 60.0
+    """Control (env step) and display rate of the env (Hz); the policy decides every
+    --action-repeat steps."""
     camera_hz: float = 10.0
     """Camera rate of the env (Hz; the paper's 10 by default)."""
     threads: int = 1
@@ -257,6 +277,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def train(args: Args, out: Path) -> int:
     """The run of `main`: train, save, evaluate, everything written under `out`; the exit status."""
+    cpu_start = cpu_seconds()  # training's CPU time: envs, model, learning and its evaluations
     (out / "args.json").write_text(json.dumps(dataclasses.asdict(args), indent=2))
 
     # -- seeding and threads (the machine is shared)
@@ -271,6 +292,8 @@ def train(args: Args, out: Path) -> int:
     env_kwargs = dict(sensor=args.sensor, task=task, mapping=args.mapping, control_hz=args.control_hz,
                       camera_hz=args.camera_hz, hand_shape=args.hands, body=HumanBody() if args.body else None)
     user_config = LearnedUserConfig(relative_target=args.relative_target, click=args.click,
+                                    proprioception=args.proprioception, efference_copy=args.efference_copy,
+                                    action_repeat=args.action_repeat, action_power=args.action_power,
                                     **({"max_speed": tuple(TRACKER_SAFE_SPEED.items())} if args.tracker_speeds
                                        else {}))
     train_env: VecEnv = make_vec_env(args.env, args.n_envs, seed=args.seed, vec_env=args.vec_env,
@@ -305,7 +328,12 @@ def train(args: Args, out: Path) -> int:
             model = algo("MlpPolicy", train_env, learning_rate=args.learning_rate, buffer_size=args.buffer_size,
                          learning_starts=args.learning_starts, batch_size=args.batch_size, gamma=args.gamma,
                          policy_kwargs=policy_kwargs, seed=args.seed, device="cpu", verbose=args.verbose)
-    attach_view(model, train_env.get_attr("view", [0])[0])  # saved in every zip: LearnedUser applies it
+    view = train_env.get_attr("view", [0])[0]
+    attach_view(model, view)  # saved in every zip: LearnedUser applies it
+    if resume is None and args.algo == "ppo" and view.click is not None:
+        # The thumb channel is a trigger, not a speed: it explores on its own scale.
+        with torch.no_grad():
+            model.policy.log_std[int(view.click["action_index"])] = args.click_log_std_init
     formats = ["stdout", "csv"] if args.verbose else ["csv"]
     if importlib.util.find_spec("tensorboard") is not None:
         formats.append("tensorboard")
@@ -322,6 +350,9 @@ def train(args: Args, out: Path) -> int:
                                             save_vecnormalize=args.normalize))
     if args.progress:
         callbacks.append(TqdmCallback(args.total_timesteps))
+    budget = CpuBudget(args.cpu_budget, cpu_start) if args.cpu_budget > 0 else None
+    if budget is not None:
+        callbacks.append(budget)
 
     # -- learn; an interruption (Ctrl-C, SIGTERM) leaves a checkpoint to resume from
     signal.signal(signal.SIGTERM, signal.default_int_handler)
@@ -340,6 +371,8 @@ def train(args: Args, out: Path) -> int:
         eval_env.close()
         return 130
     train_seconds = time.perf_counter() - start
+    process_cpu = cpu_seconds()  # imports included
+    train_cpu = process_cpu - cpu_start
 
     # -- save: the model and its normaliser, as LearnedUser.load reads them
     normalizer = model.get_vec_normalize_env()
@@ -362,13 +395,18 @@ def train(args: Args, out: Path) -> int:
         "timesteps": int(model.num_timesteps),
         "timesteps_this_run": int(model.num_timesteps - start_steps),
         "train_seconds": train_seconds,
+        "train_cpu_seconds": train_cpu,
+        "process_cpu_seconds": process_cpu,
+        "env_steps": int(model.num_timesteps) * args.action_repeat,
+        "cpu_budget_stopped": bool(budget is not None and budget.stopped),
         "resumed_from": str(resume) if resume is not None else None,
         "eval_history": evaluation.history,
         "args": dataclasses.asdict(args),
     }
     (out / "eval.json").write_text(json.dumps(report, indent=2))
     print(f"success rate {report['success_rate']:.3f} ({report['n_hits']}/{report['n_trials']} trials) "
-          f"after {report['timesteps']} steps, {train_seconds:.0f} s of training; wrote {out / 'model.zip'}")
+          f"after {report['timesteps']} steps, {train_seconds:.0f} s ({train_cpu:.0f} CPU s) of training; "
+          f"wrote {out / 'model.zip'}")
     return 0
 
 

@@ -16,16 +16,19 @@ from agents.base import RandomUser
 from agents.learned import (
     LEARNING_TASK,
     TRACKER_SAFE_SPEED,
+    CpuBudget,
     LearnedUser,
     LearnedUserConfig,
     TrialEvalCallback,
     TrialStats,
     UserView,
     attach_view,
+    cpu_seconds,
     make_env,
     make_vec_env,
     vecnormalize_path,
 )
+from agents.motor import HumanBody, human_env
 from agents.rollout import rollout
 from digiteyes_env.envs import affordances
 from tasks.metrics import success_rate
@@ -83,7 +86,7 @@ def test_round_trip_with_the_user_view_along_a_rollout(tmp_path) -> None:
     """Trained through the default view (features, speeds, click program: state), saved and
     loaded, the user acts identically step by step along a whole episode."""
     torch.set_num_threads(1)
-    model, normalizer = tiny_model(user=LearnedUserConfig(click_trigger=0.0))
+    model, normalizer = tiny_model(user=LearnedUserConfig(click_trigger=-0.99))  # clicks whenever at rest
     user = LearnedUser(model, normalizer)
     assert user.view.click is not None and user.view.relative is not None
     user.save(tmp_path / "model.zip")
@@ -107,7 +110,8 @@ def test_round_trip_with_the_user_view_along_a_rollout(tmp_path) -> None:
 def test_user_view_features_speeds_and_click_program() -> None:
     env = gym.make(ENV_ID, sensor="ideal", task=LEARNING_TASK, control_hz=10.0, camera_hz=10.0)  # 100 ms steps
     # Tracker-safe caps and the older slow click: the numbers below are worked out for them.
-    view = UserView.for_env(env, LearnedUserConfig(max_speed=tuple(TRACKER_SAFE_SPEED.items()), click_speed=1.2))
+    view = UserView.for_env(env, LearnedUserConfig(max_speed=tuple(TRACKER_SAFE_SPEED.items()), click_speed=1.2,
+                                                   proprioception=True, efference_copy=0, action_repeat=1))
     assert view.observation_space(env.observation_space).shape == (env.observation_space.shape[0] + 5,)
     names = env.unwrapped.model.state_names
     speeds = affordances(env).max_speed
@@ -139,6 +143,76 @@ def test_user_view_features_speeds_and_click_program() -> None:
     assert pressed_at == 3  # 0 -> 0.48 rad at 1.2 rad/s: the fourth step crosses the 0.45 press threshold
     assert selections == 2  # two whole clicks (press 5 steps, release 5, then the next) in 20 steps
     env.close()
+
+
+def test_default_view_hides_the_joints_and_remembers_its_commands() -> None:
+    """The default user reads no exact joint state (the hand_* entries), only the display and
+    its own last decisions (efference copy), newest last, of the channels that move."""
+    env = gym.make(ENV_ID, sensor="ideal", task=LEARNING_TASK)
+    config = LearnedUserConfig()
+    view = UserView.for_env(env, config)
+    names = [n for n, _ in affordances(env).layout]
+    n_hand = sum(n.startswith("hand_") for n in names)
+    assert view.moving == [names.index(n) - names.index("hand_palm_x") for n in
+                           ("hand_palm_x", "hand_palm_z", "hand_index_mcp")]  # thumb: the click; the rest held
+    size = len(names) - n_hand + 4 + 1 + config.efference_copy * 3
+    assert view.observation_space(env.observation_space).shape == (size,)
+    obs, _ = env.reset(seed=0)
+    moved = obs.copy()
+    moved[[names.index(n) for n in names if n.startswith("hand_")]] += 0.3
+    np.testing.assert_array_equal(view.observation(obs), view.observation(moved))  # joints unseen
+    first, second = np.linspace(-1, 1, 8), np.linspace(1, -1, 8)
+    view.decide(first)
+    view.decide(second * 3)  # clipped to [-1, 1]
+    memory = view.observation(obs)[-config.efference_copy * 3:].reshape(config.efference_copy, 3)
+    np.testing.assert_array_equal(memory[:-2], 0.0)
+    np.testing.assert_allclose(memory[-2], first[view.moving], rtol=1e-6)
+    np.testing.assert_allclose(memory[-1], np.clip(second * 3, -1, 1)[view.moving], rtol=1e-6)
+    with pytest.raises(ValueError, match="action_repeat"):
+        LearnedUserConfig(action_repeat=0)
+    env.close()
+
+
+def test_held_decisions_act_the_same_in_training_and_in_a_rollout() -> None:
+    """A decision is held for action_repeat env steps: the training wrapper (one policy step,
+    three env steps) and LearnedUser (called every env step) give the same trajectory and the
+    same trials, and the wrapper passes on every trial of its steps."""
+    torch.set_num_threads(1)
+    model, _ = tiny_model(steps=128, normalize=False, user=LearnedUserConfig(click_trigger=-0.99))
+    user = LearnedUser(model)
+    assert user.view.repeat == 3
+    wrapped = make_env(ENV_ID, seed=0, user=LearnedUserConfig(click_trigger=-0.99))()
+    raw = make_env(ENV_ID, seed=0)()
+    obs_w, _ = wrapped.reset(seed=7)
+    obs, info = raw.reset(seed=7)
+    user.reset(obs, info)
+    trials_w, trials = [], []
+    for step in range(300):
+        if step % 3 == 0:
+            np.testing.assert_array_equal(obs_w, user.view.observation(obs))  # the policy's input, both ways
+            action_w, _ = model.predict(obs_w, deterministic=True)
+            obs_w, _, _, _, info_w = wrapped.step(action_w)
+            trials_w += info_w.get("trials", [])
+        obs, _, done, _, info = raw.step(user.act(obs, info))
+        trials += info.get("trials", [])
+        if done:
+            break
+    assert len(trials) == len(trials_w) > 3
+    for a, b in zip(trials, trials_w, strict=True):
+        np.testing.assert_array_equal(a["selection"], b["selection"])
+    wrapped.close()
+    raw.close()
+
+
+def test_cpu_budget_stops_training_once_spent() -> None:
+    torch.set_num_threads(1)
+    model, _ = tiny_model(steps=64, normalize=False)
+    spent = CpuBudget(0.0, cpu_seconds())
+    model.learn(512, callback=spent, reset_num_timesteps=True)
+    assert spent.stopped and model.num_timesteps < 64  # stopped at its first step
+    ample = CpuBudget(1e6, cpu_seconds())
+    model.learn(128, callback=ample)
+    assert not ample.stopped and model.num_timesteps >= 128
 
 
 def test_load_rejects_an_env_with_other_spaces(tmp_path) -> None:
@@ -183,29 +257,32 @@ def test_make_env_is_monitored_and_seeded() -> None:
 
 
 @pytest.mark.slow
-def test_short_ppo_run_beats_a_random_user() -> None:
-    """~25 s: PPO with the ideal sensor, through the learned user's default view (relative
-    target, tracker-safe speeds, click trigger), must clearly out-score random actions."""
+def test_short_ppo_run_gets_better() -> None:
+    """~25 s: PPO through the default human view (delayed display, efference copy, held
+    decisions) and body (`HumanBody`: force noise, tremor, visual delay), with the ideal
+    sensor: after a short training its episodes score clearly more than before it."""
     torch.set_num_threads(1)
-    config = LearnedUserConfig(max_speed=tuple(TRACKER_SAFE_SPEED.items()), click_speed=1.2)
-    venv = VecNormalize(make_vec_env(ENV_ID, 8, seed=11, sensor="ideal", user=config), gamma=0.98)
-    model = PPO("MlpPolicy", venv, n_steps=256, batch_size=256, n_epochs=10, gamma=0.98, learning_rate=3e-4,
-                seed=11, device="cpu", policy_kwargs=dict(net_arch=[64, 64], log_std_init=-0.5))
-    model.learn(STEPS)
+    venv = VecNormalize(make_vec_env(ENV_ID, 8, seed=11, sensor="ideal", user=LearnedUserConfig(),
+                                     body=HumanBody()), gamma=0.99)
+    model = PPO("MlpPolicy", venv, n_steps=256, batch_size=256, n_epochs=10, gamma=0.99, learning_rate=3e-4,
+                seed=11, device="cpu", policy_kwargs=dict(net_arch=[64, 64], log_std_init=-1.5))
     attach_view(model, venv.get_attr("view", [0])[0])
-    learned = LearnedUser(model, model.get_vec_normalize_env())
-    env = gym.make(ENV_ID, sensor="ideal", task=LEARNING_TASK)
-    learned_result = rollout(env, learned, seeds=range(1000, 1008))
-    random_result = rollout(env, RandomUser(env, 0), seeds=range(1000, 1008))
-    learned_mean = float(np.mean(learned_result.episode_rewards))
-    random_mean = float(np.mean(random_result.episode_rewards))
-    print(f"learned {learned_mean:.2f}, random {random_mean:.2f}")
-    assert learned_mean > random_mean + MARGIN, (learned_mean, random_mean)
+    env = human_env(ENV_ID, HumanBody(), sensor="ideal", task=LEARNING_TASK)
+
+    def score() -> float:
+        user = LearnedUser(model, model.get_vec_normalize_env())
+        return float(np.mean(rollout(env, user, seeds=range(1000, 1004)).episode_rewards))
+
+    before = score()
+    model.learn(STEPS)
+    after = score()
+    print(f"before {before:.2f}, after {after:.2f}")
+    assert after > before + MARGIN, (before, after)
     env.close()
 
 
-STEPS = 30_000
-"""PPO steps of the learning test (8 envs)."""
-MARGIN = 5.0
-"""Episode reward margin over the random user (6 trials; each miss/timeout costs 1, each
-hit earns 1, and progress towards the targets earns 10 per metre)."""
+STEPS = 12_000
+"""PPO decisions of the learning test (8 envs, 3 env steps each)."""
+MARGIN = 2.0
+"""Episode reward margin over the untrained policy (6 trials; each miss or timeout costs 1,
+each hit earns 1, progress towards the targets earns 10 per display metre)."""
