@@ -86,8 +86,11 @@ class LearnedUserConfig:
 
     relative_target: bool = True
     """Append what a person reads off the display at a glance to the observation: the target
-    centre minus the cursor (3, display m) and the cursor's distance to it over the target's
-    radius (1, clipped to [0, 10]; < 1: inside). Pointing envs only (others: no-op)."""
+    centre minus the cursor (3, display m), the cursor's distance to it over the target's
+    radius (1, clipped to [0, 10]; < 1: inside) and the offset in target radii (3, each
+    clipped to ±10: the error on the target's own scale, as one sees a cursor against a
+    target, so a 1 cm target is homed on as finely as a 4 cm one). Pointing envs only
+    (others: no-op)."""
     max_speed: tuple[tuple[str, float], ...] = (("palm_x", 1.0), ("palm_z", 1.0), ("index_mcp", 10.0),
                                                 ("palm_ry", 0.0), ("index_pip", 0.0), ("index_dip", 0.0),
                                                 ("little_abd", 0.0))
@@ -175,8 +178,10 @@ class UserView:
 
     def __init__(self, action_scale: np.ndarray, relative: tuple[list[int], list[int], int] | None = None,
                  click: dict[str, float] | None = None, keep: list[int] | None = None, repeat: int = 1,
-                 efference: int = 0, moving: list[int] | None = None, power: float = 1.0) -> None:
+                 efference: int = 0, moving: list[int] | None = None, power: float = 1.0,
+                 offset_in_radii: bool = True) -> None:
         self.action_scale = np.asarray(action_scale, dtype=np.float32)
+        self.offset_in_radii = bool(offset_in_radii)
         self.power = float(power)
         self.relative = relative
         self.click = click
@@ -220,14 +225,14 @@ class UserView:
     def to_dict(self) -> dict[str, Any]:
         return {"action_scale": self.action_scale.tolist(), "relative": self.relative, "click": self.click,
                 "keep": self.keep, "repeat": self.repeat, "efference": self.efference, "moving": self.moving,
-                "power": self.power}
+                "power": self.power, "offset_in_radii": self.offset_in_radii}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> UserView:
         rel = d.get("relative")
         return cls(np.asarray(d["action_scale"]), None if rel is None else (list(rel[0]), list(rel[1]), int(rel[2])),
                    d.get("click"), d.get("keep"), d.get("repeat", 1), d.get("efference", 0), d.get("moving"),
-                   d.get("power", 1.0))
+                   d.get("power", 1.0), d.get("offset_in_radii", False))
 
     def reset(self) -> None:
         """Start an episode: no click in progress, no decision held, no commands remembered."""
@@ -254,8 +259,8 @@ class UserView:
         keep = slice(None) if self.keep is None else self.keep
         low, high = [space.low[keep]], [space.high[keep]]
         if self.relative is not None:
-            low.append(np.array([-0.5, -0.5, -0.5, 0.0]))
-            high.append(np.array([0.5, 0.5, 0.5, 10.0]))
+            low.append(np.array([-0.5, -0.5, -0.5, 0.0] + [-10.0] * 3 * self.offset_in_radii))
+            high.append(np.array([0.5, 0.5, 0.5, 10.0] + [10.0] * 3 * self.offset_in_radii))
         if self.click is not None:
             low.append(np.zeros(1))
             high.append(np.ones(1))
@@ -271,8 +276,11 @@ class UserView:
         if self.relative is not None:
             cursor_i, target_i, radius_i = self.relative
             rel = obs[target_i] - obs[cursor_i]
-            ratio = min(float(np.linalg.norm(rel)) / max(float(obs[radius_i]), 1e-6), 10.0)
+            radius = max(float(obs[radius_i]), 1e-6)
+            ratio = min(float(np.linalg.norm(rel)) / radius, 10.0)
             parts.append(np.array([*rel, ratio], dtype=np.float32))
+            if self.offset_in_radii:
+                parts.append(np.clip(rel / radius, -10.0, 10.0).astype(np.float32))
         if self.click is not None:
             parts.append(np.array([float(self.phase != "rest")], dtype=np.float32))
         if self.efference:

@@ -1,9 +1,10 @@
 r"""Train a simulated user of the 3D mouse with stable-baselines3 (PPO by default, or SAC).
 
-    # ideal sensor: 300k steps, 8 envs (measured: 97.8% success, 150 s of training, 2 cores)
-    python scripts/train_user.py --out out/ppo_ideal
-    # fine-tune it through the real tracker (measured: 94.2% success, 175 s of training)
-    python scripts/train_user.py --out out/ppo_tracker --sensor tracker --resume out/ppo_ideal/model.zip \
+    # ideal sensor, the person's body and eyes, 60 Hz with a decision every 50 ms: 900k decisions,
+    # 8 envs, stopped at 1800 CPU s (measured: 50% success at 300k-400k decisions; README)
+    python scripts/train_user.py --out out/ppo_human
+    # fine-tune a model through the real tracker
+    python scripts/train_user.py --out out/ppo_tracker --sensor tracker --resume out/ppo_human/model.zip \
         --n-envs 2 --vec-env subproc --total-timesteps 60000 --learning-rate 1e-4 --eval-freq 20000 \
         --eval-episodes 5 --checkpoint-freq 20000 --final-episodes 20
     # continue after an interruption (its message prints the command); evaluate only
@@ -85,8 +86,8 @@ class Args:
     ANSUR II hand every episode, calibrated at reset)."""
     trials_per_episode: int = LEARNING_TASK.trials_per_episode
     """Pointing trials per training episode (the task's other settings are the defaults)."""
-    total_timesteps: int = 300_000
-    """Env steps to train in this run (--resume: on top of the resumed model's; 0 with --resume: evaluate only)."""
+    total_timesteps: int = 900_000
+    """Policy decisions (SB3 timesteps; each --action-repeat env steps) to train in this run (--resume: on top of the resumed model's; 0 with --resume: evaluate only)."""
     n_envs: int = 8
     """Parallel training envs."""
     vec_env: str = "dummy"

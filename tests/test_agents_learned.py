@@ -112,7 +112,7 @@ def test_user_view_features_speeds_and_click_program() -> None:
     # Tracker-safe caps and the older slow click: the numbers below are worked out for them.
     view = UserView.for_env(env, LearnedUserConfig(max_speed=tuple(TRACKER_SAFE_SPEED.items()), click_speed=1.2,
                                                    proprioception=True, efference_copy=0, action_repeat=1))
-    assert view.observation_space(env.observation_space).shape == (env.observation_space.shape[0] + 5,)
+    assert view.observation_space(env.observation_space).shape == (env.observation_space.shape[0] + 8,)
     names = env.unwrapped.model.state_names
     speeds = affordances(env).max_speed
     for name, speed in TRACKER_SAFE_SPEED.items():
@@ -125,8 +125,9 @@ def test_user_view_features_speeds_and_click_program() -> None:
     obs, info = env.reset(seed=0)
     features = view.observation(obs)
     rel = obs[5:8] - obs[0:3]
-    np.testing.assert_allclose(features[-5:-2], rel, rtol=1e-6)
-    assert features[-2] == pytest.approx(min(np.linalg.norm(rel) / obs[8], 10.0), rel=1e-5)
+    np.testing.assert_allclose(features[-8:-5], rel, rtol=1e-6)
+    assert features[-5] == pytest.approx(min(np.linalg.norm(rel) / obs[8], 10.0), rel=1e-5)
+    np.testing.assert_allclose(features[-4:-1], np.clip(rel / obs[8], -10, 10), rtol=1e-5)
     assert features[-1] == 0.0
 
     thumb = names.index("thumb_abd")
@@ -155,7 +156,7 @@ def test_default_view_hides_the_joints_and_remembers_its_commands() -> None:
     n_hand = sum(n.startswith("hand_") for n in names)
     assert view.moving == [names.index(n) - names.index("hand_palm_x") for n in
                            ("hand_palm_x", "hand_palm_z", "hand_index_mcp")]  # thumb: the click; the rest held
-    size = len(names) - n_hand + 4 + 1 + config.efference_copy * 3
+    size = len(names) - n_hand + 7 + 1 + config.efference_copy * 3
     assert view.observation_space(env.observation_space).shape == (size,)
     obs, _ = env.reset(seed=0)
     moved = obs.copy()
