@@ -88,6 +88,9 @@ class LinkMeasurements:
     """(n_links,): sign of the gradient at each measured link's first (left) boundary,
     +1 a link brighter than its left side, 0 where not found: the link's appearance, which
     a widened search of the next frame requires again."""
+    width: np.ndarray
+    """(n_links, samples_per_link): measured link widths (pixels) at each normal (NaN where
+    no edge pair was accepted)."""
     visible: np.ndarray
     """(n_links,): fraction of each link's normals whose two predicted boundaries are not
     hidden by a nearer link (1 without an occlusion map; `tracker.occlusion`)."""
@@ -292,7 +295,7 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     allowed = _search_masks(m, t, k)
     seen, tip_seen, visible = np.ones((n, s), dtype=bool), np.ones(t, dtype=bool), np.ones(n)
     link_hidden = np.zeros((m, k), dtype=bool)
-    if occlusion is not None and len(occlusion.hidden):
+    if occlusion is not None and occlusion.masks:
         link_hidden = occlusion.masked(link_uv.reshape(n, s * k, 2), np.arange(n)).reshape(m, k)
         tip_hidden = occlusion.masked(tip_uv.reshape(t, n_lat * k, 2), occlusion.tip_link)
         tip_hidden = tip_hidden.reshape(t, n_lat, k).any(axis=1)
@@ -339,7 +342,7 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     links = LinkMeasurements(found=line_found & (length >= config.min_link_pixels), normal=line_normal, rho=rho,
                              direction=line_dir, midpoints=np.where(ok[..., None], midpoints, np.nan),
                              polarity=line_found * np.sign(np.where(ok, np.sign(sign[:m]).reshape(n, s), 0).sum(1)),
-                             visible=visible)
+                             width=np.where(ok, width.reshape(n, s), np.nan), visible=visible)
     tip_point = tip_centre + (pos[2 * m:] * tip_reach)[:, None] * tip_direction
     return links, found[2 * m:] & tip_seen, tip_point
 
