@@ -91,6 +91,9 @@ class LearnedUserConfig:
     clipped to ±10: the error on the target's own scale, as one sees a cursor against a
     target, so a 1 cm target is homed on as finely as a 4 cm one). Pointing envs only
     (others: no-op)."""
+    offset_in_radii: bool = True
+    """With `relative_target`: also the offset in target radii (off: the older view's 4
+    entries)."""
     max_speed: tuple[tuple[str, float], ...] = (("palm_x", 1.0), ("palm_z", 1.0), ("index_mcp", 10.0),
                                                 ("palm_ry", 0.0), ("index_pip", 0.0), ("index_dip", 0.0),
                                                 ("little_abd", 0.0))
@@ -220,7 +223,7 @@ class UserView:
         keep = None if config.proprioception else [i for i, n in enumerate(names) if not n.startswith("hand_")]
         moving = [i for i in range(scale.size) if scale[i] > 0 and (click is None or i != click["action_index"])]
         return cls(scale, relative, click, keep, config.action_repeat, config.efference_copy, moving,
-                   config.action_power)
+                   config.action_power, config.offset_in_radii)
 
     def to_dict(self) -> dict[str, Any]:
         return {"action_scale": self.action_scale.tolist(), "relative": self.relative, "click": self.click,

@@ -87,7 +87,8 @@ class Args:
     trials_per_episode: int = LEARNING_TASK.trials_per_episode
     """Pointing trials per training episode (the task's other settings are the defaults)."""
     total_timesteps: int = 900_000
-    """Policy decisions (SB3 timesteps; each --action-repeat env steps) to train in this run (--resume: on top of the resumed model's; 0 with --resume: evaluate only)."""
+    """Policy decisions (SB3 timesteps; each --action-repeat env steps) to train in this run
+    (--resume: on top of the resumed model's; 0 with --resume: evaluate only)."""
     n_envs: int = 8
     """Parallel training envs."""
     vec_env: str = "dummy"
@@ -108,6 +109,8 @@ class Args:
     this fine-tunes, e.g. an ideal-sensor model on the tracker."""
     relative_target: bool = True
     """Give the policy the target relative to the cursor and distance / radius (agents.learned.LearnedUserConfig)."""
+    offset_in_radii: bool = True
+    """With --relative-target, also the offset in target radii (agents.learned.LearnedUserConfig)."""
     tracker_speeds: bool = False
     """Cap the policy's hand speeds at TRACKER_SAFE_SPEED (what the tracker follows at 10 Hz); default: the
     env's physiological ceilings."""
@@ -295,6 +298,7 @@ def train(args: Args, out: Path) -> int:
     user_config = LearnedUserConfig(relative_target=args.relative_target, click=args.click,
                                     proprioception=args.proprioception, efference_copy=args.efference_copy,
                                     action_repeat=args.action_repeat, action_power=args.action_power,
+                                    offset_in_radii=args.offset_in_radii,
                                     **({"max_speed": tuple(TRACKER_SAFE_SPEED.items())} if args.tracker_speeds
                                        else {}))
     train_env: VecEnv = make_vec_env(args.env, args.n_envs, seed=args.seed, vec_env=args.vec_env,
