@@ -12,7 +12,8 @@ do, as published, with what the users do:
   b·IDe over the condition means (R²), error and timeout rates, We/W (mean and range), peak
   palm speed, submovements;
 - ``validity.csv`` and ``validity.md``: those figures beside the published human ones
-  (`HUMAN_FIGURES`, with their sources), incl. the effect of 225 ms of lag;
+  (`HUMAN_FIGURES`, with their sources), incl. the effect of 225 ms of lag; a learned user is
+  named by its run folder (`agents.study.user_label`);
 - ``mt_vs_ide.png`` (MT against IDe per lag, per user), ``endpoints.png`` (selection end
   points along and across the task axis, in target widths, with the target), and
   ``speed_profiles.png`` (palm speed over normalised time of one-submovement trials against
@@ -30,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.study import user_label
 from tasks import PointingConfig, fitts_analysis
 from tasks.metrics import projected_endpoints
 
@@ -193,7 +195,7 @@ def validity_table(conditions: Sequence[dict]) -> list[dict[str, Any]]:
                     shown = f"{b['we_over_w']:.2f} ({b['we_over_w_min']:.2f}-{b['we_over_w_max']:.2f})"
                 else:
                     shown = f"{b[metric]:.3g}"
-                table.append({"user": user, "sensor": b["sensor"], "camera_hz": camera, "metric": metric,
+                table.append({"user": user_label(user), "sensor": b["sensor"], "camera_hz": camera, "metric": metric,
                               "simulated": shown, "people": ref["people"], "source": ref["source"]})
     return table
 
@@ -299,7 +301,7 @@ def _plots(groups: dict[tuple, list[dict]], out: Path) -> None:
             line = ax.plot(ide, mt, "o", label=f"lag {1000 * lag:.0f} ms (R² {fitts.fit_effective.r2:.2f})")[0]
             xs = np.linspace(0, max(ide) + 0.5, 10)
             ax.plot(xs, fitts.fit_effective.a + fitts.fit_effective.b * xs, "-", color=line.get_color())
-        ax.set(title=f"{user}, camera {camera:g} Hz", xlabel="IDe (bits)", ylabel="MT (s)")
+        ax.set(title=f"{user_label(user)}, camera {camera:g} Hz", xlabel="IDe (bits)", ylabel="MT (s)")
         ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "mt_vs_ide.png", dpi=100)
@@ -320,7 +322,7 @@ def _plots(groups: dict[tuple, list[dict]], out: Path) -> None:
             ax.scatter(dx[hit] / width[hit], np.array(across)[hit] / width[hit], s=6, label="hit")
             ax.scatter(dx[~hit] / width[~hit], np.array(across)[~hit] / width[~hit], s=10, c="r", label="miss")
             ax.add_patch(plt.Circle((0, 0), 0.5, fill=False, color="k", label="target"))
-        ax.set(title=f"{user}: end points (lag 0, {camera:g} Hz)", xlabel="along the task axis (W)",
+        ax.set(title=f"{user_label(user)}: end points (lag 0, {camera:g} Hz)", xlabel="along the task axis (W)",
                ylabel="off the axis (W)", aspect="equal")
         ax.legend(fontsize=8)
     fig.tight_layout()
@@ -332,7 +334,8 @@ def _plots(groups: dict[tuple, list[dict]], out: Path) -> None:
         curves = [t["speed_profile"] for t in groups.get(_key(user, 0.0, camera), [])
                   if t["submovements"] == 1 and t["speed_profile"].size]
         if curves:
-            ax.plot(np.linspace(0, 1, curves[0].size), np.mean(curves, axis=0), label=f"{user} (n={len(curves)})")
+            ax.plot(np.linspace(0, 1, curves[0].size), np.mean(curves, axis=0),
+                    label=f"{user_label(user)} (n={len(curves)})")
     u = np.linspace(0, 1, 101)
     ax.plot(u, 16 * u**2 * (1 - u) ** 2, "k--", label="minimum jerk (Flash & Hogan 1985)")
     ax.set(xlabel="time / movement duration", ylabel="palm speed / peak",

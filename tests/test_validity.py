@@ -64,7 +64,7 @@ def test_tiny_study_of_the_scripted_and_a_learned_user_resumes(tmp_path) -> None
     assert len(trials) == 2 * 2 * 3
     assert {(c["user"], c["lag"]) for c in report["conditions"]} == {(u, lag) for u in ("scripted", spec)
                                                                      for lag in (0.0, 0.225)}
-    assert {r["user"] for r in report["validity"]} == {"scripted", spec}
+    assert {r["user"] for r in report["validity"]} == {"scripted", "learned:user"}  # the run folder names it
     for name in ("validity.md", "validity.csv", "conditions.csv", "mt_vs_ide.png", "endpoints.png",
                  "speed_profiles.png"):
         assert (out / name).stat().st_size > 100
