@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import digiteyes_env
-from digiteyes_env.motion import crossing_sequence, reach_sequence
+from digiteyes_env.motion import crossing_sequence, reach_sequence, smooth_sequence
 from digiteyes_env.stress import (
     CROSSING,
     FAST_BARS,
@@ -103,6 +103,51 @@ def test_an_edge_on_a_nearer_links_boundary_is_never_the_hidden_links() -> None:
     assert not occ.masked(on_boundary, np.array([1])).any()
     beside = np.array([[[40.0, 44.0], [60.0, 56.0]]])  # on link 0's outline, outside link 1's region
     assert occ.masked(beside, np.array([1])).all()
+
+
+def test_one_pass_masks_equal_the_separate_ones(crossing) -> None:
+    # The link detector's shortcut (its normals' offsets as the distances from their own
+    # axis) and rows sharing an owner give the masks computed point by point.
+    occ, model = crossing["occlusion"], crossing["model"]
+    links = np.unique(np.concatenate([occ.hidden, occ.occluder]))
+    offsets = np.linspace(-1.0, 1.0, 41) * (occ.radius[links, None] + 7.0)  # (l, k) pixels
+    rows, own_distance, owner = [], [], []
+    for i, off in zip(links, offsets, strict=True):
+        axis = occ.end[i] - occ.start[i]
+        normal = np.array([-axis[1], axis[0]]) / np.linalg.norm(axis)
+        for f in (0.2, 0.5, 0.8):  # several rows of one link
+            rows.append(occ.start[i] + f * axis + off[:, None] * normal)
+            own_distance.append(np.abs(off))
+            owner.append(i)
+    points, owner = np.array(rows), np.array(owner)
+    own_distance = np.array(own_distance)
+    masked, crowded = occ.masks(points, owner)
+    assert masked.any() and (~masked).any()
+    shortcut = occ.masks(points, owner, np.where(np.arange(len(owner))[:, None] % 2 == 0, own_distance, np.nan))
+    np.testing.assert_array_equal(shortcut[0], masked)
+    np.testing.assert_array_equal(shortcut[1], crowded)
+    for r in range(len(owner)):  # row by row, as the separate calls see them
+        np.testing.assert_array_equal(occ.masked(points[r:r + 1], owner[r:r + 1])[0], masked[r])
+        assert occ.crowded(points[r:r + 1], owner[r:r + 1])[0] == crowded[r]
+    assert model.n_links == len(occ.radius)
+
+
+def test_the_thumbs_neighbouring_links_are_never_ordered() -> None:
+    # The thumb's metacarpal and proximal links share the MCP joint but are two DH frames
+    # apart (the MCP abduction frame carries no link): they overlap at the joint in every
+    # image and must not be taken for one hiding the other.
+    rig = digiteyes_env.rig("full-mono")
+    model, cam = rig.model, rig.cameras[0]
+    trk = Tracker(model, rig.cameras, model.start_state(), rig.tracker_config)
+    metacarpal, proximal = _link(model, "thumb_metacarpal"), _link(model, "thumb_proximal")
+    assert model.link_frame[proximal] - model.link_frame[metacarpal] == 2
+    for q in smooth_sequence(model, 30, seed=4, amplitude=0.12)[::10]:
+        pose = model.forward(q)
+        segments = model.link_segments(pose)
+        start, end, hw, *_ = trk._predict(np.concatenate([segments.reshape(-1, 3), model.tips(pose)]), cam)
+        occ = predict_occlusion(model, segments, cam, start, end, hw, trk.config.occlusion)
+        pairs = {frozenset(p) for p in zip(occ.hidden.tolist(), occ.occluder.tolist(), strict=True)}
+        assert frozenset((metacarpal, proximal)) not in pairs
 
 
 def test_occlusion_config_is_checked() -> None:

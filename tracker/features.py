@@ -296,16 +296,21 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     seen, tip_seen, visible = np.ones((n, s), dtype=bool), np.ones(t, dtype=bool), np.ones(n)
     link_hidden = np.zeros((m, k), dtype=bool)
     if occlusion is not None and len(occlusion.hidden):
-        link_hidden = occlusion.masked(link_uv.reshape(n, s * k, 2), np.arange(n)).reshape(m, k)
-        tip_hidden = occlusion.masked(tip_uv.reshape(t, n_lat * k, 2), occlusion.tip_link)
-        tip_hidden = tip_hidden.reshape(t, n_lat, k).any(axis=1)
+        # Link and tip rows in one pass. A normal's samples lie |offset| from their own
+        # link's axis (the normals start on it); a tip line's distances are computed.
+        own_distance = np.concatenate([np.repeat(np.abs(unit)[None, :] * reach[:, None], s, axis=0),
+                                       np.full((t * n_lat, k), np.nan)])
+        owner = np.concatenate([np.repeat(np.arange(n), s), np.repeat(occlusion.tip_link, n_lat)])
+        hidden, crowded_rows = occlusion.masks(coords, owner, own_distance)
+        link_hidden = hidden[:m]
+        tip_hidden = hidden[m:].reshape(t, n_lat, k).any(axis=1)
+        tip_crowded = crowded_rows[m:].reshape(t, n_lat).any(axis=1)
         allowed = allowed & ~np.concatenate([link_hidden, link_hidden, tip_hidden])
         rows = np.arange(m)
         left = np.rint((1 - hw) * 0.5 * (k - 1)).astype(int)
         seen = (~link_hidden[rows, left] & ~link_hidden[rows, k - 1 - left]).reshape(n, s)
         visible = seen.mean(axis=1)
-        tip_seen = ~tip_hidden[:, k // 2] & ~occlusion.crowded(
-            tip_uv.reshape(t, n_lat * k, 2), occlusion.tip_link)
+        tip_seen = ~tip_hidden[:, k // 2] & ~tip_crowded
     threshold = _edge_threshold(gradient, config)
     expected = np.concatenate([-hw, hw, np.zeros(t)])
     # The edge-pair test where the search was widened, and where the occlusion map predicts

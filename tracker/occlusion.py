@@ -18,9 +18,12 @@ nearer link j, dilated by `edge_band` pixels, is masked: no edge is searched for
 the boundary of the nearer link, which is a strong edge right beside the hidden link's
 edges, is never taken for one of the hidden link's edges. Neighbouring links of one finger
 share their joint and are never ordered (their regions always overlap at the joint, and
-the link detector's profiles stay clear of the joints). Candidate pairs are culled by the
-distance between their projected axes, so a frame without overlaps costs one vectorised
-segment-distance test over all link pairs of a camera.
+the link detector's profiles stay clear of the joints).
+
+Cost: candidate pairs are culled by their image bounding boxes (all pairs of a camera in one
+broadcast test), then by the distance between their projected axes; only the few
+overlapping pairs are ordered in 3D. The masks of a frame's link and tip profiles are one
+pass (`OcclusionMap.masks`) over the rows of the links in an overlapping pair.
 """
 
 from __future__ import annotations
@@ -80,67 +83,80 @@ class OcclusionMap:
     """The rule's settings."""
 
     def masked(self, points: np.ndarray, owner: np.ndarray) -> np.ndarray:
-        """Bool (r, q): which sample points (r, q, 2) of the rows of links `owner` (r,; each
-        link owns at most one row) hold no edge of their own link: those inside a nearer
-        link's region dilated by `edge_band` (hidden, or on the nearer link's boundary), and
-        those outside the own link's dilated region within `edge_band` of a farther link's
-        outline (the farther link's boundary, seen beside this one). Vectorised over the
-        overlapping pairs."""
-        out = np.zeros(points.shape[:2], dtype=bool)
-        band = self.config.edge_band
-        row_of = np.full(len(self.radius), -1)
-        row_of[owner] = np.arange(len(owner))
-        # Rows hidden by a nearer link.
-        rows, other = row_of[self.hidden], self.occluder
-        keep = rows >= 0
-        if keep.any():
-            rows, other = rows[keep], other[keep]
-            d = _point_segment_distance(points[rows], self.start[other][:, None], self.end[other][:, None])
-            np.logical_or.at(out, rows, d <= (self.radius[other] + band)[:, None])
-        # Rows in front of a farther link: its outline beside them.
-        rows, other, own = row_of[self.occluder], self.hidden, self.occluder
-        keep = (rows >= 0) & self.config.outline
-        if keep.any():
-            rows, other, own = rows[keep], other[keep], own[keep]
-            pts = points[rows]
-            d = _point_segment_distance(pts, self.start[other][:, None], self.end[other][:, None])
-            d_own = _point_segment_distance(pts, self.start[own][:, None], self.end[own][:, None])
-            outline = (np.abs(d - self.radius[other][:, None]) <= band) & (d_own >= (self.radius[own] + band)[:, None])
-            np.logical_or.at(out, rows, outline)
-        return out
+        """Bool (r, q): which sample points (r, q, 2) of the rows of links `owner` (r,) hold
+        no edge of their own link: those inside a nearer link's region dilated by
+        `edge_band` (hidden, or on the nearer link's boundary), and those outside the own
+        link's dilated region within `edge_band` of a farther link's outline (the farther
+        link's boundary, seen beside this one)."""
+        return self.masks(points, owner, crowding=False)[0]
 
     def crowded(self, points: np.ndarray, owner: np.ndarray) -> np.ndarray:
-        """Bool (r,): rows of sample points (r, q, 2) of links `owner` (r,; one row per link
-        at most) that, outside their own link's region, enter the region of another
-        overlapping link, nearer or farther, dilated by `crowd_band`. A tip search line that
-        does is ambiguous (beyond the tip lies the other link's own end or outline, or a weak
-        skin-on-skin boundary), so the tip is not measured."""
-        out = np.zeros(len(points), dtype=bool)
-        row_of = np.full(len(self.radius), -1)
-        row_of[owner] = np.arange(len(owner))
+        """Bool (r,): rows of sample points (r, q, 2) of links `owner` (r,) that, outside
+        their own link's region, enter the region of another overlapping link, nearer or
+        farther, dilated by `crowd_band`. A tip search line that does is ambiguous (beyond
+        the tip lies the other link's own end or outline, or a weak skin-on-skin boundary),
+        so the tip is not measured."""
+        return self.masks(points, owner, crowding=True)[1]
+
+    def masks(self, points: np.ndarray, owner: np.ndarray, own_distance: np.ndarray | None = None,
+              crowding: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """`masked` and (`crowding`; else all False) `crowded` of rows of sample points
+        (r, q, 2) of links `owner` (r,; a link may own several rows), in one pass: only the
+        rows of links in an overlapping pair are tested, and each row's distances from the
+        pair's other link are computed once for both. `own_distance` (r, q): the points'
+        distances from their own link's axis where the caller knows them (the link
+        detector's normals start on the axis: their offsets), NaN rows where not."""
+        out = np.zeros(points.shape[:2], dtype=bool)
+        crowded = np.zeros(len(points), dtype=bool)
+        # Every overlapping pair twice: for the hidden link's rows (the other is nearer),
+        # then for the nearer link's rows (the other is farther).
+        n_pairs = len(self.hidden)
         own = np.concatenate([self.hidden, self.occluder])
         other = np.concatenate([self.occluder, self.hidden])
-        rows = row_of[own]
-        keep = rows >= 0
-        if not keep.any():
-            return out
-        rows, own, other = rows[keep], own[keep], other[keep]
+        pair, rows = np.nonzero(own[:, None] == np.asarray(owner)[None, :])
+        if len(rows) == 0:
+            return out, crowded
+        own, other, nearer = own[pair], other[pair], pair < n_pairs
         pts = points[rows]
-        d_own = _point_segment_distance(pts, self.start[own][:, None], self.end[own][:, None])
+        band = self.config.edge_band
         d = _point_segment_distance(pts, self.start[other][:, None], self.end[other][:, None])
-        entered = (d_own > self.radius[own][:, None]) & (d <= (self.radius[other] + self.config.crowd_band)[:, None])
-        np.logical_or.at(out, rows, entered.any(axis=1))
-        return out
+        r_other = self.radius[other][:, None]
+        hit = nearer[:, None] & (d <= r_other + band)  # inside a nearer link's dilated region
+        if self.config.outline or crowding:
+            if own_distance is None:
+                d_own = _point_segment_distance(pts, self.start[own][:, None], self.end[own][:, None])
+            else:
+                d_own = own_distance[rows]
+                unknown = np.isnan(d_own[:, 0])
+                if unknown.any():
+                    d_own[unknown] = _point_segment_distance(pts[unknown], self.start[own[unknown]][:, None],
+                                                             self.end[own[unknown]][:, None])
+            r_own = self.radius[own][:, None]
+            if self.config.outline:  # a farther link's outline beside this one, outside its own region
+                hit |= ~nearer[:, None] & (np.abs(d - r_other) <= band) & (d_own >= r_own + band)
+            if crowding:
+                entered = (d_own > r_own) & (d <= r_other + self.config.crowd_band)
+                crowded[rows[entered.any(axis=1)]] = True
+        # A row may be in several pairs; every write is True, so plain assignment is an "or".
+        hit_pair, column = np.nonzero(hit)
+        out[rows[hit_pair], column] = True
+        return out, crowded
 
 
 @lru_cache(maxsize=8)
-def _pairs(model: HandModel) -> tuple[np.ndarray, np.ndarray]:
-    """All link pairs (i < j) that can occlude each other: every pair except neighbours of
-    one finger (they share a joint)."""
-    i, j = np.triu_indices(model.n_links, k=1)
-    chain, frame = model.link_chain, model.link_frame
-    neighbours = (chain[i] == chain[j]) & (np.abs(frame[i] - frame[j]) <= 1)
-    return i[~neighbours], j[~neighbours]
+def _pairs(model: HandModel) -> np.ndarray:
+    """Bool (n_links, n_links): the link pairs (i < j) that can occlude each other, every
+    pair except neighbours of one finger (they share a joint). Neighbours are consecutive
+    in their chain's links, not in DH frames: the thumb's metacarpal and proximal links are
+    two frames apart (the MCP abduction frame between them carries no link)."""
+    chain = model.link_chain
+    order = np.lexsort((model.link_frame, chain))  # links by chain, then along the chain
+    rank = np.empty(model.n_links, dtype=int)
+    rank[order] = np.arange(model.n_links)
+    neighbours = (chain[:, None] == chain[None, :]) & (np.abs(rank[:, None] - rank[None, :]) <= 1)
+    pairs = np.triu(~neighbours, k=1)
+    pairs.flags.writeable = False  # cached: shared by every call
+    return pairs
 
 
 def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start: np.ndarray, end: np.ndarray,
@@ -150,12 +166,15 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     segments : (n_links, 2, 3) world end points of every link's axis (`HandModel.link_segments`).
     start, end : (n_links, 2) their projections (pixels); radius : (n_links,) projected radii.
     Links behind the camera never occlude (their projections are not finite)."""
-    i, j = _pairs(model)
-    # Bounding boxes first (cheap), then the segment distances of the pairs whose boxes meet.
+    # Bounding boxes first (all pairs at once), then the segment distances of the pairs
+    # whose boxes meet.
     reach = radius + 0.5 * config.edge_band
     lo, hi = np.minimum(start, end) - reach[:, None], np.maximum(start, end) + reach[:, None]
-    boxes = np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)
-    i, j = i[boxes], j[boxes]
+    below = np.all(lo[:, None, :] <= hi[None, :, :], axis=2)  # box i starts before box j ends
+    i, j = np.nonzero(_pairs(model) & below & below.T)  # NaN (behind the camera) compares False
+    if len(i) == 0:
+        empty = np.zeros(0, dtype=int)
+        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config)
     gap = _segment_distance_2d(start[i], end[i], start[j], end[j]) - radius[i] - radius[j] - config.edge_band
     overlap = gap < 0  # NaN (a point behind the camera) compares False
     i, j = i[overlap], j[overlap]
@@ -197,13 +216,14 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
 
 
 def _segment_distance_2d(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
-    """Distances (n,) between 2D segments a0-a1 and b0-b1 (n, 2): 0 where they cross."""
-    def cross(o: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
-        return (p[:, 0] - o[:, 0]) * (q[:, 1] - o[:, 1]) - (p[:, 1] - o[:, 1]) * (q[:, 0] - o[:, 0])
-
-    crossing = (cross(a0, a1, b0) * cross(a0, a1, b1) < 0) & (cross(b0, b1, a0) * cross(b0, b1, a1) < 0)
-    ends = np.minimum(np.minimum(_point_segment_distance(a0, b0, b1), _point_segment_distance(a1, b0, b1)),
-                      np.minimum(_point_segment_distance(b0, a0, a1), _point_segment_distance(b1, a0, a1)))
+    """Distances (n,) between 2D segments a0-a1 and b0-b1 (n, 2): 0 where they cross. The
+    four end-point distances and sides are computed in one stacked call each."""
+    points = np.concatenate([a0, a1, b0, b1])
+    seg0, seg1 = np.concatenate([b0, b0, a0, a0]), np.concatenate([b1, b1, a1, a1])
+    ends = _point_segment_distance(points, seg0, seg1).reshape(4, -1).min(axis=0)
+    d, p = seg1 - seg0, points - seg0
+    side = (d[:, 0] * p[:, 1] - d[:, 1] * p[:, 0]).reshape(4, -1)  # which side of the other segment
+    crossing = (side[0] * side[1] < 0) & (side[2] * side[3] < 0)
     return np.where(crossing, 0.0, ends)
 
 
@@ -212,8 +232,8 @@ def _closest_points_3d(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.nd
     """Closest points (n, 3) on segments p0-p1 and q0-q1 (n, 3) (Ericson, Real-Time
     Collision Detection, 5.1.9), vectorised."""
     d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a, e = (d1 * d1).sum(axis=1), (d2 * d2).sum(axis=1)
-    f, c, b = (d2 * r).sum(axis=1), (d1 * r).sum(axis=1), (d1 * d2).sum(axis=1)
+    a, e = np.einsum("ij,ij->i", d1, d1), np.einsum("ij,ij->i", d2, d2)
+    f, c, b = np.einsum("ij,ij->i", d2, r), np.einsum("ij,ij->i", d1, r), np.einsum("ij,ij->i", d1, d2)
     denom = a * e - b * b
     s = np.where(denom > 1e-18, np.clip((b * f - c * e) / np.where(denom > 1e-18, denom, 1.0), 0.0, 1.0), 0.0)
     t = (b * s + f) / np.maximum(e, 1e-18)

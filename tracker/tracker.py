@@ -87,8 +87,8 @@ class TrackerConfig:
     widths do not change with depth); the full-mono rig uses 1, chosen by tracking accuracy
     (README, "Tracker accuracy"; at 2 the steps overshoot)."""
     width_gate: float = 2.0
-    """Width residuals above this (pixels, before `width_weight`; ~3 times the measured
-    change's noise) are dropped from the step: a width measured on a wrong edge."""
+    """Measured width changes farther than this (pixels; ~3 times their noise) from the
+    prediction's are dropped: a width measured on a wrong edge."""
     features: FeatureConfig = field(default_factory=FeatureConfig)
     """Settings of the link and tip detectors."""
     verify: VerifyConfig = field(default_factory=VerifyConfig)
@@ -519,6 +519,13 @@ class Tracker:
             width_change = None
             if self.config.width_weight > 0 and cam.is_perspective:
                 width_change = self._width_change(links.width[idx], fcfg)
+                # A change the prediction misses by more than `width_gate` is a width
+                # measured on a wrong edge (a neighbour's, a shadow's), not a slope.
+                f0, f1 = self.config.link_points[0], self.config.link_points[-1]
+                ends = np.concatenate([(1 - f0) * segments[idx, 0] + f0 * segments[idx, 1],
+                                       (1 - f1) * segments[idx, 0] + f1 * segments[idx, 1]])
+                predicted = self._predicted_width_change(cam, ends, idx)[0]
+                width_change[np.abs(predicted - width_change) > self.config.width_gate] = np.nan
             measured.append(Measurements(link_index=idx, normal=links.normal[idx], rho=links.rho[idx],
                                          tip_chain=np.flatnonzero(tip_ok), tip_point=tip_point[tip_ok],
                                          width_change=width_change, tip_projection=projection))
@@ -591,27 +598,32 @@ class Tracker:
                          ) -> tuple[np.ndarray, np.ndarray | None]:
         """Width residuals of one perspective camera (`TrackerConfig.width_weight`): per link
         with a measured width change, the predicted change 2 r alpha (1/Z_last - 1/Z_first)
-        between its first and last link points minus the measured one, and its Jacobian."""
+        between its first and last link points (`points`, as `residuals` stacks them) minus
+        the measured one, and its Jacobian (from dP/dq `dp`)."""
         assert m.width_change is not None
         has = np.isfinite(m.width_change)
         links = m.link_index[has]
         n_per_link = len(self.config.link_points)
-        first, last = links * n_per_link, links * n_per_link + n_per_link - 1
-        depth_row = cam.cam_from_world[2, :3]
-        depth = points[np.concatenate([first, last])] @ depth_row + cam.cam_from_world[2, 3]
-        scale = 2 * self.model.link_radius[links] * cam.alpha_u * self.config.width_weight
-        k = len(links)
-        residual = scale * (1 / depth[k:] - 1 / depth[:k]) - self.config.width_weight * m.width_change[has]
-        # A change the prediction misses by more than `width_gate` is a width measured on
-        # a wrong edge (a neighbour's, a shadow's), not a slope: it is left out.
-        keep = np.abs(residual) <= self.config.width_gate * self.config.width_weight
-        residual, scale, k = residual[keep], scale[keep], int(keep.sum())
-        first, last, depth = first[keep], last[keep], depth.reshape(2, -1)[:, keep].ravel()
+        ends = np.concatenate([links * n_per_link, links * n_per_link + n_per_link - 1])
+        predicted, depth, scale = self._predicted_width_change(cam, points[ends], links)
+        weight = self.config.width_weight
+        residual = weight * (predicted - m.width_change[has])
         if dp is None:
             return residual, None
-        d_depth = np.einsum("b,nbs->ns", depth_row, dp[np.concatenate([first, last])])
-        jacobian = scale[:, None] * (d_depth[:k] / depth[:k, None] ** 2 - d_depth[k:] / depth[k:, None] ** 2)
+        k = len(links)
+        d_depth = np.einsum("b,nbs->ns", cam.cam_from_world[2, :3], dp[ends])
+        jacobian = (weight * scale)[:, None] * (d_depth[:k] / depth[:k, None] ** 2 - d_depth[k:] / depth[k:, None] ** 2)
         return residual, jacobian
+
+    def _predicted_width_change(self, cam: Camera, ends: np.ndarray, links: np.ndarray
+                                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Predicted change (k,) of the image widths of `links` (k,) from their first to their
+        last link points `ends` (2k, 3: the first points, then the last), with the points'
+        depths (2k,) and 2 r alpha (k,)."""
+        depth = ends @ cam.cam_from_world[2, :3] + cam.cam_from_world[2, 3]
+        scale = 2 * self.model.link_radius[links] * cam.alpha_u
+        k = len(links)
+        return scale * (1 / depth[k:] - 1 / depth[:k]), depth, scale
 
     def _gauss_newton_step(self, q: np.ndarray, measured: list[Measurements], robust: bool = False
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
