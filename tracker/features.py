@@ -295,13 +295,13 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     allowed = _search_masks(m, t, k)
     seen, tip_seen, visible = np.ones((n, s), dtype=bool), np.ones(t, dtype=bool), np.ones(n)
     link_hidden = np.zeros((m, k), dtype=bool)
-    if occlusion is not None and len(occlusion.hidden):
+    if occlusion is not None and occlusion.masks:
         # Link and tip rows in one pass. A normal's samples lie |offset| from their own
         # link's axis (the normals start on it); a tip line's distances are computed.
         own_distance = np.concatenate([np.repeat(np.abs(unit)[None, :] * reach[:, None], s, axis=0),
                                        np.full((t * n_lat, k), np.nan)])
         owner = np.concatenate([np.repeat(np.arange(n), s), np.repeat(occlusion.tip_link, n_lat)])
-        hidden, crowded_rows = occlusion.masks(coords, owner, own_distance)
+        hidden, crowded_rows = occlusion.row_masks(coords, owner, own_distance)
         link_hidden = hidden[:m]
         tip_hidden = hidden[m:].reshape(t, n_lat, k).any(axis=1)
         tip_crowded = crowded_rows[m:].reshape(t, n_lat).any(axis=1)

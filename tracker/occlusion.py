@@ -20,17 +20,28 @@ edges, is never taken for one of the hidden link's edges. Neighbouring links of 
 share their joint and are never ordered (their regions always overlap at the joint, and
 the link detector's profiles stay clear of the joints).
 
+The palm joins each finger at its proximal link's base, as neighbouring links join at a
+joint, but there the link detector's profiles do not stay clear of it: the first normals
+of a proximal link cross the palm's boundary (a strong edge beside the finger's own) or
+lie on the palm, where the finger's boundary is hidden or merges with the palm's. Such a
+profile's edge pair is biased (measured: 0.9 px on the 3D-mouse thumb, which biased the
+calibrated thumb and little finger by 1.3-1.5%). So (`OcclusionConfig.palm`) the samples
+of every finger's proximal link that lie within `edge_band` of the palm box's image (its
+projected corners' convex hull) are masked too.
+
 Cost: candidate pairs are culled by their image bounding boxes (all pairs of a camera in one
 broadcast test), then by the distance between their projected axes; only the few
 overlapping pairs are ordered in 3D. The masks of a frame's link and tip profiles are one
-pass (`OcclusionMap.masks`) over the rows of the links in an overlapping pair.
+pass (`OcclusionMap.row_masks`) over the rows of the links in an overlapping pair and of
+the proximal links.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
+import cv2
 import numpy as np
 
 from tracker.camera import Camera
@@ -48,6 +59,9 @@ class OcclusionConfig:
     boundary edge (blurred over ~1 px by rendering or optics) plus the prediction's error
     at a normal frame-to-frame motion."""
     outline: bool = True
+    palm: bool = True
+    """Mask the samples of each finger's proximal link within `edge_band` of the palm's
+    image (module docstring)."""
     crowd_band: float = 2.0
     """Pixels by which other links' regions are dilated when a tip search line is tested
     for crowding (`OcclusionMap.crowded`)."""
@@ -81,14 +95,24 @@ class OcclusionMap:
     """(n_chains,) the link that carries each fingertip (`HandModel.tip_link`)."""
     config: OcclusionConfig
     """The rule's settings."""
+    palm: np.ndarray | None = None
+    """(c, 2) the palm box's image, a convex polygon (pixels, in order); None: not masked."""
+    palm_links: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    """Links whose samples near the palm's image are masked (each finger's proximal link)."""
+
+    @property
+    def masks(self) -> bool:
+        """Some samples may be masked: links overlap, or the palm masks the proximal links."""
+        return len(self.hidden) > 0 or (self.palm is not None and len(self.palm_links) > 0)
 
     def masked(self, points: np.ndarray, owner: np.ndarray) -> np.ndarray:
         """Bool (r, q): which sample points (r, q, 2) of the rows of links `owner` (r,) hold
         no edge of their own link: those inside a nearer link's region dilated by
-        `edge_band` (hidden, or on the nearer link's boundary), and those outside the own
+        `edge_band` (hidden, or on the nearer link's boundary), those outside the own
         link's dilated region within `edge_band` of a farther link's outline (the farther
-        link's boundary, seen beside this one)."""
-        return self.masks(points, owner, crowding=False)[0]
+        link's boundary, seen beside this one), and those of proximal links within
+        `edge_band` of the palm's image."""
+        return self.row_masks(points, owner, crowding=False)[0]
 
     def crowded(self, points: np.ndarray, owner: np.ndarray) -> np.ndarray:
         """Bool (r,): rows of sample points (r, q, 2) of links `owner` (r,) that, outside
@@ -96,9 +120,9 @@ class OcclusionMap:
         farther, dilated by `crowd_band`. A tip search line that does is ambiguous (beyond
         the tip lies the other link's own end or outline, or a weak skin-on-skin boundary),
         so the tip is not measured."""
-        return self.masks(points, owner, crowding=True)[1]
+        return self.row_masks(points, owner, crowding=True)[1]
 
-    def masks(self, points: np.ndarray, owner: np.ndarray, own_distance: np.ndarray | None = None,
+    def row_masks(self, points: np.ndarray, owner: np.ndarray, own_distance: np.ndarray | None = None,
               crowding: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """`masked` and (`crowding`; else all False) `crowded` of rows of sample points
         (r, q, 2) of links `owner` (r,; a link may own several rows), in one pass: only the
@@ -113,12 +137,17 @@ class OcclusionMap:
         n_pairs = len(self.hidden)
         own = np.concatenate([self.hidden, self.occluder])
         other = np.concatenate([self.occluder, self.hidden])
-        pair, rows = np.nonzero(own[:, None] == np.asarray(owner)[None, :])
+        owner = np.asarray(owner)
+        band = self.config.edge_band
+        if self.palm is not None and len(self.palm_links):  # rows of proximal links: near the palm
+            near_palm = np.flatnonzero(np.isin(owner, self.palm_links))
+            if len(near_palm):
+                out[near_palm] = _convex_distance(points[near_palm], self.palm) <= band
+        pair, rows = np.nonzero(own[:, None] == owner[None, :])
         if len(rows) == 0:
             return out, crowded
         own, other, nearer = own[pair], other[pair], pair < n_pairs
         pts = points[rows]
-        band = self.config.edge_band
         d = _point_segment_distance(pts, self.start[other][:, None], self.end[other][:, None])
         r_other = self.radius[other][:, None]
         hit = nearer[:, None] & (d <= r_other + band)  # inside a nearer link's dilated region
@@ -159,13 +188,29 @@ def _pairs(model: HandModel) -> np.ndarray:
     return pairs
 
 
+@lru_cache(maxsize=8)
+def _proximal_links(model: HandModel) -> np.ndarray:
+    """Each finger's link that joins the palm (its first)."""
+    return np.array([np.flatnonzero(model.link_chain == c)[0] for c in range(len(model.chains))
+                     if np.any(model.link_chain == c)], dtype=int)
+
+
 def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start: np.ndarray, end: np.ndarray,
-                      radius: np.ndarray, config: OcclusionConfig) -> OcclusionMap:
+                      radius: np.ndarray, config: OcclusionConfig, palm_corners: np.ndarray | None = None
+                      ) -> OcclusionMap:
     """The occlusion map of one camera.
 
     segments : (n_links, 2, 3) world end points of every link's axis (`HandModel.link_segments`).
     start, end : (n_links, 2) their projections (pixels); radius : (n_links,) projected radii.
+    palm_corners : (8, 3) the palm box's world corners (`HandModel.palm_corners`); None (or
+    `OcclusionConfig.palm` off, or a corner behind the camera): the palm masks nothing.
     Links behind the camera never occlude (their projections are not finite)."""
+    palm, palm_links = None, _proximal_links(model)
+    if config.palm and palm_corners is not None:
+        in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
+        if not cam.is_perspective or (in_cam[:, 2] > 1e-3).all():
+            corners = cam.project(palm_corners).astype(np.float32)
+            palm = cv2.convexHull(corners)[:, 0, :].astype(float)
     # Bounding boxes first (all pairs at once), then the segment distances of the pairs
     # whose boxes meet.
     reach = radius + 0.5 * config.edge_band
@@ -174,13 +219,13 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     i, j = np.nonzero(_pairs(model) & below & below.T)  # NaN (behind the camera) compares False
     if len(i) == 0:
         empty = np.zeros(0, dtype=int)
-        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config)
+        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config, palm, palm_links)
     gap = _segment_distance_2d(start[i], end[i], start[j], end[j]) - radius[i] - radius[j] - config.edge_band
     overlap = gap < 0  # NaN (a point behind the camera) compares False
     i, j = i[overlap], j[overlap]
     if len(i) == 0:
         empty = np.zeros(0, dtype=int)
-        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config)
+        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config, palm, palm_links)
     ci, cj = _closest_points_3d(segments[i, 0], segments[i, 1], segments[j, 0], segments[j, 1])
     link_radius = model.link_radius
     between = cj - ci
@@ -204,7 +249,7 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
         j_nearer[meet] = depth_j < depth_i
     hidden = np.where(j_nearer, i, j)
     occluder = np.where(j_nearer, j, i)
-    return OcclusionMap(start, end, radius, hidden, occluder, model.tip_link, config)
+    return OcclusionMap(start, end, radius, hidden, occluder, model.tip_link, config, palm, palm_links)
 
 
 def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -213,6 +258,18 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
     px, py = p[..., 0] - a[..., 0], p[..., 1] - a[..., 1]
     t = np.clip((px * dx + py * dy) / np.maximum(dx * dx + dy * dy, 1e-12), 0.0, 1.0)
     return np.hypot(px - t * dx, py - t * dy)
+
+
+def _convex_distance(p: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """How far points p (..., 2) lie outside the convex polygon (c, 2) (its vertices in order):
+    the largest signed distance beyond its edges' lines, <= 0 inside (so `<= band` is the
+    polygon dilated by band with mitred corners)."""
+    edge = np.roll(polygon, -1, axis=0) - polygon
+    area2 = (polygon[:, 0] * np.roll(polygon[:, 1], -1) - np.roll(polygon[:, 0], -1) * polygon[:, 1]).sum()
+    normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1) * (1.0 if area2 > 0 else -1.0)  # outward
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    offset = (normal * polygon).sum(axis=1)
+    return (p @ normal.T - offset).max(axis=-1)
 
 
 def _segment_distance_2d(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
