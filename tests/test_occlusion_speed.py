@@ -185,10 +185,17 @@ def test_index_tip_height_during_and_after_overlaps(kind: str, seed: int) -> Non
 
 @pytest.mark.slow
 def test_without_occlusion_prediction_the_crossing_fails() -> None:
-    # The same crossing through the 1994 tracker: the bars above are the extension's doing.
-    config = digiteyes_env.rig("mouse").tracker_config.without_extensions()
+    # The same crossing through the 1994 tracker (no global search either: with
+    # `tracker.acquire`'s resets it gives 5.9 mm, still above the bar): the bars above are
+    # the extension's doing.
+    config = dataclasses.replace(digiteyes_env.rig("mouse").tracker_config.without_extensions(), acquire=None)
     row = measure_overlap("crossing", 0, config=config)
     assert row["during_mm"] > 2 * OCCLUSION_BARS["during_mm"], row
+    # The occlusion prediction alone off, everything else on: still above the bar.
+    config = digiteyes_env.rig("mouse").tracker_config
+    row = measure_overlap("crossing", 0, config=dataclasses.replace(
+        config, occlusion=dataclasses.replace(config.occlusion, enabled=False)))
+    assert row["during_mm"] > OCCLUSION_BARS["during_mm"], row
 
 
 @pytest.mark.slow
@@ -221,6 +228,7 @@ def test_without_extensions_switches_everything_off() -> None:
     assert not base.occlusion.enabled and base.features.motion_margin == 0.0
     assert not base.features.pairs_where_overlapping
     assert base.refine_motion == np.inf and base.hold_check_motion == np.inf and base.wide_search_found == 0.0
+    assert base.polish_below == 0.0 and base.width_weight == 0.0
     assert dataclasses.replace(base, occlusion=OcclusionConfig()).occlusion.enabled
 
 

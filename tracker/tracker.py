@@ -115,11 +115,11 @@ class TrackerConfig:
 
     def without_extensions(self) -> TrackerConfig:
         """These settings with the occlusion and fast-motion extensions off: no occlusion
-        masks, no widened or repeated search, no held-estimate check, every state
+        masks, no widened, repeated or polishing search, no held-estimate check, every state
         extrapolated, no width residuals (the tracker as the 1994 paper assumes: no
         occlusion, slow motion). The benchmark's baseline."""
         return replace(self, occlusion=replace(self.occlusion, enabled=False), refine_motion=float("inf"),
-                       hold_check_motion=float("inf"),
+                       hold_check_motion=float("inf"), polish_below=0.0,
                        wide_search_found=0.0, observed_variance=float("inf"), width_weight=0.0,
                        features=replace(self.features, motion_margin=0.0, pairs_where_overlapping=False))
 
