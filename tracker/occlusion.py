@@ -39,7 +39,7 @@ the proximal links.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import cv2
 import numpy as np
@@ -100,6 +100,12 @@ class OcclusionMap:
     palm_links: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     """Links whose samples near the palm's image are masked (each finger's proximal link)."""
 
+    @cached_property
+    def _palm_edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """The palm polygon's edge lines (`_polygon_edges`), computed once per map."""
+        assert self.palm is not None
+        return _polygon_edges(self.palm)
+
     @property
     def masks(self) -> bool:
         """Some samples may be masked: links overlap, or the palm masks the proximal links."""
@@ -140,9 +146,11 @@ class OcclusionMap:
         owner = np.asarray(owner)
         band = self.config.edge_band
         if self.palm is not None and len(self.palm_links):  # rows of proximal links: near the palm
-            near_palm = np.flatnonzero(np.isin(owner, self.palm_links))
+            is_palm_link = np.zeros(len(self.radius), dtype=bool)
+            is_palm_link[self.palm_links] = True
+            near_palm = np.flatnonzero(is_palm_link[owner])
             if len(near_palm):
-                out[near_palm] = _convex_distance(points[near_palm], self.palm) <= band
+                out[near_palm] = _convex_distance(points[near_palm], self._palm_edges) <= band
         pair, rows = np.nonzero(own[:, None] == owner[None, :])
         if len(rows) == 0:
             return out, crowded
@@ -260,15 +268,22 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
     return np.hypot(px - t * dx, py - t * dy)
 
 
-def _convex_distance(p: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    """How far points p (..., 2) lie outside the convex polygon (c, 2) (its vertices in order):
-    the largest signed distance beyond its edges' lines, <= 0 inside (so `<= band` is the
-    polygon dilated by band with mitred corners)."""
-    edge = np.roll(polygon, -1, axis=0) - polygon
-    area2 = (polygon[:, 0] * np.roll(polygon[:, 1], -1) - np.roll(polygon[:, 0], -1) * polygon[:, 1]).sum()
+def _polygon_edges(polygon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The outward unit normals (c, 2) and offsets (c,) of the edge lines of a convex polygon
+    (c, 2) (its vertices in order): a point p lies normal · p - offset beyond each line."""
+    after = polygon[np.r_[1:len(polygon), 0]]
+    edge = after - polygon
+    area2 = (polygon[:, 0] * after[:, 1] - after[:, 0] * polygon[:, 1]).sum()
     normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1) * (1.0 if area2 > 0 else -1.0)  # outward
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-    offset = (normal * polygon).sum(axis=1)
+    return normal, (normal * polygon).sum(axis=1)
+
+
+def _convex_distance(p: np.ndarray, edges: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """How far points p (..., 2) lie outside a convex polygon of `edges` (`_polygon_edges`):
+    the largest signed distance beyond its edges' lines, <= 0 inside (so `<= band` is the
+    polygon dilated by band with mitred corners)."""
+    normal, offset = edges
     return (p @ normal.T - offset).max(axis=-1)
 
 
