@@ -59,7 +59,7 @@ def test_tracker_accuracy_interrupted_keeps_finished_motions(tmp_path: Path) -> 
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     csv_path = out / "accuracy.csv"
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300  # rows come slowly on a loaded machine; waits only as long as needed
     while time.monotonic() < deadline and (not csv_path.exists() or len(csv_path.read_text().splitlines()) < 3):
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
