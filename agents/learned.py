@@ -86,14 +86,13 @@ class LearnedUserConfig:
 
     relative_target: bool = True
     """Append what a person reads off the display at a glance to the observation: the target
-    centre minus the cursor (3, display m), the cursor's distance to it over the target's
-    radius (1, clipped to [0, 10]; < 1: inside) and the offset in target radii (3, each
-    clipped to ±10: the error on the target's own scale, as one sees a cursor against a
-    target, so a 1 cm target is homed on as finely as a 4 cm one). Pointing envs only
-    (others: no-op)."""
-    offset_in_radii: bool = True
-    """With `relative_target`: also the offset in target radii (off: the older view's 4
-    entries)."""
+    centre minus the cursor (3, display m) and the cursor's distance to it over the target's
+    radius (1, clipped to [0, 10]; < 1: inside); with `offset_in_radii` also the offset in
+    target radii. Pointing envs only (others: no-op)."""
+    offset_in_radii: bool = False
+    """With `relative_target`: also the offset in target radii (3, each clipped to ±10: the
+    error on the target's own scale). Off by default: the measured user was trained without
+    it, and one run with it learnt more slowly over its first 200k decisions (README)."""
     max_speed: tuple[tuple[str, float], ...] = (("palm_x", 1.0), ("palm_z", 1.0), ("index_mcp", 10.0),
                                                 ("palm_ry", 0.0), ("index_pip", 0.0), ("index_dip", 0.0),
                                                 ("little_abd", 0.0))

@@ -109,7 +109,7 @@ class Args:
     this fine-tunes, e.g. an ideal-sensor model on the tracker."""
     relative_target: bool = True
     """Give the policy the target relative to the cursor and distance / radius (agents.learned.LearnedUserConfig)."""
-    offset_in_radii: bool = True
+    offset_in_radii: bool = False
     """With --relative-target, also the offset in target radii (agents.learned.LearnedUserConfig)."""
     tracker_speeds: bool = False
     """Cap the policy's hand speeds at TRACKER_SAFE_SPEED (what the tracker follows at 10 Hz); default: the

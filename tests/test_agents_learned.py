@@ -111,7 +111,8 @@ def test_user_view_features_speeds_and_click_program() -> None:
     env = gym.make(ENV_ID, sensor="ideal", task=LEARNING_TASK, control_hz=10.0, camera_hz=10.0)  # 100 ms steps
     # Tracker-safe caps and the older slow click: the numbers below are worked out for them.
     view = UserView.for_env(env, LearnedUserConfig(max_speed=tuple(TRACKER_SAFE_SPEED.items()), click_speed=1.2,
-                                                   proprioception=True, efference_copy=0, action_repeat=1))
+                                                   proprioception=True, efference_copy=0, action_repeat=1,
+                                                   offset_in_radii=True))
     assert view.observation_space(env.observation_space).shape == (env.observation_space.shape[0] + 8,)
     names = env.unwrapped.model.state_names
     speeds = affordances(env).max_speed
@@ -156,7 +157,7 @@ def test_default_view_hides_the_joints_and_remembers_its_commands() -> None:
     n_hand = sum(n.startswith("hand_") for n in names)
     assert view.moving == [names.index(n) - names.index("hand_palm_x") for n in
                            ("hand_palm_x", "hand_palm_z", "hand_index_mcp")]  # thumb: the click; the rest held
-    size = len(names) - n_hand + 7 + 1 + config.efference_copy * 3
+    size = len(names) - n_hand + 4 + 1 + config.efference_copy * 3
     assert view.observation_space(env.observation_space).shape == (size,)
     obs, _ = env.reset(seed=0)
     moved = obs.copy()
