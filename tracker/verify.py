@@ -157,6 +157,7 @@ class Verifier:
         self._fractions = np.linspace(0.1, 0.9, s)
         self._tip_angles = np.asarray(c.tip_angles, dtype=float)
         self._offsets = np.arange(-c.reach, c.reach + 1, dtype=float)
+        self._offsets_out = np.append(self._offsets, c.outside_offset)
         self._palm_corners = model.palm_center + _CORNERS * model.palm_half_extents
         self._palm_face_centres = model.palm_center + _FACE_NORMALS * model.palm_half_extents
         # Every outline sample is a fixed linear combination of per-frame basis points: for each
@@ -225,6 +226,19 @@ class Verifier:
         self._near = np.abs(self._offsets[1:-1])[None, :] <= tolerance[:, None]
         self._n_bins = 2 * n_chains + 1
         self._k_edge = k_edge
+        # The same tallies as one product: sample i adds 1 to its bins' columns.
+        self._tally_matrix = np.zeros((len(self._weights), n_bins + 1))
+        np.add.at(self._tally_matrix, (np.tile(self._rows, 2), self._tally), 1.0)
+        self._tally_matrix = self._tally_matrix[:, :n_bins].copy()
+        self._near_flat = self._near.T.ravel()  # laid out (position, sample), as the profiles
+        # Per case of the faces turned to the camera (each axis: none, + or - face; case
+        # 9 a_x + 3 a_y + a_z), which palm samples lie on a silhouette edge.
+        self._palm_half = np.asarray(model.palm_half_extents, dtype=float)
+        self._silhouette = np.zeros((27, len(self._edge_of_sample)), bool)
+        for case in range(27):
+            axes = (case // 9, case // 3 % 3, case % 3)
+            facing = np.array([axes[k] == (1 if s > 0 else 2) for k in range(3) for s in (-1, 1)])
+            self._silhouette[case] = (facing[_EDGE_FACES[:, 0]] != facing[_EDGE_FACES[:, 1]])[self._edge_of_sample]
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
 
     def _camera_constants(self, cam: Camera) -> dict:
@@ -235,105 +249,142 @@ class Verifier:
         return {"R": cam.cam_from_world[:3, :3].T.copy(), "t": cam.cam_from_world[:3, 3].copy(),
                 "alpha": np.array([cam.alpha_u, cam.alpha_v]), "centre": np.array([cam.u0, cam.v0]),
                 "eye": cam.world_from_cam[:3, 3].copy(), "view": cam.cam_from_world[2, :3].copy(),
-                "template": template, "mask": template.copy()}
+                "template": template, "mask": template.copy(),
+                # Whole-pixel lookups in the mask (u, v) and buffers refilled every frame.
+                "last_pixel": np.array([template.shape[1] - 1, template.shape[0] - 1], float),
+                "strides": np.array([1, template.shape[1]], np.int64),
+                "limit": self._palm_half.tolist() if cam.is_perspective else [0.0] * 3,
+                "centre_limit": self.model.palm_center.tolist() if cam.is_perspective else [0.0] * 3,
+                "points": np.empty((2 * self.model.n_links + 8, 3)), "basis": np.empty((4 * self.model.n_links + 8, 2)),
+                "frame": np.empty((self.model.n_links, 2, 2)), "normals": np.empty((len(self._weights), 2))}
 
     # ------------------------------------------------------------------ geometry
-    def outline(self, pose: HandPose, camera: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Outline samples of a posed hand in camera number `camera`: points (n, 2), outward
-        unit normals (n, 2), and which of them the image can show (n,); sample i is tallied
-        in bins `_tally[i]` and `_tally[n + i]` (its part, its finger's distal part)."""
+    def outline(self, pose: HandPose, camera: int) -> tuple[np.ndarray, np.ndarray]:
+        """Outline samples of a posed hand (`pose` of a state as `HandModel.clip` makes it) in
+        camera number `camera`: positions (2 reach + 2, n, 2) along each sample's outward
+        normal, at offsets -reach .. reach pixels (row `reach`: the outline point itself) and
+        last `outside_offset`; and which samples the image can show (n,). Sample i is tallied
+        in bins `_tally[i]` and `_tally[n + i]` (its part, its finger's distal part).
+
+        A frame costs a few dozen numpy calls on ~200 samples, so each is written to keep
+        their number small (buffers filled in place, no concatenation)."""
         c, model, cam, k = self.config, self.model, self.cameras[camera], self._cams[camera]
-        n_links = model.n_links
+        n_links, n_link = model.n_links, self._n_link_samples
         rot, trans = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
-        points = np.concatenate([model.link_segments(pose).reshape(-1, 3), self._palm_corners @ rot.T + trans])
-        in_cam = points @ k["R"] + k["t"]
+        points = k["points"]
+        points[: 2 * n_links] = model.link_segments(pose).reshape(-1, 3)
+        np.matmul(self._palm_corners, rot.T, out=points[2 * n_links:])
+        points[2 * n_links:] += trans
+        in_cam = points @ k["R"]
+        in_cam += k["t"]
         if cam.is_perspective:
             depth = in_cam[:, 2]
-            if not (depth > 1e-3).all():  # part of the hand behind the camera: not verified there
-                return self._weights[:, :2] * 0.0, self._weights[:, :2] * 0.0, np.zeros(len(self._weights), bool)
+            if not depth.min() > 1e-3:  # part of the hand behind the camera: not verified there
+                return np.zeros((len(self._offsets_out), len(self._weights), 2)), np.zeros(len(self._weights), bool)
             inv = 1.0 / depth
             uv = in_cam[:, :2] * (inv[:, None] * k["alpha"]) + k["centre"]
             radius = model.link_radius * (0.5 * cam.alpha_u) * (inv[0: 2 * n_links: 2] + inv[1: 2 * n_links: 2])
+            # Palm face k = s is turned to the camera when the eye, in the palm's frame, lies
+            # beyond that face's plane: s (eye - centre)_k > half extent_k.
+            eye = ((k["eye"] - trans) @ rot).tolist()
         else:
             uv = in_cam[:, :2] * k["alpha"] + k["centre"]
             radius = model.link_radius * cam.alpha_u
+            # Face k = s is turned to the camera when s (view direction)_k < 0 in the palm's frame.
+            eye = (-(k["view"] @ rot)).tolist()
+        basis = k["basis"]
+        per_link = basis[: 4 * n_links].reshape(n_links, 4, 2)
         ends = uv[: 2 * n_links].reshape(n_links, 2, 2)
+        per_link[:, :2] = ends
         axis = ends[:, 1] - ends[:, 0]
         length = np.sqrt((axis**2).sum(axis=1))
-        frame = np.empty((n_links, 2, 2))  # per link: unit normal, unit direction
-        frame[:, 1] = axis / np.maximum(length, 1e-9)[:, None]
+        frame = k["frame"]  # per link: unit normal, unit direction
+        np.divide(axis, np.maximum(length, 1e-9)[:, None], out=frame[:, 1])
         frame[:, 0, 0], frame[:, 0, 1] = -frame[:, 1, 1], frame[:, 1, 0]
-        basis = np.empty((4 * n_links + 8, 2))
-        per_link = basis[: 4 * n_links].reshape(n_links, 4, 2)
-        per_link[:, :2] = ends
-        per_link[:, 2:] = radius[:, None, None] * frame
+        np.multiply(radius[:, None, None], frame, out=per_link[:, 2:])
         corners = uv[2 * n_links:]
         basis[4 * n_links:] = corners
         pts = self._weights @ basis
+        nrm = k["normals"]
+        np.matmul(self._normal_weights, frame.reshape(-1, 2), out=nrm[:n_link])
         # Palm: the box edges between a face turned to the camera and one turned away; normals
-        # point away from the box's centre in the image.
-        face_n = _FACE_NORMALS @ rot.T
-        if cam.is_perspective:
-            facing = ((k["eye"] - (self._palm_face_centres @ rot.T + trans)) * face_n).sum(axis=1) > 0
-        else:
-            facing = face_n @ k["view"] < 0
-        silhouette = facing[_EDGE_FACES[:, 0]] != facing[_EDGE_FACES[:, 1]]
-        edges = self._edge_maps @ corners
-        n_edges = len(_EDGES)
-        ed, mid = edges[:n_edges], edges[n_edges:]
-        en = ed[:, ::-1] * np.where((mid[:, 0] * ed[:, 1] < mid[:, 1] * ed[:, 0]), -1.0, 1.0)[:, None] * (1.0, -1.0)
-        en /= np.maximum(np.sqrt((en**2).sum(axis=1)), 1e-9)[:, None]
-        nrm = np.concatenate([self._normal_weights @ frame.reshape(-1, 2), en[self._edge_of_sample]])
+        # point away from the box's centre in the image. Each axis of the box has one face
+        # turned to the camera (the + or - one) or none; the 27 cases' silhouettes are tabled.
+        view_case = 0
+        for e, centre, limit in zip(eye, k["centre_limit"], k["limit"], strict=True):  # three floats: Python
+            view_case = 3 * view_case + (1 if e - centre > limit else 2 if centre - e > limit else 0)
+        edges = self._edge_maps @ corners  # per edge: its vector, then its midpoint
+        ed, mid = edges[: len(_EDGES)], edges[len(_EDGES):]
+        cross = mid[:, 0] * ed[:, 1] - mid[:, 1] * ed[:, 0]
+        scale = np.sqrt((ed**2).sum(axis=1))
+        np.maximum(scale, 1e-9, out=scale)
+        scale[cross < 0] *= -1.0  # the normal's side (sign) and length, in one divisor
+        en = ed[:, ::-1] * (1.0, -1.0)
+        en /= scale[:, None]
+        nrm[n_link:].reshape(len(_EDGES), self._k_edge, 2)[:] = en[:, None, :]
         # Visible where the point just outside is predicted background and in the image: looked
         # up in the predicted silhouette drawn at half resolution (cheap, and fine enough
         # `outside_offset` pixels out).
         mask, pad = k["mask"], self._pad
         np.copyto(mask, k["template"])
-        half = np.round((ends + pad) * 4).astype(np.int32)  # half scale, 3 fractional bits (cv2 `shift`)
-        cv2.polylines(mask, list(half), False, 1, max(1, round(float(radius.mean()))), cv2.LINE_8, 3)
+        half = uv + pad  # half scale, 3 fractional bits (cv2 `shift`)
+        half *= 4
+        half = np.rint(half, out=half).astype(np.int32)
+        cv2.polylines(mask, list(half[: 2 * n_links].reshape(n_links, 2, 2)), False, 1,
+                      max(1, round(float(radius.sum()) / n_links)), cv2.LINE_8, 3)
         # The box's silhouette: the convex hull of its projected corners (one convex fill).
-        cv2.fillConvexPoly(mask, cv2.convexHull(np.round((corners + pad) * 4).astype(np.int32)), 1, cv2.LINE_8, 3)
-        out = ((pts + c.outside_offset * nrm + pad) * 0.5 + 0.5).astype(np.int64).T
-        ok = mask.ravel()[np.ravel_multi_index((out[1], out[0]), mask.shape, mode="clip")] == 0
-        n_link = self._n_link_samples
+        cv2.fillConvexPoly(mask, cv2.convexHull(half[2 * n_links:]), 1, cv2.LINE_8, 3)
+        coords = self._offsets_out[:, None, None] * nrm  # profile positions, then outside points
+        coords += pts
+        out = coords[-1] + pad
+        out *= 0.5
+        out += 0.5
+        np.minimum(out, k["last_pixel"], out=out)  # clipped to the mask, as `mode="clip"` would
+        np.maximum(out, 0.0, out=out)
+        ok = mask.ravel()[out.astype(np.int64) @ k["strides"]] == 0
         ok[:n_link] &= (length > 1.0)[self._sample_link]
-        ok[n_link:] &= silhouette[self._edge_of_sample]
-        return pts, nrm, ok
+        ok[n_link:] &= self._silhouette[view_case]
+        return coords, ok
 
     # ------------------------------------------------------------------ evidence
     def verify(self, frames: Sequence[np.ndarray], q: np.ndarray) -> Verification:
         """The evidence for state q in validated grey images (one per camera)."""
         c = self.config
         pose = self.model.forward(q)
-        n_bins, n_chains = self._n_bins, self._n_chains
-        visible, supported = np.zeros(n_bins), np.zeros(n_bins)
+        n_chains, n = self._n_chains, len(self._weights)
+        counts = np.zeros((2, self._tally_matrix.shape[1]))  # per bin: visible, supported samples
+        evidence = np.empty((2, n))
         for camera, image in enumerate(frames):
-            pts, nrm, shown = self.outline(pose, camera)
+            coords, shown = self.outline(pose, camera)
             if not shown.any():
                 continue
-            prof = sample(image, pts[:, None, :] + self._offsets[None, :, None] * nrm[:, None, :])
-            # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
-            strength = (0.5 * c.polarity) * (prof[:, :-2] - prof[:, 2:])
-            mag = np.abs(strength[shown, -2:]).ravel()  # outside the outline: background, mostly flat
-            noise = 1.4826 * float(np.partition(mag, len(mag) // 2)[len(mag) // 2])
-            best = np.argmax(strength, axis=1)
+            prof = sample(image, coords[:-1])
+            # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt, here
+            # doubled (central differences without the 0.5; the thresholds are doubled too).
+            strength = prof[:-2] - prof[2:] if c.polarity > 0 else prof[2:] - prof[:-2]
+            mag = np.abs(strength[-2:, shown]).ravel()  # outside the outline: background, mostly flat
+            noise = 1.4826 * (0.5 * float(np.partition(mag, len(mag) // 2)[len(mag) // 2]))
+            best = np.argmax(strength, axis=0)
+            best *= n
+            best += self._rows
             threshold = max(c.min_contrast, c.noise_factor * noise)
-            ok = (strength[self._rows, best] >= threshold) & self._near[self._rows, best]
-            weight = np.concatenate([shown, shown])
-            good = weight & np.concatenate([ok, ok])
-            visible += np.bincount(self._tally, weights=weight, minlength=n_bins + 1)[:n_bins]
-            supported += np.bincount(self._tally, weights=good, minlength=n_bins + 1)[:n_bins]
-        names = self.model.chain_names
-        distal = n_chains + 1 + np.arange(n_chains)
-        finger = [min(_ratio(supported[i], visible[i]),
-                      _ratio(supported[d], visible[d]) if visible[d] >= c.min_distal_samples else 1.0)
-                  for i, d in enumerate(distal)]
-        judged = [bool(visible[i] >= c.min_finger_samples) for i in range(n_chains)]
-        palm = _ratio(supported[n_chains], visible[n_chains])
+            evidence[0] = shown
+            np.greater_equal(strength.ravel()[best], 2.0 * threshold, out=evidence[1])
+            evidence[1] *= self._near_flat[best]
+            evidence[1] *= evidence[0]
+            counts += evidence @ self._tally_matrix
+        # Per finger: a handful of numbers, cheaper as Python floats than as numpy calls.
+        visible, supported = counts.tolist()
+        ratio = [s / v if v > 0 else 0.0 for s, v in zip(supported, visible, strict=True)]
+        finger = [min(ratio[i], ratio[d] if visible[d] >= c.min_distal_samples else 1.0)
+                  for i, d in enumerate(range(n_chains + 1, 2 * n_chains + 1))]
+        judged = [visible[i] >= c.min_finger_samples for i in range(n_chains)]
+        palm = ratio[n_chains]
         terms = [palm] + [finger[i] for i in self._decisive if judged[i]]
-        total_visible = visible[: n_chains + 1].sum()
+        total_visible = sum(visible[: n_chains + 1])
+        names = self.model.chain_names
         return Verification(
-            confidence=float(min(terms)), support=_ratio(supported[: n_chains + 1].sum(), total_visible),
+            confidence=min(terms), support=_ratio(sum(supported[: n_chains + 1]), total_visible),
             palm_support=palm, finger_support=dict(zip(names, finger, strict=True)),
             finger_judged=dict(zip(names, judged, strict=True)), samples=int(total_visible),
         )
