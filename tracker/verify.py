@@ -43,7 +43,6 @@ from tracker.hand_model import HandModel, HandPose
 _CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
 _EDGES = np.array([(a, b) for a in range(8) for b in range(a + 1, 8)
                    if np.count_nonzero(_CORNERS[a] != _CORNERS[b]) == 1])
-_FACE_NORMALS = np.array([[s if k == j else 0.0 for j in range(3)] for k in range(3) for s in (-1.0, 1.0)])
 
 
 def _edge_faces() -> np.ndarray:
@@ -159,7 +158,6 @@ class Verifier:
         self._offsets = np.arange(-c.reach, c.reach + 1, dtype=float)
         self._offsets_out = np.append(self._offsets, c.outside_offset)
         self._palm_corners = model.palm_center + _CORNERS * model.palm_half_extents
-        self._palm_face_centres = model.palm_center + _FACE_NORMALS * model.palm_half_extents
         # Every outline sample is a fixed linear combination of per-frame basis points: for each
         # link its axis start and end, radius x normal and radius x direction (pixels), then
         # the palm box's projected corners. Precomputed once, one matrix product per frame.
@@ -254,9 +252,10 @@ class Verifier:
                 "last_pixel": np.array([template.shape[1] - 1, template.shape[0] - 1], float),
                 "strides": np.array([1, template.shape[1]], np.int64),
                 "limit": self._palm_half.tolist() if cam.is_perspective else [0.0] * 3,
-                "centre_limit": self.model.palm_center.tolist() if cam.is_perspective else [0.0] * 3,
+                "palm_centre": self.model.palm_center.tolist() if cam.is_perspective else [0.0] * 3,
                 "points": np.empty((2 * self.model.n_links + 8, 3)), "basis": np.empty((4 * self.model.n_links + 8, 2)),
-                "frame": np.empty((self.model.n_links, 2, 2)), "normals": np.empty((len(self._weights), 2))}
+                "frame": np.empty((self.model.n_links, 2, 2)),
+                "normals": np.empty((len(self._weights), 2))}
 
     # ------------------------------------------------------------------ geometry
     def outline(self, pose: HandPose, camera: int) -> tuple[np.ndarray, np.ndarray]:
@@ -268,7 +267,7 @@ class Verifier:
 
         A frame costs a few dozen numpy calls on ~200 samples, so each is written to keep
         their number small (buffers filled in place, no concatenation)."""
-        c, model, cam, k = self.config, self.model, self.cameras[camera], self._cams[camera]
+        model, cam, k = self.model, self.cameras[camera], self._cams[camera]
         n_links, n_link = model.n_links, self._n_link_samples
         rot, trans = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
         points = k["points"]
@@ -311,7 +310,7 @@ class Verifier:
         # point away from the box's centre in the image. Each axis of the box has one face
         # turned to the camera (the + or - one) or none; the 27 cases' silhouettes are tabled.
         view_case = 0
-        for e, centre, limit in zip(eye, k["centre_limit"], k["limit"], strict=True):  # three floats: Python
+        for e, centre, limit in zip(eye, k["palm_centre"], k["limit"], strict=True):  # 3 floats: Python's
             view_case = 3 * view_case + (1 if e - centre > limit else 2 if centre - e > limit else 0)
         edges = self._edge_maps @ corners  # per edge: its vector, then its midpoint
         ed, mid = edges[: len(_EDGES)], edges[len(_EDGES):]
@@ -362,7 +361,8 @@ class Verifier:
             # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt, here
             # doubled (central differences without the 0.5; the thresholds are doubled too).
             strength = prof[:-2] - prof[2:] if c.polarity > 0 else prof[2:] - prof[:-2]
-            mag = np.abs(strength[-2:, shown]).ravel()  # outside the outline: background, mostly flat
+            # Outside the outline: background, mostly flat.
+            mag = np.abs(strength[-2:].compress(shown, axis=1)).ravel()
             noise = 1.4826 * (0.5 * float(np.partition(mag, len(mag) // 2)[len(mag) // 2]))
             best = np.argmax(strength, axis=0)
             best *= n
