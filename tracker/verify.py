@@ -199,15 +199,15 @@ class Verifier:
         self._bins = np.array(bins)
         self._distal = np.array(distal)
         sample_link = np.array([int(np.flatnonzero(w[: 4 * L])[0]) // 4 for w in rows[: self._n_link_samples]])
-        # Palm edges as linear maps of the corners: edge vectors and midpoints relative to the
-        # box's centre in the image; `_edge_of_sample` repeats an edge's value for its samples.
-        to_edge = np.zeros((len(_EDGES), 8))
-        to_edge[np.arange(len(_EDGES)), _EDGES[:, 1]] = 1.0
-        to_edge[np.arange(len(_EDGES)), _EDGES[:, 0]] = -1.0
+        # The palm's edges are segments like the links' axes (their unit normals come from the
+        # same few operations): the end points of every link, then of every box edge, picked
+        # from the projected points; and the edges' midpoints relative to the box's centre in
+        # the image, which side of an edge is outwards.
+        self._segment_ends = np.concatenate([np.arange(2 * L), 2 * L + _EDGES.ravel()])
         to_mid = np.full((len(_EDGES), 8), -1.0 / 8)
         to_mid[np.arange(len(_EDGES)), _EDGES[:, 0]] += 0.5
         to_mid[np.arange(len(_EDGES)), _EDGES[:, 1]] += 0.5
-        self._edge_maps = np.concatenate([to_edge, to_mid])
+        self._to_mid = to_mid
         self._edge_of_sample = np.repeat(np.arange(len(_EDGES)), k_edge)
         # Samples are judged visible by looking up the point just outside the outline in a
         # mask of the predicted silhouette, padded: the pad and an inner border as wide as the
@@ -254,7 +254,7 @@ class Verifier:
                 "limit": self._palm_half.tolist() if cam.is_perspective else [0.0] * 3,
                 "palm_centre": self.model.palm_center.tolist() if cam.is_perspective else [0.0] * 3,
                 "points": np.empty((2 * self.model.n_links + 8, 3)), "basis": np.empty((4 * self.model.n_links + 8, 2)),
-                "frame": np.empty((self.model.n_links, 2, 2)),
+                "frame": np.empty((self.model.n_links + len(_EDGES), 2, 2)),
                 "normals": np.empty((len(self._weights), 2))}
 
     # ------------------------------------------------------------------ geometry
@@ -293,34 +293,28 @@ class Verifier:
             eye = (-(k["view"] @ rot)).tolist()
         basis = k["basis"]
         per_link = basis[: 4 * n_links].reshape(n_links, 4, 2)
-        ends = uv[: 2 * n_links].reshape(n_links, 2, 2)
-        per_link[:, :2] = ends
+        ends = uv[self._segment_ends].reshape(-1, 2, 2)  # links, then palm box edges
+        per_link[:, :2] = ends[:n_links]
         axis = ends[:, 1] - ends[:, 0]
         length = np.sqrt((axis**2).sum(axis=1))
-        frame = k["frame"]  # per link: unit normal, unit direction
+        frame = k["frame"]  # per segment: unit normal, unit direction
         np.divide(axis, np.maximum(length, 1e-9)[:, None], out=frame[:, 1])
         frame[:, 0, 0], frame[:, 0, 1] = -frame[:, 1, 1], frame[:, 1, 0]
-        np.multiply(radius[:, None, None], frame, out=per_link[:, 2:])
+        np.multiply(radius[:, None, None], frame[:n_links], out=per_link[:, 2:])
         corners = uv[2 * n_links:]
         basis[4 * n_links:] = corners
         pts = self._weights @ basis
         nrm = k["normals"]
-        np.matmul(self._normal_weights, frame.reshape(-1, 2), out=nrm[:n_link])
+        np.matmul(self._normal_weights, frame[:n_links].reshape(-1, 2), out=nrm[:n_link])
         # Palm: the box edges between a face turned to the camera and one turned away; normals
         # point away from the box's centre in the image. Each axis of the box has one face
         # turned to the camera (the + or - one) or none; the 27 cases' silhouettes are tabled.
         view_case = 0
         for e, centre, limit in zip(eye, k["palm_centre"], k["limit"], strict=True):  # 3 floats: Python's
             view_case = 3 * view_case + (1 if e - centre > limit else 2 if centre - e > limit else 0)
-        edges = self._edge_maps @ corners  # per edge: its vector, then its midpoint
-        ed, mid = edges[: len(_EDGES)], edges[len(_EDGES):]
-        cross = mid[:, 0] * ed[:, 1] - mid[:, 1] * ed[:, 0]
-        scale = np.sqrt((ed**2).sum(axis=1))
-        np.maximum(scale, 1e-9, out=scale)
-        scale[cross < 0] *= -1.0  # the normal's side (sign) and length, in one divisor
-        en = ed[:, ::-1] * (1.0, -1.0)
-        en /= scale[:, None]
-        nrm[n_link:].reshape(len(_EDGES), self._k_edge, 2)[:] = en[:, None, :]
+        edge_normal = frame[n_links:, 0]
+        outwards = np.where((self._to_mid @ corners * edge_normal).sum(axis=1) > 0, 1.0, -1.0)
+        np.multiply(edge_normal[:, None, :], outwards[:, None, None], out=nrm[n_link:].reshape(len(_EDGES), -1, 2))
         # Visible where the point just outside is predicted background and in the image: looked
         # up in the predicted silhouette drawn at half resolution (cheap, and fine enough
         # `outside_offset` pixels out).
