@@ -157,6 +157,23 @@ def _track_timed(model: HandModel, cameras: list[Camera], q0: np.ndarray, images
     return np.array(estimates), np.array(seconds), np.array(lost)
 
 
+def _tracks_side_by_side(model: HandModel, cameras: list[Camera], q0: np.ndarray, images: list[list[np.ndarray]],
+                         configs: dict[str, TrackerConfig]) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """`_track_timed` of each config, the trackers updated in turn on each frame: a load
+    spike on a shared machine then falls on every variant alike, not on whichever ran alone
+    during it (the ratios between them are the measurement)."""
+    trackers = {key: Tracker(model, cameras, q0, config) for key, config in configs.items()}
+    runs: dict[str, tuple[list, list, list]] = {key: ([], [], []) for key in configs}
+    for frame in images:
+        for key, trk in trackers.items():
+            estimates, seconds, lost = runs[key]
+            start = clock()
+            estimates.append(trk.update(frame))
+            seconds.append(clock() - start)
+            lost.append(trk.report is not None and trk.report.lost)
+    return {key: tuple(np.array(x) for x in run) for key, run in runs.items()}
+
+
 def _peer_timed(model: HandModel, cameras: list[Camera], q0: np.ndarray, images: list[list[np.ndarray]],
                 config: TrackerConfig | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The least-squares peer: estimates, seconds per frame (measure + least_squares) and
@@ -204,18 +221,18 @@ def bench_tracker(seconds: float, seed: int) -> dict:
         _track_timed(model, cameras, truth[0], images[:5], rig.tracker_config)  # warm-up
         # The tracker is deterministic: repeats only lengthen the timing window. The 1994
         # baseline (occlusion and fast-motion extensions off) and the tracker without
-        # occlusion prediction are timed in turn with it, on the same frames.
+        # occlusion prediction are timed side by side with it, frame by frame, on the same
+        # frames.
         variants = {"default": rig.tracker_config, "1994": rig.tracker_config.without_extensions(),
                     "no_occlusion": replace(rig.tracker_config,
                                             occlusion=replace(rig.tracker_config.occlusion, enabled=False))}
         times = {k: np.zeros(len(images)) for k in variants}
         repeats, start = 0, clock()
         while repeats == 0 or clock() - start < 3 * seconds:
-            for key, config in variants.items():
-                result = _track_timed(model, cameras, truth[0], images, config)
+            runs = _tracks_side_by_side(model, cameras, truth[0], images, variants)
+            for key, result in runs.items():
                 times[key] += result[1]
-                if key == "default":
-                    estimate, _, lost = result
+            estimate, _, lost = runs["default"]
             repeats += 1
         per_frame = times["default"] / repeats
         # Clean frames: no self-occlusion in the true state (finger_separation >= 0).

@@ -298,19 +298,20 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     if occlusion is not None and occlusion.masks:
         # Link and tip rows in one pass. A normal's samples lie |offset| from their own
         # link's axis (the normals start on it); a tip line's distances are computed.
-        own_distance = np.concatenate([np.repeat(np.abs(unit)[None, :] * reach[:, None], s, axis=0),
-                                       np.full((t * n_lat, k), np.nan)])
+        own_distance = None if len(occlusion.hidden) == 0 else np.concatenate(
+            [np.repeat(np.abs(unit)[None, :] * reach[:, None], s, axis=0), np.full((t * n_lat, k), np.nan)])
         owner = np.concatenate([np.repeat(np.arange(n), s), np.repeat(occlusion.tip_link, n_lat)])
         hidden, crowded_rows = occlusion.row_masks(coords, owner, own_distance)
-        link_hidden = hidden[:m]
-        tip_hidden = hidden[m:].reshape(t, n_lat, k).any(axis=1)
-        tip_crowded = crowded_rows[m:].reshape(t, n_lat).any(axis=1)
-        allowed = allowed & ~np.concatenate([link_hidden, link_hidden, tip_hidden])
-        rows = np.arange(m)
-        left = np.rint((1 - hw) * 0.5 * (k - 1)).astype(int)
-        seen = (~link_hidden[rows, left] & ~link_hidden[rows, k - 1 - left]).reshape(n, s)
-        visible = seen.mean(axis=1)
-        tip_seen = ~tip_hidden[:, k // 2] & ~tip_crowded
+        if hidden.any() or crowded_rows.any():  # else every sample stays seen
+            link_hidden = hidden[:m]
+            tip_hidden = hidden[m:].reshape(t, n_lat, k).any(axis=1)
+            tip_crowded = crowded_rows[m:].reshape(t, n_lat).any(axis=1)
+            allowed = allowed & ~np.concatenate([link_hidden, link_hidden, tip_hidden])
+            rows = np.arange(m)
+            left = np.rint((1 - hw) * 0.5 * (k - 1)).astype(int)
+            seen = (~link_hidden[rows, left] & ~link_hidden[rows, k - 1 - left]).reshape(n, s)
+            visible = seen.mean(axis=1)
+            tip_seen = ~tip_hidden[:, k // 2] & ~tip_crowded
     threshold = _edge_threshold(gradient, config)
     expected = np.concatenate([-hw, hw, np.zeros(t)])
     # The edge-pair test where the search was widened, and where the occlusion map predicts
