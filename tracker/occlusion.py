@@ -33,8 +33,8 @@ Cost: candidate pairs are culled by their image bounding boxes (all pairs of a c
 broadcast test), then by the distance between their projected axes; only the few
 overlapping pairs are ordered in 3D. The masks of a frame's link and tip profiles are one
 pass (`OcclusionMap.row_masks`) over the rows of the links in an overlapping pair and of
-the proximal links whose rows' bounding boxes meet the palm's (a box pretest, so a frame
-without overlaps pays little more than one comparison per proximal row).
+the proximal links; a proximal row meets the palm's polygon in one interval of its line,
+one bound per polygon edge (so a frame without overlaps pays little for the palm's mask).
 """
 
 from __future__ import annotations
@@ -107,14 +107,6 @@ class OcclusionMap:
         assert self.palm is not None
         return _polygon_edges(self.palm)
 
-    @cached_property
-    def _palm_box(self) -> tuple[np.ndarray, np.ndarray]:
-        """The palm polygon's bounding box dilated by `edge_band`: the cheap pretest of the
-        palm mask (`row_masks`), computed once per map."""
-        assert self.palm is not None
-        band = self.config.edge_band
-        return self.palm.min(axis=0) - band, self.palm.max(axis=0) + band
-
     @property
     def masks(self) -> bool:
         """Some samples may be masked: links overlap, or the palm masks the proximal links."""
@@ -145,29 +137,24 @@ class OcclusionMap:
         pair's other link are computed once for both. `own_distance` (r, q): the points'
         distances from their own link's axis where the caller knows them (the link
         detector's normals start on the axis: their offsets), NaN rows where not; only read
-        when links overlap. Each row is a straight sample line (the detectors' profiles), so
-        its bounding box is its end points': the palm's polygon is tested only on the rows of
-        proximal links whose box meets the palm's dilated box."""
+        when links overlap. Each row is evenly spaced samples of a straight line (the
+        detectors' profiles), so a proximal row meets the palm's dilated polygon in one
+        interval of it (`_line_within`)."""
         out = np.zeros(points.shape[:2], dtype=bool)
         crowded = np.zeros(len(points), dtype=bool)
-        # Every overlapping pair twice: for the hidden link's rows (the other is nearer),
-        # then for the nearer link's rows (the other is farther).
-        n_pairs = len(self.hidden)
-        own = np.concatenate([self.hidden, self.occluder])
-        other = np.concatenate([self.occluder, self.hidden])
         owner = np.asarray(owner)
         band = self.config.edge_band
         if self.palm is not None and len(self.palm_links):  # rows of proximal links: near the palm
-            is_palm_link = np.zeros(len(self.radius), dtype=bool)
-            is_palm_link[self.palm_links] = True
-            near_palm = np.flatnonzero(is_palm_link[owner])
-            if len(near_palm):
-                first, last = points[near_palm, 0], points[near_palm, -1]
-                box_lo, box_hi = self._palm_box
-                meets = np.all((np.minimum(first, last) <= box_hi) & (np.maximum(first, last) >= box_lo), axis=1)
-                near_palm = near_palm[meets]
+            near_palm = np.flatnonzero((owner[:, None] == self.palm_links).any(axis=1))
             if len(near_palm):
                 out[near_palm] = _line_within(points[near_palm], self._palm_edges, band)
+        n_pairs = len(self.hidden)
+        if n_pairs == 0:  # the usual frame: no link overlaps another
+            return out, crowded
+        # Every overlapping pair twice: for the hidden link's rows (the other is nearer),
+        # then for the nearer link's rows (the other is farther).
+        own = np.concatenate([self.hidden, self.occluder])
+        other = np.concatenate([self.occluder, self.hidden])
         pair, rows = np.nonzero(own[:, None] == owner[None, :])
         if len(rows) == 0:
             return out, crowded
@@ -305,24 +292,23 @@ def _convex_distance(p: np.ndarray, edges: tuple[np.ndarray, np.ndarray]) -> np.
 
 
 def _line_within(p: np.ndarray, edges: tuple[np.ndarray, np.ndarray], band: float) -> np.ndarray:
-    """Bool (r, q): which points of rows p (r, q, 2), each row on one straight line from its
-    first to its last point, lie within `band` of a convex polygon of `edges`
-    (`_polygon_edges`): `_convex_distance(p, edges) <= band`, the polygon dilated with mitred
-    corners. A line meets that polygon in one interval of its parameter (one bound per edge
-    line), so the cost is one bound per row and edge, not one distance per point and edge."""
+    """Bool (r, q): which points of rows p (r, q, 2), each row evenly spaced samples of a
+    straight line from its first to its last point (the detectors' profiles), lie within
+    `band` of a convex polygon of `edges` (`_polygon_edges`): `_convex_distance(p, edges) <=
+    band`, the polygon dilated with mitred corners. A line meets that polygon in one interval
+    of its parameter (one bound per edge line), so the cost is one bound per row and edge,
+    not one distance per point and edge."""
     normal, offset = edges
-    p0, along = p[:, 0], p[:, -1] - p[:, 0]
-    # Along the line p0 + u along: normal . p - offset - band = a + u b <= 0 for every edge.
-    a = p0 @ normal.T - offset - band  # (r, c)
-    b = along @ normal.T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        bound = -a / b
-    lo = np.where(b < 0, bound, -np.inf).max(axis=1)
+    p0 = p[:, 0]
+    # Along the line p0 + u (p_last - p0): normal . p - offset - band = a + u b <= 0 for every edge.
+    a = p0 @ normal.T - (offset + band)  # (r, c)
+    b = (p[:, -1] - p0) @ normal.T
+    bound = -a / np.where(b == 0, 1.0, b)
+    parallel = np.where(a > 0, np.inf, -np.inf)  # an edge line parallel to the row: all or none
+    lo = np.where(b < 0, bound, np.where(b == 0, parallel, -np.inf)).max(axis=1)
     hi = np.where(b > 0, bound, np.inf).min(axis=1)
-    parallel_outside = ((b == 0) & (a > 0)).any(axis=1)
-    scale = along / np.maximum((along**2).sum(axis=1), 1e-24)[:, None]
-    u = (p[..., 0] - p0[:, :1]) * scale[:, :1] + (p[..., 1] - p0[:, 1:]) * scale[:, 1:]  # (r, q)
-    return (u >= lo[:, None]) & (u <= hi[:, None]) & ~parallel_outside[:, None]
+    u = np.linspace(0.0, 1.0, p.shape[1])
+    return (u >= lo[:, None]) & (u <= hi[:, None])
 
 
 def _segment_distance_2d(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
