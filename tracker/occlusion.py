@@ -147,7 +147,8 @@ class OcclusionMap:
         if self.palm is not None and len(self.palm_links):  # rows of proximal links: near the palm
             near_palm = np.flatnonzero((owner[:, None] == self.palm_links).any(axis=1))
             if len(near_palm):
-                out[near_palm] = _line_within(points[near_palm], self._palm_edges, band)
+                out[near_palm] = _line_within(points[near_palm, 0], points[near_palm, -1], points.shape[1],
+                                              self._palm_edges, band)
         n_pairs = len(self.hidden)
         if n_pairs == 0:  # the usual frame: no link overlaps another
             return out, crowded
@@ -221,7 +222,7 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     if config.palm and palm_corners is not None:
         in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
         if not cam.is_perspective or (in_cam[:, 2] > 1e-3).all():
-            corners = cam.project(palm_corners).astype(np.float32)
+            corners = cam.project_camera_points(in_cam).astype(np.float32)
             palm = cv2.convexHull(corners)[:, 0, :].astype(float)
     # Bounding boxes first (all pairs at once), then the segment distances of the pairs
     # whose boxes meet.
@@ -275,39 +276,31 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
 def _polygon_edges(polygon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The outward unit normals (c, 2) and offsets (c,) of the edge lines of a convex polygon
     (c, 2) (its vertices in order): a point p lies normal · p - offset beyond each line."""
-    after = polygon[np.r_[1:len(polygon), 0]]
+    after = np.roll(polygon, -1, axis=0)
     edge = after - polygon
     area2 = (polygon[:, 0] * after[:, 1] - after[:, 0] * polygon[:, 1]).sum()
-    normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1) * (1.0 if area2 > 0 else -1.0)  # outward
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-    return normal, (normal * polygon).sum(axis=1)
+    normal = edge[:, ::-1] * (np.array([1.0, -1.0]) if area2 > 0 else np.array([-1.0, 1.0]))  # outward
+    normal /= np.maximum(np.sqrt((normal**2).sum(axis=1)), 1e-12)[:, None]
+    return normal, normal[:, 0] * polygon[:, 0] + normal[:, 1] * polygon[:, 1]
 
 
-def _convex_distance(p: np.ndarray, edges: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-    """How far points p (..., 2) lie outside a convex polygon of `edges` (`_polygon_edges`):
-    the largest signed distance beyond its edges' lines, <= 0 inside (so `<= band` is the
-    polygon dilated by band with mitred corners)."""
+def _line_within(first: np.ndarray, last: np.ndarray, q: int, edges: tuple[np.ndarray, np.ndarray], band: float
+                 ) -> np.ndarray:
+    """Bool (r, q): which of q evenly spaced samples of each straight row from `first` to
+    `last` (r, 2) (the detectors' profiles) lie within `band` of a convex polygon of `edges`
+    (`_polygon_edges`): beyond none of its edge lines by more than `band` (the polygon dilated
+    by `band` with mitred corners). A line meets that polygon in one interval of its parameter (one bound per
+    edge line), so the cost is one bound per row and edge, not one distance per point and edge."""
     normal, offset = edges
-    return (p @ normal.T - offset).max(axis=-1)
-
-
-def _line_within(p: np.ndarray, edges: tuple[np.ndarray, np.ndarray], band: float) -> np.ndarray:
-    """Bool (r, q): which points of rows p (r, q, 2), each row evenly spaced samples of a
-    straight line from its first to its last point (the detectors' profiles), lie within
-    `band` of a convex polygon of `edges` (`_polygon_edges`): `_convex_distance(p, edges) <=
-    band`, the polygon dilated with mitred corners. A line meets that polygon in one interval
-    of its parameter (one bound per edge line), so the cost is one bound per row and edge,
-    not one distance per point and edge."""
-    normal, offset = edges
-    p0 = p[:, 0]
-    # Along the line p0 + u (p_last - p0): normal . p - offset - band = a + u b <= 0 for every edge.
-    a = p0 @ normal.T - (offset + band)  # (r, c)
-    b = (p[:, -1] - p0) @ normal.T
+    # Along the row first + u (last - first), u = sample / (q - 1): normal . p - offset - band
+    # = a + u b <= 0 for every edge.
+    a = first @ normal.T - (offset + band)  # (r, c)
+    b = (last - first) @ normal.T
     bound = -a / np.where(b == 0, 1.0, b)
     parallel = np.where(a > 0, np.inf, -np.inf)  # an edge line parallel to the row: all or none
     lo = np.where(b < 0, bound, np.where(b == 0, parallel, -np.inf)).max(axis=1)
     hi = np.where(b > 0, bound, np.inf).min(axis=1)
-    u = np.linspace(0.0, 1.0, p.shape[1])
+    u = np.arange(q) / max(q - 1, 1)
     return (u >= lo[:, None]) & (u <= hi[:, None])
 
 
