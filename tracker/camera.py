@@ -125,8 +125,12 @@ class Camera:
         Points behind a perspective camera (Z <= 0) have no image: their rows are NaN."""
         x, y, z = p_in_cam[:, 0], p_in_cam[:, 1], p_in_cam[:, 2]
         if self.is_perspective:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                inv_z = np.where(z > 1e-9, 1.0 / z, np.nan)
+            in_front = z > 1e-9
+            if in_front.all():  # the usual case, without the cost of a floating-point state change
+                inv_z = 1.0 / z
+            else:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    inv_z = np.where(in_front, 1.0 / z, np.nan)
             x, y = x * inv_z, y * inv_z
         return np.column_stack([self.alpha_u * x + self.u0, self.alpha_v * y + self.v0])
 

@@ -228,7 +228,7 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     # whose boxes meet.
     reach = radius + 0.5 * config.edge_band
     lo, hi = np.minimum(start, end) - reach[:, None], np.maximum(start, end) + reach[:, None]
-    below = np.all(lo[:, None, :] <= hi[None, :, :], axis=2)  # box i starts before box j ends
+    below = (lo[:, None, 0] <= hi[None, :, 0]) & (lo[:, None, 1] <= hi[None, :, 1])  # box i starts before box j ends
     i, j = np.nonzero(_pairs(model) & below & below.T)  # NaN (behind the camera) compares False
     if len(i) == 0:
         empty = np.zeros(0, dtype=int)
