@@ -33,7 +33,8 @@ Cost: candidate pairs are culled by their image bounding boxes (all pairs of a c
 broadcast test), then by the distance between their projected axes; only the few
 overlapping pairs are ordered in 3D. The masks of a frame's link and tip profiles are one
 pass (`OcclusionMap.row_masks`) over the rows of the links in an overlapping pair and of
-the proximal links.
+the proximal links; a proximal row meets the palm's polygon in one interval of its line,
+one bound per polygon edge (so a frame without overlaps pays little for the palm's mask).
 """
 
 from __future__ import annotations
@@ -135,22 +136,26 @@ class OcclusionMap:
         rows of links in an overlapping pair are tested, and each row's distances from the
         pair's other link are computed once for both. `own_distance` (r, q): the points'
         distances from their own link's axis where the caller knows them (the link
-        detector's normals start on the axis: their offsets), NaN rows where not."""
+        detector's normals start on the axis: their offsets), NaN rows where not; only read
+        when links overlap. Each row is evenly spaced samples of a straight line (the
+        detectors' profiles), so a proximal row meets the palm's dilated polygon in one
+        interval of it (`_line_within`)."""
         out = np.zeros(points.shape[:2], dtype=bool)
         crowded = np.zeros(len(points), dtype=bool)
-        # Every overlapping pair twice: for the hidden link's rows (the other is nearer),
-        # then for the nearer link's rows (the other is farther).
-        n_pairs = len(self.hidden)
-        own = np.concatenate([self.hidden, self.occluder])
-        other = np.concatenate([self.occluder, self.hidden])
         owner = np.asarray(owner)
         band = self.config.edge_band
         if self.palm is not None and len(self.palm_links):  # rows of proximal links: near the palm
-            is_palm_link = np.zeros(len(self.radius), dtype=bool)
-            is_palm_link[self.palm_links] = True
-            near_palm = np.flatnonzero(is_palm_link[owner])
+            near_palm = np.flatnonzero((owner[:, None] == self.palm_links).any(axis=1))
             if len(near_palm):
-                out[near_palm] = _convex_distance(points[near_palm], self._palm_edges) <= band
+                out[near_palm] = _line_within(points[near_palm, 0], points[near_palm, -1], points.shape[1],
+                                              self._palm_edges, band)
+        n_pairs = len(self.hidden)
+        if n_pairs == 0:  # the usual frame: no link overlaps another
+            return out, crowded
+        # Every overlapping pair twice: for the hidden link's rows (the other is nearer),
+        # then for the nearer link's rows (the other is farther).
+        own = np.concatenate([self.hidden, self.occluder])
+        other = np.concatenate([self.occluder, self.hidden])
         pair, rows = np.nonzero(own[:, None] == owner[None, :])
         if len(rows) == 0:
             return out, crowded
@@ -217,13 +222,13 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     if config.palm and palm_corners is not None:
         in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
         if not cam.is_perspective or (in_cam[:, 2] > 1e-3).all():
-            corners = cam.project(palm_corners).astype(np.float32)
+            corners = cam.project_camera_points(in_cam).astype(np.float32)
             palm = cv2.convexHull(corners)[:, 0, :].astype(float)
     # Bounding boxes first (all pairs at once), then the segment distances of the pairs
     # whose boxes meet.
     reach = radius + 0.5 * config.edge_band
     lo, hi = np.minimum(start, end) - reach[:, None], np.maximum(start, end) + reach[:, None]
-    below = np.all(lo[:, None, :] <= hi[None, :, :], axis=2)  # box i starts before box j ends
+    below = (lo[:, None, 0] <= hi[None, :, 0]) & (lo[:, None, 1] <= hi[None, :, 1])  # box i starts before box j ends
     i, j = np.nonzero(_pairs(model) & below & below.T)  # NaN (behind the camera) compares False
     if len(i) == 0:
         empty = np.zeros(0, dtype=int)
@@ -271,20 +276,32 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
 def _polygon_edges(polygon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The outward unit normals (c, 2) and offsets (c,) of the edge lines of a convex polygon
     (c, 2) (its vertices in order): a point p lies normal · p - offset beyond each line."""
-    after = polygon[np.r_[1:len(polygon), 0]]
+    after = np.roll(polygon, -1, axis=0)
     edge = after - polygon
     area2 = (polygon[:, 0] * after[:, 1] - after[:, 0] * polygon[:, 1]).sum()
-    normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1) * (1.0 if area2 > 0 else -1.0)  # outward
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-    return normal, (normal * polygon).sum(axis=1)
+    normal = edge[:, ::-1] * (np.array([1.0, -1.0]) if area2 > 0 else np.array([-1.0, 1.0]))  # outward
+    normal /= np.maximum(np.sqrt((normal**2).sum(axis=1)), 1e-12)[:, None]
+    return normal, normal[:, 0] * polygon[:, 0] + normal[:, 1] * polygon[:, 1]
 
 
-def _convex_distance(p: np.ndarray, edges: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-    """How far points p (..., 2) lie outside a convex polygon of `edges` (`_polygon_edges`):
-    the largest signed distance beyond its edges' lines, <= 0 inside (so `<= band` is the
-    polygon dilated by band with mitred corners)."""
+def _line_within(first: np.ndarray, last: np.ndarray, q: int, edges: tuple[np.ndarray, np.ndarray], band: float
+                 ) -> np.ndarray:
+    """Bool (r, q): which of q evenly spaced samples of each straight row from `first` to
+    `last` (r, 2) (the detectors' profiles) lie within `band` of a convex polygon of `edges`
+    (`_polygon_edges`): beyond none of its edge lines by more than `band` (the polygon dilated
+    by `band` with mitred corners). A line meets that polygon in one interval of its parameter (one bound per
+    edge line), so the cost is one bound per row and edge, not one distance per point and edge."""
     normal, offset = edges
-    return (p @ normal.T - offset).max(axis=-1)
+    # Along the row first + u (last - first), u = sample / (q - 1): normal . p - offset - band
+    # = a + u b <= 0 for every edge.
+    a = first @ normal.T - (offset + band)  # (r, c)
+    b = (last - first) @ normal.T
+    bound = -a / np.where(b == 0, 1.0, b)
+    parallel = np.where(a > 0, np.inf, -np.inf)  # an edge line parallel to the row: all or none
+    lo = np.where(b < 0, bound, np.where(b == 0, parallel, -np.inf)).max(axis=1)
+    hi = np.where(b > 0, bound, np.inf).min(axis=1)
+    u = np.arange(q) / max(q - 1, 1)
+    return (u >= lo[:, None]) & (u <= hi[:, None])
 
 
 def _segment_distance_2d(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
