@@ -41,7 +41,7 @@ import numpy as np
 from tracker.camera import Camera
 from tracker.hand_model import HandModel
 from tracker.rotations import matrix_from_quaternion, quaternion_from_matrix, rot_y
-from tracker.verify import _CORNERS, Verification
+from tracker.verify import Verification
 
 
 @dataclass(frozen=True)
@@ -118,7 +118,7 @@ class Acquirer:
         self.cameras = list(cameras)
         self.config = config or AcquireConfig()
         self.polarity = polarity
-        self._palm_corners = model.palm_center + _CORNERS * model.palm_half_extents
+        self._palm_corners = model.palm_box
         self._buffers = [np.zeros(((c.height + 1) // 2, (c.width + 1) // 2), np.uint8) for c in self.cameras]
         # Per camera: rotation (transposed) and translation to the camera frame, focal scales,
         # principal point, and each link's radius in half-scale pixels at unit depth (a

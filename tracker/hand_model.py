@@ -40,7 +40,7 @@ from tracker.rotations import (
 from tracker.shape import HandShape
 
 FINGER_NAMES = ("thumb", "index", "middle", "ring", "little")
-_BOX_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+BOX_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
 """Corners of a unit box about its centre, in units of its half extents."""
 
 
@@ -328,10 +328,15 @@ class HandModel:
         """Fingertip centres of every chain, shape (n_chains, 3), in `chain_names` order."""
         return pose.origins[np.arange(len(self.chains)), self.tip_frame]
 
+    @property
+    def palm_box(self) -> np.ndarray:
+        """The eight corners of the palm box in the palm frame, shape (8, 3), in `BOX_CORNERS` order."""
+        return self.palm_center + BOX_CORNERS * self.palm_half_extents
+
     def palm_corners(self, pose: HandPose) -> np.ndarray:
         """The eight corners of the palm box in the world frame, shape (8, 3)."""
         rotation, translation = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
-        return (self.palm_center + _BOX_CORNERS * self.palm_half_extents) @ rotation.T + translation
+        return self.palm_box @ rotation.T + translation
 
     def fingertips(self, q: np.ndarray) -> dict[str, np.ndarray]:
         """Finger name -> fingertip centre (3,) in the world frame."""

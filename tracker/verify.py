@@ -35,21 +35,20 @@ import numpy as np
 
 from tracker.camera import Camera
 from tracker.features import sample
-from tracker.hand_model import HandModel, HandPose
+from tracker.hand_model import BOX_CORNERS, HandModel, HandPose
 
-# The palm box: corners (±1, ±1, ±1) in units of its half extents, its 12 edges (corner
+# The palm box (corners `BOX_CORNERS`, ±1 in units of its half extents): its 12 edges (corner
 # pairs differing in one coordinate), and for each edge its two faces (face 2 k + (s > 0)
 # is the face x_k = s).
-_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
 _EDGES = np.array([(a, b) for a in range(8) for b in range(a + 1, 8)
-                   if np.count_nonzero(_CORNERS[a] != _CORNERS[b]) == 1])
+                   if np.count_nonzero(BOX_CORNERS[a] != BOX_CORNERS[b]) == 1])
 
 
 def _edge_faces() -> np.ndarray:
     faces = []
     for a, b in _EDGES:
-        fixed = [k for k in range(3) if _CORNERS[a, k] == _CORNERS[b, k]]
-        faces.append([2 * k + int(_CORNERS[a, k] > 0) for k in fixed])
+        fixed = [k for k in range(3) if BOX_CORNERS[a, k] == BOX_CORNERS[b, k]]
+        faces.append([2 * k + int(BOX_CORNERS[a, k] > 0) for k in fixed])
     return np.array(faces)
 
 
@@ -157,7 +156,7 @@ class Verifier:
         self._tip_angles = np.asarray(c.tip_angles, dtype=float)
         self._offsets = np.arange(-c.reach, c.reach + 1, dtype=float)
         self._offsets_out = np.append(self._offsets, c.outside_offset)
-        self._palm_corners = model.palm_center + _CORNERS * model.palm_half_extents
+        self._palm_corners = model.palm_box
         # Every outline sample is a fixed linear combination of per-frame basis points: for each
         # link its axis start and end, radius x normal and radius x direction (pixels), then
         # the palm box's projected corners. Precomputed once, one matrix product per frame.
