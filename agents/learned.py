@@ -59,11 +59,28 @@ ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 VECNORMALIZE_NAME = "vecnormalize.pkl"
 """File name of the observation normaliser saved beside ``model.zip`` (same folder)."""
 
-LEARNING_TASK = PointingConfig(trials_per_episode=6, max_trial_time=3.0)
+LEARNING_TASK = PointingConfig(trials_per_episode=6, max_trial_time=3.0, miss_weight=3.0, timeout_weight=6.0,
+                               closing_weight=0.5)
 """The pointing task the learned users train on: the default conditions, but 6 trials an
 episode (shorter episodes: more resets from the start pose, quicker feedback) and a 3 s
 timeout (people take 0.4-1.5 s for these targets; a long timeout only spends training time
-on a trial already failed)."""
+on a trial already failed); and its reward:
+
+- "closing" (0.5 per e-fold of distance, `PointingConfig.closing_weight`): the last
+  centimetres of homing in earn as much as the first, where the metric progress gives them
+  almost nothing;
+- a miss (or timeout) costs three times what a hit earns: a trial's progress and closing
+  (~2.6 on average) are paid hit or not, so with a miss as dear as a hit quick, sloppy
+  trials pay more per second than accurate ones (measured with closing and miss 1: 67%
+  success after 100k decisions, then 40% at 150k-200k, its trials 0.57 s long and 37% of
+  them hits); a timeout costs six, or a learner that cannot yet hit waits for the timeout
+  (miss 3 alone: no hits at all by 140k decisions; discounted, a later penalty costs less).
+  Measuring progress across trials instead (`progress_across_trials`, a trial
+  then earns nothing but its hit or miss) made it stop clicking (2% hits at 130k decisions:
+  a later timeout and a postponed drop to the next target's potential cost less, discounted,
+  than a miss now).
+
+None of them names a movement time."""
 
 
 TRACKER_SAFE_SPEED = {"palm_x": 0.04, "palm_z": 0.04, "palm_ry": 0.0, "index_mcp": 0.45, "index_pip": 0.0,
@@ -369,6 +386,10 @@ class TrialStats(gym.Wrapper):
         info["episode_trials"], info["episode_hits"] = 0, 0
         return obs, info
 
+    def set_task_config(self, config: PointingConfig | SphereConfig) -> None:
+        """Give the env's task new settings from its next step on (e.g. `RewardWarmup`)."""
+        self.env.unwrapped.task.config = config
+
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         if "trial" in info:
@@ -376,6 +397,17 @@ class TrialStats(gym.Wrapper):
             self.hits += int(bool(info["trial"]["hit"]))
         info["episode_trials"], info["episode_hits"] = self.trials, self.hits
         return obs, reward, terminated, truncated, info
+
+
+class Continuing(gym.Wrapper):
+    """Reports an episode's end as a truncation, not a termination: the pointing task goes on
+    from trial to trial, and the policy cannot see which trial is an episode's last, so the
+    learner should bootstrap across the cut rather than learn an unforeseeable end (Pardo,
+    Tavakoli, Levdik & Kormushev 2018, "Time limits in reinforcement learning", ICML)."""
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, False, terminated or truncated, info
 
 
 def make_env(
@@ -388,9 +420,11 @@ def make_env(
     monitor_path: str | None = None,
     user: LearnedUserConfig | None = None,
     body: Any = None,
+    continuing: bool = False,
     **env_kwargs: Any,
 ) -> Callable[[], gym.Env]:
-    """A factory of one training env: ``gym.make`` -> `TrialStats` -> `Monitor` -> `UserViewWrapper`.
+    """A factory of one training env: ``gym.make`` -> `TrialStats` -> `Monitor` -> `UserViewWrapper`
+    (-> `Continuing`).
 
     env_id: a registered id (the ``digiteyes_env:`` module prefix is added, so subprocesses
     register the envs themselves). sensor: "ideal" or "tracker". seed + rank seeds the env's
@@ -399,6 +433,7 @@ def make_env(
     user: the learned user's perception and body (None: the env's raw observation and actions).
     body: an `agents.motor.HumanBody`: the env's hand gets its noise and tremor and the
     observation its visual delay (`agents.motor.human_env`); None: the env's plain hand.
+    continuing: end episodes as truncations (`Continuing`; for training).
     env_kwargs: passed on to ``gym.make`` (mapping, control_hz, camera_hz, ...).
     """
 
@@ -418,6 +453,8 @@ def make_env(
         env = Monitor(env, monitor_path, info_keywords=("episode_hits", "episode_trials"))
         if user is not None:
             env = UserViewWrapper(env, user)
+        if continuing:
+            env = Continuing(env)
         env.reset(seed=seed + rank)
         env.action_space.seed(seed + rank)
         return env
@@ -634,6 +671,40 @@ class TrialEvalCallback(EvalCallback):
             self.history.append({"timesteps": int(self.num_timesteps), "success_rate": self.last_success_rate,
                                  "mean_reward": float(self.last_mean_reward), "n_trials": len(buffer)})
         return result
+
+
+WARMUP_TASK = dataclasses.replace(LEARNING_TASK, miss_weight=1.0, timeout_weight=None)
+"""`LEARNING_TASK` with a miss and a timeout costing what a hit earns: the reward the learned
+users start on (`RewardWarmup`). From the start with the dearer misses, PPO stops clicking
+(a click that misses costs more than waiting); with these it learns to click and to home in
+(67% success after 100k decisions in one measured run), and then to rush."""
+
+
+class RewardWarmup(BaseCallback):
+    """Trains on `WARMUP_TASK`'s reward for the first `decisions` decisions, then on `task`
+    (`TrialStats.set_task_config` in every env of the training and the evaluation envs)."""
+
+    def __init__(self, decisions: int, task: PointingConfig, eval_env: VecEnv | None = None) -> None:
+        super().__init__()
+        self.decisions, self.task, self.eval_env = int(decisions), task, eval_env
+        self.warm: bool | None = None  # None: not set yet
+
+    def _set(self, warm: bool) -> None:
+        config = dataclasses.replace(self.task, miss_weight=WARMUP_TASK.miss_weight,
+                                     timeout_weight=WARMUP_TASK.timeout_weight) if warm else self.task
+        for venv in (self.training_env, self.eval_env):
+            if venv is not None:
+                venv.env_method("set_task_config", config)
+        self.warm = warm
+
+    def _on_training_start(self) -> None:
+        self._set(self.num_timesteps < self.decisions)
+
+    def _on_step(self) -> bool:
+        warm = self.num_timesteps < self.decisions
+        if warm != self.warm:
+            self._set(warm)
+        return True
 
 
 def cpu_seconds() -> float:

@@ -43,7 +43,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 from stable_baselines3.common.logger import configure
-from stable_baselines3.common.utils import set_random_seed
+from stable_baselines3.common.utils import LinearSchedule, set_random_seed
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from tqdm import tqdm
 
@@ -54,6 +54,7 @@ from agents.learned import (
     CpuBudget,
     LearnedUser,
     LearnedUserConfig,
+    RewardWarmup,
     TrialEvalCallback,
     attach_view,
     cpu_seconds,
@@ -85,8 +86,14 @@ class Args:
     """The user's hand: "nominal" (the preset the tracker assumes) or "population" (a new
     ANSUR II hand every episode, calibrated at reset)."""
     trials_per_episode: int = LEARNING_TASK.trials_per_episode
-    """Pointing trials per training episode (the task's other settings are the defaults)."""
-    total_timesteps: int = 900_000
+    """Pointing trials per training episode (the task's other settings are LEARNING_TASK's)."""
+    warmup_decisions: int = 100_000
+    """Decisions trained first with a miss or timeout costing what a hit earns
+    (agents.learned.WARMUP_TASK, RewardWarmup), then with LEARNING_TASK's dearer misses; 0: none."""
+    closing_weight: float = LEARNING_TASK.closing_weight
+    """Reward per e-fold of closing on the target (tasks.PointingConfig.closing_weight; 0: the task's
+    metric progress only)."""
+    total_timesteps: int = 1_000_000
     """Policy decisions (SB3 timesteps; each --action-repeat env steps) to train in this run
     (--resume: on top of the resumed model's; 0 with --resume: evaluate only)."""
     n_envs: int = 8
@@ -131,6 +138,9 @@ class Args:
     cpu_budget: float = 1800.0
     """Stop training once this process and its children have used this many CPU seconds
     (resource.getrusage; 1800 = 15 min on 2 cores); 0: no budget."""
+    continuing: bool = True
+    """Train on episodes that end as truncations (agents.learned.Continuing: the learner bootstraps
+    across an episode's end, which the policy cannot foresee)."""
     normalize: bool = True
     """Wrap the envs in VecNormalize (running mean/std of observations and of returns)."""
     learning_rate: float = 3e-4
@@ -149,6 +159,10 @@ class Args:
     """PPO: clipping of the probability ratio."""
     ent_coef: float = 0.0
     """PPO: entropy bonus coefficient."""
+    target_kl: float = 0.02
+    """PPO: stop a rollout's epochs early once the policy moved this far (approximate KL); 0: never."""
+    anneal_lr: bool = True
+    """Decay the learning rate linearly from --learning-rate to 0 over --total-timesteps (new models only)."""
     log_std_init: float = -2.0
     """Initial log std of the Gaussian policy (new models only): e^-2.5 = 0.08, through the
     squared command (--action-power 2) ~7 mm/s of palm at rest and more in motion: exploration
@@ -291,7 +305,8 @@ def train(args: Args, out: Path) -> int:
 
     # -- envs: the env's own reward; Monitor (episode stats, hits, trials) inside every env; the
     #    policy sees and moves through the user's view (relative target, tracker-safe speeds)
-    task = dataclasses.replace(LEARNING_TASK, trials_per_episode=args.trials_per_episode) \
+    task = dataclasses.replace(LEARNING_TASK, trials_per_episode=args.trials_per_episode,
+                               closing_weight=args.closing_weight) \
         if "Pointing" in args.env else None  # other envs: their default task config
     env_kwargs = dict(sensor=args.sensor, task=task, mapping=args.mapping, control_hz=args.control_hz,
                       camera_hz=args.camera_hz, hand_shape=args.hands, body=HumanBody() if args.body else None)
@@ -302,7 +317,8 @@ def train(args: Args, out: Path) -> int:
                                     **({"max_speed": tuple(TRACKER_SAFE_SPEED.items())} if args.tracker_speeds
                                        else {}))
     train_env: VecEnv = make_vec_env(args.env, args.n_envs, seed=args.seed, vec_env=args.vec_env,
-                                     monitor_dir=str(out / "monitor"), user=user_config, **env_kwargs)
+                                     monitor_dir=str(out / "monitor"), user=user_config,
+                                     continuing=args.continuing, **env_kwargs)
     eval_env: VecEnv = make_vec_env(args.env, 1, seed=args.seed + 10_000, user=user_config, **env_kwargs)
     resume = resolve_resume(args.resume) if args.resume else None
     if args.normalize:
@@ -324,13 +340,15 @@ def train(args: Args, out: Path) -> int:
         print(f"resumed {resume} at {model.num_timesteps} steps")
     else:
         policy_kwargs = dict(net_arch=[int(n) for n in args.net_arch.split(",")], log_std_init=args.log_std_init)
+        learning_rate = LinearSchedule(args.learning_rate, 0.0, 1.0) if args.anneal_lr else args.learning_rate
         if args.algo == "ppo":
-            model = algo("MlpPolicy", train_env, learning_rate=args.learning_rate, n_steps=args.n_steps,
+            model = algo("MlpPolicy", train_env, learning_rate=learning_rate, n_steps=args.n_steps,
                          batch_size=args.batch_size, n_epochs=args.n_epochs, gamma=args.gamma,
                          gae_lambda=args.gae_lambda, clip_range=args.clip_range, ent_coef=args.ent_coef,
-                         policy_kwargs=policy_kwargs, seed=args.seed, device="cpu", verbose=args.verbose)
+                         target_kl=args.target_kl or None, policy_kwargs=policy_kwargs, seed=args.seed,
+                         device="cpu", verbose=args.verbose)
         else:
-            model = algo("MlpPolicy", train_env, learning_rate=args.learning_rate, buffer_size=args.buffer_size,
+            model = algo("MlpPolicy", train_env, learning_rate=learning_rate, buffer_size=args.buffer_size,
                          learning_starts=args.learning_starts, batch_size=args.batch_size, gamma=args.gamma,
                          policy_kwargs=policy_kwargs, seed=args.seed, device="cpu", verbose=args.verbose)
     view = train_env.get_attr("view", [0])[0]
@@ -350,6 +368,8 @@ def train(args: Args, out: Path) -> int:
         if args.eval_freq > 0 else 0, log_path=str(out / "eval"), best_model_save_path=str(out / "best"),
         callback_on_new_best=SaveNormalizerOnBest(out / "best"), deterministic=True, verbose=args.verbose)
     callbacks: list[BaseCallback] = [evaluation]
+    if args.warmup_decisions > 0 and task is not None:
+        callbacks.insert(0, RewardWarmup(args.warmup_decisions, task, eval_env))
     if args.checkpoint_freq > 0:
         callbacks.append(CheckpointCallback(max(args.checkpoint_freq // args.n_envs, 1), str(out / "checkpoints"),
                                             save_vecnormalize=args.normalize))

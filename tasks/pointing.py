@@ -68,10 +68,33 @@ class PointingConfig:
     hit_weight: float = 1.0
     """Reward for a hit ("hit")."""
     miss_weight: float = 1.0
+    timeout_weight: float | None = None
+    """Penalty for a timeout ("miss" is minus this; None: `miss_weight`). Dearer than a miss,
+    it keeps a learner that cannot yet hit from waiting for the timeout: discounted, a
+    penalty later costs less than one now."""
     """Penalty for a miss or a timeout ("miss" is minus this)."""
     time_weight: float = 0.1
     """Penalty per second ("time" is minus this times the time since the previous step, for
     every step of an unfinished episode: the same cost per second at any control rate)."""
+    closing_weight: float = 0.0
+    """Reward per e-fold decrease of the distance to the target centre ("closing"; 0: none):
+    progress on the target's own scale, so homing in from 2 to 1 cm earns as much as closing
+    from 24 to 12 cm, where the metric "progress" gives the last centimetres almost nothing.
+    Over a trial (without `progress_across_trials`) it sums to closing_weight ·
+    ln(max(D, f) / max(final distance, f)), f = `closing_floor` radii: a graded reward for
+    ending near the centre. A shaping for learned users (`agents.learned.LEARNING_TASK`); it
+    names no movement time."""
+    closing_floor: float = 0.5
+    """Distance, in target radii, below which "closing" pays no more (a finite reward, and
+    no reward for trembling about the centre)."""
+    progress_across_trials: bool = False
+    """Measure "progress" and "closing" as the change of one potential (minus the weighted
+    distance, and its log) over the whole episode: the first step of a trial pays for the
+    jump from the last trial's final distance to the new target's. Over an episode they then
+    sum to the change between its first and last distances, so no trial earns anything but its
+    hit or miss and its time (Ng, Harada & Russell 1999, ICML: potential-based shaping keeps
+    the best policy), and ending trials sooner, hit or not, is not paid for with the next
+    target's progress. False: each trial's progress counts from its own start."""
     direction_samples: int = 1024
     """Random directions tried, at once, when placing a target (see `PointingTask`)."""
 
@@ -88,6 +111,11 @@ class PointingConfig:
             raise ValueError(f"condition_order must be one of {CONDITION_ORDERS}, got {self.condition_order!r}")
         if not self.max_trial_time > 0:
             raise ValueError(f"max_trial_time must be > 0 s, got {self.max_trial_time}")
+        if self.timeout_weight is not None and self.timeout_weight < 0:
+            raise ValueError(f"timeout_weight must be >= 0 or None, got {self.timeout_weight}")
+        if self.closing_weight < 0 or not self.closing_floor > 0:
+            raise ValueError(f"closing_weight must be >= 0 and closing_floor > 0, got {self.closing_weight}, "
+                             f"{self.closing_floor}")
         if self.direction_samples < 1:
             raise ValueError(f"direction_samples must be >= 1, got {self.direction_samples}")
 
@@ -109,6 +137,8 @@ class _Trial:
     clipped: bool
     t_start: float
     previous_distance: float = field(default=0.0)
+    previous_floor: float = field(default=1.0)
+    """The "closing" floor (m) of the target `previous_distance` was measured to."""
 
 
 class PointingTask:
@@ -131,7 +161,11 @@ class PointingTask:
     Reward terms (every step, same keys): "progress" = progress_weight · (distance to the
     target centre at the previous step - distance now), measured to the trial's own target
     (so over a trial it sums to progress_weight · (target_distance - final distance));
-    "hit" = +hit_weight on a hit; "miss" = -miss_weight on a miss or timeout;
+    "closing" = closing_weight · ln(max(previous distance, f) / max(distance now, f)), f =
+    closing_floor · radius (0 by default; with `progress_across_trials` both count from the
+    previous step's distance and floor, the last trial's at a trial's first step);
+    "hit" = +hit_weight on a hit; "miss" = -miss_weight on a miss, -timeout_weight (default
+    miss_weight) on a timeout;
     "time" = -time_weight · (t - previous t). After the episode is done, steps return all terms
     0 and done=True.
     """
@@ -181,7 +215,7 @@ class PointingTask:
         selected = bool(pressed[SELECT] and not self._buttons[SELECT]) and onset >= self._trial.t_start
         self._buttons = pressed
         elapsed, self._t = t - self._t, t
-        terms = {"progress": 0.0, "hit": 0.0, "miss": 0.0, "time": 0.0}
+        terms = {"progress": 0.0, "closing": 0.0, "hit": 0.0, "miss": 0.0, "time": 0.0}
         if self._done:
             return TaskStep(reward_terms=terms, trial=None, done=True)
 
@@ -189,7 +223,11 @@ class PointingTask:
         offset = cursor - trial.target
         distance = float(np.sqrt(offset @ offset))
         terms["progress"] = self.config.progress_weight * (trial.previous_distance - distance)
-        trial.previous_distance = distance
+        floor = self.config.closing_floor * trial.radius
+        if self.config.closing_weight > 0:
+            before = np.log(max(trial.previous_distance, trial.previous_floor) / trial.previous_floor)
+            terms["closing"] = self.config.closing_weight * float(before - np.log(max(distance, floor) / floor))
+        trial.previous_distance, trial.previous_floor = distance, floor
         terms["time"] = -self.config.time_weight * elapsed
 
         timeout = not selected and t - trial.t_start >= self.config.max_trial_time
@@ -199,7 +237,8 @@ class PointingTask:
             if hit:
                 terms["hit"] = self.config.hit_weight
             else:
-                terms["miss"] = -self.config.miss_weight
+                late = timeout and self.config.timeout_weight is not None
+                terms["miss"] = -(self.config.timeout_weight if late else self.config.miss_weight)
             record = self._record(trial, cursor, t, hit=hit, timeout=timeout)
             self._records.append(record)
             if trial.index + 1 >= self.config.trials_per_episode:
@@ -270,6 +309,7 @@ class PointingTask:
     def _start_trial(self, index: int, cursor: np.ndarray, t: float) -> None:
         distance, radius = self._conditions[index]
         target, clipped = self._place_target(cursor, distance, radius)
+        last = self._trial if index > 0 and self.config.progress_across_trials else None
         self._trial = _Trial(
             index=index,
             distance=distance,
@@ -278,7 +318,8 @@ class PointingTask:
             target=target,
             clipped=clipped,
             t_start=t,
-            previous_distance=float(np.linalg.norm(target - cursor)),
+            previous_distance=float(np.linalg.norm(target - cursor)) if last is None else last.previous_distance,
+            previous_floor=self.config.closing_floor * radius if last is None else last.previous_floor,
         )
 
     def _place_target(self, start: np.ndarray, distance: float, radius: float) -> tuple[np.ndarray, bool]:

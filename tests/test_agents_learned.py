@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import gymnasium as gym
@@ -9,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecNormalize
 
 import digiteyes_env  # noqa: F401  (registers the envs)
@@ -16,9 +18,12 @@ from agents.base import RandomUser
 from agents.learned import (
     LEARNING_TASK,
     TRACKER_SAFE_SPEED,
+    WARMUP_TASK,
+    Continuing,
     CpuBudget,
     LearnedUser,
     LearnedUserConfig,
+    RewardWarmup,
     TrialEvalCallback,
     TrialStats,
     UserView,
@@ -258,6 +263,56 @@ def test_make_env_is_monitored_and_seeded() -> None:
     b.close()
 
 
+def test_continuing_env_ends_its_episodes_as_truncations() -> None:
+    """The same episode as the plain env's, step for step, but its end is a truncation."""
+    task = dataclasses.replace(LEARNING_TASK, trials_per_episode=2, max_trial_time=0.5)
+    plain, cont = (make_env(ENV_ID, seed=4, task=task, continuing=c)() for c in (False, True))
+    assert isinstance(cont, Continuing)
+    for env in (plain, cont):
+        env.reset(seed=4)
+    ends = []
+    for _ in range(200):
+        action = np.zeros(8, dtype=np.float32)
+        (o1, r1, te1, tr1, _), (o2, r2, te2, tr2, _) = plain.step(action), cont.step(action)
+        np.testing.assert_array_equal(o1, o2)
+        assert r1 == r2 and not te2 and tr2 == (te1 or tr1)
+        if te1 or tr1:
+            ends.append((te1, tr2))
+            break
+    assert ends == [(True, True)]  # two timeouts of 0.5 s end the plain episode by termination
+
+
+def test_reward_warmup_trains_on_the_cheap_misses_first_then_the_task() -> None:
+    torch.set_num_threads(1)
+    venv = make_vec_env(ENV_ID, 2, seed=3, sensor="ideal")
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=32, n_epochs=1, seed=3, device="cpu",
+                policy_kwargs=dict(net_arch=[8]))
+
+    def configs() -> list:
+        return [env.unwrapped.task.config for env in venv.envs]
+
+    seen = []
+    model.learn(64, callback=[RewardWarmup(64, LEARNING_TASK),
+                              CallbackOf(lambda: seen.append(configs()[0].miss_weight))])
+    assert seen[0] == WARMUP_TASK.miss_weight == 1.0 and WARMUP_TASK.timeout_weight is None
+    assert configs() == [LEARNING_TASK] * 2 and seen[-1] == LEARNING_TASK.miss_weight == 3.0
+    model.learn(32, callback=RewardWarmup(10**6, LEARNING_TASK), reset_num_timesteps=False)
+    assert configs() == [WARMUP_TASK] * 2  # set at the start of a run too (a resumed one)
+    venv.close()
+
+
+class CallbackOf(BaseCallback):
+    """Calls `fn` at every step (a probe for the tests)."""
+
+    def __init__(self, fn) -> None:
+        super().__init__()
+        self.fn = fn
+
+    def _on_step(self) -> bool:
+        self.fn()
+        return True
+
+
 @pytest.mark.slow
 def test_short_ppo_run_gets_better() -> None:
     """~25 s: PPO through the default human view (delayed display, efference copy, held
@@ -286,5 +341,6 @@ def test_short_ppo_run_gets_better() -> None:
 STEPS = 12_000
 """PPO decisions of the learning test (8 envs, 3 env steps each)."""
 MARGIN = 2.0
-"""Episode reward margin over the untrained policy (6 trials; each miss or timeout costs 1,
-each hit earns 1, progress towards the targets earns 10 per display metre)."""
+"""Episode reward margin over the untrained policy (`LEARNING_TASK`'s 6 trials: a miss costs 3,
+a timeout 6, a hit earns 1, progress towards the targets 10 per display metre and closing on
+them 0.5 per e-fold; measured: -37.8 before, -35.2 after)."""

@@ -149,8 +149,9 @@ def test_trial_record_fields_and_times():
     assert task.trials[1:] == [] and task.trial_index == 1
 
 
-def test_timeout_ends_trial_as_miss_and_next_starts_from_cursor():
-    cfg = PointingConfig(trials_per_episode=3, max_trial_time=1.0)
+@pytest.mark.parametrize("timeout_weight", [None, 5.0])
+def test_timeout_ends_trial_as_miss_and_next_starts_from_cursor(timeout_weight):
+    cfg = PointingConfig(trials_per_episode=3, max_trial_time=1.0, timeout_weight=timeout_weight)
     task = started(cfg)
     c = np.array([0.05, 0.1, 0.05])
     records = []
@@ -162,7 +163,7 @@ def test_timeout_ends_trial_as_miss_and_next_starts_from_cursor():
     for _, step in records:
         assert step.trial["timeout"] is True and step.trial["hit"] is False
         assert step.trial["movement_time"] == pytest.approx(1.0)
-        assert step.reward_terms["miss"] == -cfg.miss_weight
+        assert step.reward_terms["miss"] == -(cfg.miss_weight if timeout_weight is None else timeout_weight)
     np.testing.assert_array_equal(task.trials[1]["start"], c)
     assert task.observation()[4] == pytest.approx(0.0)  # time in the new trial
 
@@ -184,11 +185,39 @@ def test_episode_done_after_last_trial_then_zero_terms():
 
 
 # ---------------------------------------------------------------------------------- rewards
+def test_progress_across_trials_is_one_potential_over_the_episode():
+    """Shaping across trials: the episode's progress and closing sum to the change of the
+    potential from the first start to the last selection, and a trial's first step pays for
+    the jump to the new target; hit, miss and time terms are untouched."""
+    base = PointingConfig(trials_per_episode=9, closing_weight=0.5)
+    across = dataclasses.replace(base, progress_across_trials=True)
+    runs = {}
+    for cfg in (base, across):
+        task = started(cfg, seed=21)
+        runs[cfg.progress_across_trials] = (task, run_reaching_user(task, np.random.default_rng(2), steps_per_reach=5,
+                                                                    scatter=0.02))
+    (task_b, steps_b), (task_a, steps_a) = runs[False], runs[True]
+    assert len(steps_a) == len(steps_b) and [r["hit"] for r in task_a.trials] == [r["hit"] for r in task_b.trials]
+    for name in ("hit", "miss", "time"):
+        assert [s.reward_terms[name] for s in steps_a] == [s.reward_terms[name] for s in steps_b]
+    first, last = task_a.trials[0], task_a.trials[-1]
+    d0, d1 = first["target_distance"], np.linalg.norm(last["selection"] - last["target"])
+    f0, f1 = across.closing_floor * first["radius"], across.closing_floor * last["radius"]
+    progress = sum(s.reward_terms["progress"] for s in steps_a)
+    closing = sum(s.reward_terms["closing"] for s in steps_a)
+    assert progress == pytest.approx(across.progress_weight * (d0 - d1), abs=1e-9)
+    assert closing == pytest.approx(across.closing_weight * (np.log(max(d0, f0) / f0) - np.log(max(d1, f1) / f1)),
+                                    abs=1e-9)
+    # the jump: the first step of trial 1 loses about the new target's distance
+    start1 = next(i for i, s in enumerate(steps_a) if s.trial is not None) + 1
+    assert steps_a[start1].reward_terms["progress"] < steps_b[start1].reward_terms["progress"] - 0.3
+
+
 def test_reward_terms_sum_and_progress_sums_to_distance_reduction():
-    cfg = PointingConfig(trials_per_episode=12, progress_weight=7.0, time_weight=0.02)
+    cfg = PointingConfig(trials_per_episode=12, progress_weight=7.0, time_weight=0.02, closing_weight=0.5)
     task = started(cfg, seed=21)
     steps = run_reaching_user(task, np.random.default_rng(2), steps_per_reach=5, scatter=0.02)
-    keys = {"progress", "hit", "miss", "time"}
+    keys = {"progress", "closing", "hit", "miss", "time"}
     assert all(set(s.reward_terms) == keys for s in steps)
     for s in steps:
         assert s.reward == pytest.approx(sum(s.reward_terms.values()), abs=1e-15)
@@ -200,12 +229,18 @@ def test_reward_terms_sum_and_progress_sums_to_distance_reduction():
         progress = sum(s.reward_terms["progress"] for s in steps[begin : end + 1])
         reduction = rec["target_distance"] - np.linalg.norm(rec["selection"] - rec["target"])
         assert progress == pytest.approx(cfg.progress_weight * reduction, abs=1e-12)
+        # closing sums to weight * ln(start / final distance), both floored at half the radius
+        closing = sum(s.reward_terms["closing"] for s in steps[begin : end + 1])
+        floor = cfg.closing_floor * rec["radius"]
+        final = np.linalg.norm(rec["selection"] - rec["target"])
+        expected_closing = cfg.closing_weight * np.log(max(rec["target_distance"], floor) / max(final, floor))
+        assert closing == pytest.approx(expected_closing, abs=1e-9)
         begin = end + 1
     hits = sum(r["hit"] for r in task.trials)
     assert 0 < hits < len(task.trials)  # the scatter gives both hits and misses
     total = sum(s.reward for s in steps)
     expected = (
-        sum(s.reward_terms["progress"] for s in steps)
+        sum(s.reward_terms["progress"] + s.reward_terms["closing"] for s in steps)
         + cfg.hit_weight * hits
         - cfg.miss_weight * (len(task.trials) - hits)
         - cfg.time_weight * DT * len(steps)  # per second: every step is DT long
