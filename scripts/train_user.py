@@ -1,7 +1,7 @@
 r"""Train a simulated user of the 3D mouse with stable-baselines3 (PPO by default, or SAC).
 
-    # ideal sensor, the person's body and eyes, 60 Hz with a decision every 50 ms: 900k decisions,
-    # 8 envs, stopped at 1800 CPU s (measured: 50% success at 300k-400k decisions; README)
+    # ideal sensor, the person's body and eyes, 60 Hz with a decision every 50 ms: 1M decisions,
+    # 8 envs, stopped at 1800 CPU s at the latest (measured: 1M in ~1690 CPU s, 74% success; README)
     python scripts/train_user.py --out out/ppo_human
     # fine-tune a model through the real tracker
     python scripts/train_user.py --out out/ppo_tracker --sensor tracker --resume out/ppo_human/model.zip \
@@ -13,9 +13,10 @@ r"""Train a simulated user of the 3D mouse with stable-baselines3 (PPO by defaul
 
 Reads top to bottom: arguments -> envs (Monitor, optional VecNormalize) -> model (new or
 resumed) -> callbacks (periodic evaluation with the pointing success rate, checkpoints,
-progress bar) -> learn -> save -> final evaluation. The reward is the env's own
-(``info["reward_terms"]``); the task is `agents.learned.LEARNING_TASK` (the default pointing
-conditions, fewer trials an episode) unless --trials-per-episode says otherwise.
+progress bar, the reward warm-up) -> learn -> save -> final evaluation. The reward is the env's
+own (``info["reward_terms"]``); the task is `agents.learned.LEARNING_TASK` (the default pointing
+conditions, fewer trials an episode, closing reward, dear misses after `RewardWarmup`) unless
+--trials-per-episode or --closing-weight say otherwise.
 
 Writes under --out (required): model.zip (+ vecnormalize.pkl: the observation normaliser, loaded with
 the model by ``agents.learned.LearnedUser.load``), eval.json (final success rate = hits /
