@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tracker import Camera, FeatureConfig, HandModel, TrackerConfig, VerifyConfig
+from tracker import AcquireConfig, Camera, FeatureConfig, HandModel, TrackerConfig, VerifyConfig
 from tracker.calibration import CalibrationConfig
 
 RIG_NAMES = ("mouse", "full-mono", "full-stereo")
@@ -81,8 +81,10 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
 
 # The one full-hand view sees flexion mostly as foreshortening and depth: the change of each
 # link's image width along it (its slope in depth, under perspective) is measured too
-# (`TrackerConfig.width_weight`; README, "Tracker accuracy").
-MONO_TRACKER = TrackerConfig(width_weight=1.0)
+# (`TrackerConfig.width_weight`; README, "Tracker accuracy"). Its fit falls under the lost
+# threshold on some clean frames by a pixel or two, which more passes of the same fit mend:
+# the search keeps the continued fit once it verifies (`AcquireConfig.keep_verified_start`).
+MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=AcquireConfig(keep_verified_start=True))
 
 # Native image sizes: the mouse rig's real-time loop renders 320x240; the full hand's
 # fingers are only ~12 px wide there, and at 640x480 both full-hand rigs track more

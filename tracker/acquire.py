@@ -75,6 +75,16 @@ class AcquireConfig:
     """The caller's start state is refined before the hypotheses when its predicted
     silhouette overlaps the blob at least this much (intersection over union), else after
     them: a hand that jumped far from the estimate is not worth refining from there."""
+    keep_verified_start: bool = False
+    """A frame that turns lost right after verified ones (the per-frame fit most likely
+    nearly right) ends the search as soon as the continued fit verifies, even below
+    `accept_above`: its detection passes are verified one by one and the hypotheses are
+    never built once it is no longer lost (`VerifyConfig.lost_below`). On for the full-mono
+    rig, where the blob's hypotheses (no finger grid on the full hand) rarely beat a fit
+    that overlaps the blob, and which mostly loses such frames by a pixel or two (README,
+    "Confidence and re-acquisition"); off for the mouse, whose finger grid finds better
+    states after fast motion (random actions at 30 Hz: 8 more frames > 5 mm off unflagged
+    with it on)."""
 
     def __post_init__(self) -> None:
         if self.hypotheses < 1 or self.refine_passes < 1 or self.finger_grid < 2 or self.palm_iterations < 1:
@@ -352,16 +362,22 @@ class Acquirer:
             yield self._polish(q, blobs)
 
     # ------------------------------------------------------------------ search
-    def search(self, frames: Sequence[np.ndarray], refine: Callable[[np.ndarray], np.ndarray],
-               verify: Callable[[np.ndarray], Verification], start: np.ndarray | None = None
-               ) -> tuple[np.ndarray, Verification] | None:
+    def search(self, frames: Sequence[np.ndarray], refine: Callable[[np.ndarray, float | None], np.ndarray],
+               verify: Callable[[np.ndarray], Verification], start: np.ndarray | None = None,
+               start_enough: float | None = None) -> tuple[np.ndarray, Verification] | None:
         """The first refined state whose verified confidence reaches `accept_above`, else the
         most confident one tried, with its verification; None when the images hold no hand.
         Tried in order of promise: `start` (the per-frame estimate, if given) when it overlaps
         the blob (`AcquireConfig.start_overlap`), the blob's hypotheses one by one
-        (`hypotheses`), then a `start` that did not overlap. `refine(q)` runs the tracker's
-        fit from q, `verify(q)` its verification. Stopping at the first accepted state keeps
-        a lost frame's cost low where the continued fit or the first hypothesis finds the hand."""
+        (`hypotheses`), then a `start` that did not overlap. `refine(q, enough)` runs the
+        tracker's fit from q (given a confidence `enough`, it may stop as soon as its
+        estimate verifies at least that), `verify(q)` its verification. Stopping at the first accepted state keeps
+        a lost frame's cost low where the continued fit or the first hypothesis finds the hand.
+        `start_enough`: a `start` tried first is refined until it verifies at least this, and
+        then ends the search even below `accept_above` (the tracker passes its lost rule's
+        threshold: a per-frame fit that a few more passes make verified is not lost, and the
+        blob's hypotheses, built from the model's start state, rarely beat a fit that
+        overlaps the blob)."""
         blobs = self.segment(frames)
         if blobs is None:
             return None
@@ -370,11 +386,13 @@ class Acquirer:
         if start is not None:  # near the blob: tried first; far from it (the hand jumped): last
             (first if self._iou(start, blobs) >= self.config.start_overlap else last).append(start)
         tries = itertools.chain(first, (q for _, q in self.hypotheses(blobs)), last)
-        for q in tries:
-            refined = refine(q)
+        for n, q in enumerate(tries):
+            enough = start_enough if n == 0 and first else None
+            refined = refine(q, enough)
             evidence = verify(refined)
             if best is None or evidence.confidence > best[1].confidence:
                 best = (refined, evidence)
-            if best[1].confidence >= self.config.accept_above:
+            if best[1].confidence >= self.config.accept_above or (
+                    enough is not None and evidence.confidence >= enough):
                 break
         return best

@@ -320,6 +320,8 @@ class Tracker:
         first polished by more detection passes."""
         frames = self.check_images(images)
         cfg = self.config
+        # Tracked and verified until now: a frame that turns lost is most likely nearly right.
+        was_verified = self.acquired and self.report is not None and not self.report.lost
         if self.acquired:
             q = self._track(frames)
         else:
@@ -342,8 +344,9 @@ class Tracker:
         if self.acquirer is not None and report.lost and (self._failed_searches < 3 or self.frame % 3 == 0):
             acq = self.acquirer.config
             found = self.acquirer.search(
-                frames, refine=lambda start: self._refine(frames, start, acq.refine_passes),
-                verify=lambda state: self.verifier.verify(frames, state), start=q if self.acquired else None)
+                frames, refine=lambda start, enough: self._refine(frames, start, acq.refine_passes, enough),
+                verify=lambda state: self.verifier.verify(frames, state), start=q if self.acquired else None,
+                start_enough=cfg.verify.lost_below if was_verified and acq.keep_verified_start else None)
             if found is not None and found[1].confidence > report.confidence and (
                     self.acquired or found[1].confidence >= acq.accept_above):
                 # Better supported than the per-frame fit: the new estimate, at rest, judged by
@@ -366,10 +369,12 @@ class Tracker:
                                      if report.finger_confidence.get(n, 0.0) < cfg.verify.lost_below]
         return q.copy()
 
-    def _refine(self, frames: list[np.ndarray], q: np.ndarray, passes: int) -> np.ndarray:
+    def _refine(self, frames: list[np.ndarray], q: np.ndarray, passes: int, enough: float | None = None
+                ) -> np.ndarray:
         """The Gauss-Newton fit from state q over up to `passes` detection passes (one step
-        each; fewer once converged, `REFINE_CONVERGED`), for the global search's hypotheses;
-        the tracker's own state is left alone."""
+        each; fewer once converged, `REFINE_CONVERGED`, or, given `enough`, once the estimate
+        verifies at least that: a lost frame's continued fit stops when it is no longer
+        lost), for the global search's hypotheses; the tracker's own state is left alone."""
         for _ in range(passes):
             measured, _ = self.measure(frames, q, search="near", remember=False)
             if sum(len(m.link_index) + len(m.tip_chain) for m in measured) == 0:
@@ -378,7 +383,8 @@ class Tracker:
             if solved is None:
                 break
             q = self._clip(q - solved[0])
-            if solved[3] < REFINE_CONVERGED:
+            if solved[3] < REFINE_CONVERGED or (
+                    enough is not None and self.verifier.verify(frames, q).confidence >= enough):
                 break
         return q
 
