@@ -55,6 +55,21 @@ def _edge_faces() -> np.ndarray:
 _EDGE_FACES = _edge_faces()
 
 
+def _edge_turn(edge: int, face: int) -> float:
+    """+1 when `face` (one of the edge's two), seen from outside the box, lies to the left of
+    the edge's direction a -> b; -1 when to the right."""
+    a, b = _EDGES[edge]
+    other = _EDGE_FACES[edge][1] if _EDGE_FACES[edge][0] == face else _EDGE_FACES[edge][0]
+    outward, inward = np.zeros(3), np.zeros(3)
+    outward[face // 2] = 1.0 if face % 2 else -1.0  # face 2 k + (s > 0) is x_k = s
+    inward[other // 2] = -1.0 if other % 2 else 1.0  # across the face, away from the other one
+    return float(np.sign(np.cross(BOX_CORNERS[b] - BOX_CORNERS[a], inward) @ outward))
+
+
+_PERPENDICULAR = np.array([[0.0, 1.0], [-1.0, 0.0]])
+"""A unit direction (x, y) times this is its unit normal (-y, x)."""
+
+
 @dataclass(frozen=True)
 class VerifyConfig:
     """Settings of the verification (pixels and grey levels)."""
@@ -156,40 +171,50 @@ class Verifier:
         self._tip_angles = np.asarray(c.tip_angles, dtype=float)
         self._offsets = np.arange(-c.reach, c.reach + 1, dtype=float)
         self._offsets_out = np.append(self._offsets, c.outside_offset)
-        self._palm_corners = model.palm_box
-        # Every outline sample is a fixed linear combination of per-frame basis points: for each
-        # link its axis start and end, radius x normal and radius x direction (pixels), then
-        # the palm box's projected corners. Precomputed once, one matrix product per frame.
+        # The palm box's corners, homogeneous (8, 4): world points in one product with the
+        # palm's pose.
+        self._palm_corners = np.hstack([model.palm_box, np.ones((8, 1))])
+        # Every outline sample is a fixed linear combination of per-frame basis rows: the
+        # projected points (each link's axis start and end, then the palm box's corners), then
+        # each link's radius x unit normal, then its radius x unit direction (pixels).
+        # Precomputed once, one matrix product per frame.
         L, k_edge = n_links, c.palm_edge_samples
-        rows, nrm_rows, bins, distal = [], [], [], []
+        m = 2 * L + 8
+        self._n_points = m
+        rows, nrm_rows, bins, distal, sample_link = [], [], [], [], []
         is_tip_link = np.zeros(n_links, bool)
         is_tip_link[model.tip_link] = True
+        # The links' normals are combinations of their unit frames (`outline`'s `frame`: unit
+        # normals, then unit directions).
+        n_segments = L + len(_EDGES)
         for i in range(L):
             for sign in (1.0, -1.0):
                 for f in self._fractions:
-                    w = np.zeros(4 * L + 8)
-                    w[4 * i: 4 * i + 3] = (1 - f, f, sign)
+                    w = np.zeros(m + 2 * L)
+                    w[2 * i], w[2 * i + 1], w[m + i] = 1 - f, f, sign
                     wn = np.zeros(2 * L)
-                    wn[2 * i] = sign
+                    wn[i] = sign
                     rows.append(w)
                     nrm_rows.append(wn)
                     bins.append(model.link_chain[i])
                     distal.append(n_chains + 1 + model.link_chain[i] if is_tip_link[i] else -1)
+                    sample_link.append(i)
         for ch, i in enumerate(model.tip_link):
             for a in self._tip_angles:
-                w = np.zeros(4 * L + 8)
-                w[4 * i + 1], w[4 * i + 2], w[4 * i + 3] = 1.0, np.sin(a), np.cos(a)
+                w = np.zeros(m + 2 * L)
+                w[2 * i + 1], w[m + i], w[m + L + i] = 1.0, np.sin(a), np.cos(a)
                 wn = np.zeros(2 * L)
-                wn[2 * i], wn[2 * i + 1] = np.sin(a), np.cos(a)
+                wn[i], wn[L + i] = np.sin(a), np.cos(a)
                 rows.append(w)
                 nrm_rows.append(wn)
                 bins.append(ch)
                 distal.append(n_chains + 1 + ch)
+                sample_link.append(i)
         self._n_link_samples = len(rows)
         for a, b in _EDGES:
             for t in (np.arange(k_edge) + 0.5) / k_edge:
-                w = np.zeros(4 * L + 8)
-                w[4 * L + a], w[4 * L + b] = 1 - t, t
+                w = np.zeros(m + 2 * L)
+                w[2 * L + a], w[2 * L + b] = 1 - t, t
                 rows.append(w)
                 bins.append(n_chains)
                 distal.append(-1)
@@ -197,22 +222,17 @@ class Verifier:
         self._normal_weights = np.array(nrm_rows)
         self._bins = np.array(bins)
         self._distal = np.array(distal)
-        sample_link = np.array([int(np.flatnonzero(w[: 4 * L])[0]) // 4 for w in rows[: self._n_link_samples]])
-        # The palm's edges are segments like the links' axes (their unit normals come from the
-        # same few operations): the end points of every link, then of every box edge, picked
-        # from the projected points; and the edges' midpoints relative to the box's centre in
-        # the image, which side of an edge is outwards.
-        self._segment_ends = np.concatenate([np.arange(2 * L), 2 * L + _EDGES.ravel()])
-        to_mid = np.full((len(_EDGES), 8), -1.0 / 8)
-        to_mid[np.arange(len(_EDGES)), _EDGES[:, 0]] += 0.5
-        to_mid[np.arange(len(_EDGES)), _EDGES[:, 1]] += 0.5
-        self._to_mid = to_mid
+        # Segments (each link's axis, then each box edge) as differences of projected points.
+        segment_ends = np.concatenate([np.arange(2 * L), 2 * L + _EDGES.ravel()]).reshape(-1, 2)
+        self._segment_difference = np.zeros((n_segments, m))
+        self._segment_difference[np.arange(n_segments), segment_ends[:, 0]] = -1.0
+        self._segment_difference[np.arange(n_segments), segment_ends[:, 1]] = 1.0
         self._edge_of_sample = np.repeat(np.arange(len(_EDGES)), k_edge)
         # Samples are judged visible by looking up the point just outside the outline in a
         # mask of the predicted silhouette, padded: the pad and an inner border as wide as the
         # profile's reach count as "not background", so samples off the image drop out too.
         self._pad = int(np.ceil(c.reach + c.outside_offset)) + 2
-        self._sample_link = sample_link
+        self._sample_link = np.array(sample_link)
         # Tally bins of every sample (its part), then again (its finger's distal part; the palm's
         # samples go to a spare bin that is dropped).
         n_bins = 2 * n_chains + 1
@@ -231,110 +251,139 @@ class Verifier:
         # Per case of the faces turned to the camera (each axis: none, + or - face; case
         # 9 a_x + 3 a_y + a_z), which palm samples lie on a silhouette edge.
         self._palm_half = np.asarray(model.palm_half_extents, dtype=float)
+        # Outwards from a silhouette edge, in the image, is away from its face turned to the
+        # camera, which (seen from outside, as the camera sees it) lies to one side of the edge's
+        # direction: tabled per case too, as the sign of the edge's normal (-dy, dx) of its
+        # direction (dx, dy), for a camera that does not mirror the image (`_camera_constants`).
         self._silhouette = np.zeros((27, len(self._edge_of_sample)), bool)
+        self._outwards = np.ones((27, len(_EDGES)))
         for case in range(27):
             axes = (case // 9, case // 3 % 3, case % 3)
             facing = np.array([axes[k] == (1 if s > 0 else 2) for k in range(3) for s in (-1, 1)])
-            self._silhouette[case] = (facing[_EDGE_FACES[:, 0]] != facing[_EDGE_FACES[:, 1]])[self._edge_of_sample]
+            on_silhouette = facing[_EDGE_FACES[:, 0]] != facing[_EDGE_FACES[:, 1]]
+            self._silhouette[case] = on_silhouette[self._edge_of_sample]
+            for e in np.flatnonzero(on_silhouette):
+                front = _EDGE_FACES[e][0] if facing[_EDGE_FACES[e][0]] else _EDGE_FACES[e][1]
+                # The face to the left of (dx, dy) in the image, v downwards, lies at -(-dy, dx).
+                self._outwards[case, e] = _edge_turn(e, front)
+        self._points = np.empty((m, 3))  # world points of a state, shared by the cameras
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
 
     def _camera_constants(self, cam: Camera) -> dict:
         pad, border = self._pad, self.config.reach + 1
-        template = np.ones(((cam.height + 2 * pad + 1) // 2, (cam.width + 2 * pad + 1) // 2), np.uint8)
+        mask = np.ones(((cam.height + 2 * pad + 1) // 2, (cam.width + 2 * pad + 1) // 2), np.uint8)
         lo, hi_v, hi_u = (pad + border + 1) // 2, (pad + cam.height - border) // 2, (pad + cam.width - border) // 2
-        template[lo:hi_v, lo:hi_u] = 0
-        return {"R": cam.cam_from_world[:3, :3].T.copy(), "t": cam.cam_from_world[:3, 3].copy(),
-                "alpha": np.array([cam.alpha_u, cam.alpha_v]), "centre": np.array([cam.u0, cam.v0]),
+        # The projection as one affine map of world points to (u z, v z, z), z the depth
+        # (orthographic: to (u, v, 1)), so the pixels are one division.
+        rotation, translation = cam.cam_from_world[:3, :3].T, cam.cam_from_world[:3, 3]
+        if cam.is_perspective:
+            intrinsics = np.array([[cam.alpha_u, 0.0, cam.u0], [0.0, cam.alpha_v, cam.v0], [0.0, 0.0, 1.0]])
+            offset = np.zeros(3)
+        else:
+            intrinsics = np.diag([cam.alpha_u, cam.alpha_v, 0.0])
+            offset = np.array([cam.u0, cam.v0, 1.0])
+        n_links, n = self.model.n_links, len(self._weights)
+        # A camera that mirrors the image (one negative scale, or a reflection) turns every side.
+        mirrors = cam.alpha_u * cam.alpha_v * np.linalg.det(cam.cam_from_world[:3, :3]) < 0
+        return {"outwards": -self._outwards if mirrors else self._outwards,
+                "project": rotation @ intrinsics.T, "offset": translation @ intrinsics.T + offset,
+                # A link's radius in pixels: this times the sum of its ends' inverse depths.
+                "radius": self.model.link_radius * (0.5 * cam.alpha_u),
                 "eye": cam.world_from_cam[:3, 3].copy(), "view": cam.cam_from_world[2, :3].copy(),
-                "template": template, "mask": template.copy(),
-                # Whole-pixel lookups in the mask (u, v) and buffers refilled every frame.
-                "last_pixel": np.array([template.shape[1] - 1, template.shape[0] - 1], float),
-                "strides": np.array([1, template.shape[1]], np.int64),
+                # The silhouette mask: the pad and border stay 1; drawing writes only 1s, so each
+                # frame clears the inside alone (a copy of the whole mask costs more).
+                "mask": mask, "inside": (slice(lo, hi_v), slice(lo, hi_u)),
                 "limit": self._palm_half.tolist() if cam.is_perspective else [0.0] * 3,
                 "palm_centre": self.model.palm_center.tolist() if cam.is_perspective else [0.0] * 3,
-                "points": np.empty((2 * self.model.n_links + 8, 3)), "basis": np.empty((4 * self.model.n_links + 8, 2)),
-                "frame": np.empty((self.model.n_links + len(_EDGES), 2, 2)),
-                "normals": np.empty((len(self._weights), 2))}
+                # Buffers refilled every frame.
+                "basis": np.empty((self._n_points + 2 * n_links, 2)),
+                "frame": np.empty((2, n_links + len(_EDGES), 2)),
+                "normals": np.empty((n, 2)), "half": np.empty((self._n_points, 2), np.int32),
+                "lookup": np.empty((1, n, 2), np.float32)}
 
     # ------------------------------------------------------------------ geometry
+    def _world_points(self, pose: HandPose) -> np.ndarray:
+        """Each link's axis start and end, then the palm box's corners, in the world (m, 3)."""
+        n_links, points = self.model.n_links, self._points
+        points[: 2 * n_links] = self.model.link_segments(pose).reshape(-1, 3)
+        np.matmul(self._palm_corners, pose.world_from_palm[:3].T, out=points[2 * n_links:])
+        return points
+
     def outline(self, pose: HandPose, camera: int) -> tuple[np.ndarray, np.ndarray]:
         """Outline samples of a posed hand (`pose` of a state as `HandModel.clip` makes it) in
         camera number `camera`: positions (2 reach + 2, n, 2) along each sample's outward
         normal, at offsets -reach .. reach pixels (row `reach`: the outline point itself) and
         last `outside_offset`; and which samples the image can show (n,). Sample i is tallied
-        in bins `_tally[i]` and `_tally[n + i]` (its part, its finger's distal part).
+        in bins `_tally[i]` and `_tally[n + i]` (its part, its finger's distal part)."""
+        return self._outline(pose, self._world_points(pose), camera)
 
-        A frame costs a few dozen numpy calls on ~200 samples, so each is written to keep
-        their number small (buffers filled in place, no concatenation)."""
+    def _outline(self, pose: HandPose, points: np.ndarray, camera: int) -> tuple[np.ndarray, np.ndarray]:
+        """`outline` from the pose's world points (`_world_points`).
+
+        A frame costs a few dozen numpy calls on ~200 samples, and their number, not their
+        arithmetic, is the cost: each step is written to keep it small (buffers filled in
+        place, products with precomputed weights instead of gathers and copies)."""
         model, cam, k = self.model, self.cameras[camera], self._cams[camera]
-        n_links, n_link = model.n_links, self._n_link_samples
+        n_links, n_link, m = model.n_links, self._n_link_samples, self._n_points
+        image = points @ k["project"]
+        image += k["offset"]
+        depth = image[:, 2]
+        if not depth.min() > 1e-3:  # part of the hand behind the camera: not verified there
+            return np.zeros((len(self._offsets_out), len(self._weights), 2)), np.zeros(len(self._weights), bool)
+        basis = k["basis"]
+        uv = basis[:m]
+        np.divide(image[:, :2], image[:, 2:], out=uv)
+        inverse = 1.0 / depth
+        radius = k["radius"] * (inverse[0: 2 * n_links: 2] + inverse[1: 2 * n_links: 2])
         rot, trans = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
-        points = k["points"]
-        points[: 2 * n_links] = model.link_segments(pose).reshape(-1, 3)
-        np.matmul(self._palm_corners, rot.T, out=points[2 * n_links:])
-        points[2 * n_links:] += trans
-        in_cam = points @ k["R"]
-        in_cam += k["t"]
         if cam.is_perspective:
-            depth = in_cam[:, 2]
-            if not depth.min() > 1e-3:  # part of the hand behind the camera: not verified there
-                return np.zeros((len(self._offsets_out), len(self._weights), 2)), np.zeros(len(self._weights), bool)
-            inv = 1.0 / depth
-            uv = in_cam[:, :2] * (inv[:, None] * k["alpha"]) + k["centre"]
-            radius = model.link_radius * (0.5 * cam.alpha_u) * (inv[0: 2 * n_links: 2] + inv[1: 2 * n_links: 2])
             # Palm face k = s is turned to the camera when the eye, in the palm's frame, lies
             # beyond that face's plane: s (eye - centre)_k > half extent_k.
             eye = ((k["eye"] - trans) @ rot).tolist()
         else:
-            uv = in_cam[:, :2] * k["alpha"] + k["centre"]
-            radius = model.link_radius * cam.alpha_u
             # Face k = s is turned to the camera when s (view direction)_k < 0 in the palm's frame.
             eye = (-(k["view"] @ rot)).tolist()
-        basis = k["basis"]
-        per_link = basis[: 4 * n_links].reshape(n_links, 4, 2)
-        ends = uv[self._segment_ends].reshape(-1, 2, 2)  # links, then palm box edges
-        per_link[:, :2] = ends[:n_links]
-        axis = ends[:, 1] - ends[:, 0]
-        length = np.sqrt((axis**2).sum(axis=1))
-        frame = k["frame"]  # per segment: unit normal, unit direction
-        np.divide(axis, np.maximum(length, 1e-9)[:, None], out=frame[:, 1])
-        frame[:, 0, 0], frame[:, 0, 1] = -frame[:, 1, 1], frame[:, 1, 0]
-        np.multiply(radius[:, None, None], frame[:n_links], out=per_link[:, 2:])
-        corners = uv[2 * n_links:]
-        basis[4 * n_links:] = corners
+        frame = k["frame"]  # per segment (links, then box edges): unit normal; unit direction
+        axis = self._segment_difference @ uv
+        length = np.hypot(axis[:, 0], axis[:, 1])
+        np.divide(axis, np.maximum(length, 1e-9)[:, None], out=frame[1])
+        np.matmul(frame[1], _PERPENDICULAR, out=frame[0])
+        np.multiply(radius[None, :, None], frame[:, :n_links], out=basis[m:].reshape(2, n_links, 2))
         pts = self._weights @ basis
-        nrm = k["normals"]
-        np.matmul(self._normal_weights, frame[:n_links].reshape(-1, 2), out=nrm[:n_link])
         # Palm: the box edges between a face turned to the camera and one turned away; normals
-        # point away from the box's centre in the image. Each axis of the box has one face
+        # point away from the face turned to the camera. Each axis of the box has one face
         # turned to the camera (the + or - one) or none; the 27 cases' silhouettes are tabled.
         view_case = 0
         for e, centre, limit in zip(eye, k["palm_centre"], k["limit"], strict=True):  # 3 floats: Python's
             view_case = 3 * view_case + (1 if e - centre > limit else 2 if centre - e > limit else 0)
-        edge_normal = frame[n_links:, 0]
-        outwards = np.where((self._to_mid @ corners * edge_normal).sum(axis=1) > 0, 1.0, -1.0)
-        np.multiply(edge_normal[:, None, :], outwards[:, None, None], out=nrm[n_link:].reshape(len(_EDGES), -1, 2))
+        nrm = k["normals"]
+        np.matmul(self._normal_weights, frame[:, :n_links].reshape(-1, 2), out=nrm[:n_link])
+        np.multiply(frame[0, n_links:, None, :], k["outwards"][view_case][:, None, None],
+                    out=nrm[n_link:].reshape(len(_EDGES), -1, 2))
         # Visible where the point just outside is predicted background and in the image: looked
         # up in the predicted silhouette drawn at half resolution (cheap, and fine enough
         # `outside_offset` pixels out).
-        mask, pad = k["mask"], self._pad
-        np.copyto(mask, k["template"])
-        half = uv + pad  # half scale, 3 fractional bits (cv2 `shift`)
-        half *= 4
-        half = np.rint(half, out=half).astype(np.int32)
-        cv2.polylines(mask, list(half[: 2 * n_links].reshape(n_links, 2, 2)), False, 1,
+        mask, pad, half = k["mask"], self._pad, k["half"]
+        mask[k["inside"]] = 0
+        scaled = uv + pad  # half scale, 3 fractional bits (cv2 `shift`)
+        scaled *= 4
+        np.rint(scaled, out=half, casting="unsafe")
+        cv2.polylines(mask, half[: 2 * n_links].reshape(n_links, 2, 2), False, 1,
                       max(1, round(float(radius.sum()) / n_links)), cv2.LINE_8, 3)
         # The box's silhouette: the convex hull of its projected corners (one convex fill).
         cv2.fillConvexPoly(mask, cv2.convexHull(half[2 * n_links:]), 1, cv2.LINE_8, 3)
         coords = self._offsets_out[:, None, None] * nrm  # profile positions, then outside points
         coords += pts
-        out = coords[-1] + pad
-        out *= 0.5
-        out += 0.5
-        np.minimum(out, k["last_pixel"], out=out)  # clipped to the mask, as `mode="clip"` would
-        np.maximum(out, 0.0, out=out)
-        ok = mask.ravel()[out.astype(np.int64) @ k["strides"]] == 0
-        ok[:n_link] &= (length > 1.0)[self._sample_link]
+        # The nearest mask pixel (whole pixels, so the float32 map rounds nothing), the border
+        # replicated: clipped to the pad, which is not background.
+        lookup = k["lookup"]
+        nearest = coords[-1] + pad
+        nearest *= 0.5
+        nearest += 0.5
+        np.floor(nearest, out=lookup[0])
+        ok = cv2.remap(mask, lookup, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)[0] == 0
+        if not length[:n_links].min() > 1.0:  # a link seen end-on has no outline
+            ok[:n_link] &= (length > 1.0)[self._sample_link]
         ok[n_link:] &= self._silhouette[view_case]
         return coords, ok
 
@@ -343,11 +392,12 @@ class Verifier:
         """The evidence for state q in validated grey images (one per camera)."""
         c = self.config
         pose = self.model.forward(q)
+        points = self._world_points(pose)
         n_chains, n = self._n_chains, len(self._weights)
         counts = np.zeros((2, self._tally_matrix.shape[1]))  # per bin: visible, supported samples
         evidence = np.empty((2, n))
         for camera, image in enumerate(frames):
-            coords, shown = self.outline(pose, camera)
+            coords, shown = self._outline(pose, points, camera)
             if not shown.any():
                 continue
             prof = sample(image, coords[:-1])
