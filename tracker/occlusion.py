@@ -107,6 +107,13 @@ class OcclusionMap:
         assert self.palm is not None
         return _polygon_edges(self.palm)
 
+    @cached_property
+    def _is_palm_link(self) -> np.ndarray:
+        """Bool (n_links,): which links are in `palm_links` (a lookup by row owner)."""
+        table = np.zeros(len(self.radius), dtype=bool)
+        table[self.palm_links] = True
+        return table
+
     @property
     def masks(self) -> bool:
         """Some samples may be masked: links overlap, or the palm masks the proximal links."""
@@ -145,7 +152,7 @@ class OcclusionMap:
         owner = np.asarray(owner)
         band = self.config.edge_band
         if self.palm is not None and len(self.palm_links):  # rows of proximal links: near the palm
-            near_palm = np.flatnonzero((owner[:, None] == self.palm_links).any(axis=1))
+            near_palm = np.flatnonzero(self._is_palm_link[owner])
             if len(near_palm):
                 out[near_palm] = _line_within(points[near_palm, 0], points[near_palm, -1], points.shape[1],
                                               self._palm_edges, band)
@@ -221,8 +228,11 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     palm, palm_links = None, _proximal_links(model)
     if config.palm and palm_corners is not None:
         in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
-        if not cam.is_perspective or (in_cam[:, 2] > 1e-3).all():
-            corners = cam.project_camera_points(in_cam).astype(np.float32)
+        depth = in_cam[:, 2:3]
+        if not cam.is_perspective or depth.min() > 1e-3:
+            # `Camera.project_camera_points`, the same arithmetic, without its checks.
+            ideal = in_cam[:, :2] * (1.0 / depth) if cam.is_perspective else in_cam[:, :2]
+            corners = (ideal * (cam.alpha_u, cam.alpha_v) + (cam.u0, cam.v0)).astype(np.float32)
             palm = cv2.convexHull(corners)[:, 0, :].astype(float)
     # Bounding boxes first (all pairs at once), then the segment distances of the pairs
     # whose boxes meet.
@@ -276,7 +286,7 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
 def _polygon_edges(polygon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The outward unit normals (c, 2) and offsets (c,) of the edge lines of a convex polygon
     (c, 2) (its vertices in order): a point p lies normal · p - offset beyond each line."""
-    after = np.roll(polygon, -1, axis=0)
+    after = np.concatenate((polygon[1:], polygon[:1]))
     edge = after - polygon
     area2 = (polygon[:, 0] * after[:, 1] - after[:, 0] * polygon[:, 1]).sum()
     normal = edge[:, ::-1] * (np.array([1.0, -1.0]) if area2 > 0 else np.array([-1.0, 1.0]))  # outward
@@ -296,12 +306,8 @@ def _line_within(first: np.ndarray, last: np.ndarray, q: int, edges: tuple[np.nd
     # = a + u b <= 0 for every edge.
     a = first @ normal.T - (offset + band)  # (r, c)
     b = (last - first) @ normal.T
-    bound = -a / np.where(b == 0, 1.0, b)
-    parallel = np.where(a > 0, np.inf, -np.inf)  # an edge line parallel to the row: all or none
-    lo = np.where(b < 0, bound, np.where(b == 0, parallel, -np.inf)).max(axis=1)
-    hi = np.where(b > 0, bound, np.inf).min(axis=1)
     u = np.arange(q) / max(q - 1, 1)
-    return (u >= lo[:, None]) & (u <= hi[:, None])
+    return (a[:, :, None] + b[:, :, None] * u <= 0).all(axis=1)
 
 
 def _segment_distance_2d(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
