@@ -172,8 +172,10 @@ class Verifier:
         self._offsets = np.arange(-c.reach, c.reach + 1, dtype=float)
         self._offsets_out = np.append(self._offsets, c.outside_offset)
         # The palm box's corners, homogeneous (8, 4): world points in one product with the
-        # palm's pose.
+        # palm's pose; and which frame origins (chain, frame) are each link's axis ends.
         self._palm_corners = np.hstack([model.palm_box, np.ones((8, 1))])
+        self._end_chain = np.repeat(model.link_chain, 2)
+        self._end_frame = np.stack([model.link_frame - 1, model.link_frame], axis=1).ravel()
         # Every outline sample is a fixed linear combination of per-frame basis rows: the
         # projected points (each link's axis start and end, then the palm box's corners), then
         # each link's radius x unit normal, then its radius x unit direction (pixels).
@@ -184,15 +186,15 @@ class Verifier:
         rows, nrm_rows, bins, distal, sample_link = [], [], [], [], []
         is_tip_link = np.zeros(n_links, bool)
         is_tip_link[model.tip_link] = True
-        # The links' normals are combinations of their unit frames (`outline`'s `frame`: unit
-        # normals, then unit directions).
+        # The links' normals are combinations of the segments' unit frames (`outline`'s `frame`:
+        # unit normals, then unit directions, of the links and then the palm box's edges).
         n_segments = L + len(_EDGES)
         for i in range(L):
             for sign in (1.0, -1.0):
                 for f in self._fractions:
                     w = np.zeros(m + 2 * L)
                     w[2 * i], w[2 * i + 1], w[m + i] = 1 - f, f, sign
-                    wn = np.zeros(2 * L)
+                    wn = np.zeros(2 * n_segments)
                     wn[i] = sign
                     rows.append(w)
                     nrm_rows.append(wn)
@@ -203,8 +205,8 @@ class Verifier:
             for a in self._tip_angles:
                 w = np.zeros(m + 2 * L)
                 w[2 * i + 1], w[m + i], w[m + L + i] = 1.0, np.sin(a), np.cos(a)
-                wn = np.zeros(2 * L)
-                wn[i], wn[L + i] = np.sin(a), np.cos(a)
+                wn = np.zeros(2 * n_segments)
+                wn[i], wn[n_segments + i] = np.sin(a), np.cos(a)
                 rows.append(w)
                 nrm_rows.append(wn)
                 bins.append(ch)
@@ -266,15 +268,16 @@ class Verifier:
                 front = _EDGE_FACES[e][0] if facing[_EDGE_FACES[e][0]] else _EDGE_FACES[e][1]
                 # The face to the left of (dx, dy) in the image, v downwards, lies at -(-dy, dx).
                 self._outwards[case, e] = _edge_turn(e, front)
-        self._points = np.empty((m, 3))  # world points of a state, shared by the cameras
+        self._points = np.empty((m, 4))  # homogeneous world points of a state, shared by the cameras
+        self._evidence = np.empty((2, len(self._weights)))  # per sample: visible, supported
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
 
     def _camera_constants(self, cam: Camera) -> dict:
         pad, border = self._pad, self.config.reach + 1
         mask = np.ones(((cam.height + 2 * pad + 1) // 2, (cam.width + 2 * pad + 1) // 2), np.uint8)
         lo, hi_v, hi_u = (pad + border + 1) // 2, (pad + cam.height - border) // 2, (pad + cam.width - border) // 2
-        # The projection as one affine map of world points to (u z, v z, z), z the depth
-        # (orthographic: to (u, v, 1)), so the pixels are one division.
+        # The projection as one product of homogeneous world points with a (4, 3) matrix, to
+        # (u z, v z, z), z the depth (orthographic: to (u, v, 1)), so the pixels are one division.
         rotation, translation = cam.cam_from_world[:3, :3].T, cam.cam_from_world[:3, 3]
         if cam.is_perspective:
             intrinsics = np.array([[cam.alpha_u, 0.0, cam.u0], [0.0, cam.alpha_v, cam.v0], [0.0, 0.0, 1.0]])
@@ -286,7 +289,7 @@ class Verifier:
         # A camera that mirrors the image (one negative scale, or a reflection) turns every side.
         mirrors = cam.alpha_u * cam.alpha_v * np.linalg.det(cam.cam_from_world[:3, :3]) < 0
         return {"outwards": -self._outwards if mirrors else self._outwards,
-                "project": rotation @ intrinsics.T, "offset": translation @ intrinsics.T + offset,
+                "project": np.vstack([rotation @ intrinsics.T, translation @ intrinsics.T + offset]),
                 # A link's radius in pixels: this times the sum of its ends' inverse depths.
                 "radius": self.model.link_radius * (0.5 * cam.alpha_u),
                 "eye": cam.world_from_cam[:3, 3].copy(), "view": cam.cam_from_world[2, :3].copy(),
@@ -303,10 +306,11 @@ class Verifier:
 
     # ------------------------------------------------------------------ geometry
     def _world_points(self, pose: HandPose) -> np.ndarray:
-        """Each link's axis start and end, then the palm box's corners, in the world (m, 3)."""
+        """Each link's axis start and end (its frames' origins, as `HandModel.link_segments`),
+        then the palm box's corners, in the world, homogeneous (m, 4)."""
         n_links, points = self.model.n_links, self._points
-        points[: 2 * n_links] = self.model.link_segments(pose).reshape(-1, 3)
-        np.matmul(self._palm_corners, pose.world_from_palm[:3].T, out=points[2 * n_links:])
+        points[: 2 * n_links] = pose.frames[self._end_chain, self._end_frame, :, 3]
+        np.matmul(self._palm_corners, pose.world_from_palm.T, out=points[2 * n_links:])
         return points
 
     def outline(self, pose: HandPose, camera: int) -> tuple[np.ndarray, np.ndarray]:
@@ -326,7 +330,6 @@ class Verifier:
         model, cam, k = self.model, self.cameras[camera], self._cams[camera]
         n_links, n_link, m = model.n_links, self._n_link_samples, self._n_points
         image = points @ k["project"]
-        image += k["offset"]
         depth = image[:, 2]
         if not depth.min() > 1e-3:  # part of the hand behind the camera: not verified there
             return np.zeros((len(self._offsets_out), len(self._weights), 2)), np.zeros(len(self._weights), bool)
@@ -357,7 +360,7 @@ class Verifier:
         for e, centre, limit in zip(eye, k["palm_centre"], k["limit"], strict=True):  # 3 floats: Python's
             view_case = 3 * view_case + (1 if e - centre > limit else 2 if centre - e > limit else 0)
         nrm = k["normals"]
-        np.matmul(self._normal_weights, frame[:, :n_links].reshape(-1, 2), out=nrm[:n_link])
+        np.matmul(self._normal_weights, frame.reshape(-1, 2), out=nrm[:n_link])
         np.multiply(frame[0, n_links:, None, :], k["outwards"][view_case][:, None, None],
                     out=nrm[n_link:].reshape(len(_EDGES), -1, 2))
         # Visible where the point just outside is predicted background and in the image: looked
@@ -377,10 +380,8 @@ class Verifier:
         # The nearest mask pixel (whole pixels, so the float32 map rounds nothing), the border
         # replicated: clipped to the pad, which is not background.
         lookup = k["lookup"]
-        nearest = coords[-1] + pad
-        nearest *= 0.5
-        nearest += 0.5
-        np.floor(nearest, out=lookup[0])
+        nearest = coords[-1] + (pad + 1)
+        np.floor_divide(nearest, 2.0, out=lookup[0])  # floor((x + pad) / 2 + 1 / 2)
         ok = cv2.remap(mask, lookup, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)[0] == 0
         if not length[:n_links].min() > 1.0:  # a link seen end-on has no outline
             ok[:n_link] &= (length > 1.0)[self._sample_link]
@@ -394,8 +395,8 @@ class Verifier:
         pose = self.model.forward(q)
         points = self._world_points(pose)
         n_chains, n = self._n_chains, len(self._weights)
-        counts = np.zeros((2, self._tally_matrix.shape[1]))  # per bin: visible, supported samples
-        evidence = np.empty((2, n))
+        counts = None  # per bin: visible, supported samples
+        evidence = self._evidence
         for camera, image in enumerate(frames):
             coords, shown = self._outline(pose, points, camera)
             if not shown.any():
@@ -415,7 +416,10 @@ class Verifier:
             np.greater_equal(strength.ravel()[best], 2.0 * threshold, out=evidence[1])
             evidence[1] *= self._near_flat[best]
             evidence[1] *= evidence[0]
-            counts += evidence @ self._tally_matrix
+            tally = evidence @ self._tally_matrix
+            counts = tally if counts is None else counts + tally
+        if counts is None:  # no camera shows any of the outline
+            counts = np.zeros((2, self._tally_matrix.shape[1]))
         # Per finger: a handful of numbers, cheaper as Python floats than as numpy calls.
         visible, supported = counts.tolist()
         ratio = [s / v if v > 0 else 0.0 for s, v in zip(supported, visible, strict=True)]
