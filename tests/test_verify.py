@@ -1,0 +1,47 @@
+"""The verification's outline geometry (`tracker.verify`): the palm box's silhouette samples,
+whose outward side is tabled per case of faces turned to the camera, face away from the box in
+the image for perspective, orthographic and mirrored cameras alike."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import digiteyes_env
+from tracker import Camera, Verifier
+
+
+def _orthographic(cam: Camera) -> Camera:
+    distance = float(np.linalg.norm(cam.cam_from_world[:3, 3]))  # pixels per metre at the hand
+    return dataclasses.replace(cam, projection="orthographic", alpha_u=cam.alpha_u / distance,
+                               alpha_v=cam.alpha_v / distance)
+
+
+def _mirrored(cam: Camera) -> Camera:
+    return dataclasses.replace(cam, alpha_u=-cam.alpha_u, u0=cam.width - 1 - cam.u0)
+
+
+@pytest.mark.parametrize("rig_name", ["mouse", "full-stereo"])
+@pytest.mark.parametrize("variant", [lambda cam: cam, _orthographic, _mirrored],
+                         ids=["as is", "orthographic", "mirrored"])
+def test_palm_silhouette_normals_point_away_from_the_box(rig_name: str, variant) -> None:
+    rig = digiteyes_env.rig(rig_name, seed=0)
+    model, cameras = rig.model, [variant(cam) for cam in rig.cameras]
+    rig.close()
+    verifier = Verifier(model, cameras, rig.tracker_config.verify)
+    reach, first_palm = verifier.config.reach, verifier._n_link_samples
+    rng = np.random.default_rng(0)
+    outward, checked = 0, 0
+    for _ in range(30):
+        pose = model.forward(model.sample_state(rng, margin=0.0))
+        for i, cam in enumerate(cameras):
+            coords, shown = verifier.outline(pose, i)
+            centre = cam.project(model.palm_corners(pose)).mean(axis=0)  # inside the box's convex outline
+            on = coords[reach, first_palm:][shown[first_palm:]]
+            step = coords[reach + 1, first_palm:][shown[first_palm:]] - on  # one pixel along the profile
+            outward += int((((on - centre) * step).sum(axis=1) > 0).sum())
+            checked += len(on)
+    assert checked >= 200  # the palm's outline was seen
+    assert outward == checked
