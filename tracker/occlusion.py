@@ -33,8 +33,8 @@ Cost: candidate pairs are culled by their image bounding boxes (all pairs of a c
 broadcast test), then by the distance between their projected axes; only the few
 overlapping pairs are ordered in 3D. The masks of a frame's link and tip profiles are one
 pass (`OcclusionMap.row_masks`) over the rows of the links in an overlapping pair and of
-the proximal links; along a proximal row each palm edge's signed distance is affine, two dot
-products per row and edge (so a frame without overlaps pays little for the palm's mask).
+the proximal links; a proximal row meets the palm's polygon in one interval of its line,
+one bound per polygon edge (so a frame without overlaps pays little for the palm's mask).
 """
 
 from __future__ import annotations
@@ -145,8 +145,8 @@ class OcclusionMap:
         distances from their own link's axis where the caller knows them (the link
         detector's normals start on the axis: their offsets), NaN rows where not; only read
         when links overlap. Each row is evenly spaced samples of a straight line (the
-        detectors' profiles), so a proximal row's distances from the palm's edge lines are
-        affine along it (`_line_within`)."""
+        detectors' profiles), so a proximal row meets the palm's dilated polygon in one
+        interval of it (`_line_within`)."""
         out = np.zeros(points.shape[:2], dtype=bool)
         crowded = np.zeros(len(points), dtype=bool)
         owner = np.asarray(owner)
@@ -299,17 +299,21 @@ def _line_within(first: np.ndarray, last: np.ndarray, q: int, edges: tuple[np.nd
     """Bool (r, q): which of q evenly spaced samples of each straight row from `first` to
     `last` (r, 2) (the detectors' profiles) lie within `band` of a convex polygon of `edges`
     (`_polygon_edges`): beyond none of its edge lines by more than `band` (the polygon dilated
-    by `band` with mitred corners). Along a straight row each edge line's signed distance is
-    affine in the sample's parameter, so each sample costs one multiply-add per edge (two dot
-    products per row), not a point-to-polygon distance; in one broadcast, which for the ~25
-    proximal rows of a frame is cheaper than solving each row's interval."""
+    by `band` with mitred corners). A line meets that polygon in one interval of its parameter (one bound per
+    edge line), so the cost is one bound per row and edge, not one distance per point and edge."""
     normal, offset = edges
     # Along the row first + u (last - first), u = sample / (q - 1): normal . p - offset - band
-    # = a + u b <= 0 for every edge.
+    # = a + u b <= 0 for every edge. A row parallel to an edge line (b = 0) is taken as barely
+    # descending: its lower bound -a / b is then at most 0 (every sample) for a <= 0 and huge
+    # (no sample) for a > 0, as the line's own test says.
     a = first @ normal.T - (offset + band)  # (r, c)
     b = (last - first) @ normal.T
+    b[b == 0] = -1e-300
+    bound = -a / b
+    lo = np.where(b < 0, bound, -np.inf).max(axis=1)
+    hi = np.where(b > 0, bound, np.inf).min(axis=1)
     u = np.arange(q) / max(q - 1, 1)
-    return (a[:, :, None] + b[:, :, None] * u <= 0).all(axis=1)
+    return (u >= lo[:, None]) & (u <= hi[:, None])
 
 
 def _segment_distance_2d(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
