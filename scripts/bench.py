@@ -18,7 +18,7 @@ Sections:
            Targets: ideal >= 10,000 steps/s; the env adds <= 25% over the floor.
   confidence  the verification's and the global search's cost: Tracker.update on clean frames
            against the per-frame path alone (prediction + Gauss-Newton fit, the tracker as it was
-           before it verified itself), side by side on the same frames (target: <= +20%); the
+           before it verified itself), the two advanced in turn frame by frame (target: <= +20%); the
            global search in frames/s (Tracker(q0=None) on random static poses); the env's
            steps/s over the steps on which the tracker was lost and searched (target >= 20).
   study    the study engines (wall clock, every core): one small tracker study on 1 and 2
@@ -386,12 +386,22 @@ def print_env(results: dict) -> None:
 CONFIDENCE_TARGETS = {"clean_frame_cost_increase": 0.20, "env_steps_per_s_while_lost": 20.0}
 
 
-def _fit_only(trk: Tracker, images: list[list[np.ndarray]]) -> None:
-    """The per-frame path alone, as the tracker ran before it verified itself: prediction
+def _fit_and_update_side_by_side(model: HandModel, cameras: list[Camera], q0: np.ndarray,
+                                 images: list[list[np.ndarray]], config: TrackerConfig) -> tuple[float, float]:
+    """CPU seconds of the per-frame path alone and of `Tracker.update` over the same frames,
+    two trackers advanced in turn on each frame (a load spike falls on both alike). The
+    per-frame path alone is the tracker as it ran before it verified itself: prediction
     from the last two estimates and the Gauss-Newton fit (`Tracker._fit`), no verification,
     no search."""
+    fit_only, updated = Tracker(model, cameras, q0, config), Tracker(model, cameras, q0, config)
+    fit_seconds = update_seconds = 0.0
     for frame in images:
-        trk._fit(trk.check_images(frame))
+        start = clock()
+        fit_only._fit(fit_only.check_images(frame))
+        middle = clock()
+        updated.update(frame)
+        fit_seconds, update_seconds = fit_seconds + middle - start, update_seconds + clock() - middle
+    return fit_seconds, update_seconds
 
 
 def bench_confidence(seconds: float, seed: int) -> dict:
@@ -409,17 +419,12 @@ def bench_confidence(seconds: float, seed: int) -> dict:
             static = [rig.render(q) for q in poses]
         finally:
             rig.close()
-        best_fit = best_update = 0.0
-        for _ in range(5):  # interleaved, best of five: the least disturbed pass of each
-            trk = Tracker(model, cameras, truth[0], rig.tracker_config)
-            start = clock()
-            _fit_only(trk, images)
-            best_fit = max(best_fit, len(images) / (clock() - start))
-            trk = Tracker(model, cameras, truth[0], rig.tracker_config)
-            start = clock()
-            for frame in images:
-                trk.update(frame)
-            best_update = max(best_update, len(images) / (clock() - start))
+        _fit_and_update_side_by_side(model, cameras, truth[0], images[:5], rig.tracker_config)  # warm-up
+        fit_seconds = update_seconds = 0.0
+        passes, start = 0, clock()
+        while passes < 5 or clock() - start < 2 * seconds:
+            fit_more, update_more = _fit_and_update_side_by_side(model, cameras, truth[0], images, rig.tracker_config)
+            fit_seconds, update_seconds, passes = fit_seconds + fit_more, update_seconds + update_more, passes + 1
         trk = Tracker(model, cameras, None, rig.tracker_config)
         found, start = 0, clock()
         for q, frame in zip(poses, static, strict=True):
@@ -429,8 +434,9 @@ def bench_confidence(seconds: float, seed: int) -> dict:
             found += bool(trk.report.reacquired) and max(errors(model, model, estimate, q)) <= GOOD_MM
         search_fps = len(static) / (clock() - start)
         results["rigs"][name] = {
-            "fit_only_frames_per_s": best_fit, "update_frames_per_s": best_update,
-            "clean_frame_cost_increase": best_fit / best_update - 1.0,
+            "fit_only_frames_per_s": passes * len(images) / fit_seconds,
+            "update_frames_per_s": passes * len(images) / update_seconds, "passes": passes,
+            "clean_frame_cost_increase": update_seconds / fit_seconds - 1.0,
             "search_frames_per_s": search_fps, "search_found_within_2mm": found, "search_poses": len(static),
         }
     env = gym.make(ENV_ID)
