@@ -389,18 +389,23 @@ CONFIDENCE_TARGETS = {"clean_frame_cost_increase": 0.20, "env_steps_per_s_while_
 def _fit_and_update_side_by_side(model: HandModel, cameras: list[Camera], q0: np.ndarray,
                                  images: list[list[np.ndarray]], config: TrackerConfig) -> tuple[float, float]:
     """CPU seconds of the per-frame path alone and of `Tracker.update` over the same frames,
-    two trackers advanced in turn on each frame (a load spike falls on both alike). The
+    two trackers advanced in turn on each frame (a load spike falls on both alike), in
+    alternating order. The
     per-frame path alone is the tracker as it ran before it verified itself: prediction
     from the last two estimates and the Gauss-Newton fit (`Tracker._fit`), no verification,
     no search."""
     fit_only, updated = Tracker(model, cameras, q0, config), Tracker(model, cameras, q0, config)
     fit_seconds = update_seconds = 0.0
-    for frame in images:
-        start = clock()
-        fit_only._fit(fit_only.check_images(frame))
-        middle = clock()
-        updated.update(frame)
-        fit_seconds, update_seconds = fit_seconds + middle - start, update_seconds + clock() - middle
+    for i, frame in enumerate(images):
+        # Alternating which runs first: the second finds the image (and more) in the caches.
+        for path in ("fit", "update") if i % 2 == 0 else ("update", "fit"):
+            start = clock()
+            if path == "fit":
+                fit_only._fit(fit_only.check_images(frame))
+                fit_seconds += clock() - start
+            else:
+                updated.update(frame)
+                update_seconds += clock() - start
     return fit_seconds, update_seconds
 
 
