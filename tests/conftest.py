@@ -1,6 +1,16 @@
-"""Shared fixtures of the test suite: hand models, rigs (one GL context each, reused), seeds."""
+"""Shared fixtures of the test suite: hand models, rigs (one GL context each, reused), seeds;
+one thread per library in each test process."""
 
 from __future__ import annotations
+
+import os
+
+# The suite runs one test process per core (pytest-xdist, README): each computes with one
+# thread per library, as the study engine's workers do (agents.engine.WORKER_ENV, which
+# cannot be imported before numpy), so the processes do not oversubscribe the cores. Set
+# before numpy loads its BLAS and before any GL context (llvmpipe); the caller's values win.
+os.environ.update({name: os.environ.get(name, "1")
+                   for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "LP_NUM_THREADS")})
 
 import numpy as np
 import pytest
@@ -14,6 +24,8 @@ MODEL_NAMES = ("mouse", "full")
 def pytest_configure(config: pytest.Config) -> None:
     # pyproject may or may not register it; registering twice is harmless.
     config.addinivalue_line("markers", "slow: takes more than a few seconds (CI still runs it)")
+    # pytest-xdist registers it too; registered here, the suite also runs without xdist.
+    config.addinivalue_line("markers", "xdist_group(name): tests run by one process (--dist loadgroup)")
 
 
 def make_model(name: str) -> HandModel:

@@ -31,6 +31,9 @@ PLAY = ROOT / "scripts" / "play.py"
 TRAIN = ROOT / "scripts" / "train_user.py"
 XVFB_RUN = shutil.which("xvfb-run")
 needs_xvfb = pytest.mark.skipif(XVFB_RUN is None, reason="xvfb-run is not installed (apt-get install xvfb)")
+one_x_server_at_a_time = pytest.mark.xdist_group("x_display")
+"""For the tests that start an X server: one test process runs them all, since two `xvfb-run -a`
+starting at once can pick the same display number."""
 
 
 def _user_env(display: bool) -> dict[str, str]:
@@ -57,6 +60,7 @@ def _check_play_session(done: subprocess.CompletedProcess, out: Path, frames: in
 
 
 @needs_xvfb
+@one_x_server_at_a_time
 def test_play_under_an_x_display(tmp_path: Path) -> None:
     """The reported crash: BadAccess in X_GLXMakeCurrent as soon as the window and MuJoCo's EGL
     context met. The scripted demo clicks once within 20 steps."""
@@ -99,7 +103,8 @@ HUMAN_MODE = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("x_display", [pytest.param(True, marks=needs_xvfb), False], ids=["x11", "headless"])
+@pytest.mark.parametrize("x_display", [pytest.param(True, marks=[needs_xvfb, one_x_server_at_a_time]), False],
+                         ids=["x11", "headless"])
 def test_render_mode_human_shows_the_env_frame(x_display: bool) -> None:
     """render_mode="human" under X and headless: the window shows exactly the rgb_array frame,
     camera image included (MuJoCo kept rendering beside the window), and close() is clean."""

@@ -157,14 +157,13 @@ def test_field_docs_refuses_an_undocumented_field() -> None:
 def test_scripts_explain_every_option() -> None:
     proc = _run([str(EVALUATE), "--help"], 60)
     options = [w.rstrip(",") for w in proc.stdout.split() if w.startswith("--")]
-    assert len(options) > 20 and proc.returncode == 0
+    assert len(options) > 20 and proc.returncode == 0, proc.stderr
+    assert "--workers" in proc.stdout
     proc = _run([str(TRAIN), "--help"], 60)  # its parser refuses a field without a docstring (cli.field_docs)
     assert proc.returncode == 0, proc.stderr
     for flag in ("--algo", "--sensor", "--env", "--total-timesteps", "--n-envs", "--seed", "--out", "--eval-freq",
                  "--eval-episodes", "--checkpoint-freq", "--resume"):
         assert flag in proc.stdout
-    proc = _run([str(EVALUATE), "--help"], 60)
-    assert proc.returncode == 0 and "--workers" in proc.stdout, proc.stderr
 
 
 @pytest.mark.slow

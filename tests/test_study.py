@@ -27,6 +27,10 @@ ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
 HAVE_RAY = importlib.util.find_spec("ray") is not None
 
+pytestmark = pytest.mark.xdist_group("study")
+"""One test process runs this file (pytest-xdist): the reference study is made once, and one
+local Ray instance runs at a time."""
+
 SMALL = {"grid": {"mapping": ["plain", "one_euro"], "sensor": ["ideal", "tracker"], "user": ["scripted"]},
          "seeds": [0, 1], "episodes": 1, "trials_per_episode": 3}
 """A small pointing study: 2 mappings × 2 sensors × 2 seeds, the tracker ones included (its

@@ -21,6 +21,10 @@ from digiteyes_env.accuracy import (
     measure_motion,
 )
 
+pytestmark = pytest.mark.xdist_group("tracker_accuracy")
+"""One test process runs this file (pytest-xdist), so each rig's test motion is tracked once
+(`_run`'s cache) for all its bars."""
+
 
 @functools.cache
 def _run(rig_name: str) -> dict:
