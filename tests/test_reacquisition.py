@@ -3,13 +3,15 @@ after bad frames, and from no start state at all, within 2 mm within 5 frames.""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 import digiteyes_env
 from digiteyes_env import hard_cases
 from digiteyes_env.motion import respect_table
-from tracker import Tracker
+from tracker import AcquireConfig, Acquirer, Tracker, Verification
 
 WITHIN_FRAMES = 5
 """Frames allowed from the hand's return (or the first frame) to an estimate within 2 mm."""
@@ -70,3 +72,44 @@ def test_no_start_state_finds_random_static_poses(mouse_rig) -> None:
         estimates, _ = track(mouse_rig, case, None)
         found.append(max(hard_cases.errors(model, model, estimates[-1], q)) <= hard_cases.GOOD_MM)
     assert sum(found) >= 19, found
+
+
+def _verification(model, confidence: float) -> Verification:
+    names = model.chain_names
+    return Verification(confidence=confidence, support=confidence, palm_support=confidence,
+                        finger_support=dict.fromkeys(names, confidence), finger_judged=dict.fromkeys(names, True),
+                        samples=100)
+
+
+def test_a_verified_continued_fit_ends_the_search_only_when_asked(mouse_rig) -> None:
+    # The per-frame estimate overlaps the blob, so it is refined first. Verified at 0.7 (above a
+    # lost threshold of 0.6, below `accept_above`): with `start_enough` the search stops there
+    # and tells the refinement when to stop; without it the blob's hypotheses are refined too.
+    model = mouse_rig.model
+    q = model.start_state()
+    frames = [np.ascontiguousarray(im) for im in mouse_rig.render(q)]
+    acquirer = Acquirer(model, mouse_rig.cameras, AcquireConfig())
+    for start_enough, calls in ((0.6, 1), (None, 1 + AcquireConfig().hypotheses)):
+        asked = []
+        found = acquirer.search(frames, refine=lambda state, enough, asked=asked: asked.append(enough) or state,
+                                verify=lambda state: _verification(model, 0.7), start=q, start_enough=start_enough)
+        assert found is not None and found[1].confidence == 0.7
+        assert asked == [start_enough] + [None] * (calls - 1)
+
+
+def test_only_a_frame_lost_right_after_verified_ones_keeps_its_continued_fit(mouse_rig) -> None:
+    # A clean frame (verified), then blank ones (lost): the first blank frame's search may end at
+    # the continued fit (`keep_verified_start`), the next one's may not (the estimate is stale).
+    model = mouse_rig.model
+    case = hard_cases.bad_frames(mouse_rig, "blank", n_bad=2, n_after=0, seed=3)
+    config = replace(mouse_rig.tracker_config, acquire=AcquireConfig(keep_verified_start=True))
+    trk = Tracker(model, mouse_rig.cameras, case.truth[0], config)
+    asked = []
+    search = trk.acquirer.search
+    trk.acquirer.search = lambda *args, **kw: asked.append(kw["start_enough"]) or search(*args, **kw)
+    reports = []
+    for images in case.images[2:5]:
+        trk.update(images)
+        reports.append(trk.report.lost)
+    assert reports == [False, True, True]
+    assert asked == [config.verify.lost_below, None]
