@@ -45,7 +45,7 @@ def random_episode(seed: int, steps: int, **env_kwargs) -> tuple[np.ndarray, np.
 
 
 @pytest.mark.slow
-def test_random_actions_at_30hz_lose_few_steps_and_every_lost_stretch_ends() -> None:
+def test_random_actions_at_30hz_lose_few_steps_and_are_found_at_the_end() -> None:
     lost_all, good_all = [], []
     for seed in range(2):
         # The conditions: 10 Hz control, no processing delay (the estimate is compared
