@@ -239,37 +239,50 @@ class Acquirer:
                 res.append(np.sqrt(mom[3]) - size)
         return np.array(res)
 
-    def match_palm(self, q: np.ndarray, blobs: list[Blob], turn: bool = True) -> np.ndarray:
+    def match_palm(self, q: np.ndarray, blobs: list[Blob], turn: bool = True,
+                   jacobian: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """q with its palm moved (and, if `turn`, turned about the vertical) so that the
         predicted silhouette's centroid (and principal direction; a free palm's area too)
-        matches the blobs'."""
+        matches the blobs', and the Jacobian of the moments last used (None if none was).
+
+        Damped Gauss-Newton with a numerical Jacobian that is kept from step to step (and
+        taken as `jacobian` from an earlier match of the same kind): the moments move nearly
+        linearly with the palm's position and turn, so it is measured again only where a step
+        with the kept one fails to lower the residual. Each measurement costs a silhouette per
+        moved parameter, the search's largest share of them."""
         cfg, free = self.config, self.model.palm == "free"
         params = np.concatenate([q[4:7], [0.0]]) if free else q[:3].copy()
         steps = np.array([0.003, 0.003, 0.003, 0.03]) if free else np.array([0.003, 0.003, 0.03])
         moved = np.arange(len(params)) if turn else np.arange(len(params) - 1)
         current = q
         r = self._moment_residual(current, blobs, turn)
-        for _ in range(cfg.palm_iterations):
-            jac = np.empty((len(r), len(moved)))
-            for col, j in enumerate(moved):
-                p = params.copy()
-                p[j] += steps[j]
-                jac[:, col] = (self._moment_residual(self._with_palm(q, p), blobs, turn) - r) / steps[j]
+        jac, fresh, taken = jacobian, False, 0
+        while taken < cfg.palm_iterations:
+            if jac is None:
+                jac = np.empty((len(r), len(moved)))
+                for col, j in enumerate(moved):
+                    p = params.copy()
+                    p[j] += steps[j]
+                    jac[:, col] = (self._moment_residual(self._with_palm(q, p), blobs, turn) - r) / steps[j]
+                fresh = True
             normal = jac.T @ jac
             damping = 1e-3 * np.trace(normal) / len(moved) + 1e-9
             step = np.linalg.solve(normal + damping * np.eye(len(moved)), jac.T @ r)
-            if not np.isfinite(step).all():
-                break
             new_params = params.copy()
             new_params[moved] -= step
-            trial = self._with_palm(q, new_params)
-            r_new = self._moment_residual(trial, blobs, turn)
-            if r_new @ r_new >= r @ r:
-                break
-            params, current, r = new_params, trial, r_new
+            r_new = None
+            if np.isfinite(step).all():
+                trial = self._with_palm(q, new_params)
+                r_new = self._moment_residual(trial, blobs, turn)
+            if r_new is None or r_new @ r_new >= r @ r:
+                if fresh:
+                    break
+                jac = None  # the kept Jacobian misled: measure it here and try again
+                continue
+            params, current, r, fresh, taken = new_params, trial, r_new, False, taken + 1
             if r @ r < 0.25 * len(r):  # within half a pixel
                 break
-        return current
+        return current, jac
 
     def _finger_grid(self) -> list[tuple[np.ndarray, list[np.ndarray]]]:
         """Per searchable finger: its state indices and the value combinations tried."""
@@ -353,12 +366,15 @@ class Acquirer:
         included) and everything polished. Lazily, so that a search that accepts an early
         hypothesis pays nothing for the later ones."""
         cfg = self.config
-        placed = [self.match_palm(start, blobs, turn=False) for start in self._palm_starts()]
+        placed, jac = [], None
+        for start in self._palm_starts():  # the starts differ in turn alone: one Jacobian serves all
+            q, jac = self.match_palm(start, blobs, turn=False, jacobian=jac)
+            placed.append(q)
         ranked = sorted(((self._iou(q, blobs), q) for q in placed), key=lambda t: -t[0])
         for _, q in ranked[: cfg.hypotheses]:
             for _ in range(cfg.finger_sweeps if self._finger_values else 0):
                 q = self._search_fingers(q, blobs)
-                q = self.match_palm(q, blobs)
+                q, _ = self.match_palm(q, blobs)
             yield self._polish(q, blobs)
 
     # ------------------------------------------------------------------ search
