@@ -12,6 +12,7 @@ import digiteyes_env
 from digiteyes_env import hard_cases
 from digiteyes_env.motion import respect_table
 from tracker import AcquireConfig, Acquirer, Tracker, Verification
+from tracker.acquire import moments_of
 
 WITHIN_FRAMES = 5
 """Frames allowed from the hand's return (or the first frame) to an estimate within 2 mm."""
@@ -113,3 +114,27 @@ def test_only_a_frame_lost_right_after_verified_ones_keeps_its_continued_fit(mou
         reports.append(trk.report.lost)
     assert reports == [False, True, True]
     assert asked == [config.verify.lost_below, None]
+
+
+def test_the_palm_placement_with_a_kept_jacobian_and_kept_silhouettes(mouse_rig) -> None:
+    # A palm 15 mm and 0.2 rad off the rendered one is placed onto the blob's centroid within a
+    # pixel, also from the Jacobian of an earlier placement (kept, not measured again); a
+    # silhouette asked for again is the one drawn (read-only), also after others evicted it.
+    model = mouse_rig.model
+    truth = model.start_state()
+    acquirer = Acquirer(model, mouse_rig.cameras, AcquireConfig())
+    blobs = acquirer.segment([np.ascontiguousarray(im) for im in mouse_rig.render(truth)])
+    assert blobs is not None
+    start = truth.copy()
+    start[:3] += [0.015, -0.01, 0.2]
+    placed, jac = acquirer.match_palm(start, blobs, turn=False)
+    again, kept = acquirer.match_palm(start, blobs, turn=False, jacobian=jac)
+    assert jac is not None and kept is jac
+    for q in (placed, again):
+        mom = moments_of(acquirer.silhouettes(q)[0])
+        assert mom is not None and np.hypot(*(mom[:2] - blobs[0].moments[:2])) < 1.0
+    first = acquirer.silhouettes(truth)
+    assert not first[0].flags.writeable
+    for k in range(20):
+        acquirer.silhouettes(truth + 0.001 * (k + 1))
+    assert all(np.array_equal(a, b) for a, b in zip(first, acquirer.silhouettes(truth), strict=True))

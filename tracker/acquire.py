@@ -43,6 +43,9 @@ from tracker.hand_model import HandModel
 from tracker.rotations import matrix_from_quaternion, quaternion_from_matrix, rot_y
 from tracker.verify import Verification
 
+RECENT_SILHOUETTES = 8
+"""Silhouettes kept by `Acquirer.silhouettes` for states asked for again."""
+
 
 @dataclass(frozen=True)
 class AcquireConfig:
@@ -137,14 +140,28 @@ class Acquirer:
                              np.array([c.alpha_u, c.alpha_v]), np.array([c.u0, c.v0]),
                              model.link_radius * c.alpha_u * (0.5 if c.is_perspective else 1.0))
                             for c in self.cameras]
+        self._recent: dict[bytes, list[np.ndarray]] = {}
         self._start_area = [float(sil.sum()) * 4 for sil in self.silhouettes(model.start_state())]
         self._finger_values = self._finger_grid()
 
     # ------------------------------------------------------------------ model silhouettes
     def silhouettes(self, q: np.ndarray) -> list[np.ndarray]:
         """The predicted silhouettes of state q, one per camera: uint8 0/1 at half resolution
-        (fresh arrays). The hand is posed once for all cameras (the search evaluates
-        thousands of states, so this is its inner loop)."""
+        (not to be written to: the last few are kept and handed out again). The hand is posed
+        once for all cameras (the search evaluates thousands of states, so this is its inner
+        loop). Kept because the search asks again for states it has just drawn: a placed
+        palm's overlap after its moments, the overlap and moments of the state a step ends on."""
+        key = q.tobytes()
+        if key in self._recent:
+            return self._recent[key]
+        if len(self._recent) >= RECENT_SILHOUETTES:
+            del self._recent[next(iter(self._recent))]  # the oldest (dicts keep insertion order)
+        self._recent[key] = sils = self._draw_all(q)
+        for sil in sils:
+            sil.flags.writeable = False
+        return sils
+
+    def _draw_all(self, q: np.ndarray) -> list[np.ndarray]:
         model = self.model
         pose = model.forward(q)
         rot, trans = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
