@@ -167,6 +167,19 @@ class OcclusionMap:
         if len(rows) == 0:
             return out, crowded
         own, other, nearer = own[pair], other[pair], pair < n_pairs
+        # Most of these rows pass far from the pair's other link: a row whose box (a row is
+        # a straight line, so its end samples bound it) misses the other link's box dilated
+        # by every band tested below (and a pixel for rounding) has no sample within reach
+        # of it, so it is dropped before the distances, the same masks for less arithmetic.
+        reach = self.radius[other] + max(band, self.config.crowd_band if crowding else band) + 1.0
+        ends = points[rows[:, None], [0, points.shape[1] - 1]]  # (r, 2, 2)
+        row_lo, row_hi = ends.min(axis=1), ends.max(axis=1)
+        link_lo = np.minimum(self.start[other], self.end[other]) - reach[:, None]
+        link_hi = np.maximum(self.start[other], self.end[other]) + reach[:, None]
+        near = ((row_lo <= link_hi) & (row_hi >= link_lo)).all(axis=1)  # NaN (behind the camera) compares False
+        if not near.any():
+            return out, crowded
+        pair, rows, own, other, nearer = pair[near], rows[near], own[near], other[near], nearer[near]
         pts = points[rows]
         d = _point_segment_distance(pts, self.start[other][:, None], self.end[other][:, None])
         r_other = self.radius[other][:, None]
@@ -279,7 +292,7 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
     """Distances from points p (..., 2) to segments a-b (..., 2), broadcasting."""
     dx, dy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
     px, py = p[..., 0] - a[..., 0], p[..., 1] - a[..., 1]
-    t = np.clip((px * dx + py * dy) / np.maximum(dx * dx + dy * dy, 1e-12), 0.0, 1.0)
+    t = _unit_clip((px * dx + py * dy) / np.maximum(dx * dx + dy * dy, 1e-12))
     return np.hypot(px - t * dx, py - t * dy)
 
 
@@ -328,18 +341,27 @@ def _segment_distance_2d(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.
     return np.where(crossing, 0.0, ends)
 
 
+def _unit_clip(x: np.ndarray) -> np.ndarray:
+    """x clamped to [0, 1] (NaN stays NaN): np.clip's result at about half its overhead on
+    the few-element arrays of one frame's pairs."""
+    return np.minimum(np.maximum(x, 0.0), 1.0)
+
+
 def _closest_points_3d(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
                        ) -> tuple[np.ndarray, np.ndarray]:
     """Closest points (n, 3) on segments p0-p1 and q0-q1 (n, 3) (Ericson, Real-Time
-    Collision Detection, 5.1.9), vectorised."""
+    Collision Detection, 5.1.9), vectorised. The five dot products are one Gram matrix per
+    pair (one call, not five)."""
     d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a, e = np.einsum("ij,ij->i", d1, d1), np.einsum("ij,ij->i", d2, d2)
-    f, c, b = np.einsum("ij,ij->i", d2, r), np.einsum("ij,ij->i", d1, r), np.einsum("ij,ij->i", d1, d2)
+    vectors = np.stack((d1, d2, r), axis=1)  # (n, 3 vectors, 3)
+    gram = vectors @ vectors.transpose(0, 2, 1)
+    a, b, c, e, f = gram[:, 0, 0], gram[:, 0, 1], gram[:, 0, 2], gram[:, 1, 1], gram[:, 1, 2]
     denom = a * e - b * b
-    s = np.where(denom > 1e-18, np.clip((b * f - c * e) / np.where(denom > 1e-18, denom, 1.0), 0.0, 1.0), 0.0)
+    general = denom > 1e-18  # else parallel segments: any s, take 0
+    s = np.where(general, _unit_clip((b * f - c * e) / np.where(general, denom, 1.0)), 0.0)
     t = (b * s + f) / np.maximum(e, 1e-18)
     # t outside [0, 1]: clamp it and recompute s for the clamped t.
-    s = np.where(t < 0, np.clip(-c / np.maximum(a, 1e-18), 0.0, 1.0), s)
-    s = np.where(t > 1, np.clip((b - c) / np.maximum(a, 1e-18), 0.0, 1.0), s)
-    t = np.clip(t, 0.0, 1.0)
+    a_safe = np.maximum(a, 1e-18)
+    s = np.where(t < 0, _unit_clip(-c / a_safe), np.where(t > 1, _unit_clip((b - c) / a_safe), s))
+    t = _unit_clip(t)
     return p0 + s[:, None] * d1, q0 + t[:, None] * d2
