@@ -353,7 +353,7 @@ def _closest_points_3d(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.nd
     Collision Detection, 5.1.9), vectorised. The five dot products are one Gram matrix per
     pair (one call, not five)."""
     d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    vectors = np.stack((d1, d2, r), axis=1)  # (n, 3 vectors, 3)
+    vectors = np.array((d1, d2, r)).transpose(1, 0, 2)  # (n, 3 vectors, 3); np.stack costs 4x
     gram = vectors @ vectors.transpose(0, 2, 1)
     a, b, c, e, f = gram[:, 0, 0], gram[:, 0, 1], gram[:, 0, 2], gram[:, 1, 1], gram[:, 1, 2]
     denom = a * e - b * b
