@@ -32,7 +32,8 @@ projected corners' convex hull) are masked too.
 Cost: candidate pairs are culled by their image bounding boxes (all pairs of a camera in one
 broadcast test), then by the distance between their projected axes; only the few
 overlapping pairs are ordered in 3D. The masks of a frame's link and tip profiles are one
-pass (`OcclusionMap.row_masks`) over the rows of the links in an overlapping pair and of
+pass (`OcclusionMap.row_masks`) over the rows of the links in an overlapping pair (those
+whose box misses the pair's other link's dilated box dropped before any distance) and of
 the proximal links; a proximal row meets the palm's polygon in one interval of its line,
 one bound per polygon edge (so a frame without overlaps pays little for the palm's mask).
 """
