@@ -68,11 +68,11 @@ class PointingConfig:
     hit_weight: float = 1.0
     """Reward for a hit ("hit")."""
     miss_weight: float = 1.0
+    """Penalty for a miss, and for a timeout unless `timeout_weight` is set ("miss" is minus this)."""
     timeout_weight: float | None = None
     """Penalty for a timeout ("miss" is minus this; None: `miss_weight`). Dearer than a miss,
     it keeps a learner that cannot yet hit from waiting for the timeout: discounted, a
     penalty later costs less than one now."""
-    """Penalty for a miss or a timeout ("miss" is minus this)."""
     time_weight: float = 0.1
     """Penalty per second ("time" is minus this times the time since the previous step, for
     every step of an unfinished episode: the same cost per second at any control rate)."""
