@@ -123,16 +123,18 @@ class Camera:
         """H[P] of eq. 4 for camera-frame points (n, 3): pixels (n, 2).
 
         Points behind a perspective camera (Z <= 0) have no image: their rows are NaN."""
-        x, y, z = p_in_cam[:, 0], p_in_cam[:, 1], p_in_cam[:, 2]
+        ideal = p_in_cam[:, :2]
         if self.is_perspective:
+            z = p_in_cam[:, 2:3]
             in_front = z > 1e-9
             if in_front.all():  # the usual case, without the cost of a floating-point state change
                 inv_z = 1.0 / z
             else:
                 with np.errstate(divide="ignore", invalid="ignore"):
                     inv_z = np.where(in_front, 1.0 / z, np.nan)
-            x, y = x * inv_z, y * inv_z
-        return np.column_stack([self.alpha_u * x + self.u0, self.alpha_v * y + self.v0])
+            ideal = ideal * inv_z
+        # Broadcast over both columns (one product and one sum, not a stack of two).
+        return ideal * (self.alpha_u, self.alpha_v) + (self.u0, self.v0)
 
     def project(self, points: np.ndarray) -> np.ndarray:
         """Pixels (n, 2) of world points (n, 3); NaN rows for points behind the camera

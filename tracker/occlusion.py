@@ -242,11 +242,8 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     palm, palm_links = None, _proximal_links(model)
     if config.palm and palm_corners is not None:
         in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
-        depth = in_cam[:, 2:3]
-        if not cam.is_perspective or depth.min() > 1e-3:
-            # `Camera.project_camera_points`, the same arithmetic, without its checks.
-            ideal = in_cam[:, :2] * (1.0 / depth) if cam.is_perspective else in_cam[:, :2]
-            corners = (ideal * (cam.alpha_u, cam.alpha_v) + (cam.u0, cam.v0)).astype(np.float32)
+        if not cam.is_perspective or in_cam[:, 2].min() > 1e-3:
+            corners = cam.project_camera_points(in_cam).astype(np.float32)
             palm = cv2.convexHull(corners)[:, 0, :].astype(float)
     # Bounding boxes first (all pairs at once), then the segment distances of the pairs
     # whose boxes meet.
