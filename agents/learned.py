@@ -106,10 +106,12 @@ class LearnedUserConfig:
     centre minus the cursor (3, display m) and the cursor's distance to it over the target's
     radius (1, clipped to [0, 10]; < 1: inside); with `offset_in_radii` also the offset in
     target radii. Pointing envs only (others: no-op)."""
-    offset_in_radii: bool = False
+    offset_in_radii: bool = True
     """With `relative_target`: also the offset in target radii (3, each clipped to ±10: the
-    error on the target's own scale). Off by default: the measured user was trained without
-    it, and one run with it learnt more slowly over its first 200k decisions (README)."""
+    error on the target's own scale, as a person judges "how far off" against the target's
+    size). Without it the last millimetres to a 1 cm target are a few hundredths of the
+    normalised offset's spread, and the measured user without it missed 40-70% of the 1 cm
+    targets (README: the learned user's runs with and without it)."""
     max_speed: tuple[tuple[str, float], ...] = (("palm_x", 1.0), ("palm_z", 1.0), ("index_mcp", 10.0),
                                                 ("palm_ry", 0.0), ("index_pip", 0.0), ("index_dip", 0.0),
                                                 ("little_abd", 0.0))

@@ -94,6 +94,9 @@ class Args:
     closing_weight: float = LEARNING_TASK.closing_weight
     """Reward per e-fold of closing on the target (tasks.PointingConfig.closing_weight; 0: the task's
     metric progress only)."""
+    closing_floor: float = LEARNING_TASK.closing_floor
+    """Distance to the target centre, in target radii, below which closing pays no more
+    (tasks.PointingConfig.closing_floor)."""
     total_timesteps: int = 1_000_000
     """Policy decisions (SB3 timesteps; each --action-repeat env steps) to train in this run
     (--resume: on top of the resumed model's; 0 with --resume: evaluate only)."""
@@ -117,7 +120,7 @@ class Args:
     this fine-tunes, e.g. an ideal-sensor model on the tracker."""
     relative_target: bool = True
     """Give the policy the target relative to the cursor and distance / radius (agents.learned.LearnedUserConfig)."""
-    offset_in_radii: bool = False
+    offset_in_radii: bool = True
     """With --relative-target, also the offset in target radii (agents.learned.LearnedUserConfig)."""
     tracker_speeds: bool = False
     """Cap the policy's hand speeds at TRACKER_SAFE_SPEED (what the tracker follows at 10 Hz); default: the
@@ -308,7 +311,7 @@ def train(args: Args, out: Path) -> int:
     # -- envs: the env's own reward; Monitor (episode stats, hits, trials) inside every env; the
     #    policy sees and moves through the user's view (relative target, tracker-safe speeds)
     task = dataclasses.replace(LEARNING_TASK, trials_per_episode=args.trials_per_episode,
-                               closing_weight=args.closing_weight) \
+                               closing_weight=args.closing_weight, closing_floor=args.closing_floor) \
         if "Pointing" in args.env else None  # other envs: their default task config
     env_kwargs = dict(sensor=args.sensor, task=task, mapping=args.mapping, control_hz=args.control_hz,
                       camera_hz=args.camera_hz, hand_shape=args.hands, body=HumanBody() if args.body else None)

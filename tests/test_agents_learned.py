@@ -162,7 +162,7 @@ def test_default_view_hides_the_joints_and_remembers_its_commands() -> None:
     n_hand = sum(n.startswith("hand_") for n in names)
     assert view.moving == [names.index(n) - names.index("hand_palm_x") for n in
                            ("hand_palm_x", "hand_palm_z", "hand_index_mcp")]  # thumb: the click; the rest held
-    size = len(names) - n_hand + 4 + 1 + config.efference_copy * 3
+    size = len(names) - n_hand + 4 + 3 * config.offset_in_radii + 1 + config.efference_copy * 3
     assert view.observation_space(env.observation_space).shape == (size,)
     obs, _ = env.reset(seed=0)
     moved = obs.copy()
@@ -343,4 +343,4 @@ STEPS = 12_000
 MARGIN = 2.0
 """Episode reward margin over the untrained policy (`LEARNING_TASK`'s 6 trials: a miss costs 3,
 a timeout 6, a hit earns 1, progress towards the targets 10 per display metre and closing on
-them 0.5 per e-fold; measured: -37.8 before, -35.2 after)."""
+them 0.5 per e-fold; measured: -37.9 before, -34.4 after)."""

@@ -195,8 +195,18 @@ def test_train_interrupt_resume_then_evaluate_mappings_smoke(tmp_path) -> None:
     report = json.loads((run / "eval.json").read_text())
     assert report["resumed_from"].endswith(checkpoints[0].name)
     assert report["timesteps"] >= 512 + 256  # the interrupted run's rollouts plus this run's
-    assert 0.0 <= report["success_rate"] <= 1.0 and report["n_trials"] > 0
+    assert report["n_trials"] > 0 and report["success_rate"] == report["n_hits"] / report["n_trials"]
     assert (run / "model.zip").is_file() and (run / "vecnormalize.pkl").is_file()
+    # Evaluating the saved model alone (--total-timesteps 0) repeats the final evaluation exactly:
+    # eval.json reports the model it saved, and its seeded evaluation is deterministic.
+    again = tmp_path / "again"
+    proc = _run([str(TRAIN), "--out", str(again), "--resume", str(run / "model.zip"), "--total-timesteps", "0",
+                 *common], 120)
+    assert proc.returncode == 0, proc.stderr
+    repeat = json.loads((again / "eval.json").read_text())
+    assert repeat["timesteps_this_run"] == 0 and repeat["timesteps"] == report["timesteps"]
+    for key in ("n_trials", "n_hits", "mean_episode_reward"):
+        assert repeat[key] == report[key], key
 
     out = tmp_path / "mappings"
     users = "random,scripted,learned:" + str(run / "model.zip")
