@@ -428,6 +428,7 @@ def train(args: Args, out: Path) -> int:
         "train_cpu_seconds": train_cpu,
         "process_cpu_seconds": process_cpu,
         "env_steps": int(model.num_timesteps) * args.action_repeat,
+        "decision_interval_s": args.action_repeat / args.control_hz,  # the documented action repeat
         "cpu_budget_stopped": bool(budget is not None and budget.stopped),
         "resumed_from": str(resume) if resume is not None else None,
         "eval_history": evaluation.history,
