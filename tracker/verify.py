@@ -34,7 +34,7 @@ import cv2
 import numpy as np
 
 from tracker.camera import Camera
-from tracker.features import sample
+from tracker.features import REMAP_ROW
 from tracker.hand_model import BOX_CORNERS, HandModel, HandPose
 
 # The palm box (corners `BOX_CORNERS`, ±1 in units of its half extents): its 12 edges (corner
@@ -221,6 +221,8 @@ class Verifier:
                 bins.append(n_chains)
                 distal.append(-1)
         self._weights = np.array(rows)
+        if len(self._offsets) * len(self._weights) > REMAP_ROW:  # the profiles are read as one row
+            raise ValueError(f"{len(self._weights)} outline samples are more than one cv2.remap row holds")
         self._normal_weights = np.array(nrm_rows)
         self._bins = np.array(bins)
         self._distal = np.array(distal)
@@ -230,10 +232,6 @@ class Verifier:
         self._segment_difference[np.arange(n_segments), segment_ends[:, 0]] = -1.0
         self._segment_difference[np.arange(n_segments), segment_ends[:, 1]] = 1.0
         self._edge_of_sample = np.repeat(np.arange(len(_EDGES)), k_edge)
-        # Samples are judged visible by looking up the point just outside the outline in a
-        # mask of the predicted silhouette, padded: the pad and an inner border as wide as the
-        # profile's reach count as "not background", so samples off the image drop out too.
-        self._pad = int(np.ceil(c.reach + c.outside_offset)) + 2
         self._sample_link = np.array(sample_link)
         # Tally bins of every sample (its part), then again (its finger's distal part; the palm's
         # samples go to a spare bin that is dropped).
@@ -273,9 +271,13 @@ class Verifier:
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
 
     def _camera_constants(self, cam: Camera) -> dict:
-        pad, border = self._pad, self.config.reach + 1
-        mask = np.ones(((cam.height + 2 * pad + 1) // 2, (cam.width + 2 * pad + 1) // 2), np.uint8)
-        lo, hi_v, hi_u = (pad + border + 1) // 2, (pad + cam.height - border) // 2, (pad + cam.width - border) // 2
+        # Samples are judged visible by looking up the point just outside the outline in a
+        # mask of the predicted silhouette at half resolution (mask pixel (i, j) at image pixel
+        # (2 i, 2 j)): an inner border as wide as the profile's reach, and all outside the
+        # mask, count as "not background", so samples off the image drop out too.
+        border = self.config.reach + 1
+        mask = np.ones((cam.height // 2 + 1, cam.width // 2 + 1), np.uint8)
+        lo, hi_v, hi_u = -(-border // 2), (cam.height - 1 - border) // 2 + 1, (cam.width - 1 - border) // 2 + 1
         # The projection as one product of homogeneous world points with a (4, 3) matrix, to
         # (u z, v z, z), z the depth (orthographic: to (u, v, 1)), so the pixels are one division.
         rotation, translation = cam.cam_from_world[:3, :3].T, cam.cam_from_world[:3, 3]
@@ -286,22 +288,30 @@ class Verifier:
             intrinsics = np.diag([cam.alpha_u, cam.alpha_v, 0.0])
             offset = np.array([cam.u0, cam.v0, 1.0])
         n_links, n = self.model.n_links, len(self._weights)
+        # Each link's radius in pixels, r alpha / 2 times the sum of its ends' inverse depths,
+        # and last their mean (the mask's line width), as one product with the inverse depths.
+        link_radius = self.model.link_radius * (0.5 * cam.alpha_u)
+        radius = np.zeros((self._n_points, n_links + 1))
+        ends = np.arange(2 * n_links)
+        radius[ends, ends // 2] = np.repeat(link_radius, 2)
+        radius[ends, n_links] = np.repeat(link_radius, 2) / n_links
         # A camera that mirrors the image (one negative scale, or a reflection) turns every side.
         mirrors = cam.alpha_u * cam.alpha_v * np.linalg.det(cam.cam_from_world[:3, :3]) < 0
         return {"outwards": -self._outwards if mirrors else self._outwards,
                 "project": np.vstack([rotation @ intrinsics.T, translation @ intrinsics.T + offset]),
-                # A link's radius in pixels: this times the sum of its ends' inverse depths.
-                "radius": self.model.link_radius * (0.5 * cam.alpha_u),
+                "radius": radius,
                 "eye": cam.world_from_cam[:3, 3].copy(), "view": cam.cam_from_world[2, :3].copy(),
-                # The silhouette mask: the pad and border stay 1; drawing writes only 1s, so each
-                # frame clears the inside alone (a copy of the whole mask costs more).
+                # The silhouette mask: the border stays 1; drawing writes only 1s, so each frame
+                # clears the inside alone (a copy of the whole mask costs more).
                 "mask": mask, "inside": (slice(lo, hi_v), slice(lo, hi_u)),
                 "limit": self._palm_half.tolist() if cam.is_perspective else [0.0] * 3,
                 "palm_centre": self.model.palm_center.tolist() if cam.is_perspective else [0.0] * 3,
-                # Buffers refilled every frame.
+                # Buffers refilled every frame; the profile positions in float32, as `cv2.remap`
+                # reads them.
                 "basis": np.empty((self._n_points + 2 * n_links, 2)),
                 "frame": np.empty((2, n_links + len(_EDGES), 2)),
                 "normals": np.empty((n, 2)), "half": np.empty((self._n_points, 2), np.int32),
+                "coords": np.empty((len(self._offsets_out), n, 2), np.float32),
                 "lookup": np.empty((1, n, 2), np.float32)}
 
     # ------------------------------------------------------------------ geometry
@@ -319,10 +329,16 @@ class Verifier:
         normal, at offsets -reach .. reach pixels (row `reach`: the outline point itself) and
         last `outside_offset`; and which samples the image can show (n,). Sample i is tallied
         in bins `_tally[i]` and `_tally[n + i]` (its part, its finger's distal part)."""
-        return self._outline(pose, self._world_points(pose), camera)
+        shown = np.zeros(len(self._weights))
+        coords = self._outline(pose, self._world_points(pose), camera, shown)
+        if coords is None:
+            return np.zeros((len(self._offsets_out), len(self._weights), 2)), shown > 0
+        return coords.copy(), shown > 0
 
-    def _outline(self, pose: HandPose, points: np.ndarray, camera: int) -> tuple[np.ndarray, np.ndarray]:
-        """`outline` from the pose's world points (`_world_points`).
+    def _outline(self, pose: HandPose, points: np.ndarray, camera: int, shown: np.ndarray) -> np.ndarray | None:
+        """`outline` from the pose's world points (`_world_points`): the positions (a buffer
+        refilled by the next call), which samples the image can show written into `shown`
+        (n,) as 1 or 0; None when part of the hand lies behind the camera (not verified there).
 
         A frame costs a few dozen numpy calls on ~200 samples, and their number, not their
         arithmetic, is the cost: each step is written to keep it small (buffers filled in
@@ -331,13 +347,12 @@ class Verifier:
         n_links, n_link, m = model.n_links, self._n_link_samples, self._n_points
         image = points @ k["project"]
         depth = image[:, 2]
-        if not depth.min() > 1e-3:  # part of the hand behind the camera: not verified there
-            return np.zeros((len(self._offsets_out), len(self._weights), 2)), np.zeros(len(self._weights), bool)
+        if not depth.min() > 1e-3:
+            return None
         basis = k["basis"]
         uv = basis[:m]
         np.divide(image[:, :2], image[:, 2:], out=uv)
-        inverse = 1.0 / depth
-        radius = k["radius"] * (inverse[0: 2 * n_links: 2] + inverse[1: 2 * n_links: 2])
+        radius = (1.0 / depth) @ k["radius"]  # per link, then their mean
         rot, trans = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
         if cam.is_perspective:
             # Palm face k = s is turned to the camera when the eye, in the palm's frame, lies
@@ -351,7 +366,7 @@ class Verifier:
         length = np.hypot(axis[:, 0], axis[:, 1])
         np.divide(axis, np.maximum(length, 1e-9)[:, None], out=frame[1])
         np.matmul(frame[1], _PERPENDICULAR, out=frame[0])
-        np.multiply(radius[None, :, None], frame[:, :n_links], out=basis[m:].reshape(2, n_links, 2))
+        np.multiply(radius[None, :n_links, None], frame[:, :n_links], out=basis[m:].reshape(2, n_links, 2))
         pts = self._weights @ basis
         # Palm: the box edges between a face turned to the camera and one turned away; normals
         # point away from the face turned to the camera. Each axis of the box has one face
@@ -363,30 +378,28 @@ class Verifier:
         np.matmul(self._normal_weights, frame.reshape(-1, 2), out=nrm[:n_link])
         np.multiply(frame[0, n_links:, None, :], k["outwards"][view_case][:, None, None],
                     out=nrm[n_link:].reshape(len(_EDGES), -1, 2))
+        coords = k["coords"]  # profile positions, then outside points
+        np.multiply(self._offsets_out[:, None, None], nrm, out=coords)
+        coords += pts
         # Visible where the point just outside is predicted background and in the image: looked
         # up in the predicted silhouette drawn at half resolution (cheap, and fine enough
-        # `outside_offset` pixels out).
-        mask, pad, half = k["mask"], self._pad, k["half"]
+        # `outside_offset` pixels out), at its nearest pixel (`cv2.remap` rounds), whatever lies
+        # outside the mask counting as not background.
+        mask, half = k["mask"], k["half"]
         mask[k["inside"]] = 0
-        scaled = uv + pad  # half scale, 3 fractional bits (cv2 `shift`)
-        scaled *= 4
-        np.rint(scaled, out=half, casting="unsafe")
+        np.rint(uv * 4, out=half, casting="unsafe")  # half scale, 3 fractional bits (cv2 `shift`)
         cv2.polylines(mask, half[: 2 * n_links].reshape(n_links, 2, 2), False, 1,
-                      max(1, round(float(radius.sum()) / n_links)), cv2.LINE_8, 3)
+                      max(1, round(float(radius[n_links]))), cv2.LINE_8, 3)
         # The box's silhouette: the convex hull of its projected corners (one convex fill).
         cv2.fillConvexPoly(mask, cv2.convexHull(half[2 * n_links:]), 1, cv2.LINE_8, 3)
-        coords = self._offsets_out[:, None, None] * nrm  # profile positions, then outside points
-        coords += pts
-        # The nearest mask pixel (whole pixels, so the float32 map rounds nothing), the border
-        # replicated: clipped to the pad, which is not background.
         lookup = k["lookup"]
-        nearest = coords[-1] + (pad + 1)
-        np.floor_divide(nearest, 2.0, out=lookup[0])  # floor((x + pad) / 2 + 1 / 2)
-        ok = cv2.remap(mask, lookup, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)[0] == 0
+        np.multiply(coords[-1], 0.5, out=lookup[0])
+        np.equal(cv2.remap(mask, lookup, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                           borderValue=1)[0], 0, out=shown)
         if not length[:n_links].min() > 1.0:  # a link seen end-on has no outline
-            ok[:n_link] &= (length > 1.0)[self._sample_link]
-        ok[n_link:] &= self._silhouette[view_case]
-        return coords, ok
+            shown[:n_link] *= (length > 1.0)[self._sample_link]
+        shown[n_link:] *= self._silhouette[view_case]
+        return coords
 
     # ------------------------------------------------------------------ evidence
     def verify(self, frames: Sequence[np.ndarray], q: np.ndarray) -> Verification:
@@ -396,23 +409,25 @@ class Verifier:
         points = self._world_points(pose)
         n_chains, n = self._n_chains, len(self._weights)
         counts = None  # per bin: visible, supported samples
-        evidence = self._evidence
+        evidence = self._evidence  # per sample: visible, supported
         for camera, image in enumerate(frames):
-            coords, shown = self._outline(pose, points, camera)
-            if not shown.any():
+            coords = self._outline(pose, points, camera, evidence[0])
+            if coords is None or not evidence[0].any():
                 continue
-            prof = sample(image, coords[:-1])
+            # The profiles, as one row of samples (uint8, as the image; `features.sample`).
+            prof = cv2.remap(image, coords[:-1].reshape(1, -1, 2), None, cv2.INTER_LINEAR,
+                             borderMode=cv2.BORDER_REPLICATE).reshape(len(coords) - 1, n)
             # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt, here
             # doubled (central differences without the 0.5; the thresholds are doubled too).
-            strength = prof[:-2] - prof[2:] if c.polarity > 0 else prof[2:] - prof[:-2]
+            strength = (np.subtract(prof[:-2], prof[2:], dtype=np.int16) if c.polarity > 0
+                        else np.subtract(prof[2:], prof[:-2], dtype=np.int16))
             # Outside the outline: background, mostly flat.
-            mag = np.abs(strength[-2:].compress(shown, axis=1)).ravel()
+            mag = np.abs(strength[-2:].compress(evidence[0], axis=1)).ravel()
             noise = 1.4826 * (0.5 * float(np.partition(mag, len(mag) // 2)[len(mag) // 2]))
             best = np.argmax(strength, axis=0)
             best *= n
             best += self._rows
             threshold = max(c.min_contrast, c.noise_factor * noise)
-            evidence[0] = shown
             np.greater_equal(strength.ravel()[best], 2.0 * threshold, out=evidence[1])
             evidence[1] *= self._near_flat[best]
             evidence[1] *= evidence[0]
