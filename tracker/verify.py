@@ -66,7 +66,7 @@ def _edge_turn(edge: int, face: int) -> float:
     return float(np.sign(np.cross(BOX_CORNERS[b] - BOX_CORNERS[a], inward) @ outward))
 
 
-_PERPENDICULAR = np.array([[0.0, 1.0], [-1.0, 0.0]])
+_PERPENDICULAR = np.array([[0.0, 1.0], [-1.0, 0.0]], np.float32)
 """A unit direction (x, y) times this is its unit normal (-y, x)."""
 
 
@@ -170,7 +170,7 @@ class Verifier:
         self._fractions = np.linspace(0.1, 0.9, s)
         self._tip_angles = np.asarray(c.tip_angles, dtype=float)
         self._offsets = np.arange(-c.reach, c.reach + 1, dtype=float)
-        self._offsets_out = np.append(self._offsets, c.outside_offset)
+        self._offsets_out = np.append(self._offsets, c.outside_offset).astype(np.float32)
         # The palm box's corners, homogeneous (8, 4): world points in one product with the
         # palm's pose; and which frame origins (chain, frame) are each link's axis ends.
         self._palm_corners = np.hstack([model.palm_box, np.ones((8, 1))])
@@ -220,15 +220,15 @@ class Verifier:
                 rows.append(w)
                 bins.append(n_chains)
                 distal.append(-1)
-        self._weights = np.array(rows)
+        self._weights = np.array(rows, np.float32)
         if len(self._offsets) * len(self._weights) > REMAP_ROW:  # the profiles are read as one row
             raise ValueError(f"{len(self._weights)} outline samples are more than one cv2.remap row holds")
-        self._normal_weights = np.array(nrm_rows)
+        self._normal_weights = np.array(nrm_rows, np.float32)
         self._bins = np.array(bins)
         self._distal = np.array(distal)
         # Segments (each link's axis, then each box edge) as differences of projected points.
         segment_ends = np.concatenate([np.arange(2 * L), 2 * L + _EDGES.ravel()]).reshape(-1, 2)
-        self._segment_difference = np.zeros((n_segments, m))
+        self._segment_difference = np.zeros((n_segments, m), np.float32)
         self._segment_difference[np.arange(n_segments), segment_ends[:, 0]] = -1.0
         self._segment_difference[np.arange(n_segments), segment_ends[:, 1]] = 1.0
         self._edge_of_sample = np.repeat(np.arange(len(_EDGES)), k_edge)
@@ -256,7 +256,7 @@ class Verifier:
         # direction: tabled per case too, as the sign of the edge's normal (-dy, dx) of its
         # direction (dx, dy), for a camera that does not mirror the image (`_camera_constants`).
         self._silhouette = np.zeros((27, len(self._edge_of_sample)), bool)
-        self._outwards = np.ones((27, len(_EDGES)))
+        self._outwards = np.ones((27, len(_EDGES)), np.float32)
         for case in range(27):
             axes = (case // 9, case // 3 % 3, case % 3)
             facing = np.array([axes[k] == (1 if s > 0 else 2) for k in range(3) for s in (-1, 1)])
@@ -268,6 +268,7 @@ class Verifier:
                 self._outwards[case, e] = _edge_turn(e, front)
         self._points = np.empty((m, 4))  # homogeneous world points of a state, shared by the cameras
         self._evidence = np.empty((2, len(self._weights)))  # per sample: visible, supported
+        self._visible, self._supported = self._evidence
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
 
     def _camera_constants(self, cam: Camera) -> dict:
@@ -297,6 +298,19 @@ class Verifier:
         radius[ends, n_links] = np.repeat(link_radius, 2) / n_links
         # A camera that mirrors the image (one negative scale, or a reflection) turns every side.
         mirrors = cam.alpha_u * cam.alpha_v * np.linalg.det(cam.cam_from_world[:3, :3]) < 0
+        m, n_link = self._n_points, self._n_link_samples
+        # Buffers refilled every frame, and the views of them each step reads and writes (made
+        # once: a frame's few dozen calls would otherwise make as many views again).
+        image = np.empty((m, 3))
+        basis = np.empty((m + 2 * n_links, 2), np.float32)
+        frame = np.empty((2, n_links + len(_EDGES), 2), np.float32)
+        normals = np.empty((n, 2), np.float32)
+        half = np.empty((m, 2), np.int32)
+        coords = np.empty((len(self._offsets_out), n, 2), np.float32)  # as cv2.remap reads them
+        lookup = np.empty((1, n, 2), np.float32)
+        profiles = np.empty((1, (len(self._offsets)) * n), np.uint8)  # one row, as cv2.remap samples it
+        inner, outer = profiles.reshape(-1, n)[:-2], profiles.reshape(-1, n)[2:]
+        strength = np.empty((len(self._offsets) - 2, n), np.int16)
         return {"outwards": -self._outwards if mirrors else self._outwards,
                 "project": np.vstack([rotation @ intrinsics.T, translation @ intrinsics.T + offset]),
                 "radius": radius,
@@ -306,13 +320,18 @@ class Verifier:
                 "mask": mask, "inside": (slice(lo, hi_v), slice(lo, hi_u)),
                 "limit": self._palm_half.tolist() if cam.is_perspective else [0.0] * 3,
                 "palm_centre": self.model.palm_center.tolist() if cam.is_perspective else [0.0] * 3,
-                # Buffers refilled every frame; the profile positions in float32, as `cv2.remap`
-                # reads them.
-                "basis": np.empty((self._n_points + 2 * n_links, 2)),
-                "frame": np.empty((2, n_links + len(_EDGES), 2)),
-                "normals": np.empty((n, 2)), "half": np.empty((self._n_points, 2), np.int32),
-                "coords": np.empty((len(self._offsets_out), n, 2), np.float32),
-                "lookup": np.empty((1, n, 2), np.float32)}
+                "image": image, "scaled": image[:, :2], "depth": image[:, 2], "depth_column": image[:, 2:],
+                "basis": basis, "uv": basis[:m], "radial": basis[m:].reshape(2, n_links, 2),
+                "frame": frame, "frame_flat": frame.reshape(-1, 2), "direction": frame[1], "normal": frame[0],
+                "link_frame": frame[:, :n_links], "edge_normal": frame[0, n_links:, None, :],
+                "normals": normals, "link_normals": normals[:n_link],
+                "palm_normals": normals[n_link:].reshape(len(_EDGES), -1, 2),
+                "half": half, "half_links": half[: 2 * n_links].reshape(n_links, 2, 2), "half_palm": half[2 * n_links:],
+                "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
+                "lookup": lookup, "lookup_row": lookup[0], "profiles": profiles,
+                # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
+                "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
+                "strength": strength, "strength_flat": strength.ravel(), "background": strength[-2:]}
 
     # ------------------------------------------------------------------ geometry
     def _world_points(self, pose: HandPose) -> np.ndarray:
@@ -343,15 +362,14 @@ class Verifier:
         A frame costs a few dozen numpy calls on ~200 samples, and their number, not their
         arithmetic, is the cost: each step is written to keep it small (buffers filled in
         place, products with precomputed weights instead of gathers and copies)."""
-        model, cam, k = self.model, self.cameras[camera], self._cams[camera]
-        n_links, n_link, m = model.n_links, self._n_link_samples, self._n_points
-        image = points @ k["project"]
-        depth = image[:, 2]
+        cam, k = self.cameras[camera], self._cams[camera]
+        n_links = self.model.n_links
+        depth = k["depth"]
+        np.matmul(points, k["project"], out=k["image"])
         if not depth.min() > 1e-3:
             return None
-        basis = k["basis"]
-        uv = basis[:m]
-        np.divide(image[:, :2], image[:, 2:], out=uv)
+        uv = k["uv"]
+        np.divide(k["scaled"], k["depth_column"], out=uv)
         radius = (1.0 / depth) @ k["radius"]  # per link, then their mean
         rot, trans = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
         if cam.is_perspective:
@@ -361,25 +379,23 @@ class Verifier:
         else:
             # Face k = s is turned to the camera when s (view direction)_k < 0 in the palm's frame.
             eye = (-(k["view"] @ rot)).tolist()
-        frame = k["frame"]  # per segment (links, then box edges): unit normal; unit direction
+        # Per segment (links, then box edges): unit normal; unit direction.
         axis = self._segment_difference @ uv
         length = np.hypot(axis[:, 0], axis[:, 1])
-        np.divide(axis, np.maximum(length, 1e-9)[:, None], out=frame[1])
-        np.matmul(frame[1], _PERPENDICULAR, out=frame[0])
-        np.multiply(radius[None, :n_links, None], frame[:, :n_links], out=basis[m:].reshape(2, n_links, 2))
-        pts = self._weights @ basis
+        np.divide(axis, np.maximum(length, 1e-9)[:, None], out=k["direction"])
+        np.matmul(k["direction"], _PERPENDICULAR, out=k["normal"])
+        np.multiply(radius[None, :n_links, None], k["link_frame"], out=k["radial"])
+        pts = self._weights @ k["basis"]
         # Palm: the box edges between a face turned to the camera and one turned away; normals
         # point away from the face turned to the camera. Each axis of the box has one face
         # turned to the camera (the + or - one) or none; the 27 cases' silhouettes are tabled.
         view_case = 0
         for e, centre, limit in zip(eye, k["palm_centre"], k["limit"], strict=True):  # 3 floats: Python's
             view_case = 3 * view_case + (1 if e - centre > limit else 2 if centre - e > limit else 0)
-        nrm = k["normals"]
-        np.matmul(self._normal_weights, frame.reshape(-1, 2), out=nrm[:n_link])
-        np.multiply(frame[0, n_links:, None, :], k["outwards"][view_case][:, None, None],
-                    out=nrm[n_link:].reshape(len(_EDGES), -1, 2))
+        np.matmul(self._normal_weights, k["frame_flat"], out=k["link_normals"])
+        np.multiply(k["edge_normal"], k["outwards"][view_case][:, None, None], out=k["palm_normals"])
         coords = k["coords"]  # profile positions, then outside points
-        np.multiply(self._offsets_out[:, None, None], nrm, out=coords)
+        np.multiply(self._offsets_out[:, None, None], k["normals"], out=coords)
         coords += pts
         # Visible where the point just outside is predicted background and in the image: looked
         # up in the predicted silhouette drawn at half resolution (cheap, and fine enough
@@ -388,14 +404,13 @@ class Verifier:
         mask, half = k["mask"], k["half"]
         mask[k["inside"]] = 0
         np.rint(uv * 4, out=half, casting="unsafe")  # half scale, 3 fractional bits (cv2 `shift`)
-        cv2.polylines(mask, half[: 2 * n_links].reshape(n_links, 2, 2), False, 1,
-                      max(1, round(float(radius[n_links]))), cv2.LINE_8, 3)
+        cv2.polylines(mask, k["half_links"], False, 1, max(1, round(float(radius[n_links]))), cv2.LINE_8, 3)
         # The box's silhouette: the convex hull of its projected corners (one convex fill).
-        cv2.fillConvexPoly(mask, cv2.convexHull(half[2 * n_links:]), 1, cv2.LINE_8, 3)
-        lookup = k["lookup"]
-        np.multiply(coords[-1], 0.5, out=lookup[0])
-        np.equal(cv2.remap(mask, lookup, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+        cv2.fillConvexPoly(mask, cv2.convexHull(k["half_palm"]), 1, cv2.LINE_8, 3)
+        np.multiply(k["outside"], 0.5, out=k["lookup_row"])
+        np.equal(cv2.remap(mask, k["lookup"], None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
                            borderValue=1)[0], 0, out=shown)
+        n_link = self._n_link_samples
         if not length[:n_links].min() > 1.0:  # a link seen end-on has no outline
             shown[:n_link] *= (length > 1.0)[self._sample_link]
         shown[n_link:] *= self._silhouette[view_case]
@@ -410,43 +425,45 @@ class Verifier:
         n_chains, n = self._n_chains, len(self._weights)
         counts = None  # per bin: visible, supported samples
         evidence = self._evidence  # per sample: visible, supported
+        visible, supported = self._visible, self._supported
         for camera, image in enumerate(frames):
-            coords = self._outline(pose, points, camera, evidence[0])
-            if coords is None or not evidence[0].any():
+            coords = self._outline(pose, points, camera, visible)
+            if coords is None or not visible.any():
                 continue
             # The profiles, as one row of samples (uint8, as the image; `features.sample`).
-            prof = cv2.remap(image, coords[:-1].reshape(1, -1, 2), None, cv2.INTER_LINEAR,
-                             borderMode=cv2.BORDER_REPLICATE).reshape(len(coords) - 1, n)
-            # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt, here
-            # doubled (central differences without the 0.5; the thresholds are doubled too).
-            strength = (np.subtract(prof[:-2], prof[2:], dtype=np.int16) if c.polarity > 0
-                        else np.subtract(prof[2:], prof[:-2], dtype=np.int16))
+            k = self._cams[camera]
+            cv2.remap(image, k["profile_map"], None, cv2.INTER_LINEAR, dst=k["profiles"],
+                      borderMode=cv2.BORDER_REPLICATE)
+            # The edge strength across the outline, here doubled (central differences without
+            # the 0.5; the thresholds are doubled too).
+            strength = k["strength"]
+            np.subtract(*k["rise"], out=strength, dtype=np.int16)
             # Outside the outline: background, mostly flat.
-            mag = np.abs(strength[-2:].compress(evidence[0], axis=1)).ravel()
+            mag = np.abs(k["background"].compress(visible, axis=1)).ravel()
             noise = 1.4826 * (0.5 * float(np.partition(mag, len(mag) // 2)[len(mag) // 2]))
             best = np.argmax(strength, axis=0)
             best *= n
             best += self._rows
             threshold = max(c.min_contrast, c.noise_factor * noise)
-            np.greater_equal(strength.ravel()[best], 2.0 * threshold, out=evidence[1])
-            evidence[1] *= self._near_flat[best]
-            evidence[1] *= evidence[0]
+            np.greater_equal(k["strength_flat"][best], 2.0 * threshold, out=supported)
+            supported *= self._near_flat[best]
+            supported *= visible
             tally = evidence @ self._tally_matrix
             counts = tally if counts is None else counts + tally
         if counts is None:  # no camera shows any of the outline
             counts = np.zeros((2, self._tally_matrix.shape[1]))
         # Per finger: a handful of numbers, cheaper as Python floats than as numpy calls.
-        visible, supported = counts.tolist()
-        ratio = [s / v if v > 0 else 0.0 for s, v in zip(supported, visible, strict=True)]
-        finger = [min(ratio[i], ratio[d] if visible[d] >= c.min_distal_samples else 1.0)
+        seen, backed = counts.tolist()
+        ratio = [s / v if v > 0 else 0.0 for s, v in zip(backed, seen, strict=True)]
+        finger = [min(ratio[i], ratio[d] if seen[d] >= c.min_distal_samples else 1.0)
                   for i, d in enumerate(range(n_chains + 1, 2 * n_chains + 1))]
-        judged = [visible[i] >= c.min_finger_samples for i in range(n_chains)]
+        judged = [seen[i] >= c.min_finger_samples for i in range(n_chains)]
         palm = ratio[n_chains]
         terms = [palm] + [finger[i] for i in self._decisive if judged[i]]
-        total_visible = sum(visible[: n_chains + 1])
+        total_visible = sum(seen[: n_chains + 1])
         names = self.model.chain_names
         return Verification(
-            confidence=min(terms), support=_ratio(sum(supported[: n_chains + 1]), total_visible),
+            confidence=min(terms), support=_ratio(sum(backed[: n_chains + 1]), total_visible),
             palm_support=palm, finger_support=dict(zip(names, finger, strict=True)),
             finger_judged=dict(zip(names, judged, strict=True)), samples=int(total_visible),
         )
