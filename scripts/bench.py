@@ -388,12 +388,11 @@ CONFIDENCE_TARGETS = {"clean_frame_cost_increase": 0.20, "env_steps_per_s_while_
 
 def _fit_and_update_side_by_side(model: HandModel, cameras: list[Camera], q0: np.ndarray,
                                  images: list[list[np.ndarray]], config: TrackerConfig) -> tuple[float, float]:
-    """CPU seconds of the per-frame path alone and of `Tracker.update` over the same frames,
+    """CPU seconds of the per-frame fit alone and of `Tracker.update` over the same frames,
     two trackers advanced in turn on each frame (a load spike falls on both alike), in
-    alternating order. The
-    per-frame path alone is the tracker as it ran before it verified itself: prediction
-    from the last two estimates and the Gauss-Newton fit (`Tracker._fit`), no verification,
-    no search."""
+    alternating order. The fit alone (`Tracker.fit`) is the tracker as it ran before it
+    verified itself: prediction from the last two estimates and the Gauss-Newton fit, no
+    verification, no polish, no search."""
     fit_only, updated = Tracker(model, cameras, q0, config), Tracker(model, cameras, q0, config)
     fit_seconds = update_seconds = 0.0
     for i, frame in enumerate(images):
@@ -401,7 +400,7 @@ def _fit_and_update_side_by_side(model: HandModel, cameras: list[Camera], q0: np
         for path in ("fit", "update") if i % 2 == 0 else ("update", "fit"):
             start = clock()
             if path == "fit":
-                fit_only._fit(fit_only.check_images(frame))
+                fit_only.fit(frame)
                 fit_seconds += clock() - start
             else:
                 updated.update(frame)

@@ -8,6 +8,7 @@ import pytest
 
 import digiteyes_env
 from digiteyes_env import hard_cases
+from digiteyes_env.accuracy import ground_truth
 from tracker import HandModel, HandShape, Tracker
 from tracker.shape import NOMINAL_HAND_BREADTH, NOMINAL_HAND_LENGTH
 
@@ -68,3 +69,25 @@ def test_lost_flags_frames_more_than_5mm_off_and_spares_good_ones(mouse_rig) -> 
     print(f"flagged: {lost[bad].mean():.3f} of {bad.sum()} bad, {lost[good].mean():.3f} of {good.sum()} good", by_case)
     assert lost[bad].mean() >= FLAG_BAD_AT_LEAST, (lost[bad].mean(), by_case)
     assert lost[good].mean() <= FLAG_GOOD_AT_MOST, lost[good].mean()
+
+
+def test_fit_alone_is_the_unverified_per_frame_path(mouse_rig) -> None:
+    """`Tracker.fit` (the benchmark's baseline) tracks as `update` does on frames `update`
+    neither polishes nor searches, and says nothing of the image's support: a blank frame
+    leaves it unflagged where `update` flags it lost."""
+    model = mouse_rig.model
+    truth = ground_truth(model, 6, seed=3)
+    frames = [mouse_rig.render(q) for q in truth[1:]]
+    fitted = Tracker(model, mouse_rig.cameras, truth[0], mouse_rig.tracker_config)
+    updated = Tracker(model, mouse_rig.cameras, truth[0], mouse_rig.tracker_config)
+    for images in frames:
+        q = fitted.fit(images)
+        assert np.array_equal(q, updated.update(images))
+        assert updated.report.confidence >= mouse_rig.tracker_config.polish_below  # nothing polished
+        assert fitted.report.confidence == 0.0 and not fitted.report.lost
+    blank = [np.zeros_like(image) for image in frames[-1]]
+    fitted.fit(blank)
+    updated.update(blank)
+    assert updated.report.lost and not fitted.report.lost
+    with pytest.raises(ValueError):
+        fitted.fit([np.zeros((3, 3), np.uint8)])

@@ -45,3 +45,16 @@ def test_palm_silhouette_normals_point_away_from_the_box(rig_name: str, variant)
             checked += len(on)
     assert checked >= 200  # the palm's outline was seen
     assert outward == checked
+
+
+def test_mask_lookup_rounds_to_the_nearest_pixel_and_reads_the_border_outside() -> None:
+    """The visibility lookup (`Verifier._outline`) leaves to `cv2.remap` what it relies on:
+    a float map read at its nearest pixel, and a point outside the mask read as the border
+    value (not background)."""
+    import cv2
+
+    mask = np.arange(10, dtype=np.uint8)[None].repeat(3, axis=0)
+    u = np.array([0.4, 0.6, 1.4, 1.6, 8.6, 9.4, 9.6, -0.6], np.float32)
+    lookup = np.stack([u, np.ones_like(u)], axis=-1)[None]
+    read = cv2.remap(mask, lookup, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=99)
+    assert read[0].tolist() == [0, 1, 1, 2, 9, 9, 99, 99]

@@ -369,6 +369,17 @@ class Tracker:
                                      if report.finger_confidence.get(n, 0.0) < cfg.verify.lost_below]
         return q.copy()
 
+    def fit(self, images: Sequence[np.ndarray]) -> np.ndarray:
+        """Only the per-frame fit, from the last estimate: returns the new estimate, float64
+        (n_states,), as `update` does before it verifies it.
+
+        The tracker as it ran before it verified itself (prediction, detection passes,
+        Gauss-Newton steps): no verification, no polish, no global search, so `report` says
+        nothing of the image's support (`lost` False, `confidence` 0) and a lost hand stays
+        lost. The benchmark's baseline for what the verification costs (`scripts/bench.py`).
+        Malformed images raise ValueError."""
+        return self._fit(self.check_images(images))
+
     def _refine(self, frames: list[np.ndarray], q: np.ndarray, passes: int, enough: float | None = None
                 ) -> np.ndarray:
         """The Gauss-Newton fit from state q over up to `passes` detection passes (one step
@@ -389,7 +400,7 @@ class Tracker:
         return q
 
     def _track(self, frames: list[np.ndarray]) -> np.ndarray:
-        """The per-frame fit from the last estimate (`_fit`), verified; sets `report`.
+        """The per-frame fit from the last estimate (`fit`), verified; sets `report`.
 
         Malformed images raise ValueError; bad content (no hand, a hand out of view) keeps
         the last estimate where nothing is measured; `report.confidence` says how well the
@@ -403,9 +414,8 @@ class Tracker:
         return q
 
     def _fit(self, frames: list[np.ndarray]) -> np.ndarray:
-        """The per-frame fit alone (prediction, detection passes, Gauss-Newton steps): sets the
-        estimate and a `report` that is not yet verified (not lost, confidence 0); the
-        benchmark's "fit only" path."""
+        """`fit` on validated images: sets the estimate and a `report` that is not yet
+        verified (not lost, confidence 0)."""
         cfg = self.config
         q = self.q.copy()
         if cfg.velocity_prediction and self._q_previous is not None:
