@@ -78,6 +78,27 @@ def affordances(env: gym.Env) -> Affordances:
     return base.affordances()
 
 
+_SHARED_TYPES = frozenset({bool, int, float, str, type(None), np.bool_, np.int64, np.float64})
+
+
+def _copied(value: Any) -> Any:
+    """A copy of a report (nested dicts, lists, tuples, arrays, numbers) that shares nothing
+    mutable with it, like `copy.deepcopy` at a fraction of its cost per step; immutable
+    scalars are shared, anything else is deep-copied."""
+    kind = type(value)
+    if kind in _SHARED_TYPES:
+        return value
+    if kind is dict:
+        return {k: v if type(v) in _SHARED_TYPES else _copied(v) for k, v in value.items()}
+    if kind is list:
+        return [v if type(v) in _SHARED_TYPES else _copied(v) for v in value]
+    if kind is tuple:
+        return tuple(_copied(v) for v in value)
+    if kind is np.ndarray:
+        return value.copy()
+    return copy.deepcopy(value)
+
+
 def observation_layout(task_names: tuple[str, ...], state_names: tuple[str, ...]) -> list[tuple[str, str]]:
     """(name, meaning) of every element of the vector observation, in order."""
     rows = [("cursor_x", "cursor x (display m)"), ("cursor_y", "cursor height (display m)"),
@@ -354,11 +375,11 @@ class MouseEnv(gym.Env):
             "frame_fresh": reading.fresh,
             "capture_time": reading.capture_time,
             "available_time": reading.available_time,
-            "tracker": copy.deepcopy(reading.diagnostics),  # stale readings share it between steps
+            "tracker": _copied(reading.diagnostics),  # stale readings share it between steps
             "lost": bool(reading.diagnostics.get("lost", False)),
             "reward_terms": dict(reward_terms),
             "hand_shape": self.model.shape.as_dict(),
-            "calibration": None if self.calibration is None else copy.deepcopy(self.calibration),
+            "calibration": _copied(self.calibration),
         }
 
     # ------------------------------------------------------------------ rendering

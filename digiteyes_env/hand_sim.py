@@ -8,6 +8,7 @@ the step times, the tremor a sum of sinusoids evaluated at the step times.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -95,6 +96,7 @@ class HandSimulation:
         self.max_speed = np.array([speeds.get(n, c.finger_max_speed) for n in model.state_names])
         is_translation = np.array([n in ("palm_x", "palm_y", "palm_z") for n in model.state_names])
         self._tremor_rms = np.where(is_translation, c.tremor_translation, c.tremor_angle)
+        self._trembles = bool(self._tremor_rms.any())
         self.q = model.start_state()
         self._base = self.q.copy()  # the commanded hand, without tremor
         self._t = 0.0
@@ -123,12 +125,14 @@ class HandSimulation:
 
     def step(self, action: np.ndarray, dt: float, rng: np.random.Generator) -> np.ndarray:
         """Advance by dt seconds under a normalised velocity command in [-1, 1] (clipped)."""
-        action = np.where(np.isnan(action), 0.0, action)  # a NaN command moves nothing
+        action = np.asarray(action, dtype=float)
+        if math.isnan(action @ action):  # only a NaN makes it NaN (inf squares to inf)
+            action = np.where(np.isnan(action), 0.0, action)  # a NaN command moves nothing
         velocity = np.minimum(np.maximum(action, -1.0), 1.0) * self.max_speed
         c = self.config
         previous, self._command = self._command, velocity
         # Exact Ornstein-Uhlenbeck updates over dt: the same processes at any step length.
-        decay = np.exp(-dt / c.motor_noise_time)
+        decay = np.exp(-dt / c.motor_noise_time) if c.motor_noise > 0 or c.force_noise > 0 else 0.0
         if c.motor_noise > 0:
             self._noise = decay * self._noise + c.motor_noise * np.sqrt(1 - decay**2) * rng.standard_normal(
                 len(velocity))
@@ -146,7 +150,7 @@ class HandSimulation:
         return self.q.copy()
 
     def _with_tremor(self) -> np.ndarray:
-        if not self._tremor_rms.any():
+        if not self._trembles:
             return self._base.copy()
         # Four unit sinusoids (rms 1/sqrt(2) each), scaled to unit rms in sum.
         wave = np.sin(2 * np.pi * self._tremor_freq * self._t + self._tremor_phase).sum(axis=0) / np.sqrt(2.0)

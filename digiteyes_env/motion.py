@@ -7,7 +7,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from tracker import HandModel
+from tracker import HandModel, HandPose
 from tracker.rotations import quaternion_from_axis_angle
 
 MINIMUM_JERK_PEAK = 1.875
@@ -33,19 +33,39 @@ def table_clearance(model: HandModel, q: np.ndarray, links: np.ndarray | None = 
     """Smallest height (m) of any link's surface above the table (negative: through it),
     over all links or the `links` selected (bool mask or indices); `distal_only` ignores
     each link's inner end (a straight link is lowest at one of its ends)."""
-    segments = model.link_segments(model.forward(q))
-    heights = segments[:, 1:, 1] if distal_only else segments[:, :, 1]
-    heights = heights - model.link_radius[:, None]
-    return float((heights if links is None else heights[links]).min())
+    index, radius = _link_end_heights(model, distal_only)
+    if links is not None:
+        index, radius = index[links], radius[links]
+    return _lowest(model.forward(q), index, radius)
+
+
+@lru_cache(maxsize=16)
+def _link_end_heights(model: HandModel, distal_only: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Where the heights of the link ends lie in the flattened depth-major frames of a pose
+    (`_lowest`), shape (n_links, 2), or (n_links, 1) for the distal ends only, and the link
+    radii, shape (n_links, 1)."""
+    ends = np.stack([model.link_frame - 1, model.link_frame], axis=1)[:, 1 if distal_only else 0:]
+    index = ((ends * len(model.chains) + model.link_chain[:, None]) * 4 + 1) * 4 + 3  # the y of the origin
+    return index, model.link_radius[:, None]
+
+
+def _lowest(pose: HandPose, index: np.ndarray, radius: np.ndarray) -> float:
+    """The lowest link surface of `pose` over the link ends `index` of radius `radius`
+    (`_link_end_heights`): one gather of the heights instead of the link segments' copies."""
+    heights = pose.frames.transpose(1, 0, 2, 3).reshape(-1)[index] - radius
+    return min(heights.ravel().tolist())
 
 
 @lru_cache(maxsize=8)
-def _flexion_masks(model: HandModel) -> tuple[np.ndarray, np.ndarray]:
-    """The PIP/DIP flexion states, and the links of the fingers that have them."""
+def _flexion_masks(model: HandModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The PIP/DIP flexion states, and the distal link ends of the fingers that have them
+    with their radii (`_link_end_heights`)."""
     flexion = np.array([n.endswith(("_pip", "_dip")) for n in model.state_names])
     flexing = [c for c, chain in enumerate(model.chains)
                if any(j.actuated and j.name in ("pip", "dip") for j in chain.joints)]
-    return flexion, np.isin(model.link_chain, flexing)
+    index, radius = _link_end_heights(model, distal_only=True)
+    links = np.isin(model.link_chain, flexing)
+    return flexion, index[links], radius[links]
 
 
 def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6,
@@ -63,7 +83,7 @@ def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6,
         out = q.copy()
         out[model.state_index("palm_y")] += clearance - table_clearance(model, q)
         return model.clip(out)
-    flexion, links = _flexion_masks(model)
+    flexion, flexing_ends, flexing_radius = _flexion_masks(model)
     start = np.zeros_like(q) if previous is None else np.asarray(previous, dtype=float)
 
     def along(t: float) -> np.ndarray:
@@ -72,7 +92,7 @@ def respect_table(model: HandModel, q: np.ndarray, clearance: float = -1e-6,
     def margin(t: float) -> float:
         # Only the flexing fingers' distal link ends: resting fingers and finger bases sit on
         # the table at clearance 0, which would flatten this function and stall the search.
-        return table_clearance(model, along(t), links, distal_only=True) - clearance
+        return _lowest(model.forward(along(t)), flexing_ends, flexing_radius) - clearance
 
     # Regula falsi (Illinois) along the flexion path: margin(0) >= 0 at its start, margin(1)
     # < 0; a few evaluations where bisection needs ten, fewer still from the last state. The

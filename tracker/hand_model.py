@@ -26,6 +26,7 @@ Malformed states (wrong length, NaN or inf) raise ``ValueError``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -40,6 +41,7 @@ from tracker.rotations import (
 from tracker.shape import HandShape
 
 FINGER_NAMES = ("thumb", "index", "middle", "ring", "little")
+_IDENTITY4 = np.eye(4)
 BOX_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
 """Corners of a unit box about its centre, in units of its half extents."""
 
@@ -288,19 +290,26 @@ class HandModel:
             pose[:3, 3] = q[4:7]
             return pose
         c, s = np.cos(q[2]), np.sin(q[2])  # rot_y(q[2]) and the table translation, in one go
-        return np.array([[c, 0.0, s, q[0]], [0.0, 1.0, 0.0, 0.0], [-s, 0.0, c, q[1]], [0.0, 0.0, 0.0, 1.0]])
+        pose = _IDENTITY4.copy()  # filled in place: a third of the cost of a nested-list array
+        pose[0, 0] = pose[2, 2] = c
+        pose[0, 2], pose[2, 0] = s, -s
+        pose[0, 3], pose[2, 3] = q[0], q[1]
+        return pose
 
     def forward(self, q: np.ndarray) -> HandPose:
         """Forward kinematics: every DH frame of every chain in the world frame.
 
         The last result is cached (the interface loop asks for the same state several times
         a step); callers must treat the returned arrays as read-only."""
+        # The fast path skips conversions, not the checks: q·q is finite only when every entry
+        # is (a finite q large enough to overflow it takes the slow path, which accepts it).
         if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (self.n_states,)
-                and np.isfinite(q).all()):  # the fast path skips conversions, not the checks
+                and math.isfinite(q.dot(q))):
             q = self.check_state(q)
         key = q.tobytes()
-        if self._cache is not None and self._cache[0] == key:
-            return self._cache[1]
+        cache = self._cache
+        if cache is not None and cache[0] == key:
+            return cache[1]
         world_from_palm = self.world_from_palm(q)
         theta = self._theta0.copy()
         theta[self._actuated] += q[self._actuated_state]
