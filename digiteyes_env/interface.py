@@ -110,6 +110,7 @@ class ScalingMapping:
         c = self.config
         self._x, self._z = model.state_index("palm_x"), model.state_index("palm_z")
         self._index_chain = model.chain_names.index("index")
+        self._index_tip_frame = int(model.tip_frame[self._index_chain])
         self._buttons = (Hysteresis(c.thumb), Hysteresis(c.little))
         self._button_states = (model.state_index(c.thumb.state), model.state_index(c.little.state))
         self._low, self._high = (np.asarray(b) for b in c.workspace.bounds())
@@ -124,6 +125,7 @@ class ScalingMapping:
         self._table_key: bytes | None = None
         self._heights = np.zeros_like(self._mcp_grid)
         self._button_fingers = tuple(b.state.split("_")[0] for b in (c.thumb, c.little))
+        self._button_parts = tuple(zip(range(2), self._buttons, self._button_states, self._button_fingers, strict=True))
         self._last: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
@@ -141,7 +143,8 @@ class ScalingMapping:
         self._last: tuple[np.ndarray, np.ndarray] | None = None
 
     def index_tip_height(self, q: np.ndarray) -> float:
-        return float(self.model.tips(self.model.forward(q))[self._index_chain, 1])
+        # The tip's y read straight from the frames: `model.tips` would gather every chain's.
+        return float(self.model.forward(q).frames[self._index_chain, self._index_tip_frame, 1, 3])
 
     # ------------------------------------------------------------------ the inverse
     # What a practised user knows of the interface, and what the measuring apparatus drives
@@ -236,10 +239,8 @@ class ScalingMapping:
         if lost and last is not None:
             return last[0].copy(), last[1].copy()
         cursor = np.minimum(np.maximum(self.raw_cursor(q), self._low), self._high)
-        buttons = np.array([
-            bool(last[1][i]) if (last is not None and finger in unverified) else button(q[state])
-            for i, (button, state, finger) in enumerate(zip(self._buttons, self._button_states, self._button_fingers,
-                                                            strict=True))])
+        buttons = np.array([bool(last[1][i]) if (last is not None and finger in unverified) else button(q[state])
+                            for i, button, state, finger in self._button_parts])
         self._last = (cursor.copy(), buttons.copy())
         return cursor, buttons
 

@@ -301,10 +301,11 @@ class HandModel:
 
         The last result is cached (the interface loop asks for the same state several times
         a step); callers must treat the returned arrays as read-only."""
-        # The fast path skips conversions, not the checks: q·q is finite only when every entry
-        # is (a finite q large enough to overflow it takes the slow path, which accepts it).
+        # The fast path skips conversions, not the checks: the sum is finite only when every
+        # entry is (one that overflows takes the slow path, which accepts it); Python's sum of
+        # the floats is a fifth of the cost of np.isfinite(q).all() and never warns.
         if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (self.n_states,)
-                and math.isfinite(q.dot(q))):
+                and math.isfinite(sum(q.tolist()))):
             q = self.check_state(q)
         key = q.tobytes()
         cache = self._cache
