@@ -301,13 +301,13 @@ class MouseEnv(gym.Env):
         # Each estimate acts at the instant it becomes available, then the frame ends at t1.
         terms: dict[str, float] = {}
         trials: list[dict] = []
-        done = False
+        done = fresh = False
         events = [(r.available_time, r) for r in self.sensor.advance(path, t1)]
         if not events or events[-1][0] < t1 - 1e-9:
             events.append((t1, None))
         for t_event, reading in events:
             if reading is not None:
-                self._reading = reading
+                self._reading, fresh = reading, True
                 self._cursor, self._buttons = self._map(reading, t_event)
             result = self.task.step(self._cursor, self._buttons, t_event, press_onset=self._press_onset())
             for name, value in result.reward_terms.items():
@@ -315,7 +315,7 @@ class MouseEnv(gym.Env):
             if result.trial is not None:
                 trials.append(result.trial)
             done = done or bool(result.done)
-        if all(r is None for _, r in events):
+        if not fresh:
             self._reading = self.sensor.stale()
         reward = float(sum(terms.values()))
         info = self._info(terms)
@@ -379,7 +379,7 @@ class MouseEnv(gym.Env):
             "lost": bool(reading.diagnostics.get("lost", False)),
             "reward_terms": dict(reward_terms),
             "hand_shape": self.model.shape.as_dict(),
-            "calibration": _copied(self.calibration),
+            "calibration": None if self.calibration is None else _copied(self.calibration),
         }
 
     # ------------------------------------------------------------------ rendering

@@ -126,7 +126,7 @@ class HandSimulation:
     def step(self, action: np.ndarray, dt: float, rng: np.random.Generator) -> np.ndarray:
         """Advance by dt seconds under a normalised velocity command in [-1, 1] (clipped)."""
         action = np.asarray(action, dtype=float)
-        if math.isnan(sum(action.tolist())):  # a NaN, or inf beside -inf (the slow path keeps those)
+        if math.isnan(sum(action.tolist())):  # a NaN command (or inf beside -inf, left as they are)
             action = np.where(np.isnan(action), 0.0, action)  # a NaN command moves nothing
         velocity = np.minimum(np.maximum(action, -1.0), 1.0) * self.max_speed
         c = self.config

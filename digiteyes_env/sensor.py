@@ -86,6 +86,7 @@ class Sensor:
         self.last_images: list[np.ndarray] | None = None
         self._pending: deque[Reading] = deque()
         self._current: Reading | None = None
+        self._stale: Reading | None = None  # `stale()` of the current reading, made once
         self._t0 = 0.0
         self._captures = 0  # frames captured since reset; capture k is at t0 + k / camera_hz
         self._rng = np.random.default_rng()
@@ -102,6 +103,7 @@ class Sensor:
         self._captures = 0
         self._current = Reading(hand_est=self.model.clip(q0), capture_time=t0, fresh=True,
                                 diagnostics=FrameReport.untracked().as_dict(), available_time=t0)
+        self._stale = None
         return self.observe(q0, t0)
 
     def next_capture_time(self) -> float:
@@ -113,8 +115,7 @@ class Sensor:
         return the estimates that became available since the previous call, up to t, in order
         (each with ``fresh`` True and its ``available_time``)."""
         eps = 1e-9
-        while self.next_capture_time() <= t + eps:
-            captured = self.next_capture_time()
+        while (captured := self.next_capture_time()) <= t + eps:
             estimate, diagnostics = self._capture(np.asarray(path(captured), dtype=float))
             self._pending.append(Reading(hand_est=estimate, capture_time=captured, fresh=True,
                                          diagnostics=diagnostics,
@@ -124,7 +125,7 @@ class Sensor:
         while self._pending and self._pending[0].available_time <= t + eps:
             ready.append(self._pending.popleft())
         if ready:
-            self._current = ready[-1]
+            self._current, self._stale = ready[-1], None
         return ready
 
     def observe(self, q_true: np.ndarray, t: float) -> Reading:
@@ -137,9 +138,11 @@ class Sensor:
     def stale(self) -> Reading:
         """The latest available estimate, marked not fresh."""
         assert self._current is not None, "Sensor used before reset"
-        c = self._current
-        return Reading(hand_est=c.hand_est, capture_time=c.capture_time, fresh=False,
-                       diagnostics=c.diagnostics, available_time=c.available_time)
+        if self._stale is None:
+            c = self._current
+            self._stale = Reading(hand_est=c.hand_est, capture_time=c.capture_time, fresh=False,
+                                  diagnostics=c.diagnostics, available_time=c.available_time)
+        return self._stale
 
     def _capture(self, q_true: np.ndarray) -> tuple[np.ndarray, dict]:
         if self.tracker is None:

@@ -10,6 +10,7 @@ hold what a Fitts analysis needs (`tasks.metrics.fitts_analysis`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -221,7 +222,7 @@ class PointingTask:
 
         trial = self._trial
         offset = cursor - trial.target
-        distance = float(np.sqrt(offset @ offset))
+        distance = math.sqrt(offset @ offset)  # math.sqrt and np.sqrt both round exactly
         terms["progress"] = self.config.progress_weight * (trial.previous_distance - distance)
         floor = self.config.closing_floor * trial.radius
         if self.config.closing_weight > 0:

@@ -10,6 +10,7 @@ gravity), ready to be grabbed again.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -171,7 +172,7 @@ class SphereTask:
             else:
                 terms["drop"] = -cfg.drop_weight
                 self._drops += 1
-        elif rising and np.linalg.norm(cursor - self._sphere) <= cfg.sphere_radius:
+        elif rising and _distance(cursor, self._sphere) <= cfg.sphere_radius:
             self._held = True
             self._offset = self._sphere - cursor
             self._grabs += 1
@@ -251,7 +252,7 @@ class SphereTask:
     @property
     def in_goal(self) -> bool:
         """Whether the sphere lies in the goal (see `SphereConfig.whole_sphere_in_goal`)."""
-        return bool(np.linalg.norm(self._sphere - self._goal) <= self.config.goal_tolerance)
+        return _distance(self._sphere, self._goal) <= self.config.goal_tolerance
 
     @property
     def done(self) -> bool:
@@ -260,11 +261,11 @@ class SphereTask:
 
     # ------------------------------------------------------------------ internals
     def _reach_closeness(self, cursor: np.ndarray) -> float:
-        d = float(np.linalg.norm(cursor - self._sphere))
+        d = _distance(cursor, self._sphere)
         return float(tolerance(d, (0.0, self.config.sphere_radius), self.config.reach_margin))
 
     def _carry_closeness(self) -> float:
-        d = float(np.linalg.norm(self._sphere - self._goal))
+        d = _distance(self._sphere, self._goal)
         return float(tolerance(d, (0.0, self.config.goal_tolerance), self.config.carry_margin))
 
     def _place(self, cursor: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -280,3 +281,10 @@ class SphereTask:
         ok = shortfall <= 0.0
         best = int(np.argmax(ok)) if np.any(ok) else int(np.argmin(shortfall))
         return spheres[best], goals[best]
+
+
+def _distance(a: np.ndarray, b: np.ndarray) -> float:
+    """|a - b|, as np.linalg.norm computes it (the square root of the offset's dot product
+    with itself), without its dispatch: half the cost per step."""
+    d = a - b
+    return math.sqrt(d.dot(d))

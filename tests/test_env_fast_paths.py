@@ -78,6 +78,7 @@ def test_forward_accepts_finite_states_too_large_to_sum() -> None:
     model = HandModel.mouse()
     q = model.start_state()
     q[0] = q[1] = 1e308  # their sum overflows: the check falls back to the entry-wise test, which accepts it
+    assert np.array_equal(model.check_state(q), q) and model.clip(q)[0] == model.upper[0]
     assert model.forward(q).world_from_palm[0, 3] == 1e308
 
 

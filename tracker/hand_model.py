@@ -42,6 +42,10 @@ from tracker.shape import HandShape
 
 FINGER_NAMES = ("thumb", "index", "middle", "ring", "little")
 _IDENTITY4 = np.eye(4)
+FORWARD_CACHE_SIZE = 3
+"""Poses `HandModel.forward` keeps: in the env's step, 3 instead of 1 spare a tenth of its
+kinematics (the table constraint's search comes back to the state it was given, the sensor
+reads the hand the step left a few calls earlier)."""
 BOX_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
 """Corners of a unit box about its centre, in units of its half extents."""
 
@@ -188,7 +192,7 @@ class HandModel:
         self._step_template = np.zeros((depth, n_chains, 4, 4))
         self._step_template[..., 2, 1], self._step_template[..., 2, 2] = self._sin_alpha.T, self._cos_alpha.T
         self._step_template[..., 2, 3], self._step_template[..., 3, 3] = self._d.T, 1.0
-        self._cache: tuple[bytes, HandPose] | None = None
+        self._poses: dict[bytes, HandPose] = {}  # the last FORWARD_CACHE_SIZE results, by state bytes
         self.link_chain = np.array(link_chain)
         """Chain index of each link, shape (n_links,)."""
         self.link_frame = np.array(link_frame)
@@ -248,7 +252,7 @@ class HandModel:
                 f"hand state of the {self.name!r} model must have shape ({self.n_states},) "
                 f"({', '.join(self.state_names)}), got shape {arr.shape}"
             )
-        if not np.isfinite(arr).all():
+        if not _all_finite(arr):
             which = [n for n, v in zip(self.state_names, arr, strict=True) if not np.isfinite(v)]
             raise ValueError(f"hand state has non-finite values in {which}")
         return arr
@@ -299,18 +303,16 @@ class HandModel:
     def forward(self, q: np.ndarray) -> HandPose:
         """Forward kinematics: every DH frame of every chain in the world frame.
 
-        The last result is cached (the interface loop asks for the same state several times
-        a step); callers must treat the returned arrays as read-only."""
-        # The fast path skips conversions, not the checks: the sum is finite only when every
-        # entry is (one that overflows takes the slow path, which accepts it); Python's sum of
-        # the floats is a fifth of the cost of np.isfinite(q).all() and never warns.
+        The last FORWARD_CACHE_SIZE results are cached (the interface loop asks for the same
+        state several times a step, the table constraint comes back to the state it started
+        from); callers must treat the returned arrays as read-only."""
         if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (self.n_states,)
-                and math.isfinite(sum(q.tolist()))):
+                and _all_finite(q)):  # the fast path skips conversions, not the checks
             q = self.check_state(q)
         key = q.tobytes()
-        cache = self._cache
-        if cache is not None and cache[0] == key:
-            return cache[1]
+        pose = self._poses.get(key)
+        if pose is not None:
+            return pose
         world_from_palm = self.world_from_palm(q)
         theta = self._theta0.copy()
         theta[self._actuated] += q[self._actuated_state]
@@ -327,7 +329,9 @@ class HandModel:
         for j in range(self.max_joints):
             np.matmul(by_depth[j], steps[j], out=by_depth[j + 1])
         pose = HandPose(world_from_palm=world_from_palm, frames=by_depth.transpose(1, 0, 2, 3))
-        self._cache = (key, pose)
+        if len(self._poses) >= FORWARD_CACHE_SIZE:
+            del self._poses[next(iter(self._poses))]  # the oldest
+        self._poses[key] = pose
         return pose
 
     def link_segments(self, pose: HandPose) -> np.ndarray:
@@ -423,6 +427,13 @@ class HandModel:
         out[:, :, 0] = out[:, :, g:].sum(axis=2) + anchor[:, 0:1] * rotation[:, 0]
         out[:, :, 1] = anchor[:, 1:2] * rotation[:, 1] + anchor[:, 2:3] * rotation[:, 2]
         return out
+
+
+def _all_finite(arr: np.ndarray) -> bool:
+    """Whether every entry of a float array is finite. Their sum is finite only if they are
+    (Python's sum of the floats: a fifth of the cost of np.isfinite(arr).all(), and it never
+    warns); a sum that overflows takes the entry-wise test."""
+    return math.isfinite(sum(arr.tolist())) or bool(np.isfinite(arr).all())
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
