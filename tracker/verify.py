@@ -232,6 +232,7 @@ class Verifier:
         self._segment_difference[np.arange(n_segments), segment_ends[:, 0]] = -1.0
         self._segment_difference[np.arange(n_segments), segment_ends[:, 1]] = 1.0
         self._edge_of_sample = np.repeat(np.arange(len(_EDGES)), k_edge)
+        self._pad = int(np.ceil(c.reach + c.outside_offset)) + 2  # odd by default (`_camera_constants`)
         self._sample_link = np.array(sample_link)
         # Tally bins of every sample (its part), then again (its finger's distal part; the palm's
         # samples go to a spare bin that is dropped).
@@ -273,12 +274,14 @@ class Verifier:
 
     def _camera_constants(self, cam: Camera) -> dict:
         # Samples are judged visible by looking up the point just outside the outline in a
-        # mask of the predicted silhouette at half resolution (mask pixel (i, j) at image pixel
-        # (2 i, 2 j)): an inner border as wide as the profile's reach, and all outside the
-        # mask, count as "not background", so samples off the image drop out too.
-        border = self.config.reach + 1
-        mask = np.ones((cam.height // 2 + 1, cam.width // 2 + 1), np.uint8)
-        lo, hi_v, hi_u = -(-border // 2), (cam.height - 1 - border) // 2 + 1, (cam.width - 1 - border) // 2 + 1
+        # mask of the predicted silhouette at half resolution, padded: image point x at mask
+        # point (x + pad) / 2; the pad and an inner border as wide as the profile's reach count
+        # as "not background", so samples off the image drop out too. (The pad is odd: mask
+        # pixels centred on odd image pixels; centred on even ones, full-mono's clean frames
+        # verified ~0.005 lower on average, 2 of the bench's 100 frames below `lost_below`.)
+        pad, border = self._pad, self.config.reach + 1
+        mask = np.ones(((cam.height + 2 * pad + 1) // 2, (cam.width + 2 * pad + 1) // 2), np.uint8)
+        lo, hi_v, hi_u = (pad + border + 1) // 2, (pad + cam.height - border) // 2, (pad + cam.width - border) // 2
         # The projection as one product of homogeneous world points with a (4, 3) matrix, to
         # (u z, v z, z), z the depth (orthographic: to (u, v, 1)), so the pixels are one division.
         rotation, translation = cam.cam_from_world[:3, :3].T, cam.cam_from_world[:3, 3]
@@ -305,6 +308,7 @@ class Verifier:
         basis = np.empty((m + 2 * n_links, 2), np.float32)
         frame = np.empty((2, n_links + len(_EDGES), 2), np.float32)
         normals = np.empty((n, 2), np.float32)
+        padded = np.empty((m, 2), np.float32)
         half = np.empty((m, 2), np.int32)
         coords = np.empty((len(self._offsets_out), n, 2), np.float32)  # as cv2.remap reads them
         lookup = np.empty((1, n, 2), np.float32)
@@ -315,8 +319,8 @@ class Verifier:
                 "project": np.vstack([rotation @ intrinsics.T, translation @ intrinsics.T + offset]),
                 "radius": radius,
                 "eye": cam.world_from_cam[:3, 3].copy(), "view": cam.cam_from_world[2, :3].copy(),
-                # The silhouette mask: the border stays 1; drawing writes only 1s, so each frame
-                # clears the inside alone (a copy of the whole mask costs more).
+                # The silhouette mask: the pad and border stay 1; drawing writes only 1s, so each
+                # frame clears the inside alone (a copy of the whole mask costs more).
                 "mask": mask, "inside": (slice(lo, hi_v), slice(lo, hi_u)),
                 "limit": self._palm_half.tolist() if cam.is_perspective else [0.0] * 3,
                 "palm_centre": self.model.palm_center.tolist() if cam.is_perspective else [0.0] * 3,
@@ -326,7 +330,8 @@ class Verifier:
                 "link_frame": frame[:, :n_links], "edge_normal": frame[0, n_links:, None, :],
                 "normals": normals, "link_normals": normals[:n_link],
                 "palm_normals": normals[n_link:].reshape(len(_EDGES), -1, 2),
-                "half": half, "half_links": half[: 2 * n_links].reshape(n_links, 2, 2), "half_palm": half[2 * n_links:],
+                "padded": padded, "half": half, "half_links": half[: 2 * n_links].reshape(n_links, 2, 2),
+                "half_palm": half[2 * n_links:],
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
                 "lookup": lookup, "lookup_row": lookup[0], "profiles": profiles,
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
@@ -399,17 +404,21 @@ class Verifier:
         coords += pts
         # Visible where the point just outside is predicted background and in the image: looked
         # up in the predicted silhouette drawn at half resolution (cheap, and fine enough
-        # `outside_offset` pixels out), at its nearest pixel (`cv2.remap` rounds), whatever lies
-        # outside the mask counting as not background.
-        mask, half = k["mask"], k["half"]
+        # `outside_offset` pixels out), at its nearest pixel (`cv2.remap` rounds; the border
+        # replicated, clipped to the pad, which is not background).
+        mask, half, padded, pad = k["mask"], k["half"], k["padded"], self._pad
         mask[k["inside"]] = 0
-        np.rint(uv * 4, out=half, casting="unsafe")  # half scale, 3 fractional bits (cv2 `shift`)
+        np.add(uv, pad, out=padded)
+        padded *= 4  # half scale, 3 fractional bits (cv2 `shift`)
+        np.rint(padded, out=half, casting="unsafe")
         cv2.polylines(mask, k["half_links"], False, 1, max(1, round(float(radius[n_links]))), cv2.LINE_8, 3)
         # The box's silhouette: the convex hull of its projected corners (one convex fill).
         cv2.fillConvexPoly(mask, cv2.convexHull(k["half_palm"]), 1, cv2.LINE_8, 3)
-        np.multiply(k["outside"], 0.5, out=k["lookup_row"])
-        np.equal(cv2.remap(mask, k["lookup"], None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                           borderValue=1)[0], 0, out=shown)
+        lookup = k["lookup_row"]
+        np.add(k["outside"], pad, out=lookup)
+        lookup *= 0.5
+        np.equal(cv2.remap(mask, k["lookup"], None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)[0], 0,
+                 out=shown)
         n_link = self._n_link_samples
         if not length[:n_links].min() > 1.0:  # a link seen end-on has no outline
             shown[:n_link] *= (length > 1.0)[self._sample_link]
