@@ -371,7 +371,7 @@ class Verifier:
         n_links = self.model.n_links
         depth = k["depth"]
         np.matmul(points, k["project"], out=k["image"])
-        if not depth.min() > 1e-3:
+        if not depth.min() > 1e-3:  # part of the hand behind the camera: not verified there
             return None
         uv = k["uv"]
         np.divide(k["scaled"], k["depth_column"], out=uv)
