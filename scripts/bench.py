@@ -34,6 +34,7 @@ the machine is shared. Results go to OUT/bench.json (each section written as it 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import os
@@ -392,8 +393,10 @@ def _fit_and_update_side_by_side(model: HandModel, cameras: list[Camera], q0: np
     two trackers advanced in turn on each frame (a load spike falls on both alike), in
     alternating order. The fit alone (`Tracker.fit`) is the tracker as it ran before it
     verified itself: prediction from the last two estimates and the Gauss-Newton fit, no
-    verification, no polish, no search."""
-    fit_only, updated = Tracker(model, cameras, q0, config), Tracker(model, cameras, q0, config)
+    verification, no polish, no search. Each tracker has its own copy of the model: they
+    track the same states, and one model's cache of recent poses would hand the second on
+    each frame the first one's forward kinematics."""
+    fit_only, updated = Tracker(copy.deepcopy(model), cameras, q0, config), Tracker(model, cameras, q0, config)
     fit_seconds = update_seconds = 0.0
     for i, frame in enumerate(images):
         # Alternating which runs first: the second finds the image (and more) in the caches.
