@@ -54,6 +54,8 @@ from scipy.optimize import least_squares
 import digiteyes_env
 from digiteyes_env.accuracy import PRIMARY_METRIC, accuracy, ground_truth, tips_in_view
 from digiteyes_env.cli import out_dir
+from digiteyes_env.envs import DEFAULT_CONTROL_HZ
+from digiteyes_env.hand_sim import HandSimulation
 from digiteyes_env.hard_cases import GOOD_MM, errors
 from digiteyes_env.motion import finger_separation, respect_table
 from digiteyes_env.render import HandRenderer
@@ -359,6 +361,17 @@ def bench_env(seconds: float, seed: int) -> dict:
     actions = (0.25 * np.sin(2 * np.pi * np.arange(n)[:, None] / period + phase)).astype(np.float32)
     ideal_actions = rng.uniform(-1, 1, (max(2000, int(seconds * 4_000)), 8)).astype(np.float32)
     ideal_rate, _ = _env_steps_per_s("ideal", ideal_actions, seed)
+    # Where the ideal step goes: the hand simulation alone (the command, the limits and the
+    # table constraint, the env's default hand) on the same actions, best of three passes.
+    hand = HandSimulation(HandModel.mouse())
+    hand_rate = 0.0
+    for _ in range(3):
+        hand.reset()
+        motor_rng = np.random.default_rng(seed)
+        start = clock()
+        for action in ideal_actions.astype(np.float64):
+            hand.step(action, 1.0 / DEFAULT_CONTROL_HZ, motor_rng)
+        hand_rate = max(hand_rate, len(ideal_actions) / (clock() - start))
     tracker_rate, states = _env_steps_per_s("tracker", actions, seed)
     rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=seed)
     floor_rate = 0.0
@@ -369,7 +382,8 @@ def bench_env(seconds: float, seed: int) -> dict:
             trk.update(rig.render(q))
         floor_rate = max(floor_rate, len(states) / (clock() - start))
     rig.close()
-    return {"env": ENV_ID, "ideal_steps_per_s": ideal_rate, "tracker_steps_per_s": tracker_rate,
+    return {"env": ENV_ID, "ideal_steps_per_s": ideal_rate, "hand_simulation_steps_per_s": hand_rate,
+            "hand_simulation_share": ideal_rate / hand_rate, "tracker_steps_per_s": tracker_rate,
             "floor_render_plus_tracker_per_s": floor_rate, "tracker_overhead": floor_rate / tracker_rate - 1.0,
             "targets": ENV_TARGETS}
 
@@ -377,7 +391,9 @@ def bench_env(seconds: float, seed: int) -> dict:
 def print_env(results: dict) -> None:
     t = results["targets"]
     print(f"env: {results['env']} steps/s on one core (wrappers included)")
-    print(f"  ideal sensor    {results['ideal_steps_per_s']:8.0f}   target >= {t['ideal_steps_per_s']:.0f}")
+    print(f"  ideal sensor    {results['ideal_steps_per_s']:8.0f}   target >= {t['ideal_steps_per_s']:.0f}; the hand "
+          f"simulation alone {results['hand_simulation_steps_per_s']:.0f}: "
+          f"{100 * results['hand_simulation_share']:.0f}% of the step")
     print(f"  tracker sensor  {results['tracker_steps_per_s']:8.0f}   floor (render + tracker alone) "
           f"{results['floor_render_plus_tracker_per_s']:.0f}: overhead {100 * results['tracker_overhead']:+.0f}% "
           f"(target <= {100 * t['tracker_overhead']:.0f}%)")
