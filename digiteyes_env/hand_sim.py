@@ -16,6 +16,8 @@ import numpy as np
 from digiteyes_env.motion import respect_table
 from tracker import HandModel
 
+_SQRT2 = np.sqrt(2.0)
+
 DEFAULT_MAX_SPEED = {
     "palm_x": 2.0, "palm_z": 2.0, "palm_y": 2.0,  # m/s
     "palm_ry": 10.0,  # rad/s
@@ -105,7 +107,9 @@ class HandSimulation:
         self._velocity_error = np.zeros(model.n_states)
         self._command = np.zeros(model.n_states)  # the previous step's commanded velocity
         self._tremor_freq = np.zeros((4, model.n_states))
+        self._tremor_omega = np.zeros((4, model.n_states))  # 2π · frequency (rad/s)
         self._tremor_phase = np.zeros((4, model.n_states))
+        self._decays_of: tuple[float, tuple[float, float, float]] = (np.nan, (0.0, 0.0, 0.0))  # (dt, `_decays`)
 
     def reset(self, q0: np.ndarray | None = None, rng: np.random.Generator | None = None) -> np.ndarray:
         """Start at q0 (default: the start state); ``rng`` draws the noise's initial state and
@@ -119,6 +123,7 @@ class HandSimulation:
         self._velocity_error = np.zeros(self.model.n_states)
         self._command = np.zeros(self.model.n_states)
         self._tremor_freq = rng.uniform(*c.tremor_band, size=self._tremor_freq.shape)
+        self._tremor_omega = 2 * np.pi * self._tremor_freq
         self._tremor_phase = rng.uniform(0, 2 * np.pi, size=self._tremor_phase.shape)
         self.q = self._with_tremor()
         return self.q.copy()
@@ -132,16 +137,15 @@ class HandSimulation:
         c = self.config
         previous, self._command = self._command, velocity
         # Exact Ornstein-Uhlenbeck updates over dt: the same processes at any step length.
-        decay = np.exp(-dt / c.motor_noise_time) if c.motor_noise > 0 or c.force_noise > 0 else 0.0
+        if c.motor_noise > 0 or c.force_noise > 0:
+            decay, innovation, error_decay = self._decays(dt)
         if c.motor_noise > 0:
-            self._noise = decay * self._noise + c.motor_noise * np.sqrt(1 - decay**2) * rng.standard_normal(
-                len(velocity))
+            self._noise = decay * self._noise + c.motor_noise * innovation * rng.standard_normal(len(velocity))
             velocity = velocity * (1.0 + self._noise)
         if c.force_noise > 0:
-            self._force_xi = decay * self._force_xi + np.sqrt(1 - decay**2) * rng.standard_normal(len(velocity))
+            self._force_xi = decay * self._force_xi + innovation * rng.standard_normal(len(velocity))
             impulse = self._command - previous
-            self._velocity_error = (self._velocity_error * np.exp(-dt / c.force_noise_decay)
-                                    + c.force_noise * impulse * self._force_xi)
+            self._velocity_error = self._velocity_error * error_decay + c.force_noise * impulse * self._force_xi
             velocity = velocity + self._velocity_error
         # Clipped to the limits; flexion that would press into the table stops at it.
         self._base = respect_table(self.model, self._base + velocity * dt, previous=self._base)
@@ -149,9 +153,18 @@ class HandSimulation:
         self.q = self._with_tremor()
         return self.q.copy()
 
+    def _decays(self, dt: float) -> tuple[float, float, float]:
+        """Over a step of dt: the noise processes' decay, the scale of their innovation and
+        the velocity error's decay; computed once per step length (the env's is fixed)."""
+        if self._decays_of[0] != dt:
+            c = self.config
+            decay = np.exp(-dt / c.motor_noise_time)
+            self._decays_of = (dt, (decay, np.sqrt(1 - decay**2), np.exp(-dt / c.force_noise_decay)))
+        return self._decays_of[1]
+
     def _with_tremor(self) -> np.ndarray:
         if not self._trembles:
             return self._base.copy()
         # Four unit sinusoids (rms 1/sqrt(2) each), scaled to unit rms in sum.
-        wave = np.sin(2 * np.pi * self._tremor_freq * self._t + self._tremor_phase).sum(axis=0) / np.sqrt(2.0)
+        wave = np.add.reduce(np.sin(self._tremor_omega * self._t + self._tremor_phase), axis=0) / _SQRT2
         return respect_table(self.model, self._base + self._tremor_rms * wave, previous=self._base)
