@@ -359,7 +359,7 @@ class MouseEnv(gym.Env):
         if self.observation_mode == "pixels":
             return self._draw_display()
         hand = (self.hand.q - self._mid) / self._span
-        return np.concatenate([self._cursor, self._buttons, self.task.observation(), hand], dtype=np.float32)
+        return np.concatenate([self._cursor, self._buttons, self.task.observation(), hand]).astype(np.float32)
 
     def _info(self, reward_terms: dict) -> dict:
         reading = self._reading
