@@ -20,7 +20,8 @@ Sections:
            against the per-frame path alone (prediction + Gauss-Newton fit, the tracker as it was
            before it verified itself), the two advanced in turn frame by frame (target: <= +20%); the
            global search in frames/s (Tracker(q0=None) on random static poses); the env's
-           steps/s over the steps on which the tracker was lost and searched (target >= 20).
+           steps/s over the steps on which the tracker was lost and searched (random actions
+           until 150 such steps; target >= 20).
   study    the study engines (wall clock, every core): one small tracker study on 1 and 2
            local workers (target: 2 workers >= 1.6x faster on 2 cores, identical tables), and
            the per-job overhead of the local pool and of Ray on empty jobs.
@@ -384,6 +385,7 @@ def print_env(results: dict) -> None:
 
 
 CONFIDENCE_TARGETS = {"clean_frame_cost_increase": 0.20, "env_steps_per_s_while_lost": 20.0}
+ENV_SEARCHED_STEPS = 150
 
 
 def _fit_and_update_side_by_side(model: HandModel, cameras: list[Camera], q0: np.ndarray,
@@ -448,7 +450,8 @@ def bench_confidence(seconds: float, seed: int) -> dict:
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     lost_time, lost_steps, all_time, steps = 0.0, 0, 0.0, 0
-    while steps < max(200, int(seconds * 100)):
+    # Until enough searched steps for a steady rate (31 of them, as once, gave 19-23 steps/s).
+    while (lost_steps < ENV_SEARCHED_STEPS or steps < int(seconds * 100)) and steps < 50 * ENV_SEARCHED_STEPS:
         start = clock()
         _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 8).astype(np.float32))
         spent = clock() - start

@@ -85,17 +85,24 @@ def _verification(model, confidence: float) -> Verification:
 def test_a_verified_continued_fit_ends_the_search_only_when_asked(mouse_rig) -> None:
     # The per-frame estimate overlaps the blob, so it is refined first. Verified at 0.7 (above a
     # lost threshold of 0.6, below `accept_above`): with `start_enough` the search stops there
-    # and tells the refinement when to stop; without it the blob's hypotheses are refined too.
+    # and tells the refinement when to stop, before segmenting the image (a local recovery);
+    # without it the blob's hypotheses are refined too, each until it verifies `accept_above`.
     model = mouse_rig.model
     q = model.start_state()
     frames = [np.ascontiguousarray(im) for im in mouse_rig.render(q)]
-    acquirer = Acquirer(model, mouse_rig.cameras, AcquireConfig())
-    for start_enough, calls in ((0.6, 1), (None, 1 + AcquireConfig().hypotheses)):
-        asked = []
-        found = acquirer.search(frames, refine=lambda state, enough, asked=asked: asked.append(enough) or state,
-                                verify=lambda state: _verification(model, 0.7), start=q, start_enough=start_enough)
+    config = AcquireConfig()
+    acquirer = Acquirer(model, mouse_rig.cameras, config)
+    segmented = []
+    segment = acquirer.segment
+    acquirer.segment = lambda images: segmented.append(1) or segment(images)
+    for start_enough, calls in ((0.6, 1), (None, 1 + config.hypotheses)):
+        asked, segmented[:] = [], []
+        found = acquirer.search(frames, verify=lambda state: _verification(model, 0.7), start=q,
+                                refine=lambda state, enough, asked=asked: (asked.append(enough), (state, None))[1],
+                                start_enough=start_enough)
         assert found is not None and found[1].confidence == 0.7
-        assert asked == [start_enough] + [None] * (calls - 1)
+        assert asked == [start_enough or config.accept_above] + [config.accept_above] * (calls - 1)
+        assert len(segmented) == (start_enough is None)
 
 
 def test_only_a_frame_lost_right_after_verified_ones_keeps_its_continued_fit(mouse_rig) -> None:
@@ -138,3 +145,12 @@ def test_the_palm_placement_with_a_kept_jacobian_and_kept_silhouettes(mouse_rig)
     for k in range(20):
         acquirer.silhouettes(truth + 0.001 * (k + 1))
     assert all(np.array_equal(a, b) for a, b in zip(first, acquirer.silhouettes(truth), strict=True))
+    # A state that differs in the palm alone is drawn from the kept posed hand, moved rigidly:
+    # the same silhouette as drawn afresh (by an acquirer that has not seen those fingers).
+    bent = model.clip(truth + 0.2 * (np.arange(model.n_states) >= 3))
+    acquirer.silhouettes(bent)
+    moved = bent.copy()
+    moved[:3] += [-0.02, 0.01, -0.3]
+    assert acquirer.silhouettes(moved)[0].any()
+    fresh = Acquirer(model, mouse_rig.cameras, AcquireConfig())
+    assert all(np.array_equal(a, b) for a, b in zip(acquirer.silhouettes(moved), fresh._draw_all(moved), strict=True))

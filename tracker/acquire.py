@@ -17,10 +17,12 @@ finds the hand from the images without any prior state:
    over union); the palm is re-solved after the fingers moved.
 4. **Refine and verify**: the caller's start (the per-frame estimate) if its silhouette
    overlaps the blob, then the best few hypotheses one by one (then a start far from the
-   blob), are refined by the tracker's own Gauss-Newton fit over several detection passes
-   and verified against the image; the first whose confidence clears
-   `AcquireConfig.accept_above` ends the search (the later hypotheses are never built), else
-   the most confident one is returned.
+   blob), are refined by the tracker's own Gauss-Newton fit over several detection passes,
+   each refinement stopping at the first settled pass the image verifies; the first whose
+   confidence clears `AcquireConfig.accept_above` ends the search (the later hypotheses are
+   never built), else the most confident one is returned. A frame lost right after verified
+   ones may first try the continued fit alone, before any segmentation
+   (`AcquireConfig.keep_verified_start`).
 
 The tracker accepts the result as the hand found again only when its confidence clears
 `AcquireConfig.accept_above`; a result the image supports better than the per-frame fit,
@@ -43,8 +45,13 @@ from tracker.hand_model import HandModel
 from tracker.rotations import matrix_from_quaternion, quaternion_from_matrix, rot_y
 from tracker.verify import Verification
 
+Refine = Callable[[np.ndarray, float], tuple[np.ndarray, Verification | None]]
+"""`Acquirer.search`'s refinement: (start state, confidence enough to stop) -> (refined
+state, its verification or None)."""
+
 RECENT_SILHOUETTES = 8
-"""Silhouettes kept by `Acquirer.silhouettes` for states asked for again."""
+"""Silhouettes kept by `Acquirer.silhouettes` for states asked for again (and posed hands
+kept in the palm frame per finger state, `Acquirer._draw_all`)."""
 
 
 @dataclass(frozen=True)
@@ -80,9 +87,10 @@ class AcquireConfig:
     them: a hand that jumped far from the estimate is not worth refining from there."""
     keep_verified_start: bool = False
     """A frame that turns lost right after verified ones (the per-frame fit most likely
-    nearly right) ends the search as soon as the continued fit verifies, even below
-    `accept_above`: its detection passes are verified one by one and the hypotheses are
-    never built once it is no longer lost (`VerifyConfig.lost_below`). On for the full-mono
+    nearly right) first tries a local recovery, the continued fit alone before the image is
+    segmented, and ends the search there once it verifies, even below `accept_above`: the
+    hypotheses are never built once it is no longer lost (`VerifyConfig.lost_below`); the
+    global search runs only if it stays lost. On for the full-mono
     rig, where the blob's hypotheses (no finger grid on the full hand) rarely beat a fit
     that overlaps the blob, and which mostly loses such frames by a pixel or two (README,
     "Confidence and re-acquisition"); off for the mouse, whose finger grid finds better
@@ -141,6 +149,8 @@ class Acquirer:
                              model.link_radius * c.alpha_u * (0.5 if c.is_perspective else 1.0))
                             for c in self.cameras]
         self._recent: dict[bytes, list[np.ndarray]] = {}
+        self._n_palm = 3 if model.palm == "table" else 7  # the palm's states come first
+        self._in_palm: dict[bytes, np.ndarray] = {}
         self._start_area = [float(sil.sum()) * 4 for sil in self.silhouettes(model.start_state())]
         self._finger_values = self._finger_grid()
 
@@ -162,10 +172,22 @@ class Acquirer:
         return sils
 
     def _draw_all(self, q: np.ndarray) -> list[np.ndarray]:
+        # States that differ in the palm alone (the palm's placement, half the polish) move
+        # the posed hand rigidly: its points in the palm frame are kept per finger state, and
+        # only moved, which costs a tenth of the forward kinematics.
         model = self.model
-        pose = model.forward(q)
-        rot, trans = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
-        points = np.concatenate([model.link_segments(pose).reshape(-1, 3), self._palm_corners @ rot.T + trans])
+        world_from_palm = model.world_from_palm(q)
+        rot, trans = world_from_palm[:3, :3], world_from_palm[:3, 3]
+        key = q[self._n_palm:].tobytes()
+        in_palm = self._in_palm.get(key)
+        if in_palm is not None:
+            points = in_palm @ rot.T + trans
+        else:
+            links = model.link_segments(model.forward(q)).reshape(-1, 3)
+            points = np.concatenate([links, self._palm_corners @ rot.T + trans])
+            if len(self._in_palm) >= RECENT_SILHOUETTES:
+                del self._in_palm[next(iter(self._in_palm))]
+            self._in_palm[key] = np.concatenate([(links - trans) @ rot, self._palm_corners])
         return [self._draw(points, camera) for camera in range(len(self.cameras))]
 
     def _draw(self, points: np.ndarray, camera: int) -> np.ndarray:
@@ -395,37 +417,47 @@ class Acquirer:
             yield self._polish(q, blobs)
 
     # ------------------------------------------------------------------ search
-    def search(self, frames: Sequence[np.ndarray], refine: Callable[[np.ndarray, float | None], np.ndarray],
+    def search(self, frames: Sequence[np.ndarray],
+               refine: Refine,
                verify: Callable[[np.ndarray], Verification], start: np.ndarray | None = None,
                start_enough: float | None = None) -> tuple[np.ndarray, Verification] | None:
         """The first refined state whose verified confidence reaches `accept_above`, else the
         most confident one tried, with its verification; None when the images hold no hand.
         Tried in order of promise: `start` (the per-frame estimate, if given) when it overlaps
         the blob (`AcquireConfig.start_overlap`), the blob's hypotheses one by one
-        (`hypotheses`), then a `start` that did not overlap. `refine(q, enough)` runs the
-        tracker's fit from q (given a confidence `enough`, it may stop as soon as its
-        estimate verifies at least that), `verify(q)` its verification. Stopping at the first accepted state keeps
+        (`hypotheses`), then a start that did not overlap. `refine(q, enough)` runs the
+        tracker's fit from q, stopping once its estimate verifies at least `enough`, and
+        returns it with its verification where its last pass made one (else `verify(q)` is
+        asked: a state is verified once). Stopping at the first accepted pass and state keeps
         a lost frame's cost low where the continued fit or the first hypothesis finds the hand.
-        `start_enough`: a `start` tried first is refined until it verifies at least this, and
-        then ends the search even below `accept_above` (the tracker passes its lost rule's
-        threshold: a per-frame fit that a few more passes make verified is not lost, and the
-        blob's hypotheses, built from the model's start state, rarely beat a fit that
-        overlaps the blob)."""
+        `start_enough`: the local recovery first: `start` is refined until it verifies at
+        least this, before any segmentation, and then ends the search even below
+        `accept_above` (the tracker passes its lost rule's threshold: a per-frame fit that a
+        few more passes make verified is not lost, and the blob's hypotheses, built from the
+        model's start state, rarely beat a fit that overlaps the blob)."""
+        best: tuple[np.ndarray, Verification] | None = None
+        if start is not None and start_enough is not None:
+            best = self._refined(start, start_enough, refine, verify)
+            if best[1].confidence >= start_enough:
+                return best
         blobs = self.segment(frames)
         if blobs is None:
             return None
-        best: tuple[np.ndarray, Verification] | None = None
         first, last = [], []
-        if start is not None:  # near the blob: tried first; far from it (the hand jumped): last
+        if start is not None and best is None:  # near the blob: tried first; far from it (the hand jumped): last
             (first if self._iou(start, blobs) >= self.config.start_overlap else last).append(start)
-        tries = itertools.chain(first, (q for _, q in self.hypotheses(blobs)), last)
-        for n, q in enumerate(tries):
-            enough = start_enough if n == 0 and first else None
-            refined = refine(q, enough)
-            evidence = verify(refined)
-            if best is None or evidence.confidence > best[1].confidence:
-                best = (refined, evidence)
-            if best[1].confidence >= self.config.accept_above or (
-                    enough is not None and evidence.confidence >= enough):
+        for q in itertools.chain(first, (q for _, q in self.hypotheses(blobs)), last):
+            found = self._refined(q, self.config.accept_above, refine, verify)
+            if best is None or found[1].confidence > best[1].confidence:
+                best = found
+            if best[1].confidence >= self.config.accept_above:
                 break
         return best
+
+    @staticmethod
+    def _refined(q: np.ndarray, enough: float, refine: Refine,
+                 verify: Callable[[np.ndarray], Verification]) -> tuple[np.ndarray, Verification]:
+        """q refined (`search`'s `refine`) and its verification, asked for only where the
+        refinement did not end on one."""
+        refined, evidence = refine(q, enough)
+        return refined, evidence if evidence is not None else verify(refined)

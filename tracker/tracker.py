@@ -22,7 +22,7 @@ from tracker.camera import Camera
 from tracker.features import FeatureConfig, detect_features
 from tracker.hand_model import HandModel
 from tracker.occlusion import OcclusionConfig, predict_occlusion
-from tracker.verify import Verifier, VerifyConfig
+from tracker.verify import Verification, Verifier, VerifyConfig
 
 MAX_REFINEMENTS = 2
 """Extra detection passes (each with `TrackerConfig.iterations` steps) a frame may take after
@@ -32,6 +32,12 @@ no step of its own."""
 REFINE_CONVERGED = 0.1
 """A refinement of the global search (`Tracker._refine`) stops early once a step moves no
 feature by more than this (pixels): measuring again around it would find the same features."""
+
+REFINE_SETTLED = 0.5
+"""A refinement asked to stop once verified (`Tracker._refine`'s `enough`) verifies its
+estimate only after a step that moved no feature by more than this (pixels): a verified
+estimate still moving more would be reported a pixel off (and the verification costs a
+third of a pass)."""
 
 
 @dataclass(frozen=True)
@@ -334,7 +340,7 @@ class Tracker:
         if self.acquired and not report.lost and report.confidence < cfg.polish_below:
             # Verified, but not well: more detection passes from the estimate, kept if the
             # image supports them better.
-            polished = self._refine(frames, q, cfg.polish_passes)
+            polished, _ = self._refine(frames, q, cfg.polish_passes)
             better = self.verifier.verify(frames, polished)
             if better.confidence > report.confidence:
                 q = polished
@@ -370,11 +376,15 @@ class Tracker:
         return q.copy()
 
     def _refine(self, frames: list[np.ndarray], q: np.ndarray, passes: int, enough: float | None = None
-                ) -> np.ndarray:
+                ) -> tuple[np.ndarray, Verification | None]:
         """The Gauss-Newton fit from state q over up to `passes` detection passes (one step
         each; fewer once converged, `REFINE_CONVERGED`, or, given `enough`, once the estimate
-        verifies at least that: a lost frame's continued fit stops when it is no longer
-        lost), for the global search's hypotheses; the tracker's own state is left alone."""
+        has settled, `REFINE_SETTLED`, and verifies at least that: a hypothesis or a lost
+        frame's continued fit stops as soon as the image supports it), for the global search's
+        hypotheses; and the verification of
+        the state returned where its last pass verified it (given `enough`), else None. The
+        tracker's own state is left alone."""
+        evidence = None
         for _ in range(passes):
             measured, _ = self.measure(frames, q, search="near", remember=False)
             if sum(len(m.link_index) + len(m.tip_chain) for m in measured) == 0:
@@ -382,11 +392,14 @@ class Tracker:
             solved = self._gauss_newton_step(q, measured)
             if solved is None:
                 break
-            q = self._clip(q - solved[0])
-            if solved[3] < REFINE_CONVERGED or (
-                    enough is not None and self.verifier.verify(frames, q).confidence >= enough):
+            q, evidence = self._clip(q - solved[0]), None
+            if solved[3] < REFINE_CONVERGED:
                 break
-        return q
+            if enough is not None and solved[3] < REFINE_SETTLED:
+                evidence = self.verifier.verify(frames, q)
+                if evidence.confidence >= enough:
+                    break
+        return q, evidence
 
     def _track(self, frames: list[np.ndarray]) -> np.ndarray:
         """The per-frame fit from the last estimate (`_fit`), verified; sets `report`.
