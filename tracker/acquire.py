@@ -417,10 +417,9 @@ class Acquirer:
             yield self._polish(q, blobs)
 
     # ------------------------------------------------------------------ search
-    def search(self, frames: Sequence[np.ndarray],
-               refine: Refine,
-               verify: Callable[[np.ndarray], Verification], start: np.ndarray | None = None,
-               start_enough: float | None = None) -> tuple[np.ndarray, Verification] | None:
+    def search(self, frames: Sequence[np.ndarray], refine: Refine, verify: Callable[[np.ndarray], Verification],
+               start: np.ndarray | None = None, start_enough: float | None = None
+               ) -> tuple[np.ndarray, Verification] | None:
         """The first refined state whose verified confidence reaches `accept_above`, else the
         most confident one tried, with its verification; None when the images hold no hand.
         Tried in order of promise: `start` (the per-frame estimate, if given) when it overlaps
