@@ -122,7 +122,8 @@ def moments_of(mask: np.ndarray) -> np.ndarray | None:
     x, y, w, h = cv2.boundingRect(mask)  # the moments of the mask's bounding box alone: the same, cheaper
     if w == 0 or h == 0:
         return None
-    m = cv2.moments(mask[y:y + h, x:x + w], binaryImage=True)
+    # A 0/1 mask's grey-level moments are its binary ones, which OpenCV computes slower.
+    m = cv2.moments(mask[y:y + h, x:x + w])
     if m["m00"] < 1:
         return None
     cu, cv = m["m10"] / m["m00"] + x, m["m01"] / m["m00"] + y
