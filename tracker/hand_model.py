@@ -430,7 +430,7 @@ class HandModel:
 
 
 def _all_finite(arr: np.ndarray) -> bool:
-    """Whether every entry of a float array is finite. Their sum is finite only if they are
+    """Whether every entry of a 1-D float array is finite. Their sum is finite only if they are
     (Python's sum of the floats: a fifth of the cost of np.isfinite(arr).all(), and it never
     warns); a sum that overflows takes the entry-wise test."""
     return math.isfinite(sum(arr.tolist())) or bool(np.isfinite(arr).all())
