@@ -20,7 +20,8 @@ Sections:
            against the per-frame path alone (prediction + Gauss-Newton fit, the tracker as it was
            before it verified itself), the two advanced in turn frame by frame (target: <= +20%); the
            global search in frames/s (Tracker(q0=None) on random static poses); the env's
-           steps/s over the steps on which the tracker was lost and searched (target >= 20).
+           steps/s over the steps on which the tracker was lost and searched (random actions
+           until 150 such steps; target >= 20).
   study    the study engines (wall clock, every core): one small tracker study on 1 and 2
            local workers (target: 2 workers >= 1.6x faster on 2 cores, identical tables), and
            the per-job overhead of the local pool and of Ray on empty jobs.
@@ -34,6 +35,7 @@ the machine is shared. Results go to OUT/bench.json (each section written as it 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import os
@@ -54,6 +56,8 @@ from scipy.optimize import least_squares
 import digiteyes_env
 from digiteyes_env.accuracy import PRIMARY_METRIC, accuracy, ground_truth, tips_in_view
 from digiteyes_env.cli import out_dir
+from digiteyes_env.envs import DEFAULT_CONTROL_HZ
+from digiteyes_env.hand_sim import HandSimulation
 from digiteyes_env.hard_cases import GOOD_MM, errors
 from digiteyes_env.motion import finger_separation, respect_table
 from digiteyes_env.render import HandRenderer
@@ -359,6 +363,17 @@ def bench_env(seconds: float, seed: int) -> dict:
     actions = (0.25 * np.sin(2 * np.pi * np.arange(n)[:, None] / period + phase)).astype(np.float32)
     ideal_actions = rng.uniform(-1, 1, (max(2000, int(seconds * 4_000)), 8)).astype(np.float32)
     ideal_rate, _ = _env_steps_per_s("ideal", ideal_actions, seed)
+    # Where the ideal step goes: the hand simulation alone (the command, the limits and the
+    # table constraint, the env's default hand) on the same actions, best of three passes.
+    hand = HandSimulation(HandModel.mouse())
+    hand_rate = 0.0
+    for _ in range(3):
+        hand.reset()
+        motor_rng = np.random.default_rng(seed)
+        start = clock()
+        for action in ideal_actions.astype(np.float64):
+            hand.step(action, 1.0 / DEFAULT_CONTROL_HZ, motor_rng)
+        hand_rate = max(hand_rate, len(ideal_actions) / (clock() - start))
     tracker_rate, states = _env_steps_per_s("tracker", actions, seed)
     rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=seed)
     floor_rate = 0.0
@@ -369,7 +384,8 @@ def bench_env(seconds: float, seed: int) -> dict:
             trk.update(rig.render(q))
         floor_rate = max(floor_rate, len(states) / (clock() - start))
     rig.close()
-    return {"env": ENV_ID, "ideal_steps_per_s": ideal_rate, "tracker_steps_per_s": tracker_rate,
+    return {"env": ENV_ID, "ideal_steps_per_s": ideal_rate, "hand_simulation_steps_per_s": hand_rate,
+            "hand_simulation_share": ideal_rate / hand_rate, "tracker_steps_per_s": tracker_rate,
             "floor_render_plus_tracker_per_s": floor_rate, "tracker_overhead": floor_rate / tracker_rate - 1.0,
             "targets": ENV_TARGETS}
 
@@ -377,31 +393,35 @@ def bench_env(seconds: float, seed: int) -> dict:
 def print_env(results: dict) -> None:
     t = results["targets"]
     print(f"env: {results['env']} steps/s on one core (wrappers included)")
-    print(f"  ideal sensor    {results['ideal_steps_per_s']:8.0f}   target >= {t['ideal_steps_per_s']:.0f}")
+    print(f"  ideal sensor    {results['ideal_steps_per_s']:8.0f}   target >= {t['ideal_steps_per_s']:.0f}; the hand "
+          f"simulation alone {results['hand_simulation_steps_per_s']:.0f}: "
+          f"{100 * results['hand_simulation_share']:.0f}% of the step")
     print(f"  tracker sensor  {results['tracker_steps_per_s']:8.0f}   floor (render + tracker alone) "
           f"{results['floor_render_plus_tracker_per_s']:.0f}: overhead {100 * results['tracker_overhead']:+.0f}% "
           f"(target <= {100 * t['tracker_overhead']:.0f}%)")
 
 
 CONFIDENCE_TARGETS = {"clean_frame_cost_increase": 0.20, "env_steps_per_s_while_lost": 20.0}
+ENV_SEARCHED_STEPS = 150
 
 
 def _fit_and_update_side_by_side(model: HandModel, cameras: list[Camera], q0: np.ndarray,
                                  images: list[list[np.ndarray]], config: TrackerConfig) -> tuple[float, float]:
-    """CPU seconds of the per-frame path alone and of `Tracker.update` over the same frames,
+    """CPU seconds of the per-frame fit alone and of `Tracker.update` over the same frames,
     two trackers advanced in turn on each frame (a load spike falls on both alike), in
-    alternating order. The
-    per-frame path alone is the tracker as it ran before it verified itself: prediction
-    from the last two estimates and the Gauss-Newton fit (`Tracker._fit`), no verification,
-    no search."""
-    fit_only, updated = Tracker(model, cameras, q0, config), Tracker(model, cameras, q0, config)
+    alternating order. The fit alone (`Tracker.fit`) is the tracker as it ran before it
+    verified itself: prediction from the last two estimates and the Gauss-Newton fit, no
+    verification, no polish, no search. Each tracker has its own copy of the model: they
+    track the same states, and one model's cache of recent poses would hand the second on
+    each frame the first one's forward kinematics."""
+    fit_only, updated = Tracker(copy.deepcopy(model), cameras, q0, config), Tracker(model, cameras, q0, config)
     fit_seconds = update_seconds = 0.0
     for i, frame in enumerate(images):
         # Alternating which runs first: the second finds the image (and more) in the caches.
         for path in ("fit", "update") if i % 2 == 0 else ("update", "fit"):
             start = clock()
             if path == "fit":
-                fit_only._fit(fit_only.check_images(frame))
+                fit_only.fit(frame)
                 fit_seconds += clock() - start
             else:
                 updated.update(frame)
@@ -448,7 +468,8 @@ def bench_confidence(seconds: float, seed: int) -> dict:
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     lost_time, lost_steps, all_time, steps = 0.0, 0, 0.0, 0
-    while steps < max(200, int(seconds * 100)):
+    # Until enough searched steps for a steady rate (31 of them, as once, gave 19-23 steps/s).
+    while (lost_steps < ENV_SEARCHED_STEPS or steps < int(seconds * 100)) and steps < 50 * ENV_SEARCHED_STEPS:
         start = clock()
         _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 8).astype(np.float32))
         spent = clock() - start
