@@ -1,7 +1,7 @@
 r"""Train a simulated user of the 3D mouse with stable-baselines3 (PPO by default, or SAC).
 
     # ideal sensor, the person's body and eyes, 60 Hz with a decision every 50 ms: 1M decisions,
-    # 8 envs, stopped at 1800 CPU s at the latest (measured: 1M in 1800 CPU s, 86% success; README)
+    # 8 envs, stopped at 1800 CPU s at the latest (measured: 1M in 882 CPU s, 95% success; README)
     python scripts/train_user.py --out out/ppo_human
     # fine-tune a model through the real tracker
     python scripts/train_user.py --out out/ppo_tracker --sensor tracker --resume out/ppo_human/model.zip \
@@ -170,8 +170,8 @@ class Args:
     log_std_init: float = -2.5
     """Initial log std of the Gaussian policy (new models only): e^-2.5 = 0.08, through the
     squared command (--action-power 2) ~7 mm/s of palm at rest and more in motion (-2.0: 1.8 cm/s,
-    and a measured run ended at 74 per cent success instead of 86): exploration
-    on the scale of a person's reaches here (0.05-0.3 m/s), not of the ceiling, and still
+    and a measured run ended at 74 per cent success instead of 86, both without the offset in radii):
+    exploration on the scale of a person's reaches here (0.05-0.3 m/s), not of the ceiling, and still
     enough for a click inside a 1 cm target to succeed now and then."""
     click_log_std_init: float = -1.0
     """PPO: initial log std of the thumb's click trigger (new models only): e^-1 = 0.37 against the
