@@ -86,7 +86,7 @@ def test_a_verified_continued_fit_ends_the_search_only_when_asked(mouse_rig) -> 
     # The per-frame estimate overlaps the blob, so it is refined first. Verified at 0.7 (above a
     # lost threshold of 0.6, below `accept_above`): with `start_enough` the search stops there
     # and tells the refinement when to stop, before segmenting the image (a local recovery);
-    # without it the blob's hypotheses are refined too, each until it verifies `accept_above`.
+    # without it the blob's hypotheses are refined too, each to convergence.
     model = mouse_rig.model
     q = model.start_state()
     frames = [np.ascontiguousarray(im) for im in mouse_rig.render(q)]
@@ -101,7 +101,7 @@ def test_a_verified_continued_fit_ends_the_search_only_when_asked(mouse_rig) -> 
                                 refine=lambda state, enough, asked=asked: (asked.append(enough), (state, None))[1],
                                 start_enough=start_enough)
         assert found is not None and found[1].confidence == 0.7
-        assert asked == [start_enough or config.accept_above] + [config.accept_above] * (calls - 1)
+        assert asked == [start_enough] + [None] * (calls - 1)
         assert len(segmented) == (start_enough is None)
 
 

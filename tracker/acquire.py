@@ -17,12 +17,12 @@ finds the hand from the images without any prior state:
    over union); the palm is re-solved after the fingers moved.
 4. **Refine and verify**: the caller's start (the per-frame estimate) if its silhouette
    overlaps the blob, then the best few hypotheses one by one (then a start far from the
-   blob), are refined by the tracker's own Gauss-Newton fit over several detection passes,
-   each refinement stopping at the first settled pass the image verifies; the first whose
-   confidence clears `AcquireConfig.accept_above` ends the search (the later hypotheses are
-   never built), else the most confident one is returned. A frame lost right after verified
-   ones may first try the continued fit alone, before any segmentation
-   (`AcquireConfig.keep_verified_start`).
+   blob), are refined by the tracker's own Gauss-Newton fit over several detection passes
+   and verified against the image; the first whose confidence clears
+   `AcquireConfig.accept_above` ends the search (the later hypotheses are never built), else
+   the most confident one is returned. A frame lost right after verified ones may first try
+   a local recovery, the continued fit alone before any segmentation, stopped at its first
+   settled pass that verifies (`AcquireConfig.keep_verified_start`).
 
 The tracker accepts the result as the hand found again only when its confidence clears
 `AcquireConfig.accept_above`; a result the image supports better than the per-frame fit,
@@ -45,9 +45,9 @@ from tracker.hand_model import HandModel
 from tracker.rotations import matrix_from_quaternion, quaternion_from_matrix, rot_y
 from tracker.verify import Verification
 
-Refine = Callable[[np.ndarray, float], tuple[np.ndarray, Verification | None]]
-"""`Acquirer.search`'s refinement: (start state, confidence enough to stop) -> (refined
-state, its verification or None)."""
+Refine = Callable[[np.ndarray, float | None], tuple[np.ndarray, Verification | None]]
+"""`Acquirer.search`'s refinement: (start state, confidence enough to stop, or None: refined
+to convergence) -> (refined state, its verification or None)."""
 
 RECENT_SILHOUETTES = 8
 """Silhouettes kept by `Acquirer.silhouettes` for states asked for again (and posed hands
@@ -426,10 +426,12 @@ class Acquirer:
         Tried in order of promise: `start` (the per-frame estimate, if given) when it overlaps
         the blob (`AcquireConfig.start_overlap`), the blob's hypotheses one by one
         (`hypotheses`), then a start that did not overlap. `refine(q, enough)` runs the
-        tracker's fit from q, stopping once its estimate verifies at least `enough`, and
-        returns it with its verification where its last pass made one (else `verify(q)` is
-        asked: a state is verified once). Stopping at the first accepted pass and state keeps
-        a lost frame's cost low where the continued fit or the first hypothesis finds the hand.
+        tracker's fit from q (to convergence: the accepted state is the new estimate, whose
+        weakly seen states, such as the index tip's height, the last passes still move; given
+        a confidence `enough`, until it has settled and verifies at least that) and returns
+        it with its verification where its last pass made one (else `verify(q)` is asked: a
+        state is verified once). Stopping at the first accepted state keeps a lost frame's
+        cost low where the continued fit or the first hypothesis finds the hand.
         `start_enough`: the local recovery first: `start` is refined until it verifies at
         least this, before any segmentation, and then ends the search even below
         `accept_above` (the tracker passes its lost rule's threshold: a per-frame fit that a
@@ -447,7 +449,7 @@ class Acquirer:
         if start is not None and best is None:  # near the blob: tried first; far from it (the hand jumped): last
             (first if self._iou(start, blobs) >= self.config.start_overlap else last).append(start)
         for q in itertools.chain(first, (q for _, q in self.hypotheses(blobs)), last):
-            found = self._refined(q, self.config.accept_above, refine, verify)
+            found = self._refined(q, None, refine, verify)
             if best is None or found[1].confidence > best[1].confidence:
                 best = found
             if best[1].confidence >= self.config.accept_above:
@@ -455,7 +457,7 @@ class Acquirer:
         return best
 
     @staticmethod
-    def _refined(q: np.ndarray, enough: float, refine: Refine,
+    def _refined(q: np.ndarray, enough: float | None, refine: Refine,
                  verify: Callable[[np.ndarray], Verification]) -> tuple[np.ndarray, Verification]:
         """q refined (`search`'s `refine`) and its verification, asked for only where the
         refinement did not end on one."""

@@ -34,10 +34,10 @@ REFINE_CONVERGED = 0.1
 feature by more than this (pixels): measuring again around it would find the same features."""
 
 REFINE_SETTLED = 0.5
-"""A refinement asked to stop once verified (`Tracker._refine`'s `enough`) verifies its
-estimate only after a step that moved no feature by more than this (pixels): a verified
-estimate still moving more would be reported a pixel off (and the verification costs a
-third of a pass)."""
+"""A refinement asked to stop once verified (`Tracker._refine`'s `enough`: the global
+search's local recovery) verifies its estimate only after a step that moved no feature by
+more than this (pixels): a verified estimate still moving more would be left a pixel off
+(and the verification costs a third of a pass)."""
 
 
 @dataclass(frozen=True)
@@ -379,11 +379,10 @@ class Tracker:
                 ) -> tuple[np.ndarray, Verification | None]:
         """The Gauss-Newton fit from state q over up to `passes` detection passes (one step
         each; fewer once converged, `REFINE_CONVERGED`, or, given `enough`, once the estimate
-        has settled, `REFINE_SETTLED`, and verifies at least that: a hypothesis or a lost
-        frame's continued fit stops as soon as the image supports it), for the global search's
-        hypotheses; and the verification of
-        the state returned where its last pass verified it (given `enough`), else None. The
-        tracker's own state is left alone."""
+        has settled, `REFINE_SETTLED`, and verifies at least that: a lost frame's continued
+        fit, the search's local recovery, stops as soon as the image supports it), for the
+        global search; and the verification of the state returned where its last pass
+        verified it (given `enough`), else None. The tracker's own state is left alone."""
         evidence = None
         for _ in range(passes):
             measured, _ = self.measure(frames, q, search="near", remember=False)
