@@ -34,7 +34,7 @@ import cv2
 import numpy as np
 
 from tracker.camera import Camera
-from tracker.features import sample
+from tracker.features import REMAP_ROW
 from tracker.hand_model import BOX_CORNERS, HandModel, HandPose
 
 # The palm box (corners `BOX_CORNERS`, ±1 in units of its half extents): its 12 edges (corner
@@ -66,7 +66,7 @@ def _edge_turn(edge: int, face: int) -> float:
     return float(np.sign(np.cross(BOX_CORNERS[b] - BOX_CORNERS[a], inward) @ outward))
 
 
-_PERPENDICULAR = np.array([[0.0, 1.0], [-1.0, 0.0]])
+_PERPENDICULAR = np.array([[0.0, 1.0], [-1.0, 0.0]], np.float32)
 """A unit direction (x, y) times this is its unit normal (-y, x)."""
 
 
@@ -170,7 +170,7 @@ class Verifier:
         self._fractions = np.linspace(0.1, 0.9, s)
         self._tip_angles = np.asarray(c.tip_angles, dtype=float)
         self._offsets = np.arange(-c.reach, c.reach + 1, dtype=float)
-        self._offsets_out = np.append(self._offsets, c.outside_offset)
+        self._offsets_out = np.append(self._offsets, c.outside_offset).astype(np.float32)
         # The palm box's corners, homogeneous (8, 4): world points in one product with the
         # palm's pose; and which frame origins (chain, frame) are each link's axis ends.
         self._palm_corners = np.hstack([model.palm_box, np.ones((8, 1))])
@@ -220,20 +220,19 @@ class Verifier:
                 rows.append(w)
                 bins.append(n_chains)
                 distal.append(-1)
-        self._weights = np.array(rows)
-        self._normal_weights = np.array(nrm_rows)
+        self._weights = np.array(rows, np.float32)
+        if len(self._offsets) * len(self._weights) > REMAP_ROW:  # the profiles are read as one row
+            raise ValueError(f"{len(self._weights)} outline samples are more than one cv2.remap row holds")
+        self._normal_weights = np.array(nrm_rows, np.float32)
         self._bins = np.array(bins)
         self._distal = np.array(distal)
         # Segments (each link's axis, then each box edge) as differences of projected points.
         segment_ends = np.concatenate([np.arange(2 * L), 2 * L + _EDGES.ravel()]).reshape(-1, 2)
-        self._segment_difference = np.zeros((n_segments, m))
+        self._segment_difference = np.zeros((n_segments, m), np.float32)
         self._segment_difference[np.arange(n_segments), segment_ends[:, 0]] = -1.0
         self._segment_difference[np.arange(n_segments), segment_ends[:, 1]] = 1.0
         self._edge_of_sample = np.repeat(np.arange(len(_EDGES)), k_edge)
-        # Samples are judged visible by looking up the point just outside the outline in a
-        # mask of the predicted silhouette, padded: the pad and an inner border as wide as the
-        # profile's reach count as "not background", so samples off the image drop out too.
-        self._pad = int(np.ceil(c.reach + c.outside_offset)) + 2
+        self._pad = int(np.ceil(c.reach + c.outside_offset)) + 2  # odd by default (`_camera_constants`)
         self._sample_link = np.array(sample_link)
         # Tally bins of every sample (its part), then again (its finger's distal part; the palm's
         # samples go to a spare bin that is dropped).
@@ -258,7 +257,7 @@ class Verifier:
         # direction: tabled per case too, as the sign of the edge's normal (-dy, dx) of its
         # direction (dx, dy), for a camera that does not mirror the image (`_camera_constants`).
         self._silhouette = np.zeros((27, len(self._edge_of_sample)), bool)
-        self._outwards = np.ones((27, len(_EDGES)))
+        self._outwards = np.ones((27, len(_EDGES)), np.float32)
         for case in range(27):
             axes = (case // 9, case // 3 % 3, case % 3)
             facing = np.array([axes[k] == (1 if s > 0 else 2) for k in range(3) for s in (-1, 1)])
@@ -270,9 +269,16 @@ class Verifier:
                 self._outwards[case, e] = _edge_turn(e, front)
         self._points = np.empty((m, 4))  # homogeneous world points of a state, shared by the cameras
         self._evidence = np.empty((2, len(self._weights)))  # per sample: visible, supported
+        self._visible, self._supported = self._evidence
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
 
     def _camera_constants(self, cam: Camera) -> dict:
+        # Samples are judged visible by looking up the point just outside the outline in a
+        # mask of the predicted silhouette at half resolution, padded: image point x at mask
+        # point (x + pad) / 2; the pad and an inner border as wide as the profile's reach count
+        # as "not background", so samples off the image drop out too. (The pad is odd: mask
+        # pixels centred on odd image pixels; centred on even ones, full-mono's clean frames
+        # verified ~0.005 lower on average, 2 of the bench's 100 frames below `lost_below`.)
         pad, border = self._pad, self.config.reach + 1
         mask = np.ones(((cam.height + 2 * pad + 1) // 2, (cam.width + 2 * pad + 1) // 2), np.uint8)
         lo, hi_v, hi_u = (pad + border + 1) // 2, (pad + cam.height - border) // 2, (pad + cam.width - border) // 2
@@ -286,23 +292,51 @@ class Verifier:
             intrinsics = np.diag([cam.alpha_u, cam.alpha_v, 0.0])
             offset = np.array([cam.u0, cam.v0, 1.0])
         n_links, n = self.model.n_links, len(self._weights)
+        # Each link's radius in pixels, r alpha / 2 times the sum of its ends' inverse depths,
+        # and last their mean (the mask's line width), as one product with the inverse depths.
+        link_radius = self.model.link_radius * (0.5 * cam.alpha_u)
+        radius = np.zeros((self._n_points, n_links + 1))
+        ends = np.arange(2 * n_links)
+        radius[ends, ends // 2] = np.repeat(link_radius, 2)
+        radius[ends, n_links] = np.repeat(link_radius, 2) / n_links
         # A camera that mirrors the image (one negative scale, or a reflection) turns every side.
         mirrors = cam.alpha_u * cam.alpha_v * np.linalg.det(cam.cam_from_world[:3, :3]) < 0
+        m, n_link = self._n_points, self._n_link_samples
+        # Buffers refilled every frame, and the views of them each step reads and writes (made
+        # once: a frame's few dozen calls would otherwise make as many views again).
+        image = np.empty((m, 3))
+        basis = np.empty((m + 2 * n_links, 2), np.float32)
+        frame = np.empty((2, n_links + len(_EDGES), 2), np.float32)
+        normals = np.empty((n, 2), np.float32)
+        padded = np.empty((m, 2), np.float32)
+        half = np.empty((m, 2), np.int32)
+        coords = np.empty((len(self._offsets_out), n, 2), np.float32)  # as cv2.remap reads them
+        lookup = np.empty((1, n, 2), np.float32)
+        profiles = np.empty((1, (len(self._offsets)) * n), np.uint8)  # one row, as cv2.remap samples it
+        inner, outer = profiles.reshape(-1, n)[:-2], profiles.reshape(-1, n)[2:]
+        strength = np.empty((len(self._offsets) - 2, n), np.int16)
         return {"outwards": -self._outwards if mirrors else self._outwards,
                 "project": np.vstack([rotation @ intrinsics.T, translation @ intrinsics.T + offset]),
-                # A link's radius in pixels: this times the sum of its ends' inverse depths.
-                "radius": self.model.link_radius * (0.5 * cam.alpha_u),
+                "radius": radius,
                 "eye": cam.world_from_cam[:3, 3].copy(), "view": cam.cam_from_world[2, :3].copy(),
                 # The silhouette mask: the pad and border stay 1; drawing writes only 1s, so each
                 # frame clears the inside alone (a copy of the whole mask costs more).
                 "mask": mask, "inside": (slice(lo, hi_v), slice(lo, hi_u)),
                 "limit": self._palm_half.tolist() if cam.is_perspective else [0.0] * 3,
                 "palm_centre": self.model.palm_center.tolist() if cam.is_perspective else [0.0] * 3,
-                # Buffers refilled every frame.
-                "basis": np.empty((self._n_points + 2 * n_links, 2)),
-                "frame": np.empty((2, n_links + len(_EDGES), 2)),
-                "normals": np.empty((n, 2)), "half": np.empty((self._n_points, 2), np.int32),
-                "lookup": np.empty((1, n, 2), np.float32)}
+                "image": image, "scaled": image[:, :2], "depth": image[:, 2], "depth_column": image[:, 2:],
+                "basis": basis, "uv": basis[:m], "radial": basis[m:].reshape(2, n_links, 2),
+                "frame": frame, "frame_flat": frame.reshape(-1, 2), "direction": frame[1], "normal": frame[0],
+                "link_frame": frame[:, :n_links], "edge_normal": frame[0, n_links:, None, :],
+                "normals": normals, "link_normals": normals[:n_link],
+                "palm_normals": normals[n_link:].reshape(len(_EDGES), -1, 2),
+                "padded": padded, "half": half, "half_links": half[: 2 * n_links].reshape(n_links, 2, 2),
+                "half_palm": half[2 * n_links:],
+                "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
+                "lookup": lookup, "lookup_row": lookup[0], "profiles": profiles,
+                # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
+                "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
+                "strength": strength, "strength_flat": strength.ravel(), "background": strength[-2:]}
 
     # ------------------------------------------------------------------ geometry
     def _world_points(self, pose: HandPose) -> np.ndarray:
@@ -319,25 +353,29 @@ class Verifier:
         normal, at offsets -reach .. reach pixels (row `reach`: the outline point itself) and
         last `outside_offset`; and which samples the image can show (n,). Sample i is tallied
         in bins `_tally[i]` and `_tally[n + i]` (its part, its finger's distal part)."""
-        return self._outline(pose, self._world_points(pose), camera)
+        shown = np.zeros(len(self._weights))
+        coords = self._outline(pose, self._world_points(pose), camera, shown)
+        if coords is None:
+            return np.zeros((len(self._offsets_out), len(self._weights), 2)), shown > 0
+        return coords.copy(), shown > 0
 
-    def _outline(self, pose: HandPose, points: np.ndarray, camera: int) -> tuple[np.ndarray, np.ndarray]:
-        """`outline` from the pose's world points (`_world_points`).
+    def _outline(self, pose: HandPose, points: np.ndarray, camera: int, shown: np.ndarray) -> np.ndarray | None:
+        """`outline` from the pose's world points (`_world_points`): the positions (a buffer
+        refilled by the next call), which samples the image can show written into `shown`
+        (n,) as 1 or 0; None when part of the hand lies behind the camera (not verified there).
 
         A frame costs a few dozen numpy calls on ~200 samples, and their number, not their
         arithmetic, is the cost: each step is written to keep it small (buffers filled in
         place, products with precomputed weights instead of gathers and copies)."""
-        model, cam, k = self.model, self.cameras[camera], self._cams[camera]
-        n_links, n_link, m = model.n_links, self._n_link_samples, self._n_points
-        image = points @ k["project"]
-        depth = image[:, 2]
+        cam, k = self.cameras[camera], self._cams[camera]
+        n_links = self.model.n_links
+        depth = k["depth"]
+        np.matmul(points, k["project"], out=k["image"])
         if not depth.min() > 1e-3:  # part of the hand behind the camera: not verified there
-            return np.zeros((len(self._offsets_out), len(self._weights), 2)), np.zeros(len(self._weights), bool)
-        basis = k["basis"]
-        uv = basis[:m]
-        np.divide(image[:, :2], image[:, 2:], out=uv)
-        inverse = 1.0 / depth
-        radius = k["radius"] * (inverse[0: 2 * n_links: 2] + inverse[1: 2 * n_links: 2])
+            return None
+        uv = k["uv"]
+        np.divide(k["scaled"], k["depth_column"], out=uv)
+        radius = (1.0 / depth) @ k["radius"]  # per link, then their mean
         rot, trans = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
         if cam.is_perspective:
             # Palm face k = s is turned to the camera when the eye, in the palm's frame, lies
@@ -346,47 +384,46 @@ class Verifier:
         else:
             # Face k = s is turned to the camera when s (view direction)_k < 0 in the palm's frame.
             eye = (-(k["view"] @ rot)).tolist()
-        frame = k["frame"]  # per segment (links, then box edges): unit normal; unit direction
+        # Per segment (links, then box edges): unit normal; unit direction.
         axis = self._segment_difference @ uv
         length = np.hypot(axis[:, 0], axis[:, 1])
-        np.divide(axis, np.maximum(length, 1e-9)[:, None], out=frame[1])
-        np.matmul(frame[1], _PERPENDICULAR, out=frame[0])
-        np.multiply(radius[None, :, None], frame[:, :n_links], out=basis[m:].reshape(2, n_links, 2))
-        pts = self._weights @ basis
+        np.divide(axis, np.maximum(length, 1e-9)[:, None], out=k["direction"])
+        np.matmul(k["direction"], _PERPENDICULAR, out=k["normal"])
+        np.multiply(radius[None, :n_links, None], k["link_frame"], out=k["radial"])
+        pts = self._weights @ k["basis"]
         # Palm: the box edges between a face turned to the camera and one turned away; normals
         # point away from the face turned to the camera. Each axis of the box has one face
         # turned to the camera (the + or - one) or none; the 27 cases' silhouettes are tabled.
         view_case = 0
         for e, centre, limit in zip(eye, k["palm_centre"], k["limit"], strict=True):  # 3 floats: Python's
             view_case = 3 * view_case + (1 if e - centre > limit else 2 if centre - e > limit else 0)
-        nrm = k["normals"]
-        np.matmul(self._normal_weights, frame.reshape(-1, 2), out=nrm[:n_link])
-        np.multiply(frame[0, n_links:, None, :], k["outwards"][view_case][:, None, None],
-                    out=nrm[n_link:].reshape(len(_EDGES), -1, 2))
+        np.matmul(self._normal_weights, k["frame_flat"], out=k["link_normals"])
+        np.multiply(k["edge_normal"], k["outwards"][view_case][:, None, None], out=k["palm_normals"])
+        coords = k["coords"]  # profile positions, then outside points
+        np.multiply(self._offsets_out[:, None, None], k["normals"], out=coords)
+        coords += pts
         # Visible where the point just outside is predicted background and in the image: looked
         # up in the predicted silhouette drawn at half resolution (cheap, and fine enough
-        # `outside_offset` pixels out).
-        mask, pad, half = k["mask"], self._pad, k["half"]
+        # `outside_offset` pixels out), at its nearest pixel (`cv2.remap` rounds; the border
+        # replicated, clipped to the pad, which is not background).
+        mask, half, padded, pad = k["mask"], k["half"], k["padded"], self._pad
         mask[k["inside"]] = 0
-        scaled = uv + pad  # half scale, 3 fractional bits (cv2 `shift`)
-        scaled *= 4
-        np.rint(scaled, out=half, casting="unsafe")
-        cv2.polylines(mask, half[: 2 * n_links].reshape(n_links, 2, 2), False, 1,
-                      max(1, round(float(radius.sum()) / n_links)), cv2.LINE_8, 3)
+        np.add(uv, pad, out=padded)
+        padded *= 4  # half scale, 3 fractional bits (cv2 `shift`)
+        np.rint(padded, out=half, casting="unsafe")
+        cv2.polylines(mask, k["half_links"], False, 1, max(1, round(float(radius[n_links]))), cv2.LINE_8, 3)
         # The box's silhouette: the convex hull of its projected corners (one convex fill).
-        cv2.fillConvexPoly(mask, cv2.convexHull(half[2 * n_links:]), 1, cv2.LINE_8, 3)
-        coords = self._offsets_out[:, None, None] * nrm  # profile positions, then outside points
-        coords += pts
-        # The nearest mask pixel (whole pixels, so the float32 map rounds nothing), the border
-        # replicated: clipped to the pad, which is not background.
-        lookup = k["lookup"]
-        nearest = coords[-1] + (pad + 1)
-        np.floor_divide(nearest, 2.0, out=lookup[0])  # floor((x + pad) / 2 + 1 / 2)
-        ok = cv2.remap(mask, lookup, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)[0] == 0
+        cv2.fillConvexPoly(mask, cv2.convexHull(k["half_palm"]), 1, cv2.LINE_8, 3)
+        lookup = k["lookup_row"]
+        np.add(k["outside"], pad, out=lookup)
+        lookup *= 0.5
+        np.equal(cv2.remap(mask, k["lookup"], None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)[0], 0,
+                 out=shown)
+        n_link = self._n_link_samples
         if not length[:n_links].min() > 1.0:  # a link seen end-on has no outline
-            ok[:n_link] &= (length > 1.0)[self._sample_link]
-        ok[n_link:] &= self._silhouette[view_case]
-        return coords, ok
+            shown[:n_link] *= (length > 1.0)[self._sample_link]
+        shown[n_link:] *= self._silhouette[view_case]
+        return coords
 
     # ------------------------------------------------------------------ evidence
     def verify(self, frames: Sequence[np.ndarray], q: np.ndarray) -> Verification:
@@ -396,42 +433,46 @@ class Verifier:
         points = self._world_points(pose)
         n_chains, n = self._n_chains, len(self._weights)
         counts = None  # per bin: visible, supported samples
-        evidence = self._evidence
+        evidence = self._evidence  # per sample: visible, supported
+        visible, supported = self._visible, self._supported
         for camera, image in enumerate(frames):
-            coords, shown = self._outline(pose, points, camera)
-            if not shown.any():
+            coords = self._outline(pose, points, camera, visible)
+            if coords is None or not visible.any():
                 continue
-            prof = sample(image, coords[:-1])
-            # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt, here
-            # doubled (central differences without the 0.5; the thresholds are doubled too).
-            strength = prof[:-2] - prof[2:] if c.polarity > 0 else prof[2:] - prof[:-2]
+            # The profiles, as one row of samples (uint8, as the image; `features.sample`).
+            k = self._cams[camera]
+            cv2.remap(image, k["profile_map"], None, cv2.INTER_LINEAR, dst=k["profiles"],
+                      borderMode=cv2.BORDER_REPLICATE)
+            # The edge strength across the outline, here doubled (central differences without
+            # the 0.5; the thresholds are doubled too).
+            strength = k["strength"]
+            np.subtract(*k["rise"], out=strength, dtype=np.int16)
             # Outside the outline: background, mostly flat.
-            mag = np.abs(strength[-2:].compress(shown, axis=1)).ravel()
+            mag = np.abs(k["background"].compress(visible, axis=1)).ravel()
             noise = 1.4826 * (0.5 * float(np.partition(mag, len(mag) // 2)[len(mag) // 2]))
             best = np.argmax(strength, axis=0)
             best *= n
             best += self._rows
             threshold = max(c.min_contrast, c.noise_factor * noise)
-            evidence[0] = shown
-            np.greater_equal(strength.ravel()[best], 2.0 * threshold, out=evidence[1])
-            evidence[1] *= self._near_flat[best]
-            evidence[1] *= evidence[0]
+            np.greater_equal(k["strength_flat"][best], 2.0 * threshold, out=supported)
+            supported *= self._near_flat[best]
+            supported *= visible
             tally = evidence @ self._tally_matrix
             counts = tally if counts is None else counts + tally
         if counts is None:  # no camera shows any of the outline
             counts = np.zeros((2, self._tally_matrix.shape[1]))
         # Per finger: a handful of numbers, cheaper as Python floats than as numpy calls.
-        visible, supported = counts.tolist()
-        ratio = [s / v if v > 0 else 0.0 for s, v in zip(supported, visible, strict=True)]
-        finger = [min(ratio[i], ratio[d] if visible[d] >= c.min_distal_samples else 1.0)
+        seen, backed = counts.tolist()
+        ratio = [s / v if v > 0 else 0.0 for s, v in zip(backed, seen, strict=True)]
+        finger = [min(ratio[i], ratio[d] if seen[d] >= c.min_distal_samples else 1.0)
                   for i, d in enumerate(range(n_chains + 1, 2 * n_chains + 1))]
-        judged = [visible[i] >= c.min_finger_samples for i in range(n_chains)]
+        judged = [seen[i] >= c.min_finger_samples for i in range(n_chains)]
         palm = ratio[n_chains]
         terms = [palm] + [finger[i] for i in self._decisive if judged[i]]
-        total_visible = sum(visible[: n_chains + 1])
+        total_visible = sum(seen[: n_chains + 1])
         names = self.model.chain_names
         return Verification(
-            confidence=min(terms), support=_ratio(sum(supported[: n_chains + 1]), total_visible),
+            confidence=min(terms), support=_ratio(sum(backed[: n_chains + 1]), total_visible),
             palm_support=palm, finger_support=dict(zip(names, finger, strict=True)),
             finger_judged=dict(zip(names, judged, strict=True)), samples=int(total_visible),
         )
