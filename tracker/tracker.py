@@ -381,8 +381,9 @@ class Tracker:
 
         The tracker as it ran before it verified itself (prediction, detection passes,
         Gauss-Newton steps): no verification, no polish, no global search, so `report` says
-        nothing of the image's support (`lost` False, `confidence` 0) and a lost hand stays
-        lost. The benchmark's baseline for what the verification costs (`scripts/bench.py`).
+        nothing of the image's support (`lost` False, `confidence` 0) and a hand the fit has
+        lost is not looked for. The benchmark's baseline for what the verification costs
+        (`scripts/bench.py`).
         Malformed images raise ValueError."""
         return self._fit(self.check_images(images))
 
