@@ -407,6 +407,15 @@ def read_table(path: Path) -> list[dict[str, Any]]:
 
 
 # ---------------------------------------------------------------------- in-process rows
+def write_json(path: Path, obj: Any, indent: int = 1) -> None:
+    """Write `obj` as JSON to `path` atomically (a temporary file beside it, then renamed over
+    it): a file rewritten as a run goes on is, even when Ctrl-C lands mid-write, the last
+    complete version or the new one, never empty or cut short."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=indent))
+    os.replace(tmp, path)
+
+
 def run_rows(jobs: Sequence, run: Callable[[Any], dict], csv_path: Path, fields: Sequence[str],
              report: Callable[[list[dict]], dict], describe: Callable[[Any], str], unit: str,
              postfix: Callable[[dict], dict] | None = None) -> tuple[list[dict], bool]:
@@ -427,7 +436,7 @@ def run_rows(jobs: Sequence, run: Callable[[Any], dict], csv_path: Path, fields:
                     rows.append(row)
                     writer.writerow(row)
                     f.flush()
-                    json_path.write_text(json.dumps(report(rows), indent=1))
+                    write_json(json_path, report(rows))
                     if postfix is not None:
                         progress.set_postfix(postfix(row))
         except KeyboardInterrupt:

@@ -54,6 +54,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 import digiteyes_env
+from agents.engine import write_json
 from digiteyes_env.accuracy import PRIMARY_METRIC, accuracy, ground_truth, tips_in_view
 from digiteyes_env.cli import out_dir
 from digiteyes_env.envs import DEFAULT_CONTROL_HZ
@@ -637,7 +638,7 @@ def main() -> None:
     for section in args.only or list(SECTIONS):
         run, show = SECTIONS[section]
         report[section] = run(args.seconds, args.seed)
-        path.write_text(json.dumps(report, indent=1))
+        write_json(path, report)  # a section interrupted leaves the finished ones readable
         show(report[section])
     print(f"wrote {path}")
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from agents.engine import WORKER_ENV, Job, read_table, run_jobs
+from agents.engine import WORKER_ENV, Job, read_table, run_jobs, write_json
 from agents.probes import INTERFACE_METRICS
 from agents.study import JOB_FIELDS, StudySpec, env_kwargs, run_job, run_study, summarize
 from digiteyes_env.envs import DEFAULT_CAMERA_HZ
@@ -255,3 +255,22 @@ def test_the_ray_extra_is_declared() -> None:
     assert any(r.startswith("ray") for r in project["optional-dependencies"]["ray"])
     assert not any(r.startswith("ray") for r in project["dependencies"])  # the local engine needs none
 
+
+
+def test_a_json_rewrite_cut_short_leaves_the_last_complete_version(tmp_path: Path, monkeypatch) -> None:
+    path = tmp_path / "report.json"
+    write_json(path, {"rows": [1, 2]})
+    real_write_text = Path.write_text
+
+    def interrupted(self: Path, text: str, *args, **kwargs) -> int:
+        real_write_text(self, text[: len(text) // 2])  # half written, then Ctrl-C
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Path, "write_text", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        write_json(path, {"rows": [1, 2, 3]})
+    monkeypatch.undo()
+    assert json.loads(path.read_text()) == {"rows": [1, 2]}
+    write_json(path, {"rows": [1, 2, 3]})
+    assert json.loads(path.read_text()) == {"rows": [1, 2, 3]}
+    assert [p.name for p in tmp_path.iterdir()] == ["report.json"]  # the cut-short temporary replaced
