@@ -69,8 +69,8 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 # each) run 20% faster at the same accuracy there, while the full hand's short, edge-on links
 # need the finer defaults (README, "Tracker settings per rig"). The 3D mouse reads its cursor
 # from the palm and the index finger: those decide `lost` (below confidence 0.7); the thumb's and little finger's
-# confidence is reported per finger (the buttons read it). A frame verified below 0.95 is polished by more
-# passes (random actions at 30 Hz: 83% -> 87% of steps within 2 mm, README). Its users move fast (people's
+# confidence is reported per finger (the buttons read it). A frame whose index verifies below 0.95 is polished by
+# more passes (random actions at 30 Hz: 83% -> 87% of steps within 2 mm, README). Its users move fast (people's
 # pointing peaks at 0.5-1.5 m/s), so its search widens with the predicted image motion and
 # takes the edge-pair test there and where links overlap (README, "Fast motion"); the full
 # hand's fingers lie side by side about a finger's width apart, where a widened search takes

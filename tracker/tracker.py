@@ -101,10 +101,14 @@ class TrackerConfig:
     """Settings of the verification that gives each frame its confidence and decides `lost`
     (`tracker.verify`)."""
     polish_below: float = 0.0
-    """A frame verified (not lost) with a confidence below this gets `polish_passes` more
-    detection passes from its estimate, kept when the image supports them better: a fit
-    that lags fast motion catches up within the frame. 0: never (the full-hand rigs); the
-    mouse rig polishes below 0.95 (README, "Confidence and re-acquisition")."""
+    """A frame verified (not lost) whose fingers are supported below this (the weakest judged
+    decisive finger, `VerifyConfig.decisive_fingers`) gets `polish_passes` more detection
+    passes from its estimate, kept when the image supports them better: a fit that lags fast
+    motion catches up within the frame. The palm's support does not ask for it: the fit
+    places the palm only through the fingers' bases, so a palm outline a pixel off with
+    every finger in place is no lag, and more passes would find the same features. 0: never
+    (the full-hand rigs); the mouse rig polishes below 0.95 (README, "Confidence and
+    re-acquisition")."""
     polish_passes: int = 4
     """Detection passes (one Gauss-Newton step each) of that polish."""
     acquire: AcquireConfig | None = field(default_factory=AcquireConfig)
@@ -328,8 +332,9 @@ class Tracker:
         cfg = self.config
         # Tracked and verified until now: a frame that turns lost is most likely nearly right.
         was_verified = self.acquired and self.report is not None and not self.report.lost
+        fitted = None
         if self.acquired:
-            q = self._track(frames)
+            q, fitted = self._track(frames)
         else:
             q = self.q.copy()
             self.frame += 1
@@ -337,7 +342,7 @@ class Tracker:
                                       features_expected=0, iterations=0, lost=True, step_norm=0.0)
         report = self.report
         assert report is not None
-        if self.acquired and not report.lost and report.confidence < cfg.polish_below:
+        if fitted is not None and not report.lost and self._fingers_support(fitted) < cfg.polish_below:
             # Verified, but not well: more detection passes from the estimate, kept if the
             # image supports them better.
             polished, _ = self._refine(frames, q, cfg.polish_passes)
@@ -412,8 +417,14 @@ class Tracker:
                     break
         return q, evidence
 
-    def _track(self, frames: list[np.ndarray]) -> np.ndarray:
-        """The per-frame fit from the last estimate (`fit`), verified; sets `report`.
+    def _fingers_support(self, evidence: Verification) -> float:
+        """The weakest support among the judged decisive fingers (1 when none is judged)."""
+        decisive = self.config.verify.decisive_fingers
+        return min((s for n, s in evidence.finger_support.items()
+                    if evidence.finger_judged[n] and (decisive is None or n in decisive)), default=1.0)
+
+    def _track(self, frames: list[np.ndarray]) -> tuple[np.ndarray, Verification]:
+        """The per-frame fit from the last estimate (`fit`) and its verification; sets `report`.
 
         Malformed images raise ValueError; bad content (no hand, a hand out of view) keeps
         the last estimate where nothing is measured; `report.confidence` says how well the
@@ -424,7 +435,7 @@ class Tracker:
         evidence = self.verifier.verify(frames, q)
         report.lost = evidence.confidence < self.config.verify.lost_below
         report.confidence, report.finger_confidence = evidence.confidence, evidence.finger_confidence()
-        return q
+        return q, evidence
 
     def _fit(self, frames: list[np.ndarray]) -> np.ndarray:
         """`fit` on validated images: sets the estimate and a `report` that is not yet
