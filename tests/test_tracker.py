@@ -9,7 +9,7 @@ import pytest
 
 import digiteyes_env
 from digiteyes_env.motion import smooth_sequence
-from tracker import Tracker, TrackerConfig
+from tracker import Tracker, TrackerConfig, Verification
 from tracker.tracker import MAX_REFINEMENTS
 
 FD_STEP = 1e-6
@@ -356,3 +356,25 @@ def test_public_stabiliser_and_clip(rig_name: str, rigs) -> None:
     if r.model.palm == "free":
         q[:4] = (2.0, 0.0, 0.0, 0.0)
     np.testing.assert_allclose(trk.clip(q), r.model.clip(q), atol=1e-12)
+
+
+@pytest.mark.parametrize(("palm", "index", "polished"), [(0.94, 1.0, False), (1.0, 0.94, True), (0.94, 0.96, False)])
+def test_the_polish_answers_the_fingers_not_the_palm(rigs, palm: float, index: float, polished: bool) -> None:
+    # The mouse rig polishes below 0.95: a frame whose index verifies below it is refined by
+    # more passes; a palm outline short of it with the index in place is not (the fit places
+    # the palm only through the fingers' bases). The little finger is not decisive there.
+    rig = rigs["mouse"]
+    model = rig.model
+    assert rig.tracker_config.polish_below == 0.95
+    q = model.start_state()
+    images = rig.render(q)
+    trk = Tracker(model, rig.cameras, q, rig.tracker_config)
+    support = dict.fromkeys(model.chain_names, 1.0) | {"index": index, "little": 0.5}
+    evidence = Verification(confidence=min(palm, index), support=min(palm, index), palm_support=palm,
+                            finger_support=support, finger_judged=dict.fromkeys(model.chain_names, True), samples=100)
+    trk.verifier.verify = lambda frames, state: evidence
+    refined = []
+    refine = trk._refine
+    trk._refine = lambda *args, **kw: refined.append(1) or refine(*args, **kw)
+    trk.update(images)
+    assert not trk.report.lost and bool(refined) == polished
