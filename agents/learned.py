@@ -401,6 +401,27 @@ class TrialStats(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
+class EpisodeLag(gym.Wrapper):
+    """Each episode's processing delay drawn uniformly from `delay_range` (s) by the env's seeded
+    RNG (the env's ``reset(options={"processing_delay": (low, high)})``), for training users
+    that meet lag as people do: people under lag move more slowly and correct more rather than
+    miss (225 ms: +64% MT, errors x3; MacKenzie & Ware 1993, "Lag as a determinant of human
+    performance in interactive systems", INTERCHI '93) and adapt to a feedback delay with
+    practice (Cunningham, Billock & Tsou 2001, Psychol. Sci. 12:532). The policy is not told
+    the delay; a delay the caller passes in the options wins."""
+
+    def __init__(self, env: gym.Env, delay_range: tuple[float, float]) -> None:
+        super().__init__(env)
+        low, high = delay_range
+        if not 0 <= low <= high:
+            raise ValueError(f"delay_range must be 0 <= low <= high (s), got {delay_range}")
+        self.delay_range = (float(low), float(high))
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict]:
+        options = {"processing_delay": self.delay_range} | (kwargs.pop("options", None) or {})
+        return self.env.reset(options=options, **kwargs)
+
+
 class Continuing(gym.Wrapper):
     """Reports an episode's end as a truncation, not a termination: the pointing task goes on
     from trial to trial, and the policy cannot see which trial is an episode's last, so the
@@ -423,10 +444,11 @@ def make_env(
     user: LearnedUserConfig | None = None,
     body: Any = None,
     continuing: bool = False,
+    delay_range: tuple[float, float] | None = None,
     **env_kwargs: Any,
 ) -> Callable[[], gym.Env]:
-    """A factory of one training env: ``gym.make`` -> `TrialStats` -> `Monitor` -> `UserViewWrapper`
-    (-> `Continuing`).
+    """A factory of one training env: ``gym.make`` (-> `EpisodeLag`) -> `TrialStats` -> `Monitor`
+    -> `UserViewWrapper` (-> `Continuing`).
 
     env_id: a registered id (the ``digiteyes_env:`` module prefix is added, so subprocesses
     register the envs themselves). sensor: "ideal" or "tracker". seed + rank seeds the env's
@@ -436,6 +458,7 @@ def make_env(
     body: an `agents.motor.HumanBody`: the env's hand gets its noise and tremor and the
     observation its visual delay (`agents.motor.human_env`); None: the env's plain hand.
     continuing: end episodes as truncations (`Continuing`; for training).
+    delay_range: (low, high) s: each episode's processing delay drawn from it (`EpisodeLag`).
     env_kwargs: passed on to ``gym.make`` (mapping, control_hz, camera_hz, ...).
     """
 
@@ -451,6 +474,8 @@ def make_env(
             env = human_env(env_id_for_subprocess(env_id), body, **kwargs)
         else:
             env = gym.make(env_id_for_subprocess(env_id), **kwargs)
+        if delay_range is not None:
+            env = EpisodeLag(env, delay_range)
         env = TrialStats(env)
         env = Monitor(env, monitor_path, info_keywords=("episode_hits", "episode_trials"))
         if user is not None:

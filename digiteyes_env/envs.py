@@ -162,6 +162,7 @@ class MouseEnv(gym.Env):
                                   else processing_delay,
                                   image_noise=defaults.image_noise if image_noise is None else image_noise)
         self.sensor_config = sensor
+        self._processing_delay = sensor.processing_delay  # what a reset without the option restores
         self.hand_shape = hand_shape
         self.calibrate_at_reset = bool(calibrate)
         """Whether a reset of a non-nominal hand runs the calibration phase (`_calibrate_hand`)."""
@@ -258,12 +259,23 @@ class MouseEnv(gym.Env):
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        """Start an episode. ``options={"processing_delay": d}``: this episode's processing delay
+        (s), a number or a (low, high) pair drawn uniformly from the env's seeded RNG after
+        every other stream (so those are unchanged); a reset without it restores the
+        constructor's delay. It is not in the observation (`info["processing_delay"]` says it)."""
         super().reset(seed=seed)
         rng = self.np_random
         self._motor_rng = np.random.default_rng(rng.integers(2**63))
         self._task_rng = np.random.default_rng(rng.integers(2**63))
         sensor_rng = np.random.default_rng(rng.integers(2**63))
         shape_rng = np.random.default_rng(rng.integers(2**63))  # drawn last: the other streams are unchanged
+        delay = (options or {}).get("processing_delay", self._processing_delay)
+        if not np.isscalar(delay):
+            low, high = delay
+            delay = rng.uniform(low, high)
+        if delay != self.sensor_config.processing_delay:
+            self.sensor_config = replace(self.sensor_config, processing_delay=float(delay))  # validates it
+            self.sensor.config = self.sensor_config
         if self.hand_shape == "population":
             self._use_hand(HandShape.sample(shape_rng))
         if self.calibrate_at_reset and self.hand_shape != "nominal" and self.sensor_config.mode == "tracker":
@@ -380,6 +392,7 @@ class MouseEnv(gym.Env):
             "reward_terms": dict(reward_terms),
             "hand_shape": self.model.shape.as_dict(),
             "calibration": None if self.calibration is None else _copied(self.calibration),
+            "processing_delay": self.sensor_config.processing_delay,
         }
 
     # ------------------------------------------------------------------ rendering

@@ -139,6 +139,10 @@ class Args:
     """Policy output a -> sign(a)|a|^p of the peak speed (agents.learned.LearnedUserConfig.action_power)."""
     action_repeat: int = 3
     """Env steps each decision is held for (agents.learned.LearnedUserConfig.action_repeat): 3 at 60 Hz, 50 ms."""
+    train_lag_max: float = 0.0
+    """Train with each episode's processing delay drawn uniformly from [0, this] s
+    (agents.learned.EpisodeLag: people adapt to lag, MacKenzie & Ware 1993); the policy is not
+    told it; evaluation keeps the env's delay. 0: the env's delay throughout."""
     cpu_budget: float = 1800.0
     """Stop training once this process and its children have used this many CPU seconds
     (resource.getrusage; 1800 = 15 min on 2 cores); 0: no budget."""
@@ -323,7 +327,9 @@ def train(args: Args, out: Path) -> int:
                                        else {}))
     train_env: VecEnv = make_vec_env(args.env, args.n_envs, seed=args.seed, vec_env=args.vec_env,
                                      monitor_dir=str(out / "monitor"), user=user_config,
-                                     continuing=args.continuing, **env_kwargs)
+                                     continuing=args.continuing,
+                                     delay_range=(0.0, args.train_lag_max) if args.train_lag_max > 0 else None,
+                                     **env_kwargs)
     eval_env: VecEnv = make_vec_env(args.env, 1, seed=args.seed + 10_000, user=user_config, **env_kwargs)
     resume = resolve_resume(args.resume) if args.resume else None
     if args.normalize:

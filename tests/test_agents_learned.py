@@ -21,6 +21,7 @@ from agents.learned import (
     WARMUP_TASK,
     Continuing,
     CpuBudget,
+    EpisodeLag,
     LearnedUser,
     LearnedUserConfig,
     RewardWarmup,
@@ -261,6 +262,21 @@ def test_make_env_is_monitored_and_seeded() -> None:
     assert a.get_wrapper_attr("get_episode_rewards") is not None  # Monitor is in the stack
     a.close()
     b.close()
+
+
+def test_episode_lag_draws_each_episodes_delay_from_the_seeded_env() -> None:
+    env = make_env(ENV_ID, seed=2, delay_range=(0.05, 0.25))()
+    assert isinstance(env.get_wrapper_attr("delay_range"), tuple)
+    delays = [env.reset(seed=s)[1]["processing_delay"] for s in (7, 7, 8)]
+    delays += [env.reset()[1]["processing_delay"] for _ in range(20)]
+    assert delays[0] == delays[1] != delays[2]
+    assert all(0.05 <= d <= 0.25 for d in delays) and len(set(delays[2:])) == 21
+    assert env.reset(options={"processing_delay": 0.1})[1]["processing_delay"] == 0.1  # the caller's wins
+    _, _, _, _, info = env.step(env.action_space.sample())
+    assert info["processing_delay"] == 0.1
+    with pytest.raises(ValueError, match="delay_range"):
+        EpisodeLag(env, (0.2, 0.1))
+    env.close()
 
 
 def test_continuing_env_ends_its_episodes_as_truncations() -> None:

@@ -45,6 +45,33 @@ def test_processing_delay_is_exact_at_any_control_rate(delay: float) -> None:
         assert t == pytest.approx(1.1 + delay, abs=1e-3)  # to the millisecond
 
 
+def test_reset_option_sets_the_episodes_delay_exactly_and_a_plain_reset_restores_it() -> None:
+    env = _make(control_hz=60.0, camera_hz=10.0, processing_delay=0.075)
+    action = _thumb_speed(env, 0.42)
+    for options, delay in (({"processing_delay": 0.225}, 0.225), (None, 0.075), ({"processing_delay": 0.0}, 0.0)):
+        _, info = env.reset(seed=0, options=options)
+        assert info["processing_delay"] == delay
+        while "trial" not in info:
+            _, _, _, _, info = env.step(action)
+        assert info["trial"]["t_end"] == pytest.approx(1.1 + delay, abs=1e-3)
+    with pytest.raises(ValueError, match="processing_delay"):
+        env.reset(options={"processing_delay": -0.1})
+    env.close()
+
+
+def test_reset_option_range_is_drawn_by_the_seeded_env_and_leaves_its_other_streams() -> None:
+    env, plain = _make(), _make()
+    drawn = []
+    for seed in (0, 0, 1):
+        obs, info = env.reset(seed=seed, options={"processing_delay": (0.0, 0.25)})
+        np.testing.assert_array_equal(obs, plain.reset(seed=seed)[0])  # the episode is otherwise the same
+        drawn.append(info["processing_delay"])
+    assert drawn[0] == drawn[1] != drawn[2]
+    assert all(0.0 <= d <= 0.25 for d in drawn)
+    env.close()
+    plain.close()
+
+
 def test_defaults_60_hz_control_10_hz_camera_and_seconds_limit() -> None:
     env = _make(max_episode_time=0.5)
     env.reset(seed=0)

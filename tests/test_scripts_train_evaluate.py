@@ -190,10 +190,10 @@ def test_train_interrupt_resume_then_evaluate_mappings_smoke(tmp_path) -> None:
     assert not (run / "model.zip").exists()
 
     done = _run([str(TRAIN), "--out", str(run), "--resume", str(run), "--total-timesteps", "512",
-                 "--eval-freq", "256", *common], 120)
+                 "--eval-freq", "256", "--train-lag-max", "0.2", *common], 120)
     assert done.returncode == 0, done.stderr
     report = json.loads((run / "eval.json").read_text())
-    assert report["resumed_from"].endswith(checkpoints[0].name)
+    assert report["resumed_from"].endswith(checkpoints[0].name) and report["args"]["train_lag_max"] == 0.2
     assert report["timesteps"] >= 512 + 256  # the interrupted run's rollouts plus this run's
     assert report["n_trials"] > 0 and report["success_rate"] == report["n_hits"] / report["n_trials"]
     assert (run / "model.zip").is_file() and (run / "vecnormalize.pkl").is_file()
