@@ -27,6 +27,7 @@ it needs only the model's capsules, its palm box and the cameras.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -171,17 +172,33 @@ class Verifier:
         self._tip_angles = np.asarray(c.tip_angles, dtype=float)
         self._offsets = np.arange(-c.reach, c.reach + 1, dtype=float)
         self._offsets_out = np.append(self._offsets, c.outside_offset).astype(np.float32)
+        self._offset_column = self._offsets_out[:, None, None]
         # The palm box's corners, homogeneous (8, 4): world points in one product with the
-        # palm's pose; and which frame origins (chain, frame) are each link's axis ends.
+        # palm's pose; and the frame origins (chain, frame) that are the links' axis ends
+        # (`HandModel.link_segments`), each once: a link that starts where the one before it
+        # ended shares its point, so a finger's links are one run of points (its axis
+        # `start` .. `start` + 1), and the mask draws each run as one polyline (a joint's
+        # round cap once, not twice: the same pixels).
         self._palm_corners = np.hstack([model.palm_box, np.ones((8, 1))])
-        self._end_chain = np.repeat(model.link_chain, 2)
-        self._end_frame = np.stack([model.link_frame - 1, model.link_frame], axis=1).ravel()
+        end_chain, end_frame, start, runs = [], [], [], []
+        for i, (ch, f) in enumerate(zip(model.link_chain.tolist(), model.link_frame.tolist(), strict=True)):
+            if not (i and model.link_chain[i - 1] == ch and model.link_frame[i - 1] == f - 1):
+                runs.append(len(end_chain))
+                end_chain.append(ch)
+                end_frame.append(f - 1)
+            start.append(len(end_chain) - 1)
+            end_chain.append(ch)
+            end_frame.append(f)
+        self._end_chain, self._end_frame = np.array(end_chain), np.array(end_frame)
+        self._runs = list(zip(runs, [*runs[1:], len(end_chain)], strict=True))
+        self._link_start = np.array(start)
         # Every outline sample is a fixed linear combination of per-frame basis rows: the
-        # projected points (each link's axis start and end, then the palm box's corners), then
-        # each link's radius x unit normal, then its radius x unit direction (pixels).
+        # projected points (the links' axis ends, then the palm box's corners), then each
+        # link's radius x unit normal, then its radius x unit direction (pixels).
         # Precomputed once, one matrix product per frame.
         L, k_edge = n_links, c.palm_edge_samples
-        m = 2 * L + 8
+        p = self._n_link_points = len(end_chain)
+        m = p + 8
         self._n_points = m
         rows, nrm_rows, bins, distal, sample_link = [], [], [], [], []
         is_tip_link = np.zeros(n_links, bool)
@@ -193,7 +210,7 @@ class Verifier:
             for sign in (1.0, -1.0):
                 for f in self._fractions:
                     w = np.zeros(m + 2 * L)
-                    w[2 * i], w[2 * i + 1], w[m + i] = 1 - f, f, sign
+                    w[start[i]], w[start[i] + 1], w[m + i] = 1 - f, f, sign
                     wn = np.zeros(2 * n_segments)
                     wn[i] = sign
                     rows.append(w)
@@ -204,7 +221,7 @@ class Verifier:
         for ch, i in enumerate(model.tip_link):
             for a in self._tip_angles:
                 w = np.zeros(m + 2 * L)
-                w[2 * i + 1], w[m + i], w[m + L + i] = 1.0, np.sin(a), np.cos(a)
+                w[start[i] + 1], w[m + i], w[m + L + i] = 1.0, np.sin(a), np.cos(a)
                 wn = np.zeros(2 * n_segments)
                 wn[i], wn[n_segments + i] = np.sin(a), np.cos(a)
                 rows.append(w)
@@ -216,7 +233,7 @@ class Verifier:
         for a, b in _EDGES:
             for t in (np.arange(k_edge) + 0.5) / k_edge:
                 w = np.zeros(m + 2 * L)
-                w[2 * L + a], w[2 * L + b] = 1 - t, t
+                w[p + a], w[p + b] = 1 - t, t
                 rows.append(w)
                 bins.append(n_chains)
                 distal.append(-1)
@@ -227,7 +244,7 @@ class Verifier:
         self._bins = np.array(bins)
         self._distal = np.array(distal)
         # Segments (each link's axis, then each box edge) as differences of projected points.
-        segment_ends = np.concatenate([np.arange(2 * L), 2 * L + _EDGES.ravel()]).reshape(-1, 2)
+        segment_ends = np.concatenate([np.stack([start, np.add(start, 1)], axis=1), p + _EDGES])
         self._segment_difference = np.zeros((n_segments, m), np.float32)
         self._segment_difference[np.arange(n_segments), segment_ends[:, 0]] = -1.0
         self._segment_difference[np.arange(n_segments), segment_ends[:, 1]] = 1.0
@@ -248,7 +265,16 @@ class Verifier:
         self._tally_matrix = np.zeros((len(self._weights), n_bins + 1))
         np.add.at(self._tally_matrix, (np.tile(self._rows, 2), self._tally), 1.0)
         self._tally_matrix = self._tally_matrix[:, :n_bins].copy()
-        self._near_flat = self._near.T.ravel()  # laid out (position, sample), as the profiles
+        # The strongest edge on a profile, at its first position among equals (as np.argmax),
+        # and whether that position is near, in one maximum: each strength times 16 plus a code
+        # of its position, decreasing along the profile, odd where near (laid out (position,
+        # sample), as the profiles).
+        codes, code = np.zeros(self._near.shape, np.int16), np.full(len(self._weights), -1)
+        for position in reversed(range(self._near.shape[1])):
+            code = code + 1 + (((code + 1) % 2 == 1) != self._near[:, position])
+            codes[:, position] = code
+        assert codes.max() < 16
+        self._codes = np.ascontiguousarray(codes.T)
         # Per case of the faces turned to the camera (each axis: none, + or - face; case
         # 9 a_x + 3 a_y + a_z), which palm samples lie on a silhouette edge.
         self._palm_half = np.asarray(model.palm_half_extents, dtype=float)
@@ -296,9 +322,9 @@ class Verifier:
         # and last their mean (the mask's line width), as one product with the inverse depths.
         link_radius = self.model.link_radius * (0.5 * cam.alpha_u)
         radius = np.zeros((self._n_points, n_links + 1))
-        ends = np.arange(2 * n_links)
-        radius[ends, ends // 2] = np.repeat(link_radius, 2)
-        radius[ends, n_links] = np.repeat(link_radius, 2) / n_links
+        ends, links = np.concatenate([self._link_start, self._link_start + 1]), np.tile(np.arange(n_links), 2)
+        radius[ends, links] = link_radius[links]
+        np.add.at(radius[:, n_links], ends, link_radius[links] / n_links)
         # A camera that mirrors the image (one negative scale, or a reflection) turns every side.
         mirrors = cam.alpha_u * cam.alpha_v * np.linalg.det(cam.cam_from_world[:3, :3]) < 0
         m, n_link = self._n_points, self._n_link_samples
@@ -315,13 +341,21 @@ class Verifier:
         profiles = np.empty((1, (len(self._offsets)) * n), np.uint8)  # one row, as cv2.remap samples it
         inner, outer = profiles.reshape(-1, n)[:-2], profiles.reshape(-1, n)[2:]
         strength = np.empty((len(self._offsets) - 2, n), np.int16)
-        return {"outwards": -self._outwards if mirrors else self._outwards,
+        key = np.empty_like(strength)
+        n_segments = n_links + len(_EDGES)
+        axis, length = np.empty((n_segments, 2), np.float32), np.empty(n_segments, np.float32)
+        pixel_radius = np.empty(n_links + 1)
+        return {"outwards": (-self._outwards if mirrors else self._outwards)[:, :, None, None],
+                "inverse_depth": np.empty(m), "pixel_radius": pixel_radius,
+                "radius_column": pixel_radius[None, :n_links, None],
+                "axis": axis, "axis_uv": (axis[:, 0], axis[:, 1]), "length": length, "length_column": length[:, None],
+                "pts": np.empty((n, 2), np.float32),
                 "project": np.vstack([rotation @ intrinsics.T, translation @ intrinsics.T + offset]),
                 "radius": radius,
                 "eye": cam.world_from_cam[:3, 3].copy(), "view": cam.cam_from_world[2, :3].copy(),
                 # The silhouette mask: the pad and border stay 1; drawing writes only 1s, so each
                 # frame clears the inside alone (a copy of the whole mask costs more).
-                "mask": mask, "inside": (slice(lo, hi_v), slice(lo, hi_u)),
+                "mask": mask, "inside": mask[lo:hi_v, lo:hi_u],
                 "limit": self._palm_half.tolist() if cam.is_perspective else [0.0] * 3,
                 "palm_centre": self.model.palm_center.tolist() if cam.is_perspective else [0.0] * 3,
                 "image": image, "scaled": image[:, :2], "depth": image[:, 2], "depth_column": image[:, 2:],
@@ -330,21 +364,21 @@ class Verifier:
                 "link_frame": frame[:, :n_links], "edge_normal": frame[0, n_links:, None, :],
                 "normals": normals, "link_normals": normals[:n_link],
                 "palm_normals": normals[n_link:].reshape(len(_EDGES), -1, 2),
-                "padded": padded, "half": half, "half_links": half[: 2 * n_links].reshape(n_links, 2, 2),
-                "half_palm": half[2 * n_links:],
+                "padded": padded, "half": half, "half_links": [half[a:b] for a, b in self._runs],
+                "half_palm": half[self._n_link_points:],
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
                 "lookup": lookup, "lookup_row": lookup[0], "profiles": profiles,
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
                 "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
-                "strength": strength, "strength_flat": strength.ravel(), "background": strength[-2:]}
+                "strength": strength, "background": strength[-2:], "key": key, "best": np.empty(n, np.int16)}
 
     # ------------------------------------------------------------------ geometry
     def _world_points(self, pose: HandPose) -> np.ndarray:
-        """Each link's axis start and end (its frames' origins, as `HandModel.link_segments`),
-        then the palm box's corners, in the world, homogeneous (m, 4)."""
-        n_links, points = self.model.n_links, self._points
-        points[: 2 * n_links] = pose.frames[self._end_chain, self._end_frame, :, 3]
-        np.matmul(self._palm_corners, pose.world_from_palm.T, out=points[2 * n_links:])
+        """The links' axis ends (their frames' origins, as `HandModel.link_segments`, each
+        shared end once), then the palm box's corners, in the world, homogeneous (m, 4)."""
+        points, p = self._points, self._n_link_points
+        points[:p] = pose.frames[self._end_chain, self._end_frame, :, 3]
+        np.matmul(self._palm_corners, pose.world_from_palm.T, out=points[p:])
         return points
 
     def outline(self, pose: HandPose, camera: int) -> tuple[np.ndarray, np.ndarray]:
@@ -371,11 +405,13 @@ class Verifier:
         n_links = self.model.n_links
         depth = k["depth"]
         np.matmul(points, k["project"], out=k["image"])
-        if not depth.min() > 1e-3:  # part of the hand behind the camera: not verified there
+        if not min(depth.tolist()) > 1e-3:  # part of the hand behind the camera: not verified there
             return None
         uv = k["uv"]
         np.divide(k["scaled"], k["depth_column"], out=uv)
-        radius = (1.0 / depth) @ k["radius"]  # per link, then their mean
+        inverse_depth, radius = k["inverse_depth"], k["pixel_radius"]
+        np.divide(1.0, depth, out=inverse_depth)
+        np.matmul(inverse_depth, k["radius"], out=radius)  # per link, then their mean
         rot, trans = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
         if cam.is_perspective:
             # Palm face k = s is turned to the camera when the eye, in the palm's frame, lies
@@ -385,12 +421,17 @@ class Verifier:
             # Face k = s is turned to the camera when s (view direction)_k < 0 in the palm's frame.
             eye = (-(k["view"] @ rot)).tolist()
         # Per segment (links, then box edges): unit normal; unit direction.
-        axis = self._segment_difference @ uv
-        length = np.hypot(axis[:, 0], axis[:, 1])
-        np.divide(axis, np.maximum(length, 1e-9)[:, None], out=k["direction"])
+        axis, length = k["axis"], k["length"]
+        np.matmul(self._segment_difference, uv, out=axis)
+        np.hypot(*k["axis_uv"], out=length)
+        shown_links = min(length.tolist()[:n_links]) > 1.0  # a link seen end-on has no outline
+        if not shown_links:
+            shown_link = length > 1.0
+        np.maximum(length, 1e-9, out=length)
+        np.divide(axis, k["length_column"], out=k["direction"])
         np.matmul(k["direction"], _PERPENDICULAR, out=k["normal"])
-        np.multiply(radius[None, :n_links, None], k["link_frame"], out=k["radial"])
-        pts = self._weights @ k["basis"]
+        np.multiply(k["radius_column"], k["link_frame"], out=k["radial"])
+        pts = np.matmul(self._weights, k["basis"], out=k["pts"])
         # Palm: the box edges between a face turned to the camera and one turned away; normals
         # point away from the face turned to the camera. Each axis of the box has one face
         # turned to the camera (the + or - one) or none; the 27 cases' silhouettes are tabled.
@@ -398,16 +439,16 @@ class Verifier:
         for e, centre, limit in zip(eye, k["palm_centre"], k["limit"], strict=True):  # 3 floats: Python's
             view_case = 3 * view_case + (1 if e - centre > limit else 2 if centre - e > limit else 0)
         np.matmul(self._normal_weights, k["frame_flat"], out=k["link_normals"])
-        np.multiply(k["edge_normal"], k["outwards"][view_case][:, None, None], out=k["palm_normals"])
+        np.multiply(k["edge_normal"], k["outwards"][view_case], out=k["palm_normals"])
         coords = k["coords"]  # profile positions, then outside points
-        np.multiply(self._offsets_out[:, None, None], k["normals"], out=coords)
+        np.multiply(self._offset_column, k["normals"], out=coords)
         coords += pts
         # Visible where the point just outside is predicted background and in the image: looked
         # up in the predicted silhouette drawn at half resolution (cheap, and fine enough
         # `outside_offset` pixels out), at its nearest pixel (`cv2.remap` rounds; the border
         # replicated, clipped to the pad, which is not background).
         mask, half, padded, pad = k["mask"], k["half"], k["padded"], self._pad
-        mask[k["inside"]] = 0
+        k["inside"].fill(0)
         np.add(uv, pad, out=padded)
         padded *= 4  # half scale, 3 fractional bits (cv2 `shift`)
         np.rint(padded, out=half, casting="unsafe")
@@ -420,8 +461,8 @@ class Verifier:
         np.equal(cv2.remap(mask, k["lookup"], None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)[0], 0,
                  out=shown)
         n_link = self._n_link_samples
-        if not length[:n_links].min() > 1.0:  # a link seen end-on has no outline
-            shown[:n_link] *= (length > 1.0)[self._sample_link]
+        if not shown_links:
+            shown[:n_link] *= shown_link[self._sample_link]
         shown[n_link:] *= self._silhouette[view_case]
         return coords
 
@@ -437,7 +478,7 @@ class Verifier:
         visible, supported = self._visible, self._supported
         for camera, image in enumerate(frames):
             coords = self._outline(pose, points, camera, visible)
-            if coords is None or not visible.any():
+            if coords is None:
                 continue
             # The profiles, as one row of samples (uint8, as the image; `features.sample`).
             k = self._cams[camera]
@@ -449,13 +490,18 @@ class Verifier:
             np.subtract(*k["rise"], out=strength, dtype=np.int16)
             # Outside the outline: background, mostly flat.
             mag = np.abs(k["background"].compress(visible, axis=1)).ravel()
+            if not len(mag):  # no sample visible
+                continue
             noise = 1.4826 * (0.5 * float(np.partition(mag, len(mag) // 2)[len(mag) // 2]))
-            best = np.argmax(strength, axis=0)
-            best *= n
-            best += self._rows
             threshold = max(c.min_contrast, c.noise_factor * noise)
-            np.greater_equal(k["strength_flat"][best], 2.0 * threshold, out=supported)
-            supported *= self._near_flat[best]
+            # Supported: the strongest edge (strength 16 x key // 16, integer, at least twice the
+            # threshold; strengths are at most 255) lies near (odd key).
+            key = k["key"]
+            np.left_shift(strength, 4, out=key)
+            key += self._codes
+            best = np.max(key, axis=0, out=k["best"])
+            np.greater_equal(best, 16 * min(math.ceil(2.0 * threshold), 256), out=supported)
+            supported *= best & 1
             supported *= visible
             tally = evidence @ self._tally_matrix
             counts = tally if counts is None else counts + tally
