@@ -492,14 +492,14 @@ class Verifier:
             mag = np.abs(k["background"].compress(visible, axis=1)).ravel()
             if not len(mag):  # no sample visible
                 continue
-            noise = 1.4826 * (0.5 * float(np.partition(mag, len(mag) // 2)[len(mag) // 2]))
+            noise = 1.4826 * (0.5 * float(np.sort(mag)[len(mag) // 2]))
             threshold = max(c.min_contrast, c.noise_factor * noise)
             # Supported: the strongest edge (strength 16 x key // 16, integer, at least twice the
             # threshold; strengths are at most 255) lies near (odd key).
             key = k["key"]
             np.left_shift(strength, 4, out=key)
             key += self._codes
-            best = np.max(key, axis=0, out=k["best"])
+            best = np.maximum.reduce(key, axis=0, out=k["best"])
             np.greater_equal(best, 16 * min(math.ceil(2.0 * threshold), 256), out=supported)
             supported *= best & 1
             supported *= visible
