@@ -174,32 +174,29 @@ class Verifier:
         self._offsets_out = np.append(self._offsets, c.outside_offset).astype(np.float32)
         self._offset_column = self._offsets_out[:, None, None]
         # The palm box's corners, homogeneous (8, 4): world points in one product with the
-        # palm's pose; and the frame origins (chain, frame) that are the links' axis ends
-        # (`HandModel.link_segments`), each once: a link that starts where the one before it
-        # ended shares its point, so a finger's links are one run of points (its axis
-        # `start` .. `start` + 1), and the mask draws each run as one polyline (a joint's
-        # round cap once, not twice: the same pixels).
+        # palm's pose; and which frame origins (chain, frame) are each link's axis ends.
         self._palm_corners = np.hstack([model.palm_box, np.ones((8, 1))])
-        end_chain, end_frame, start, runs = [], [], [], []
-        for i, (ch, f) in enumerate(zip(model.link_chain.tolist(), model.link_frame.tolist(), strict=True)):
-            if not (i and model.link_chain[i - 1] == ch and model.link_frame[i - 1] == f - 1):
-                runs.append(len(end_chain))
-                end_chain.append(ch)
-                end_frame.append(f - 1)
-            start.append(len(end_chain) - 1)
-            end_chain.append(ch)
-            end_frame.append(f)
-        self._end_chain, self._end_frame = np.array(end_chain), np.array(end_frame)
-        self._runs = list(zip(runs, [*runs[1:], len(end_chain)], strict=True))
-        self._link_start = np.array(start)
+        self._end_chain = np.repeat(model.link_chain, 2)
+        self._end_frame = np.stack([model.link_frame - 1, model.link_frame], axis=1).ravel()
         # Every outline sample is a fixed linear combination of per-frame basis rows: the
-        # projected points (the links' axis ends, then the palm box's corners), then each
-        # link's radius x unit normal, then its radius x unit direction (pixels).
+        # projected points (each link's axis start and end, then the palm box's corners), then
+        # each link's radius x unit normal, then its radius x unit direction (pixels).
         # Precomputed once, one matrix product per frame.
         L, k_edge = n_links, c.palm_edge_samples
-        p = self._n_link_points = len(end_chain)
-        m = p + 8
+        m = 2 * L + 8
         self._n_points = m
+        # The silhouette mask's points: a link that starts where the one before it ended (the
+        # same frame origin) continues its run, so each finger is drawn as one polyline (a
+        # joint's round cap once, not twice: the same pixels); then the palm box's corners.
+        mask_rows, runs = [], []
+        for i in range(L):
+            if not (i and model.link_chain[i - 1] == model.link_chain[i]
+                    and model.link_frame[i - 1] == model.link_frame[i] - 1):
+                runs.append(len(mask_rows))
+                mask_rows.append(2 * i)
+            mask_rows.append(2 * i + 1)
+        self._runs = list(zip(runs, [*runs[1:], len(mask_rows)], strict=True))
+        self._mask_rows = np.array(mask_rows + list(range(2 * L, m)))
         rows, nrm_rows, bins, distal, sample_link = [], [], [], [], []
         is_tip_link = np.zeros(n_links, bool)
         is_tip_link[model.tip_link] = True
@@ -210,7 +207,7 @@ class Verifier:
             for sign in (1.0, -1.0):
                 for f in self._fractions:
                     w = np.zeros(m + 2 * L)
-                    w[start[i]], w[start[i] + 1], w[m + i] = 1 - f, f, sign
+                    w[2 * i], w[2 * i + 1], w[m + i] = 1 - f, f, sign
                     wn = np.zeros(2 * n_segments)
                     wn[i] = sign
                     rows.append(w)
@@ -221,7 +218,7 @@ class Verifier:
         for ch, i in enumerate(model.tip_link):
             for a in self._tip_angles:
                 w = np.zeros(m + 2 * L)
-                w[start[i] + 1], w[m + i], w[m + L + i] = 1.0, np.sin(a), np.cos(a)
+                w[2 * i + 1], w[m + i], w[m + L + i] = 1.0, np.sin(a), np.cos(a)
                 wn = np.zeros(2 * n_segments)
                 wn[i], wn[n_segments + i] = np.sin(a), np.cos(a)
                 rows.append(w)
@@ -233,7 +230,7 @@ class Verifier:
         for a, b in _EDGES:
             for t in (np.arange(k_edge) + 0.5) / k_edge:
                 w = np.zeros(m + 2 * L)
-                w[p + a], w[p + b] = 1 - t, t
+                w[2 * L + a], w[2 * L + b] = 1 - t, t
                 rows.append(w)
                 bins.append(n_chains)
                 distal.append(-1)
@@ -244,7 +241,7 @@ class Verifier:
         self._bins = np.array(bins)
         self._distal = np.array(distal)
         # Segments (each link's axis, then each box edge) as differences of projected points.
-        segment_ends = np.concatenate([np.stack([start, np.add(start, 1)], axis=1), p + _EDGES])
+        segment_ends = np.concatenate([np.arange(2 * L), 2 * L + _EDGES.ravel()]).reshape(-1, 2)
         self._segment_difference = np.zeros((n_segments, m), np.float32)
         self._segment_difference[np.arange(n_segments), segment_ends[:, 0]] = -1.0
         self._segment_difference[np.arange(n_segments), segment_ends[:, 1]] = 1.0
@@ -322,9 +319,9 @@ class Verifier:
         # and last their mean (the mask's line width), as one product with the inverse depths.
         link_radius = self.model.link_radius * (0.5 * cam.alpha_u)
         radius = np.zeros((self._n_points, n_links + 1))
-        ends, links = np.concatenate([self._link_start, self._link_start + 1]), np.tile(np.arange(n_links), 2)
-        radius[ends, links] = link_radius[links]
-        np.add.at(radius[:, n_links], ends, link_radius[links] / n_links)
+        ends = np.arange(2 * n_links)
+        radius[ends, ends // 2] = np.repeat(link_radius, 2)
+        radius[ends, n_links] = np.repeat(link_radius, 2) / n_links
         # A camera that mirrors the image (one negative scale, or a reflection) turns every side.
         mirrors = cam.alpha_u * cam.alpha_v * np.linalg.det(cam.cam_from_world[:3, :3]) < 0
         m, n_link = self._n_points, self._n_link_samples
@@ -334,8 +331,8 @@ class Verifier:
         basis = np.empty((m + 2 * n_links, 2), np.float32)
         frame = np.empty((2, n_links + len(_EDGES), 2), np.float32)
         normals = np.empty((n, 2), np.float32)
-        padded = np.empty((m, 2), np.float32)
-        half = np.empty((m, 2), np.int32)
+        padded = np.empty((len(self._mask_rows), 2), np.float32)
+        half = np.empty((len(self._mask_rows), 2), np.int32)
         coords = np.empty((len(self._offsets_out), n, 2), np.float32)  # as cv2.remap reads them
         lookup = np.empty((1, n, 2), np.float32)
         profiles = np.empty((1, (len(self._offsets)) * n), np.uint8)  # one row, as cv2.remap samples it
@@ -365,7 +362,7 @@ class Verifier:
                 "normals": normals, "link_normals": normals[:n_link],
                 "palm_normals": normals[n_link:].reshape(len(_EDGES), -1, 2),
                 "padded": padded, "half": half, "half_links": [half[a:b] for a, b in self._runs],
-                "half_palm": half[self._n_link_points:],
+                "half_palm": half[-8:],
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
                 "lookup": lookup, "lookup_row": lookup[0], "profiles": profiles,
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
@@ -374,11 +371,11 @@ class Verifier:
 
     # ------------------------------------------------------------------ geometry
     def _world_points(self, pose: HandPose) -> np.ndarray:
-        """The links' axis ends (their frames' origins, as `HandModel.link_segments`, each
-        shared end once), then the palm box's corners, in the world, homogeneous (m, 4)."""
-        points, p = self._points, self._n_link_points
-        points[:p] = pose.frames[self._end_chain, self._end_frame, :, 3]
-        np.matmul(self._palm_corners, pose.world_from_palm.T, out=points[p:])
+        """Each link's axis start and end (its frames' origins, as `HandModel.link_segments`),
+        then the palm box's corners, in the world, homogeneous (m, 4)."""
+        n_links, points = self.model.n_links, self._points
+        points[: 2 * n_links] = pose.frames[self._end_chain, self._end_frame, :, 3]
+        np.matmul(self._palm_corners, pose.world_from_palm.T, out=points[2 * n_links:])
         return points
 
     def outline(self, pose: HandPose, camera: int) -> tuple[np.ndarray, np.ndarray]:
@@ -449,7 +446,8 @@ class Verifier:
         # replicated, clipped to the pad, which is not background).
         mask, half, padded, pad = k["mask"], k["half"], k["padded"], self._pad
         k["inside"].fill(0)
-        np.add(uv, pad, out=padded)
+        np.take(uv, self._mask_rows, axis=0, out=padded)
+        padded += pad
         padded *= 4  # half scale, 3 fractional bits (cv2 `shift`)
         np.rint(padded, out=half, casting="unsafe")
         cv2.polylines(mask, k["half_links"], False, 1, max(1, round(float(radius[n_links]))), cv2.LINE_8, 3)
