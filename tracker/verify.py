@@ -227,11 +227,14 @@ class Verifier:
                 distal.append(n_chains + 1 + ch)
                 sample_link.append(i)
         self._n_link_samples = len(rows)
-        for a, b in _EDGES:
+        for e, (a, b) in enumerate(_EDGES):
             for t in (np.arange(k_edge) + 0.5) / k_edge:
                 w = np.zeros(m + 2 * L)
                 w[2 * L + a], w[2 * L + b] = 1 - t, t
+                wn = np.zeros(2 * n_segments)
+                wn[L + e] = 1.0  # its edge's normal, turned outwards each frame
                 rows.append(w)
+                nrm_rows.append(wn)
                 bins.append(n_chains)
                 distal.append(-1)
         self._weights = np.array(rows, np.float32)
@@ -342,7 +345,7 @@ class Verifier:
         n_segments = n_links + len(_EDGES)
         axis, length = np.empty((n_segments, 2), np.float32), np.empty(n_segments, np.float32)
         pixel_radius = np.empty(n_links + 1)
-        return {"outwards": (-self._outwards if mirrors else self._outwards)[:, :, None, None],
+        return {"outwards": (-self._outwards if mirrors else self._outwards)[:, :, None],
                 "inverse_depth": np.empty(m), "pixel_radius": pixel_radius,
                 "radius_column": pixel_radius[None, :n_links, None],
                 "axis": axis, "axis_uv": (axis[:, 0], axis[:, 1]), "length": length, "length_column": length[:, None],
@@ -358,9 +361,7 @@ class Verifier:
                 "image": image, "scaled": image[:, :2], "depth": image[:, 2], "depth_column": image[:, 2:],
                 "basis": basis, "uv": basis[:m], "radial": basis[m:].reshape(2, n_links, 2),
                 "frame": frame, "frame_flat": frame.reshape(-1, 2), "direction": frame[1], "normal": frame[0],
-                "link_frame": frame[:, :n_links], "edge_normal": frame[0, n_links:, None, :],
-                "normals": normals, "link_normals": normals[:n_link],
-                "palm_normals": normals[n_link:].reshape(len(_EDGES), -1, 2),
+                "link_frame": frame[:, :n_links], "edge_normal": frame[0, n_links:], "normals": normals,
                 "padded": padded, "half": half, "half_links": [half[a:b] for a, b in self._runs],
                 "half_palm": half[-8:],
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
@@ -435,8 +436,8 @@ class Verifier:
         view_case = 0
         for e, centre, limit in zip(eye, k["palm_centre"], k["limit"], strict=True):  # 3 floats: Python's
             view_case = 3 * view_case + (1 if e - centre > limit else 2 if centre - e > limit else 0)
-        np.matmul(self._normal_weights, k["frame_flat"], out=k["link_normals"])
-        np.multiply(k["edge_normal"], k["outwards"][view_case], out=k["palm_normals"])
+        np.multiply(k["edge_normal"], k["outwards"][view_case], out=k["edge_normal"])
+        np.matmul(self._normal_weights, k["frame_flat"], out=k["normals"])
         coords = k["coords"]  # profile positions, then outside points
         np.multiply(self._offset_column, k["normals"], out=coords)
         coords += pts
