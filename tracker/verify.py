@@ -173,30 +173,32 @@ class Verifier:
         self._offsets = np.arange(-c.reach, c.reach + 1, dtype=float)
         self._offsets_out = np.append(self._offsets, c.outside_offset).astype(np.float32)
         self._offset_column = self._offsets_out[:, None, None]
-        # The palm box's corners, homogeneous (8, 4): world points in one product with the
-        # palm's pose; and which frame origins (chain, frame) are each link's axis ends.
-        self._palm_corners = np.hstack([model.palm_box, np.ones((8, 1))])
-        self._end_chain = np.repeat(model.link_chain, 2)
-        self._end_frame = np.stack([model.link_frame - 1, model.link_frame], axis=1).ravel()
-        # Every outline sample is a fixed linear combination of per-frame basis rows: the
-        # projected points (each link's axis start and end, then the palm box's corners), then
-        # each link's radius x unit normal, then its radius x unit direction (pixels).
-        # Precomputed once, one matrix product per frame.
+        # The projected points: first the silhouette mask's runs of link axis ends (a link that
+        # starts where the one before it ended, the same frame origin, continues its run, so
+        # each finger is drawn as one polyline: a joint's round cap once, not twice, the same
+        # pixels), then each link's axis start and end, then the palm box's corners. Which
+        # frame origins (chain, frame) they are; the corners, homogeneous (8, 4), are world
+        # points in one product with the palm's pose.
         L, k_edge = n_links, c.palm_edge_samples
+        run_chain, run_ends, runs = [], [], []
+        for i, (chain, frame) in enumerate(zip(model.link_chain.tolist(), model.link_frame.tolist(), strict=True)):
+            if not (i and model.link_chain[i - 1] == chain and model.link_frame[i - 1] == frame - 1):
+                runs.append(len(run_ends))
+                run_chain.append(chain)
+                run_ends.append(frame - 1)
+            run_chain.append(chain)
+            run_ends.append(frame)
+        self._runs = list(zip(runs, [*runs[1:], len(run_ends)], strict=True))
+        self._n_run_points = r = len(run_ends)
+        self._palm_corners = np.hstack([model.palm_box, np.ones((8, 1))])
+        self._end_chain = np.concatenate([run_chain, np.repeat(model.link_chain, 2)])
+        self._end_frame = np.concatenate([run_ends, np.stack([model.link_frame - 1, model.link_frame], axis=1).ravel()])
+        # Every outline sample is a fixed linear combination of per-frame basis rows: the
+        # projected points after the runs (each link's axis start and end, then the palm box's
+        # corners), then each link's radius x unit normal, then its radius x unit direction
+        # (pixels). Precomputed once, one matrix product per frame.
         m = 2 * L + 8
         self._n_points = m
-        # The silhouette mask's points: a link that starts where the one before it ended (the
-        # same frame origin) continues its run, so each finger is drawn as one polyline (a
-        # joint's round cap once, not twice: the same pixels); then the palm box's corners.
-        mask_rows, runs = [], []
-        for i in range(L):
-            if not (i and model.link_chain[i - 1] == model.link_chain[i]
-                    and model.link_frame[i - 1] == model.link_frame[i] - 1):
-                runs.append(len(mask_rows))
-                mask_rows.append(2 * i)
-            mask_rows.append(2 * i + 1)
-        self._runs = list(zip(runs, [*runs[1:], len(mask_rows)], strict=True))
-        self._mask_rows = np.array(mask_rows + list(range(2 * L, m)))
         rows, nrm_rows, bins, distal, sample_link = [], [], [], [], []
         is_tip_link = np.zeros(n_links, bool)
         is_tip_link[model.tip_link] = True
@@ -293,7 +295,7 @@ class Verifier:
                 front = _EDGE_FACES[e][0] if facing[_EDGE_FACES[e][0]] else _EDGE_FACES[e][1]
                 # The face to the left of (dx, dy) in the image, v downwards, lies at -(-dy, dx).
                 self._outwards[case, e] = _edge_turn(e, front)
-        self._points = np.empty((m, 4))  # homogeneous world points of a state, shared by the cameras
+        self._points = np.empty((r + m, 4))  # homogeneous world points of a state, shared by the cameras
         self._evidence = np.empty((2, len(self._weights)))  # per sample: visible, supported
         self._visible, self._supported = self._evidence
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
@@ -330,12 +332,14 @@ class Verifier:
         m, n_link = self._n_points, self._n_link_samples
         # Buffers refilled every frame, and the views of them each step reads and writes (made
         # once: a frame's few dozen calls would otherwise make as many views again).
-        image = np.empty((m, 3))
-        basis = np.empty((m + 2 * n_links, 2), np.float32)
+        r = self._n_run_points
+        image = np.empty((r + m, 3))
+        plane = np.empty((r + m + 2 * n_links, 2), np.float32)  # the runs' points, then the basis
+        basis = plane[r:]
         frame = np.empty((2, n_links + len(_EDGES), 2), np.float32)
         normals = np.empty((n, 2), np.float32)
-        padded = np.empty((len(self._mask_rows), 2), np.float32)
-        half = np.empty((len(self._mask_rows), 2), np.int32)
+        padded = np.empty((r + m, 2), np.float32)
+        half = np.empty((r + m, 2), np.int32)
         coords = np.empty((len(self._offsets_out), n, 2), np.float32)  # as cv2.remap reads them
         lookup = np.empty((1, n, 2), np.float32)
         profiles = np.empty((1, (len(self._offsets)) * n), np.uint8)  # one row, as cv2.remap samples it
@@ -359,11 +363,12 @@ class Verifier:
                 "limit": self._palm_half.tolist() if cam.is_perspective else [0.0] * 3,
                 "palm_centre": self.model.palm_center.tolist() if cam.is_perspective else [0.0] * 3,
                 "image": image, "scaled": image[:, :2], "depth": image[:, 2], "depth_column": image[:, 2:],
+                "basis_depth": image[r:, 2], "projected": plane[: r + m],
                 "basis": basis, "uv": basis[:m], "radial": basis[m:].reshape(2, n_links, 2),
                 "frame": frame, "frame_flat": frame.reshape(-1, 2), "direction": frame[1], "normal": frame[0],
                 "link_frame": frame[:, :n_links], "edge_normal": frame[0, n_links:], "normals": normals,
                 "padded": padded, "half": half, "half_links": [half[a:b] for a, b in self._runs],
-                "half_palm": half[-8:],
+                "half_palm": half[r + 2 * n_links:],
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
                 "lookup": lookup, "lookup_row": lookup[0], "profiles": profiles,
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
@@ -372,11 +377,12 @@ class Verifier:
 
     # ------------------------------------------------------------------ geometry
     def _world_points(self, pose: HandPose) -> np.ndarray:
-        """Each link's axis start and end (its frames' origins, as `HandModel.link_segments`),
-        then the palm box's corners, in the world, homogeneous (m, 4)."""
-        n_links, points = self.model.n_links, self._points
-        points[: 2 * n_links] = pose.frames[self._end_chain, self._end_frame, :, 3]
-        np.matmul(self._palm_corners, pose.world_from_palm.T, out=points[2 * n_links:])
+        """The mask's runs of link axis ends, then each link's axis start and end (its frames'
+        origins, as `HandModel.link_segments`), then the palm box's corners, in the world,
+        homogeneous (r + m, 4)."""
+        points = self._points
+        points[:-8] = pose.frames[self._end_chain, self._end_frame, :, 3]
+        np.matmul(self._palm_corners, pose.world_from_palm.T, out=points[-8:])
         return points
 
     def outline(self, pose: HandPose, camera: int) -> tuple[np.ndarray, np.ndarray]:
@@ -406,9 +412,9 @@ class Verifier:
         if not min(depth.tolist()) > 1e-3:  # part of the hand behind the camera: not verified there
             return None
         uv = k["uv"]
-        np.divide(k["scaled"], k["depth_column"], out=uv)
+        np.divide(k["scaled"], k["depth_column"], out=k["projected"])
         inverse_depth, radius = k["inverse_depth"], k["pixel_radius"]
-        np.divide(1.0, depth, out=inverse_depth)
+        np.divide(1.0, k["basis_depth"], out=inverse_depth)
         np.matmul(inverse_depth, k["radius"], out=radius)  # per link, then their mean
         rot, trans = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
         if cam.is_perspective:
@@ -447,8 +453,7 @@ class Verifier:
         # replicated, clipped to the pad, which is not background).
         mask, half, padded, pad = k["mask"], k["half"], k["padded"], self._pad
         k["inside"].fill(0)
-        np.take(uv, self._mask_rows, axis=0, out=padded)
-        padded += pad
+        np.add(k["projected"], pad, out=padded)  # the runs' points, the links' ends, the palm's corners
         padded *= 4  # half scale, 3 fractional bits (cv2 `shift`)
         np.rint(padded, out=half, casting="unsafe")
         cv2.polylines(mask, k["half_links"], False, 1, max(1, round(float(radius[n_links]))), cv2.LINE_8, 3)
