@@ -298,6 +298,7 @@ class Verifier:
         self._points = np.empty((r + m, 4))  # homogeneous world points of a state, shared by the cameras
         self._evidence = np.empty((2, len(self._weights)))  # per sample: visible, supported
         self._visible, self._supported = self._evidence
+        self._visible_links, self._visible_palm = self._visible[:self._n_link_samples], self._visible[self._n_link_samples:]
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
 
     def _camera_constants(self, cam: Camera) -> dict:
@@ -391,15 +392,14 @@ class Verifier:
         normal, at offsets -reach .. reach pixels (row `reach`: the outline point itself) and
         last `outside_offset`; and which samples the image can show (n,). Sample i is tallied
         in bins `_tally[i]` and `_tally[n + i]` (its part, its finger's distal part)."""
-        shown = np.zeros(len(self._weights))
-        coords = self._outline(pose, self._world_points(pose), camera, shown)
+        coords = self._outline(pose, self._world_points(pose), camera)
         if coords is None:
-            return np.zeros((len(self._offsets_out), len(self._weights), 2)), shown > 0
-        return coords.copy(), shown > 0
+            return np.zeros((len(self._offsets_out), len(self._weights), 2)), np.zeros(len(self._weights), bool)
+        return coords.copy(), self._visible > 0
 
-    def _outline(self, pose: HandPose, points: np.ndarray, camera: int, shown: np.ndarray) -> np.ndarray | None:
+    def _outline(self, pose: HandPose, points: np.ndarray, camera: int) -> np.ndarray | None:
         """`outline` from the pose's world points (`_world_points`): the positions (a buffer
-        refilled by the next call), which samples the image can show written into `shown`
+        refilled by the next call), which samples the image can show written into `_visible`
         (n,) as 1 or 0; None when part of the hand lies behind the camera (not verified there).
 
         A frame costs a few dozen numpy calls on ~200 samples, and their number, not their
@@ -463,11 +463,10 @@ class Verifier:
         np.add(k["outside"], pad, out=lookup)
         lookup *= 0.5
         np.equal(cv2.remap(mask, k["lookup"], None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)[0], 0,
-                 out=shown)
-        n_link = self._n_link_samples
+                 out=self._visible)
         if not shown_links:
-            shown[:n_link] *= shown_link[self._sample_link]
-        shown[n_link:] *= self._silhouette[view_case]
+            self._visible_links *= shown_link[self._sample_link]
+        self._visible_palm *= self._silhouette[view_case]
         return coords
 
     # ------------------------------------------------------------------ evidence
@@ -481,7 +480,7 @@ class Verifier:
         evidence = self._evidence  # per sample: visible, supported
         visible, supported = self._visible, self._supported
         for camera, image in enumerate(frames):
-            coords = self._outline(pose, points, camera, visible)
+            coords = self._outline(pose, points, camera)
             if coords is None:
                 continue
             # The profiles, as one row of samples (uint8, as the image; `features.sample`).
@@ -514,15 +513,16 @@ class Verifier:
         # Per finger: a handful of numbers, cheaper as Python floats than as numpy calls.
         seen, backed = counts.tolist()
         ratio = [s / v if v > 0 else 0.0 for s, v in zip(backed, seen, strict=True)]
-        finger = [min(ratio[i], ratio[d] if seen[d] >= c.min_distal_samples else 1.0)
-                  for i, d in enumerate(range(n_chains + 1, 2 * n_chains + 1))]
-        judged = [seen[i] >= c.min_finger_samples for i in range(n_chains)]
-        palm = ratio[n_chains]
-        terms = [palm] + [finger[i] for i in self._decisive if judged[i]]
+        palm, min_distal, min_finger = ratio[n_chains], c.min_distal_samples, c.min_finger_samples
+        # A finger's support: its outline's, or its distal part's where smaller and judged.
+        finger = [min(whole, distal) if seen_distal >= min_distal else whole for whole, distal, seen_distal
+                  in zip(ratio[:n_chains], ratio[n_chains + 1:], seen[n_chains + 1:], strict=True)]
+        judged = [v >= min_finger for v in seen[:n_chains]]
         total_visible = sum(seen[: n_chains + 1])
         names = self.model.chain_names
         return Verification(
-            confidence=min(terms), support=_ratio(sum(backed[: n_chains + 1]), total_visible),
+            confidence=min([palm] + [finger[i] for i in self._decisive if judged[i]]),
+            support=_ratio(sum(backed[: n_chains + 1]), total_visible),
             palm_support=palm, finger_support=dict(zip(names, finger, strict=True)),
             finger_judged=dict(zip(names, judged, strict=True)), samples=int(total_visible),
         )
