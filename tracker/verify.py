@@ -304,12 +304,13 @@ class Verifier:
     def _camera_constants(self, cam: Camera) -> dict:
         # Samples are judged visible by looking up the point just outside the outline in a
         # mask of the predicted silhouette at half resolution, padded: image point x at mask
-        # point (x + pad) / 2; the pad and an inner border as wide as the profile's reach count
-        # as "not background", so samples off the image drop out too. (The pad is odd: mask
+        # point (x + pad) / 2, 1 where background; the pad and an inner border as wide as the
+        # profile's reach are 0, "not background", so samples off the image drop out too. (The
+        # 1s are read as they are: no comparison, which costs more.) (The pad is odd: mask
         # pixels centred on odd image pixels; centred on even ones, full-mono's clean frames
         # verified ~0.005 lower on average, 2 of the bench's 100 frames below `lost_below`.)
         pad, border = self._pad, self.config.reach + 1
-        mask = np.ones(((cam.height + 2 * pad + 1) // 2, (cam.width + 2 * pad + 1) // 2), np.uint8)
+        mask = np.zeros(((cam.height + 2 * pad + 1) // 2, (cam.width + 2 * pad + 1) // 2), np.uint8)
         lo, hi_v, hi_u = (pad + border + 1) // 2, (pad + cam.height - border) // 2, (pad + cam.width - border) // 2
         # The projection as one product of homogeneous world points with a (4, 3) matrix, to
         # (u z, v z, z), z the depth (orthographic: to (u, v, 1)), so the pixels are one division.
@@ -344,6 +345,7 @@ class Verifier:
         coords = np.empty((len(self._offsets_out), n, 2), np.float32)  # as cv2.remap reads them
         lookup = np.empty((1, n, 2), np.float32)
         profiles = np.empty((1, (len(self._offsets)) * n), np.uint8)  # one row, as cv2.remap samples it
+        background_at = np.empty((1, n), np.uint8)
         inner, outer = profiles.reshape(-1, n)[:-2], profiles.reshape(-1, n)[2:]
         strength = np.empty((len(self._offsets) - 2, n), np.int16)
         key = np.empty_like(strength)
@@ -358,8 +360,8 @@ class Verifier:
                 "project": np.vstack([rotation @ intrinsics.T, translation @ intrinsics.T + offset]),
                 "radius": radius,
                 "eye": cam.world_from_cam[:3, 3].copy(), "view": cam.cam_from_world[2, :3].copy(),
-                # The silhouette mask: the pad and border stay 1; drawing writes only 1s, so each
-                # frame clears the inside alone (a copy of the whole mask costs more).
+                # The silhouette mask: the pad and border stay 0; drawing writes only 0s, so each
+                # frame sets the inside alone (a copy of the whole mask costs more).
                 "mask": mask, "inside": mask[lo:hi_v, lo:hi_u],
                 "limit": self._palm_half.tolist() if cam.is_perspective else [0.0] * 3,
                 "palm_centre": self.model.palm_center.tolist() if cam.is_perspective else [0.0] * 3,
@@ -371,10 +373,11 @@ class Verifier:
                 "padded": padded, "half": half, "half_links": [half[a:b] for a, b in self._runs],
                 "half_palm": half[r + 2 * n_links:],
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
-                "lookup": lookup, "lookup_row": lookup[0], "profiles": profiles,
+                "lookup": lookup, "lookup_row": lookup[0], "background_at": background_at, "profiles": profiles,
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
                 "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
-                "strength": strength, "background": strength[-2:], "key": key, "best": np.empty(n, np.int16)}
+                "strength": strength, "background": strength[-2:], "key": key, "best": np.empty(n, np.int16),
+                "low": np.empty(n, np.int16), "odd": np.empty(n, bool)}
 
     # ------------------------------------------------------------------ geometry
     def _world_points(self, pose: HandPose) -> np.ndarray:
@@ -452,18 +455,19 @@ class Verifier:
         # `outside_offset` pixels out), at its nearest pixel (`cv2.remap` rounds; the border
         # replicated, clipped to the pad, which is not background).
         mask, half, padded, pad = k["mask"], k["half"], k["padded"], self._pad
-        k["inside"].fill(0)
+        k["inside"].fill(1)
         np.add(k["projected"], pad, out=padded)  # the runs' points, the links' ends, the palm's corners
         padded *= 4  # half scale, 3 fractional bits (cv2 `shift`)
-        np.rint(padded, out=half, casting="unsafe")
-        cv2.polylines(mask, k["half_links"], False, 1, max(1, round(float(radius[n_links]))), cv2.LINE_8, 3)
+        np.rint(padded, out=padded)
+        half[...] = padded
+        cv2.polylines(mask, k["half_links"], False, 0, max(1, round(float(radius[n_links]))), cv2.LINE_8, 3)
         # The box's silhouette: the convex hull of its projected corners (one convex fill).
-        cv2.fillConvexPoly(mask, cv2.convexHull(k["half_palm"]), 1, cv2.LINE_8, 3)
+        cv2.fillConvexPoly(mask, cv2.convexHull(k["half_palm"]), 0, cv2.LINE_8, 3)
         lookup = k["lookup_row"]
         np.add(k["outside"], pad, out=lookup)
         lookup *= 0.5
-        np.equal(cv2.remap(mask, k["lookup"], None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)[0], 0,
-                 out=self._visible)
+        cv2.remap(mask, k["lookup"], None, cv2.INTER_NEAREST, k["background_at"], cv2.BORDER_REPLICATE)
+        self._visible[...] = k["background_at"][0]
         if not shown_links:
             self._visible_links *= shown_link[self._sample_link]
         self._visible_palm *= self._silhouette[view_case]
@@ -503,8 +507,11 @@ class Verifier:
             np.left_shift(strength, 4, out=key)
             key += self._codes
             best = np.maximum.reduce(key, axis=0, out=k["best"])
-            np.greater_equal(best, 16 * min(math.ceil(2.0 * threshold), 256), out=supported)
-            supported *= best & 1
+            # That is, best - 16 x threshold is odd and not negative (its sign and lowest bit).
+            low = k["low"]
+            np.subtract(best, 16 * min(math.ceil(2.0 * threshold), 256), out=low)
+            np.bitwise_and(low, -32767, out=low)
+            supported[...] = np.equal(low, 1, out=k["odd"])
             supported *= visible
             tally = evidence @ self._tally_matrix
             counts = tally if counts is None else counts + tally
