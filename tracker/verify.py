@@ -284,7 +284,7 @@ class Verifier:
         # camera, which (seen from outside, as the camera sees it) lies to one side of the edge's
         # direction: tabled per case too, as the sign of the edge's normal (-dy, dx) of its
         # direction (dx, dy), for a camera that does not mirror the image (`_camera_constants`).
-        self._silhouette = np.zeros((27, len(self._edge_of_sample)), bool)
+        self._silhouette = np.zeros((27, len(self._edge_of_sample)), np.uint8)
         self._outwards = np.ones((27, len(_EDGES)), np.float32)
         for case in range(27):
             axes = (case // 9, case // 3 % 3, case % 3)
@@ -298,7 +298,6 @@ class Verifier:
         self._points = np.empty((r + m, 4))  # homogeneous world points of a state, shared by the cameras
         self._evidence = np.empty((2, len(self._weights)))  # per sample: visible, supported
         self._visible, self._supported = self._evidence
-        self._visible_links, self._visible_palm = self._visible[:self._n_link_samples], self._visible[self._n_link_samples:]
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
 
     def _camera_constants(self, cam: Camera) -> dict:
@@ -345,7 +344,8 @@ class Verifier:
         coords = np.empty((len(self._offsets_out), n, 2), np.float32)  # as cv2.remap reads them
         lookup = np.empty((1, n, 2), np.float32)
         profiles = np.empty((1, (len(self._offsets)) * n), np.uint8)  # one row, as cv2.remap samples it
-        background_at = np.empty((1, n), np.uint8)
+        background_at = np.empty((1, n), np.uint8)  # then which samples are shown, as 1 or 0
+        shown = background_at[0]
         inner, outer = profiles.reshape(-1, n)[:-2], profiles.reshape(-1, n)[2:]
         strength = np.empty((len(self._offsets) - 2, n), np.int16)
         key = np.empty_like(strength)
@@ -373,7 +373,9 @@ class Verifier:
                 "padded": padded, "half": half, "half_links": [half[a:b] for a, b in self._runs],
                 "half_palm": half[r + 2 * n_links:],
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
-                "lookup": lookup, "lookup_row": lookup[0], "background_at": background_at, "profiles": profiles,
+                "lookup": lookup, "lookup_row": lookup[0], "background_at": background_at, "shown": shown,
+                "shown_bool": shown.view(bool), "links_shown": shown[:n_link], "palm_shown": shown[n_link:],
+                "profiles": profiles,
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
                 "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
                 "strength": strength, "background": strength[-2:], "key": key, "best": np.empty(n, np.int16),
@@ -467,10 +469,10 @@ class Verifier:
         np.add(k["outside"], pad, out=lookup)
         lookup *= 0.5
         cv2.remap(mask, k["lookup"], None, cv2.INTER_NEAREST, k["background_at"], cv2.BORDER_REPLICATE)
-        self._visible[...] = k["background_at"][0]
         if not shown_links:
-            self._visible_links *= shown_link[self._sample_link]
-        self._visible_palm *= self._silhouette[view_case]
+            k["links_shown"] *= shown_link[self._sample_link]
+        k["palm_shown"] *= self._silhouette[view_case]
+        self._visible[...] = k["shown"]
         return coords
 
     # ------------------------------------------------------------------ evidence
@@ -496,7 +498,7 @@ class Verifier:
             strength = k["strength"]
             np.subtract(*k["rise"], out=strength, dtype=np.int16)
             # Outside the outline: background, mostly flat.
-            mag = np.abs(k["background"].compress(visible, axis=1)).ravel()
+            mag = np.abs(k["background"].compress(k["shown_bool"], axis=1)).ravel()
             if not len(mag):  # no sample visible
                 continue
             noise = 1.4826 * (0.5 * float(np.sort(mag)[len(mag) // 2]))
