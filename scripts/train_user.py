@@ -1,7 +1,7 @@
 r"""Train a simulated user of the 3D mouse with stable-baselines3 (PPO by default, or SAC).
 
     # ideal sensor, the person's body and eyes, 60 Hz with a decision every 50 ms: 1M decisions,
-    # 8 envs, stopped at 1800 CPU s at the latest (measured: 1M in 1800 CPU s, 86% success; README)
+    # 8 envs, stopped at 1800 CPU s at the latest (measured: 1M in 882 CPU s, 95% success; README)
     python scripts/train_user.py --out out/ppo_human
     # fine-tune a model through the real tracker
     python scripts/train_user.py --out out/ppo_tracker --sensor tracker --resume out/ppo_human/model.zip \
@@ -94,6 +94,9 @@ class Args:
     closing_weight: float = LEARNING_TASK.closing_weight
     """Reward per e-fold of closing on the target (tasks.PointingConfig.closing_weight; 0: the task's
     metric progress only)."""
+    closing_floor: float = LEARNING_TASK.closing_floor
+    """Distance to the target centre, in target radii, below which closing pays no more
+    (tasks.PointingConfig.closing_floor)."""
     total_timesteps: int = 1_000_000
     """Policy decisions (SB3 timesteps; each --action-repeat env steps) to train in this run
     (--resume: on top of the resumed model's; 0 with --resume: evaluate only)."""
@@ -117,7 +120,7 @@ class Args:
     this fine-tunes, e.g. an ideal-sensor model on the tracker."""
     relative_target: bool = True
     """Give the policy the target relative to the cursor and distance / radius (agents.learned.LearnedUserConfig)."""
-    offset_in_radii: bool = False
+    offset_in_radii: bool = True
     """With --relative-target, also the offset in target radii (agents.learned.LearnedUserConfig)."""
     tracker_speeds: bool = False
     """Cap the policy's hand speeds at TRACKER_SAFE_SPEED (what the tracker follows at 10 Hz); default: the
@@ -167,8 +170,8 @@ class Args:
     log_std_init: float = -2.5
     """Initial log std of the Gaussian policy (new models only): e^-2.5 = 0.08, through the
     squared command (--action-power 2) ~7 mm/s of palm at rest and more in motion (-2.0: 1.8 cm/s,
-    and a measured run ended at 74 per cent success instead of 86): exploration
-    on the scale of a person's reaches here (0.05-0.3 m/s), not of the ceiling, and still
+    and a measured run ended at 74 per cent success instead of 86, both without the offset in radii):
+    exploration on the scale of a person's reaches here (0.05-0.3 m/s), not of the ceiling, and still
     enough for a click inside a 1 cm target to succeed now and then."""
     click_log_std_init: float = -1.0
     """PPO: initial log std of the thumb's click trigger (new models only): e^-1 = 0.37 against the
@@ -308,7 +311,7 @@ def train(args: Args, out: Path) -> int:
     # -- envs: the env's own reward; Monitor (episode stats, hits, trials) inside every env; the
     #    policy sees and moves through the user's view (relative target, tracker-safe speeds)
     task = dataclasses.replace(LEARNING_TASK, trials_per_episode=args.trials_per_episode,
-                               closing_weight=args.closing_weight) \
+                               closing_weight=args.closing_weight, closing_floor=args.closing_floor) \
         if "Pointing" in args.env else None  # other envs: their default task config
     env_kwargs = dict(sensor=args.sensor, task=task, mapping=args.mapping, control_hz=args.control_hz,
                       camera_hz=args.camera_hz, hand_shape=args.hands, body=HumanBody() if args.body else None)
@@ -425,6 +428,7 @@ def train(args: Args, out: Path) -> int:
         "train_cpu_seconds": train_cpu,
         "process_cpu_seconds": process_cpu,
         "env_steps": int(model.num_timesteps) * args.action_repeat,
+        "decision_interval_s": args.action_repeat / args.control_hz,  # the documented action repeat
         "cpu_budget_stopped": bool(budget is not None and budget.stopped),
         "resumed_from": str(resume) if resume is not None else None,
         "eval_history": evaluation.history,
