@@ -304,8 +304,8 @@ class Verifier:
         # Samples are judged visible by looking up the point just outside the outline in a
         # mask of the predicted silhouette at half resolution, padded: image point x at mask
         # point (x + pad) / 2, 1 where background; the pad and an inner border as wide as the
-        # profile's reach are 0, "not background", so samples off the image drop out too. (The
-        # 1s are read as they are: no comparison, which costs more.) (The pad is odd: mask
+        # profile's reach are 0, "not background", so samples off the image drop out too (1 for
+        # background: the lookup is the visibility, no comparison). (The pad is odd: mask
         # pixels centred on odd image pixels; centred on even ones, full-mono's clean frames
         # verified ~0.005 lower on average, 2 of the bench's 100 frames below `lost_below`.)
         pad, border = self._pad, self.config.reach + 1
@@ -481,7 +481,7 @@ class Verifier:
         c = self.config
         pose = self.model.forward(q)
         points = self._world_points(pose)
-        n_chains, n = self._n_chains, len(self._weights)
+        n_chains = self._n_chains
         counts = None  # per bin: visible, supported samples
         evidence = self._evidence  # per sample: visible, supported
         visible, supported = self._visible, self._supported
