@@ -27,6 +27,7 @@ it needs only the model's capsules, its palm box and the cameras.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -171,16 +172,31 @@ class Verifier:
         self._tip_angles = np.asarray(c.tip_angles, dtype=float)
         self._offsets = np.arange(-c.reach, c.reach + 1, dtype=float)
         self._offsets_out = np.append(self._offsets, c.outside_offset).astype(np.float32)
-        # The palm box's corners, homogeneous (8, 4): world points in one product with the
-        # palm's pose; and which frame origins (chain, frame) are each link's axis ends.
-        self._palm_corners = np.hstack([model.palm_box, np.ones((8, 1))])
-        self._end_chain = np.repeat(model.link_chain, 2)
-        self._end_frame = np.stack([model.link_frame - 1, model.link_frame], axis=1).ravel()
-        # Every outline sample is a fixed linear combination of per-frame basis rows: the
-        # projected points (each link's axis start and end, then the palm box's corners), then
-        # each link's radius x unit normal, then its radius x unit direction (pixels).
-        # Precomputed once, one matrix product per frame.
+        self._offset_column = self._offsets_out[:, None, None]
+        # The projected points: first the silhouette mask's runs of link axis ends (a link that
+        # starts where the one before it ended, the same frame origin, continues its run, so
+        # each finger is drawn as one polyline: a joint's round cap once, not twice, the same
+        # pixels), then each link's axis start and end, then the palm box's corners. Which
+        # frame origins (chain, frame) they are; the corners, homogeneous (8, 4), are world
+        # points in one product with the palm's pose.
         L, k_edge = n_links, c.palm_edge_samples
+        run_chain, run_ends, runs = [], [], []
+        for i, (chain, frame) in enumerate(zip(model.link_chain.tolist(), model.link_frame.tolist(), strict=True)):
+            if not (i and model.link_chain[i - 1] == chain and model.link_frame[i - 1] == frame - 1):
+                runs.append(len(run_ends))
+                run_chain.append(chain)
+                run_ends.append(frame - 1)
+            run_chain.append(chain)
+            run_ends.append(frame)
+        self._runs = list(zip(runs, [*runs[1:], len(run_ends)], strict=True))
+        self._n_run_points = r = len(run_ends)
+        self._palm_corners = np.hstack([model.palm_box, np.ones((8, 1))])
+        self._end_chain = np.concatenate([run_chain, np.repeat(model.link_chain, 2)])
+        self._end_frame = np.concatenate([run_ends, np.stack([model.link_frame - 1, model.link_frame], axis=1).ravel()])
+        # Every outline sample is a fixed linear combination of per-frame basis rows: the
+        # projected points after the runs (each link's axis start and end, then the palm box's
+        # corners), then each link's radius x unit normal, then its radius x unit direction
+        # (pixels). Precomputed once, one matrix product per frame.
         m = 2 * L + 8
         self._n_points = m
         rows, nrm_rows, bins, distal, sample_link = [], [], [], [], []
@@ -213,11 +229,14 @@ class Verifier:
                 distal.append(n_chains + 1 + ch)
                 sample_link.append(i)
         self._n_link_samples = len(rows)
-        for a, b in _EDGES:
+        for e, (a, b) in enumerate(_EDGES):
             for t in (np.arange(k_edge) + 0.5) / k_edge:
                 w = np.zeros(m + 2 * L)
                 w[2 * L + a], w[2 * L + b] = 1 - t, t
+                wn = np.zeros(2 * n_segments)
+                wn[L + e] = 1.0  # its edge's normal, turned outwards each frame
                 rows.append(w)
+                nrm_rows.append(wn)
                 bins.append(n_chains)
                 distal.append(-1)
         self._weights = np.array(rows, np.float32)
@@ -248,7 +267,16 @@ class Verifier:
         self._tally_matrix = np.zeros((len(self._weights), n_bins + 1))
         np.add.at(self._tally_matrix, (np.tile(self._rows, 2), self._tally), 1.0)
         self._tally_matrix = self._tally_matrix[:, :n_bins].copy()
-        self._near_flat = self._near.T.ravel()  # laid out (position, sample), as the profiles
+        # The strongest edge on a profile, at its first position among equals (as np.argmax),
+        # and whether that position is near, in one maximum: each strength times 16 plus a code
+        # of its position, decreasing along the profile, odd where near (laid out (position,
+        # sample), as the profiles).
+        codes, code = np.zeros(self._near.shape, np.int16), np.full(len(self._weights), -1)
+        for position in reversed(range(self._near.shape[1])):
+            code = code + 1 + (((code + 1) % 2 == 1) != self._near[:, position])
+            codes[:, position] = code
+        assert codes.max() < 16
+        self._codes = np.ascontiguousarray(codes.T)
         # Per case of the faces turned to the camera (each axis: none, + or - face; case
         # 9 a_x + 3 a_y + a_z), which palm samples lie on a silhouette edge.
         self._palm_half = np.asarray(model.palm_half_extents, dtype=float)
@@ -256,7 +284,7 @@ class Verifier:
         # camera, which (seen from outside, as the camera sees it) lies to one side of the edge's
         # direction: tabled per case too, as the sign of the edge's normal (-dy, dx) of its
         # direction (dx, dy), for a camera that does not mirror the image (`_camera_constants`).
-        self._silhouette = np.zeros((27, len(self._edge_of_sample)), bool)
+        self._silhouette = np.zeros((27, len(self._edge_of_sample)), np.uint8)
         self._outwards = np.ones((27, len(_EDGES)), np.float32)
         for case in range(27):
             axes = (case // 9, case // 3 % 3, case % 3)
@@ -267,7 +295,7 @@ class Verifier:
                 front = _EDGE_FACES[e][0] if facing[_EDGE_FACES[e][0]] else _EDGE_FACES[e][1]
                 # The face to the left of (dx, dy) in the image, v downwards, lies at -(-dy, dx).
                 self._outwards[case, e] = _edge_turn(e, front)
-        self._points = np.empty((m, 4))  # homogeneous world points of a state, shared by the cameras
+        self._points = np.empty((r + m, 4))  # homogeneous world points of a state, shared by the cameras
         self._evidence = np.empty((2, len(self._weights)))  # per sample: visible, supported
         self._visible, self._supported = self._evidence
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
@@ -275,12 +303,13 @@ class Verifier:
     def _camera_constants(self, cam: Camera) -> dict:
         # Samples are judged visible by looking up the point just outside the outline in a
         # mask of the predicted silhouette at half resolution, padded: image point x at mask
-        # point (x + pad) / 2; the pad and an inner border as wide as the profile's reach count
-        # as "not background", so samples off the image drop out too. (The pad is odd: mask
+        # point (x + pad) / 2, 1 where background; the pad and an inner border as wide as the
+        # profile's reach are 0, "not background", so samples off the image drop out too (1 for
+        # background: the lookup is the visibility, no comparison). (The pad is odd: mask
         # pixels centred on odd image pixels; centred on even ones, full-mono's clean frames
         # verified ~0.005 lower on average, 2 of the bench's 100 frames below `lost_below`.)
         pad, border = self._pad, self.config.reach + 1
-        mask = np.ones(((cam.height + 2 * pad + 1) // 2, (cam.width + 2 * pad + 1) // 2), np.uint8)
+        mask = np.zeros(((cam.height + 2 * pad + 1) // 2, (cam.width + 2 * pad + 1) // 2), np.uint8)
         lo, hi_v, hi_u = (pad + border + 1) // 2, (pad + cam.height - border) // 2, (pad + cam.width - border) // 2
         # The projection as one product of homogeneous world points with a (4, 3) matrix, to
         # (u z, v z, z), z the depth (orthographic: to (u, v, 1)), so the pixels are one division.
@@ -304,47 +333,62 @@ class Verifier:
         m, n_link = self._n_points, self._n_link_samples
         # Buffers refilled every frame, and the views of them each step reads and writes (made
         # once: a frame's few dozen calls would otherwise make as many views again).
-        image = np.empty((m, 3))
-        basis = np.empty((m + 2 * n_links, 2), np.float32)
+        r = self._n_run_points
+        image = np.empty((r + m, 3))
+        plane = np.empty((r + m + 2 * n_links, 2), np.float32)  # the runs' points, then the basis
+        basis = plane[r:]
         frame = np.empty((2, n_links + len(_EDGES), 2), np.float32)
         normals = np.empty((n, 2), np.float32)
-        padded = np.empty((m, 2), np.float32)
-        half = np.empty((m, 2), np.int32)
+        padded = np.empty((r + m, 2), np.float32)
+        half = np.empty((r + m, 2), np.int32)
         coords = np.empty((len(self._offsets_out), n, 2), np.float32)  # as cv2.remap reads them
         lookup = np.empty((1, n, 2), np.float32)
         profiles = np.empty((1, (len(self._offsets)) * n), np.uint8)  # one row, as cv2.remap samples it
+        background_at = np.empty((1, n), np.uint8)  # then which samples are shown, as 1 or 0
+        shown = background_at[0]
         inner, outer = profiles.reshape(-1, n)[:-2], profiles.reshape(-1, n)[2:]
         strength = np.empty((len(self._offsets) - 2, n), np.int16)
-        return {"outwards": -self._outwards if mirrors else self._outwards,
+        key = np.empty_like(strength)
+        n_segments = n_links + len(_EDGES)
+        axis, length = np.empty((n_segments, 2), np.float32), np.empty(n_segments, np.float32)
+        pixel_radius = np.empty(n_links + 1)
+        return {"outwards": (-self._outwards if mirrors else self._outwards)[:, :, None],
+                "inverse_depth": np.empty(m), "pixel_radius": pixel_radius,
+                "radius_column": pixel_radius[None, :n_links, None],
+                "axis": axis, "axis_uv": (axis[:, 0], axis[:, 1]), "length": length, "length_column": length[:, None],
+                "pts": np.empty((n, 2), np.float32),
                 "project": np.vstack([rotation @ intrinsics.T, translation @ intrinsics.T + offset]),
                 "radius": radius,
                 "eye": cam.world_from_cam[:3, 3].copy(), "view": cam.cam_from_world[2, :3].copy(),
-                # The silhouette mask: the pad and border stay 1; drawing writes only 1s, so each
-                # frame clears the inside alone (a copy of the whole mask costs more).
-                "mask": mask, "inside": (slice(lo, hi_v), slice(lo, hi_u)),
+                # The silhouette mask: the pad and border stay 0; drawing writes only 0s, so each
+                # frame sets the inside alone (a copy of the whole mask costs more).
+                "mask": mask, "inside": mask[lo:hi_v, lo:hi_u],
                 "limit": self._palm_half.tolist() if cam.is_perspective else [0.0] * 3,
                 "palm_centre": self.model.palm_center.tolist() if cam.is_perspective else [0.0] * 3,
                 "image": image, "scaled": image[:, :2], "depth": image[:, 2], "depth_column": image[:, 2:],
+                "basis_depth": image[r:, 2], "projected": plane[: r + m],
                 "basis": basis, "uv": basis[:m], "radial": basis[m:].reshape(2, n_links, 2),
                 "frame": frame, "frame_flat": frame.reshape(-1, 2), "direction": frame[1], "normal": frame[0],
-                "link_frame": frame[:, :n_links], "edge_normal": frame[0, n_links:, None, :],
-                "normals": normals, "link_normals": normals[:n_link],
-                "palm_normals": normals[n_link:].reshape(len(_EDGES), -1, 2),
-                "padded": padded, "half": half, "half_links": half[: 2 * n_links].reshape(n_links, 2, 2),
-                "half_palm": half[2 * n_links:],
+                "link_frame": frame[:, :n_links], "edge_normal": frame[0, n_links:], "normals": normals,
+                "padded": padded, "half": half, "half_links": [half[a:b] for a, b in self._runs],
+                "half_palm": half[r + 2 * n_links:],
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
-                "lookup": lookup, "lookup_row": lookup[0], "profiles": profiles,
+                "lookup": lookup, "lookup_row": lookup[0], "background_at": background_at, "shown": shown,
+                "shown_bool": shown.view(bool), "links_shown": shown[:n_link], "palm_shown": shown[n_link:],
+                "profiles": profiles,
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
                 "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
-                "strength": strength, "strength_flat": strength.ravel(), "background": strength[-2:]}
+                "strength": strength, "background": strength[-2:], "key": key, "best": np.empty(n, np.int16),
+                "low": np.empty(n, np.int16), "odd": np.empty(n, bool)}
 
     # ------------------------------------------------------------------ geometry
     def _world_points(self, pose: HandPose) -> np.ndarray:
-        """Each link's axis start and end (its frames' origins, as `HandModel.link_segments`),
-        then the palm box's corners, in the world, homogeneous (m, 4)."""
-        n_links, points = self.model.n_links, self._points
-        points[: 2 * n_links] = pose.frames[self._end_chain, self._end_frame, :, 3]
-        np.matmul(self._palm_corners, pose.world_from_palm.T, out=points[2 * n_links:])
+        """The mask's runs of link axis ends, then each link's axis start and end (its frames'
+        origins, as `HandModel.link_segments`), then the palm box's corners, in the world,
+        homogeneous (r + m, 4)."""
+        points = self._points
+        points[:-8] = pose.frames[self._end_chain, self._end_frame, :, 3]
+        np.matmul(self._palm_corners, pose.world_from_palm.T, out=points[-8:])
         return points
 
     def outline(self, pose: HandPose, camera: int) -> tuple[np.ndarray, np.ndarray]:
@@ -353,15 +397,14 @@ class Verifier:
         normal, at offsets -reach .. reach pixels (row `reach`: the outline point itself) and
         last `outside_offset`; and which samples the image can show (n,). Sample i is tallied
         in bins `_tally[i]` and `_tally[n + i]` (its part, its finger's distal part)."""
-        shown = np.zeros(len(self._weights))
-        coords = self._outline(pose, self._world_points(pose), camera, shown)
+        coords = self._outline(pose, self._world_points(pose), camera)
         if coords is None:
-            return np.zeros((len(self._offsets_out), len(self._weights), 2)), shown > 0
-        return coords.copy(), shown > 0
+            return np.zeros((len(self._offsets_out), len(self._weights), 2)), np.zeros(len(self._weights), bool)
+        return coords.copy(), self._visible > 0
 
-    def _outline(self, pose: HandPose, points: np.ndarray, camera: int, shown: np.ndarray) -> np.ndarray | None:
+    def _outline(self, pose: HandPose, points: np.ndarray, camera: int) -> np.ndarray | None:
         """`outline` from the pose's world points (`_world_points`): the positions (a buffer
-        refilled by the next call), which samples the image can show written into `shown`
+        refilled by the next call), which samples the image can show written into `_visible`
         (n,) as 1 or 0; None when part of the hand lies behind the camera (not verified there).
 
         A frame costs a few dozen numpy calls on ~200 samples, and their number, not their
@@ -371,11 +414,13 @@ class Verifier:
         n_links = self.model.n_links
         depth = k["depth"]
         np.matmul(points, k["project"], out=k["image"])
-        if not depth.min() > 1e-3:  # part of the hand behind the camera: not verified there
+        if not min(depth.tolist()) > 1e-3:  # part of the hand behind the camera: not verified there
             return None
         uv = k["uv"]
-        np.divide(k["scaled"], k["depth_column"], out=uv)
-        radius = (1.0 / depth) @ k["radius"]  # per link, then their mean
+        np.divide(k["scaled"], k["depth_column"], out=k["projected"])
+        inverse_depth, radius = k["inverse_depth"], k["pixel_radius"]
+        np.divide(1.0, k["basis_depth"], out=inverse_depth)
+        np.matmul(inverse_depth, k["radius"], out=radius)  # per link, then their mean
         rot, trans = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
         if cam.is_perspective:
             # Palm face k = s is turned to the camera when the eye, in the palm's frame, lies
@@ -385,44 +430,49 @@ class Verifier:
             # Face k = s is turned to the camera when s (view direction)_k < 0 in the palm's frame.
             eye = (-(k["view"] @ rot)).tolist()
         # Per segment (links, then box edges): unit normal; unit direction.
-        axis = self._segment_difference @ uv
-        length = np.hypot(axis[:, 0], axis[:, 1])
-        np.divide(axis, np.maximum(length, 1e-9)[:, None], out=k["direction"])
+        axis, length = k["axis"], k["length"]
+        np.matmul(self._segment_difference, uv, out=axis)
+        np.hypot(*k["axis_uv"], out=length)
+        shown_links = min(length.tolist()[:n_links]) > 1.0  # a link seen end-on has no outline
+        if not shown_links:
+            shown_link = length > 1.0
+        np.maximum(length, 1e-9, out=length)
+        np.divide(axis, k["length_column"], out=k["direction"])
         np.matmul(k["direction"], _PERPENDICULAR, out=k["normal"])
-        np.multiply(radius[None, :n_links, None], k["link_frame"], out=k["radial"])
-        pts = self._weights @ k["basis"]
+        np.multiply(k["radius_column"], k["link_frame"], out=k["radial"])
+        pts = np.matmul(self._weights, k["basis"], out=k["pts"])
         # Palm: the box edges between a face turned to the camera and one turned away; normals
         # point away from the face turned to the camera. Each axis of the box has one face
         # turned to the camera (the + or - one) or none; the 27 cases' silhouettes are tabled.
         view_case = 0
         for e, centre, limit in zip(eye, k["palm_centre"], k["limit"], strict=True):  # 3 floats: Python's
             view_case = 3 * view_case + (1 if e - centre > limit else 2 if centre - e > limit else 0)
-        np.matmul(self._normal_weights, k["frame_flat"], out=k["link_normals"])
-        np.multiply(k["edge_normal"], k["outwards"][view_case][:, None, None], out=k["palm_normals"])
+        np.multiply(k["edge_normal"], k["outwards"][view_case], out=k["edge_normal"])
+        np.matmul(self._normal_weights, k["frame_flat"], out=k["normals"])
         coords = k["coords"]  # profile positions, then outside points
-        np.multiply(self._offsets_out[:, None, None], k["normals"], out=coords)
+        np.multiply(self._offset_column, k["normals"], out=coords)
         coords += pts
         # Visible where the point just outside is predicted background and in the image: looked
         # up in the predicted silhouette drawn at half resolution (cheap, and fine enough
         # `outside_offset` pixels out), at its nearest pixel (`cv2.remap` rounds; the border
         # replicated, clipped to the pad, which is not background).
         mask, half, padded, pad = k["mask"], k["half"], k["padded"], self._pad
-        mask[k["inside"]] = 0
-        np.add(uv, pad, out=padded)
+        k["inside"].fill(1)
+        np.add(k["projected"], pad, out=padded)  # the runs' points, the links' ends, the palm's corners
         padded *= 4  # half scale, 3 fractional bits (cv2 `shift`)
-        np.rint(padded, out=half, casting="unsafe")
-        cv2.polylines(mask, k["half_links"], False, 1, max(1, round(float(radius[n_links]))), cv2.LINE_8, 3)
+        np.rint(padded, out=padded)
+        half[...] = padded
+        cv2.polylines(mask, k["half_links"], False, 0, max(1, round(float(radius[n_links]))), cv2.LINE_8, 3)
         # The box's silhouette: the convex hull of its projected corners (one convex fill).
-        cv2.fillConvexPoly(mask, cv2.convexHull(k["half_palm"]), 1, cv2.LINE_8, 3)
+        cv2.fillConvexPoly(mask, cv2.convexHull(k["half_palm"]), 0, cv2.LINE_8, 3)
         lookup = k["lookup_row"]
         np.add(k["outside"], pad, out=lookup)
         lookup *= 0.5
-        np.equal(cv2.remap(mask, k["lookup"], None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)[0], 0,
-                 out=shown)
-        n_link = self._n_link_samples
-        if not length[:n_links].min() > 1.0:  # a link seen end-on has no outline
-            shown[:n_link] *= (length > 1.0)[self._sample_link]
-        shown[n_link:] *= self._silhouette[view_case]
+        cv2.remap(mask, k["lookup"], None, cv2.INTER_NEAREST, k["background_at"], cv2.BORDER_REPLICATE)
+        if not shown_links:
+            k["links_shown"] *= shown_link[self._sample_link]
+        k["palm_shown"] *= self._silhouette[view_case]
+        self._visible[...] = k["shown"]
         return coords
 
     # ------------------------------------------------------------------ evidence
@@ -431,13 +481,13 @@ class Verifier:
         c = self.config
         pose = self.model.forward(q)
         points = self._world_points(pose)
-        n_chains, n = self._n_chains, len(self._weights)
+        n_chains = self._n_chains
         counts = None  # per bin: visible, supported samples
         evidence = self._evidence  # per sample: visible, supported
         visible, supported = self._visible, self._supported
         for camera, image in enumerate(frames):
-            coords = self._outline(pose, points, camera, visible)
-            if coords is None or not visible.any():
+            coords = self._outline(pose, points, camera)
+            if coords is None:
                 continue
             # The profiles, as one row of samples (uint8, as the image; `features.sample`).
             k = self._cams[camera]
@@ -448,14 +498,22 @@ class Verifier:
             strength = k["strength"]
             np.subtract(*k["rise"], out=strength, dtype=np.int16)
             # Outside the outline: background, mostly flat.
-            mag = np.abs(k["background"].compress(visible, axis=1)).ravel()
-            noise = 1.4826 * (0.5 * float(np.partition(mag, len(mag) // 2)[len(mag) // 2]))
-            best = np.argmax(strength, axis=0)
-            best *= n
-            best += self._rows
+            mag = np.abs(k["background"].compress(k["shown_bool"], axis=1)).ravel()
+            if not len(mag):  # no sample visible
+                continue
+            noise = 1.4826 * (0.5 * float(np.sort(mag)[len(mag) // 2]))
             threshold = max(c.min_contrast, c.noise_factor * noise)
-            np.greater_equal(k["strength_flat"][best], 2.0 * threshold, out=supported)
-            supported *= self._near_flat[best]
+            # Supported: the strongest edge (strength 16 x key // 16, integer, at least twice the
+            # threshold; strengths are at most 255) lies near (odd key).
+            key = k["key"]
+            np.left_shift(strength, 4, out=key)
+            key += self._codes
+            best = np.maximum.reduce(key, axis=0, out=k["best"])
+            # That is, best - 16 x threshold is odd and not negative (its sign and lowest bit).
+            low = k["low"]
+            np.subtract(best, 16 * min(math.ceil(2.0 * threshold), 256), out=low)
+            np.bitwise_and(low, -32767, out=low)
+            supported[...] = np.equal(low, 1, out=k["odd"])
             supported *= visible
             tally = evidence @ self._tally_matrix
             counts = tally if counts is None else counts + tally
@@ -464,15 +522,16 @@ class Verifier:
         # Per finger: a handful of numbers, cheaper as Python floats than as numpy calls.
         seen, backed = counts.tolist()
         ratio = [s / v if v > 0 else 0.0 for s, v in zip(backed, seen, strict=True)]
-        finger = [min(ratio[i], ratio[d] if seen[d] >= c.min_distal_samples else 1.0)
-                  for i, d in enumerate(range(n_chains + 1, 2 * n_chains + 1))]
-        judged = [seen[i] >= c.min_finger_samples for i in range(n_chains)]
-        palm = ratio[n_chains]
-        terms = [palm] + [finger[i] for i in self._decisive if judged[i]]
+        palm, min_distal, min_finger = ratio[n_chains], c.min_distal_samples, c.min_finger_samples
+        # A finger's support: its outline's, or its distal part's where smaller and judged.
+        finger = [min(whole, distal) if seen_distal >= min_distal else whole for whole, distal, seen_distal
+                  in zip(ratio[:n_chains], ratio[n_chains + 1:], seen[n_chains + 1:], strict=True)]
+        judged = [v >= min_finger for v in seen[:n_chains]]
         total_visible = sum(seen[: n_chains + 1])
         names = self.model.chain_names
         return Verification(
-            confidence=min(terms), support=_ratio(sum(backed[: n_chains + 1]), total_visible),
+            confidence=min([palm] + [finger[i] for i in self._decisive if judged[i]]),
+            support=_ratio(sum(backed[: n_chains + 1]), total_visible),
             palm_support=palm, finger_support=dict(zip(names, finger, strict=True)),
             finger_judged=dict(zip(names, judged, strict=True)), samples=int(total_visible),
         )
