@@ -57,7 +57,7 @@ import digiteyes_env
 from agents.engine import write_json
 from digiteyes_env.accuracy import PRIMARY_METRIC, accuracy, ground_truth, tips_in_view
 from digiteyes_env.cli import out_dir
-from digiteyes_env.envs import DEFAULT_CONTROL_HZ
+from digiteyes_env.envs import DEFAULT_CAMERA_HZ, DEFAULT_CONTROL_HZ
 from digiteyes_env.hand_sim import HandSimulation
 from digiteyes_env.hard_cases import GOOD_MM, errors
 from digiteyes_env.motion import finger_separation, respect_table
@@ -355,8 +355,9 @@ def _env_steps_per_s(sensor: str, actions: np.ndarray, seed: int, repeats: int =
 
 
 def bench_env(seconds: float, seed: int) -> dict:
-    """Env steps/s in both sensor modes, and the floor of the tracker mode (render + tracker
-    update on the same hand states, nothing else) side by side."""
+    """Env steps/s in both sensor modes (the default control and camera rates), and the floor
+    of the tracker mode side by side: rendering and tracking the camera's frames of the same
+    hand states, nothing else, per env step."""
     rng = np.random.default_rng(seed)
     # A smooth random user (the tracker follows it): slow sinusoidal velocity commands.
     n = max(200, int(seconds * 200))
@@ -376,14 +377,18 @@ def bench_env(seconds: float, seed: int) -> dict:
             hand.step(action, 1.0 / DEFAULT_CONTROL_HZ, motor_rng)
         hand_rate = max(hand_rate, len(ideal_actions) / (clock() - start))
     tracker_rate, states = _env_steps_per_s("tracker", actions, seed)
+    # The floor: rendering and tracking what the env's camera saw (every `steps_per_frame`-th
+    # step's hand, near enough to its capture instants), per env step.
+    steps_per_frame = round(DEFAULT_CONTROL_HZ / DEFAULT_CAMERA_HZ)
+    captured = states[steps_per_frame - 1::steps_per_frame]
     rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=seed)
     floor_rate = 0.0
     for _ in range(3):  # best of three, as for the env
         trk = Tracker(rig.model, rig.cameras, rig.model.start_state(), rig.tracker_config)
         start = clock()
-        for q in states:
+        for q in captured:
             trk.update(rig.render(q))
-        floor_rate = max(floor_rate, len(states) / (clock() - start))
+        floor_rate = max(floor_rate, steps_per_frame * len(captured) / (clock() - start))
     rig.close()
     return {"env": ENV_ID, "ideal_steps_per_s": ideal_rate, "hand_simulation_steps_per_s": hand_rate,
             "hand_simulation_share": ideal_rate / hand_rate, "tracker_steps_per_s": tracker_rate,
@@ -397,7 +402,7 @@ def print_env(results: dict) -> None:
     print(f"  ideal sensor    {results['ideal_steps_per_s']:8.0f}   target >= {t['ideal_steps_per_s']:.0f}; the hand "
           f"simulation alone {results['hand_simulation_steps_per_s']:.0f}: "
           f"{100 * results['hand_simulation_share']:.0f}% of the step")
-    print(f"  tracker sensor  {results['tracker_steps_per_s']:8.0f}   floor (render + tracker alone) "
+    print(f"  tracker sensor  {results['tracker_steps_per_s']:8.0f}   floor (render + tracker of its frames alone) "
           f"{results['floor_render_plus_tracker_per_s']:.0f}: overhead {100 * results['tracker_overhead']:+.0f}% "
           f"(target <= {100 * t['tracker_overhead']:.0f}%)")
 
