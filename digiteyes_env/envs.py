@@ -391,7 +391,7 @@ class MouseEnv(gym.Env):
             "lost": bool(reading.diagnostics.get("lost", False)),
             "reward_terms": dict(reward_terms),
             "hand_shape": self.model.shape.as_dict(),
-            "calibration": None if self.calibration is None else _copied(self.calibration),
+            "calibration": _copied(self.calibration),
             "processing_delay": self.sensor_config.processing_delay,
         }
 

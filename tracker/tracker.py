@@ -342,7 +342,7 @@ class Tracker:
                                       features_expected=0, iterations=0, lost=True, step_norm=0.0)
         report = self.report
         assert report is not None
-        if fitted is not None and not report.lost and self._fingers_support(fitted) < cfg.polish_below:
+        if fitted is not None and not report.lost and self.verifier.decisive_support(fitted) < cfg.polish_below:
             # Verified, but not well: more detection passes from the estimate, kept if the
             # image supports them better.
             polished, _ = self._refine(frames, q, cfg.polish_passes)
@@ -416,12 +416,6 @@ class Tracker:
                 if evidence.confidence >= enough:
                     break
         return q, evidence
-
-    def _fingers_support(self, evidence: Verification) -> float:
-        """The weakest support among the judged decisive fingers (1 when none is judged)."""
-        decisive = self.config.verify.decisive_fingers
-        return min((s for n, s in evidence.finger_support.items()
-                    if evidence.finger_judged[n] and (decisive is None or n in decisive)), default=1.0)
 
     def _track(self, frames: list[np.ndarray]) -> tuple[np.ndarray, Verification]:
         """The per-frame fit from the last estimate (`fit`) and its verification; sets `report`.

@@ -476,6 +476,13 @@ class Verifier:
         return coords
 
     # ------------------------------------------------------------------ evidence
+    def decisive_support(self, evidence: Verification) -> float:
+        """The smallest support among the judged decisive fingers of `evidence` (1 when none is
+        judged): the fingers' part of its confidence (the rest is the palm's)."""
+        names = self.model.chain_names
+        return min((evidence.finger_support[names[i]] for i in self._decisive
+                    if evidence.finger_judged[names[i]]), default=1.0)
+
     def verify(self, frames: Sequence[np.ndarray], q: np.ndarray) -> Verification:
         """The evidence for state q in validated grey images (one per camera)."""
         c = self.config
