@@ -12,7 +12,9 @@ Each case is a rendered sequence of one rig with the true states behind it:
   workspace (rendered beyond the model's limits, `HandRenderer.render_unclipped`);
 - `bad_frames`: blank (the table alone), white or random-noise frames, then the hand again;
 - `other_hand`: a hand of another size rendered while the tracker keeps its own model;
-- `self_occlusion`: large joint motion, fingers crossing each other and the palm.
+- `self_occlusion`: large joint motion, fingers crossing each other and the palm;
+- `static_poses`: random static states within the limits with the hand in view, the poses
+  a tracker started with no state (``q0=None``) must find (`run_acquisition`).
 
 `errors` gives the two readings the 3D mouse relies on: the index fingertip's height and the
 palm's position, both in mm. This module renders, so it lives beside the renderer.
@@ -135,6 +137,55 @@ def _hand_in_view(rig: Rig, q: np.ndarray) -> bool:
         if not ((u >= 0) & (u <= cam.width - 1) & (v >= 0) & (v <= cam.height - 1)).all():
             return False
     return True
+
+
+def static_poses(rig: Rig, n: int, seed: int) -> np.ndarray:
+    """`n` random states (n, n_states) within the limits, on or above the table, each with
+    the hand in view (every fingertip and the palm origin inside every image); a full hand's
+    palm turned uniformly over all 3-D rotations (`HandModel.sample_state`)."""
+    rng = np.random.default_rng(seed)
+    poses: list[np.ndarray] = []
+    while len(poses) < n:
+        q = respect_table(rig.model, rig.model.sample_state(rng, margin=0.0))
+        if _hand_in_view(rig, q):
+            poses.append(q)
+    return np.array(poses)
+
+
+ACQUISITION_FIELDS = ("rig", "seed", "pose", "start", "frames", "tip_mm", "palm_mm", "good", "first_good",
+                      "confidence", "lost", "reacquired", "track_seconds")
+"""Columns of a `run_acquisition` row: the errors, confidence and flags of the last frame;
+first_good the first frame (0-based) within `GOOD_MM`, -1 if none."""
+
+
+def run_acquisition(rig: Rig, poses: np.ndarray, start: str = "none", frames: int = 5, seed: int = 0
+                    ) -> list[dict]:
+    """Each static pose held for `frames` frames, tracked with the rig's settings by a new
+    `Tracker` started with no state (`start="none"`: ``q0=None``, the search of the images
+    alone) or at the truth (`start="truth"`: what the per-frame fit holds, the search's
+    ceiling). One row of `ACQUISITION_FIELDS` per pose; `seed` labels the rows."""
+    import time
+
+    from tracker import Tracker
+
+    if start not in ("none", "truth"):
+        raise ValueError(f"start must be 'none' or 'truth', got {start!r}")
+    rows = []
+    for k, q in enumerate(poses):
+        images = rig.render(q)
+        trk = Tracker(rig.model, rig.cameras, None if start == "none" else q, rig.tracker_config)
+        clock = time.process_time()
+        good = []
+        for _ in range(frames):
+            est = trk.update(images)
+            good.append(max(errors(rig.model, rig.model, est, q)) <= GOOD_MM)
+        seconds = time.process_time() - clock
+        tip, palm = errors(rig.model, rig.model, est, q)
+        rows.append({"rig": rig.name, "seed": seed, "pose": k, "start": start, "frames": frames, "tip_mm": tip,
+                     "palm_mm": palm, "good": good[-1], "first_good": good.index(True) if any(good) else -1,
+                     "confidence": trk.report.confidence, "lost": trk.report.lost,
+                     "reacquired": trk.report.reacquired, "track_seconds": seconds})
+    return rows
 
 
 BAD_FRAME_KINDS = ("blank", "white", "noise")

@@ -10,7 +10,6 @@ import pytest
 
 import digiteyes_env
 from digiteyes_env import hard_cases
-from digiteyes_env.motion import respect_table
 from tracker import AcquireConfig, Acquirer, Tracker, Verification
 from tracker.acquire import moments_of
 
@@ -62,17 +61,11 @@ def test_twenty_bad_frames_then_clean_ones_recover_within_5_frames(mouse_rig, ki
 def test_no_start_state_finds_random_static_poses(mouse_rig) -> None:
     """q0=None on 20 random static poses within the limits: within 2 mm within 5 frames for
     at least 19."""
-    model = mouse_rig.model
-    rng = np.random.default_rng(2024)
-    found = []
-    for _ in range(20):
-        q = respect_table(model, model.sample_state(rng, margin=0.0))
-        images = mouse_rig.render(q)
-        case = hard_cases.Case("static", np.array([q] * WITHIN_FRAMES), [images] * WITHIN_FRAMES, model,
-                               np.ones(WITHIN_FRAMES, bool))
-        estimates, _ = track(mouse_rig, case, None)
-        found.append(max(hard_cases.errors(model, model, estimates[-1], q)) <= hard_cases.GOOD_MM)
-    assert sum(found) >= 19, found
+    poses = hard_cases.static_poses(mouse_rig, 20, seed=2024)
+    assert all(((mouse_rig.model.lower <= q) & (q <= mouse_rig.model.upper)).all() for q in poses)
+    rows = hard_cases.run_acquisition(mouse_rig, poses, start="none", frames=WITHIN_FRAMES)
+    assert all(0.0 <= r["confidence"] <= 1.0 and np.isfinite([r["tip_mm"], r["palm_mm"]]).all() for r in rows)
+    assert sum(r["good"] for r in rows) >= 19, [(round(r["tip_mm"], 1), round(r["palm_mm"], 1)) for r in rows]
 
 
 def _verification(model, confidence: float) -> Verification:
