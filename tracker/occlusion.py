@@ -64,6 +64,10 @@ class OcclusionConfig:
     palm: bool = True
     """Mask the samples of each finger's proximal link within `edge_band` of the palm's
     image (module docstring)."""
+    behind_palm: bool = True
+    """The palm's mask covers, besides each finger's proximal link, every link the palm
+    hides from the camera in part (`_links_behind_palm`): a finger curled under the palm or
+    behind it. Random 3-D palm rotations put fingers behind the palm in most views."""
     crowd_band: float = 2.0
     """Pixels by which other links' regions are dilated when a tip search line is tested
     for crowding (`OcclusionMap.crowded`)."""
@@ -229,6 +233,46 @@ def _proximal_links(model: HandModel) -> np.ndarray:
                      if np.any(model.link_chain == c)], dtype=int)
 
 
+_BEHIND_FRACTIONS = np.array([0.18, 0.5, 0.82])
+"""Points along each link's axis tested for lying behind the palm (`_links_behind_palm`):
+the link detector's normals span 0.18-0.82 of the axis."""
+
+
+def _links_behind_palm(model: HandModel, segments: np.ndarray, cam: Camera, palm_corners: np.ndarray) -> np.ndarray:
+    """Links (indices) with a point of their axis (`_BEHIND_FRACTIONS`) that the palm hides
+    from the camera: the line of sight from the point to the camera crosses the palm's
+    mid-plane (the box's thinnest axis is its normal) inside the palm's rectangle, grown by
+    the link's radius. A finger curled under the palm, or lying behind it, is seen only
+    where it comes out beside the palm; its profiles that reach the palm's image hold the
+    palm's outline, not the finger's edges."""
+    c = palm_corners
+    centre = c.mean(axis=0)
+    # BOX_CORNERS order: corner 4 ix + 2 iy + iz, so these are the box's three edge vectors.
+    edges = np.array([c[4] - c[0], c[2] - c[0], c[1] - c[0]])
+    length = np.sqrt((edges**2).sum(axis=1))
+    thin = int(np.argmin(length))
+    normal = edges[thin] / length[thin]
+    sides = [k for k in range(3) if k != thin]
+    axes = edges[sides] / length[sides, None]
+    half = 0.5 * length[sides]
+    f = _BEHIND_FRACTIONS
+    points = (1 - f)[None, :, None] * segments[:, None, 0] + f[None, :, None] * segments[:, None, 1]  # (n, 3, 3)
+    rotation, translation = cam.cam_from_world[:3, :3], cam.cam_from_world[:3, 3]
+    if cam.is_perspective:
+        towards = -rotation.T @ translation - points  # to the eye
+    else:
+        towards = np.broadcast_to(-rotation[2], points.shape)  # against the viewing direction
+    height = (points - centre) @ normal  # above the mid-plane (signed)
+    rate = towards @ normal
+    # Along the line of sight p + t towards, the mid-plane is met at t = -height / rate;
+    # behind the palm: met on the way to the camera (t > 0), within the rectangle.
+    t = np.where(np.abs(rate) > 1e-12, -height / np.where(np.abs(rate) > 1e-12, rate, 1.0), -1.0)
+    crossing = points + t[..., None] * towards - centre
+    reach = half[None, None, :] + model.link_radius[:, None, None]
+    inside = (np.abs(crossing @ axes.T) <= reach).all(axis=2)
+    return np.flatnonzero(((t > 0) & inside).any(axis=1))
+
+
 def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start: np.ndarray, end: np.ndarray,
                       radius: np.ndarray, config: OcclusionConfig, palm_corners: np.ndarray | None = None
                       ) -> OcclusionMap:
@@ -245,6 +289,8 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
         if not cam.is_perspective or in_cam[:, 2].min() > 1e-3:
             corners = cam.project_camera_points(in_cam).astype(np.float32)
             palm = cv2.convexHull(corners)[:, 0, :].astype(float)
+            if config.behind_palm:
+                palm_links = np.union1d(palm_links, _links_behind_palm(model, segments, cam, palm_corners))
     # Bounding boxes first (all pairs at once), then the segment distances of the pairs
     # whose boxes meet.
     reach = radius + 0.5 * config.edge_band
