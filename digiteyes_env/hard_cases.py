@@ -160,32 +160,53 @@ first_good the first frame (0-based) within `GOOD_MM`, -1 if none."""
 
 def run_acquisition(rig: Rig, poses: np.ndarray, start: str = "none", frames: int = 5, seed: int = 0
                     ) -> list[dict]:
-    """Each static pose held for `frames` frames, tracked with the rig's settings by a new
+    """`acquire_pose` on each of `poses`: one row of `ACQUISITION_FIELDS` per pose."""
+    return [acquire_pose(rig, q, start, frames, pose=k, seed=seed) for k, q in enumerate(poses)]
+
+
+def acquire_pose(rig: Rig, q: np.ndarray, start: str = "none", frames: int = 5, pose: int = 0, seed: int = 0
+                 ) -> dict:
+    """The static pose q held for `frames` frames, tracked with the rig's settings by a new
     `Tracker` started with no state (`start="none"`: ``q0=None``, the search of the images
     alone) or at the truth (`start="truth"`: what the per-frame fit holds, the search's
-    ceiling). One row of `ACQUISITION_FIELDS` per pose; `seed` labels the rows."""
+    ceiling). A row of `ACQUISITION_FIELDS`; `pose` and `seed` label it."""
     import time
 
     from tracker import Tracker
 
     if start not in ("none", "truth"):
         raise ValueError(f"start must be 'none' or 'truth', got {start!r}")
-    rows = []
-    for k, q in enumerate(poses):
-        images = rig.render(q)
-        trk = Tracker(rig.model, rig.cameras, None if start == "none" else q, rig.tracker_config)
-        clock = time.process_time()
-        good = []
-        for _ in range(frames):
-            est = trk.update(images)
-            good.append(max(errors(rig.model, rig.model, est, q)) <= GOOD_MM)
-        seconds = time.process_time() - clock
-        tip, palm = errors(rig.model, rig.model, est, q)
-        rows.append({"rig": rig.name, "seed": seed, "pose": k, "start": start, "frames": frames, "tip_mm": tip,
-                     "palm_mm": palm, "good": good[-1], "first_good": good.index(True) if any(good) else -1,
-                     "confidence": trk.report.confidence, "lost": trk.report.lost,
-                     "reacquired": trk.report.reacquired, "track_seconds": seconds})
-    return rows
+    if frames < 1:
+        raise ValueError(f"frames must be >= 1, got {frames}")
+    images = rig.render(q)
+    trk = Tracker(rig.model, rig.cameras, None if start == "none" else q, rig.tracker_config)
+    clock = time.process_time()
+    good = []
+    for _ in range(frames):
+        est = trk.update(images)
+        good.append(max(errors(rig.model, rig.model, est, q)) <= GOOD_MM)
+    seconds = time.process_time() - clock
+    tip, palm = errors(rig.model, rig.model, est, q)
+    return {"rig": rig.name, "seed": seed, "pose": pose, "start": start, "frames": frames, "tip_mm": tip,
+            "palm_mm": palm, "good": good[-1], "first_good": good.index(True) if any(good) else -1,
+            "confidence": trk.report.confidence, "lost": trk.report.lost, "reacquired": trk.report.reacquired,
+            "track_seconds": seconds}
+
+
+def summarise_acquisition(rows: list[dict]) -> dict:
+    """Per rig and start: poses, the fraction good at the last frame, the median and worst
+    of the larger error (mm), and the CPU seconds per frame."""
+    summary: dict = {}
+    for key in dict.fromkeys((r["rig"], r["start"]) for r in rows):
+        picked = [r for r in rows if (r["rig"], r["start"]) == key]
+        worst = np.array([max(r["tip_mm"], r["palm_mm"]) for r in picked])
+        summary[f"{key[0]} from {key[1]}"] = {
+            "poses": len(picked), "good": int(sum(r["good"] for r in picked)),
+            "good_fraction": float(np.mean([r["good"] for r in picked])),
+            "median_mm": float(np.median(worst)), "worst_mm": float(worst.max()),
+            "seconds_per_frame": float(np.mean([r["track_seconds"] / r["frames"] for r in picked])),
+        }
+    return summary
 
 
 BAD_FRAME_KINDS = ("blank", "white", "noise")

@@ -28,12 +28,19 @@ the view and comes back elsewhere (the mouse rig), or 20 blank, white or noise f
 it; the frames from its return until the estimate is within 2 mm (index tip height and palm)
 and stays so for 3 frames: OUT/recovery.csv, OUT/recovery.json (the distribution per kind),
 OUT/recovery.png.
+
+Then the acquisition from no start state (``--acquisition N`` poses per rig, 0 to skip): N
+random static poses within the limits with the hand in view, each held 5 frames and tracked
+by a new tracker started with no state (``q0=None``) and, for the ceiling of what the fit
+holds, at the true state: OUT/acquisition.csv, OUT/acquisition.json (the fraction within
+2 mm at the 5th frame per rig and start).
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import digiteyes_env
@@ -43,11 +50,21 @@ from digiteyes_env.accuracy import (
     MOTION_SIGMA,
     MOTION_STEPS,
     MOTIONS,
+    NOISE_SIGMA,
     NOISE_SIGMAS,
     run_condition,
 )
 from digiteyes_env.cli import choice, comma_separated, out_dir, output_folder, rig_name
-from digiteyes_env.hard_cases import BAD_FRAME_KINDS, RECOVERY_FIELDS, run_recovery, summarise_recovery
+from digiteyes_env.hard_cases import (
+    ACQUISITION_FIELDS,
+    BAD_FRAME_KINDS,
+    RECOVERY_FIELDS,
+    acquire_pose,
+    run_recovery,
+    static_poses,
+    summarise_acquisition,
+    summarise_recovery,
+)
 from digiteyes_env.stress import CAMERA_RATES, FAST_BARS, HAND_SPEEDS, SPEED_FIELDS, largest_tracked, speed_condition
 
 SWEEPS = ("noise", "motion", "speed")
@@ -189,9 +206,12 @@ def main() -> None:
     parser.add_argument("--recovery", type=int, default=10,
                         help="recovery runs per kind and rig (seeds seed .. seed + N - 1; 0: skip; "
                         "default: %(default)s)")
+    parser.add_argument("--acquisition", type=int, default=10,
+                        help="static poses per rig found from no start state (and held from the truth; "
+                        "0: skip; default: %(default)s)")
     args = parser.parse_args()
-    if args.recovery < 0:
-        parser.error("--recovery must be >= 0")
+    if args.recovery < 0 or args.acquisition < 0:
+        parser.error("--recovery and --acquisition must be >= 0")
     if min(args.camera_hz) <= 0 or min(args.speeds) <= 0:
         parser.error("--camera-hz and --speeds must be > 0")
     if args.frames < 2:
@@ -214,29 +234,37 @@ def main() -> None:
             _, interrupted = run_speed(args)
             if interrupted:
                 raise SystemExit(130)
-        if not conditions:
+        if not conditions:  # the speed sweep alone
             return
-        csv_path, json_path = args.out / "degradation.csv", args.out / "degradation.json"
-        start = time.perf_counter()
-        rows, interrupted = run_rows(  # interrupted: keep and plot what finished
-            conditions, run, csv_path, DEGRADATION_FIELDS, report=lambda rows: {"config": config, "rows": rows},
-            describe=lambda c: f"{c[0]} {c[1]} sigma={c[2]:g} k={c[3]}", unit="condition",
-            postfix=lambda row: {"error": f"{row['error']:.3g}", "lost": f"{row['lost_fraction']:.2f}"})
-        plots = plot(rows, args.out)
-        print(f"{'rig':12s} {'sweep':6s} {'sigma':>5s} {'k':>3s} {'step deg':>8s} {'est step':>8s} {'error':>8s}  "
-              f"{'metric':26s} {'joint deg':>9s} {'lost':>5s} {'in view':>7s}")
-        for r in rows:
-            print(f"{r['rig']:12s} {r['sweep']:6s} {r['noise_sigma']:5g} {r['motion_step']:3d} "
-                  f"{r['true_max_joint_step_deg']:8.2f} {r['est_max_joint_step_deg']:8.2f} {r['error']:8.2f}  "
-                  f"{r['metric']:26s} {r['joint_rms_deg']:9.2f} {r['lost_fraction']:5.2f} "
-                  f"{r['true_tips_in_view']:7.2f}")
-        print(f"{len(rows)} of {len(conditions)} conditions in {time.perf_counter() - start:.0f} s"
-              + (" (interrupted)" if interrupted else "") + f"; wrote {csv_path}, {json_path}, "
-              + ", ".join(map(str, plots)))
-        if interrupted:
-            raise SystemExit(130)
+        sweep(args, conditions, run, config)
         if args.recovery:
             recover(args, config)
+        if args.acquisition:
+            acquire(args, config)
+
+
+def sweep(args: argparse.Namespace, conditions: list[tuple], run: Callable[[tuple], dict], config: dict
+          ) -> None:
+    """The noise and motion conditions, written as they finish, plotted and printed."""
+    csv_path, json_path = args.out / "degradation.csv", args.out / "degradation.json"
+    start = time.perf_counter()
+    rows, interrupted = run_rows(  # interrupted: keep and plot what finished
+        conditions, run, csv_path, DEGRADATION_FIELDS, report=lambda rows: {"config": config, "rows": rows},
+        describe=lambda c: f"{c[0]} {c[1]} sigma={c[2]:g} k={c[3]}", unit="condition",
+        postfix=lambda row: {"error": f"{row['error']:.3g}", "lost": f"{row['lost_fraction']:.2f}"})
+    plots = plot(rows, args.out)
+    print(f"{'rig':12s} {'sweep':6s} {'sigma':>5s} {'k':>3s} {'step deg':>8s} {'est step':>8s} {'error':>8s}  "
+          f"{'metric':26s} {'joint deg':>9s} {'lost':>5s} {'in view':>7s}")
+    for r in rows:
+        print(f"{r['rig']:12s} {r['sweep']:6s} {r['noise_sigma']:5g} {r['motion_step']:3d} "
+              f"{r['true_max_joint_step_deg']:8.2f} {r['est_max_joint_step_deg']:8.2f} {r['error']:8.2f}  "
+              f"{r['metric']:26s} {r['joint_rms_deg']:9.2f} {r['lost_fraction']:5.2f} "
+              f"{r['true_tips_in_view']:7.2f}")
+    print(f"{len(rows)} of {len(conditions)} conditions in {time.perf_counter() - start:.0f} s"
+          + (" (interrupted)" if interrupted else "") + f"; wrote {csv_path}, {json_path}, "
+          + ", ".join(map(str, plots)))
+    if interrupted:
+        raise SystemExit(130)
 
 
 def recover(args: argparse.Namespace, config: dict) -> None:
@@ -260,6 +288,31 @@ def recover(args: argparse.Namespace, config: dict) -> None:
         print(f"{key:24s} {s['runs']:4d} {median:>6s} {worst:>5s} {s['recovered_fraction']:9.2f} "
               f"{s['within_5_fraction']:8.2f}  {s['distribution']}")
     print(f"wrote {csv_path}, {csv_path.with_suffix('.json')}, {args.out / 'recovery.png'}")
+    if interrupted:
+        raise SystemExit(130)
+
+
+def acquire(args: argparse.Namespace, config: dict) -> None:
+    """The acquisition runs (q0=None and from the truth on the same poses), written as they finish."""
+    rigs = {name: digiteyes_env.rig(name, noise_sigma=NOISE_SIGMA, seed=args.seed + 30_000) for name in args.rigs}
+    try:
+        poses = {name: static_poses(rig, args.acquisition, args.seed) for name, rig in rigs.items()}
+        jobs = [(name, start, k) for name in args.rigs for start in ("none", "truth") for k in range(args.acquisition)]
+        csv_path = args.out / "acquisition.csv"
+        rows, interrupted = run_rows(
+            jobs, lambda j: acquire_pose(rigs[j[0]], poses[j[0]][j[2]], j[1], pose=j[2], seed=args.seed),
+            csv_path, ACQUISITION_FIELDS,
+            report=lambda rows: {"config": config, "summary": summarise_acquisition(rows), "rows": rows},
+            describe=lambda j: f"{j[0]} from {j[1]} pose {j[2]}", unit="pose",
+            postfix=lambda row: {"good": row["good"]})
+    finally:
+        for rig in rigs.values():
+            rig.close()
+    print(f"{'rig and start':24s} {'poses':>5s} {'good':>4s} {'median mm':>9s} {'worst mm':>8s} {'s/frame':>7s}")
+    for key, s in summarise_acquisition(rows).items():
+        print(f"{key:24s} {s['poses']:5d} {s['good']:4d} {s['median_mm']:9.1f} {s['worst_mm']:8.1f} "
+              f"{s['seconds_per_frame']:7.3f}")
+    print(f"wrote {csv_path}, {csv_path.with_suffix('.json')}")
     if interrupted:
         raise SystemExit(130)
 

@@ -74,7 +74,7 @@ def test_tracker_accuracy_interrupted_keeps_finished_motions(tmp_path: Path) -> 
 def test_degradation_tiny(tmp_path: Path) -> None:
     out = tmp_path / "deg"
     run_script("degradation.py", "--out", str(out), "--rigs", "mouse", "--frames", "20", "--sigmas", "0,40",
-               "--steps", "1,4", "--recovery", "1")
+               "--steps", "1,4", "--recovery", "1", "--acquisition", "3")
     rows = read_csv(out / "degradation.csv")
     assert [(r["sweep"], float(r["noise_sigma"]), int(r["motion_step"])) for r in rows] == [
         ("noise", 0.0, 1), ("noise", 40.0, 1), ("motion", 2.0, 1), ("motion", 2.0, 4)]
@@ -94,3 +94,8 @@ def test_degradation_tiny(tmp_path: Path) -> None:
         assert int(r["frames_away"]) >= 20 and summary[f"mouse {r['kind']}"]["runs"] == 1
         assert summary[f"mouse {r['kind']}"]["distribution"] == {r["recovery_frames"]: 1}
     assert (out / "recovery.png").stat().st_size > 1000
+    # The acquisition: 3 static poses from no state and from the truth; the mouse finds them.
+    acquisition = read_csv(out / "acquisition.csv")
+    assert [(r["start"], r["pose"]) for r in acquisition] == [(s, str(k)) for s in ("none", "truth") for k in range(3)]
+    summary = json.loads((out / "acquisition.json").read_text())["summary"]
+    assert summary["mouse from none"]["good"] >= 2 and summary["mouse from truth"]["good"] == 3, summary
