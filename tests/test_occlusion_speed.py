@@ -265,3 +265,58 @@ def test_palm_masks_the_proximal_links_where_they_join_it() -> None:
     on_palm = rig.cameras[0].project(model.palm_corners(pose)).mean(axis=0)
     assert occ.masked(on_palm[None, None], occ.palm_links[:1])[0, 0]
     assert not occ.masked(on_palm[None, None], np.array([_link(model, "index_distal")]))[0, 0]
+
+
+def _box_hides(corners: np.ndarray, point: np.ndarray, towards: np.ndarray) -> bool:
+    """The palm box (8 corners, `BOX_CORNERS` order) crosses the line of sight from `point`
+    along `towards` (to the camera): the slab test in the box's own axes."""
+    centre = corners.mean(axis=0)
+    edges = np.array([corners[4] - corners[0], corners[2] - corners[0], corners[1] - corners[0]])
+    half = 0.5 * np.linalg.norm(edges, axis=1)
+    axes = edges / (2 * half[:, None])
+    p, d = axes @ (point - centre), axes @ towards
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0, t1 = (-half - p) / d, (half - p) / d
+    near = np.where(d == 0, np.where(np.abs(p) <= half, -np.inf, np.inf), np.minimum(t0, t1)).max()
+    far = np.where(d == 0, np.where(np.abs(p) <= half, np.inf, -np.inf), np.maximum(t0, t1)).min()
+    return bool(near <= far and far > 0)
+
+
+def test_links_the_palm_hides_take_its_mask() -> None:
+    """A random static full-hand pose (full-stereo, static pose 16 of seed 2024) with fingers
+    behind the palm in the top view: every link whose axis the palm box hides (a slab test
+    on the box itself) takes the palm's mask, so it is not expected to be found; before, the
+    inflated expectation made the tracker redo its first pass with the widest search on a
+    static frame, which took other edges and threw the palm 42 mm off the truth."""
+    from digiteyes_env import hard_cases
+
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=0.0, seed=9)
+    model, q = rig.model, hard_cases.static_poses(rig, 20, seed=2024)[16]
+    images = rig.render(q)
+    rig.close()
+    pose = model.forward(q)
+    segments = model.link_segments(pose)
+    corners = model.palm_corners(pose)
+    config = rig.tracker_config
+    trk = Tracker(model, rig.cameras, q, config)
+    points = np.concatenate([segments.reshape(-1, 3), model.tips(pose)])
+    extra = set()
+    for cam in rig.cameras:
+        start, end, hw, *_ = trk._predict(points, cam)
+        occ = predict_occlusion(model, segments, cam, start, end, hw, config.occlusion, corners)
+        towards = -cam.cam_from_world[2, :3]  # orthographic: against the viewing direction
+        hidden = {i for i in range(model.n_links) for f in (0.18, 0.5, 0.82)
+                  if _box_hides(corners, (1 - f) * segments[i, 0] + f * segments[i, 1], towards)}
+        assert hidden <= set(occ.palm_links.tolist()), (cam.name, hidden, occ.palm_links)
+        extra |= hidden - {_link(model, n) for n in ("index_proximal", "middle_proximal", "ring_proximal",
+                                                        "little_proximal", "thumb_metacarpal")}
+    assert extra  # the pose has fingers behind the palm
+    expected = {}
+    for behind in (False, True):
+        cfg = dataclasses.replace(config, occlusion=dataclasses.replace(config.occlusion, behind_palm=behind))
+        trk = Tracker(model, rig.cameras, q, cfg)
+        expected[behind] = trk.measure(trk.check_images(images), q, remember=False)[1]
+        trk.fit(images)
+        palm_mm = hard_cases.errors(model, model, trk.q, q)[1]
+        assert (palm_mm < 2.0) == behind, (behind, palm_mm)
+    assert expected[True] < expected[False] - 4, expected

@@ -69,3 +69,26 @@ def test_wider_motion_with_overlapping_fingers(rig_name: str) -> None:
     assert not row["occlusion_free"], row
     for metric, bar in WIDE_BARS[rig_name].items():
         assert np.isfinite(row[metric]) and row[metric] <= bar, (metric, row)
+
+
+STATIC_HELD_FROM_TRUTH = 23
+"""Of the 40 random static full-stereo poses below, how many a tracker started at the truth
+must hold within `hard_cases.GOOD_MM` at its fifth frame: 26 measured (12 + 14 of the two
+pose seeds, σ = 2), 20 before the links hidden by the palm took its mask (README, "Tracker
+accuracy"). Not 19 of 20 (issue 9's bar for a search from no state): the palm is placed only
+through the fingers' bases, and on these poses a pixel of feature error moves it 0.5-3.7 mm."""
+
+
+@pytest.mark.slow
+def test_full_stereo_holds_random_static_poses_from_the_truth() -> None:
+    import digiteyes_env
+    from digiteyes_env import hard_cases
+
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
+    try:
+        rows = [row for seed in (2024, 7)
+                for row in hard_cases.run_acquisition(rig, hard_cases.static_poses(rig, 20, seed=seed), start="truth")]
+    finally:
+        rig.close()
+    held = sum(row["good"] for row in rows)
+    assert held >= STATIC_HELD_FROM_TRUTH, [round(max(r["tip_mm"], r["palm_mm"]), 1) for r in rows]

@@ -238,39 +238,39 @@ _BEHIND_FRACTIONS = np.array([0.18, 0.5, 0.82])
 the link detector's normals span 0.18-0.82 of the axis."""
 
 
+@lru_cache(maxsize=8)
+def _palm_axes(model: HandModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The palm box's axes, the thinnest (the mid-plane's normal) first, as indices of the
+    corners that span them from corner 0 (`BOX_CORNERS` order: corner 4 ix + 2 iy + iz);
+    their full lengths; and each link's radius repeated per `_BEHIND_FRACTIONS` point."""
+    order = np.argsort(model.palm_half_extents)
+    radius = np.tile(model.link_radius, len(_BEHIND_FRACTIONS))
+    return np.array([4, 2, 1])[order], 2 * np.asarray(model.palm_half_extents)[order], radius
+
+
 def _links_behind_palm(model: HandModel, segments: np.ndarray, cam: Camera, palm_corners: np.ndarray) -> np.ndarray:
     """Links (indices) with a point of their axis (`_BEHIND_FRACTIONS`) that the palm hides
     from the camera: the line of sight from the point to the camera crosses the palm's
-    mid-plane (the box's thinnest axis is its normal) inside the palm's rectangle, grown by
-    the link's radius. A finger curled under the palm, or lying behind it, is seen only
-    where it comes out beside the palm; its profiles that reach the palm's image hold the
-    palm's outline, not the finger's edges."""
+    mid-plane inside the palm's rectangle, grown by the link's radius. A finger curled
+    under the palm, or lying behind it, is seen only where it comes out beside the palm;
+    its profiles that reach the palm's image hold the palm's outline, not the finger's edges."""
+    corner, length, radius = _palm_axes(model)
     c = palm_corners
-    centre = c.mean(axis=0)
-    # BOX_CORNERS order: corner 4 ix + 2 iy + iz, so these are the box's three edge vectors.
-    edges = np.array([c[4] - c[0], c[2] - c[0], c[1] - c[0]])
-    length = np.sqrt((edges**2).sum(axis=1))
-    thin = int(np.argmin(length))
-    normal = edges[thin] / length[thin]
-    sides = [k for k in range(3) if k != thin]
-    axes = edges[sides] / length[sides, None]
-    half = 0.5 * length[sides]
-    f = _BEHIND_FRACTIONS
-    points = (1 - f)[None, :, None] * segments[:, None, 0] + f[None, :, None] * segments[:, None, 1]  # (n, 3, 3)
+    frame = (c[corner] - c[0]) / length[:, None]
+    f = _BEHIND_FRACTIONS[:, None, None]
+    points = ((1 - f) * segments[:, 0] + f * segments[:, 1]).reshape(-1, 3)  # (3 n, 3), fraction-major
+    local = (points - 0.5 * (c[0] + c[7])) @ frame.T
     rotation, translation = cam.cam_from_world[:3, :3], cam.cam_from_world[:3, 3]
-    if cam.is_perspective:
-        towards = -rotation.T @ translation - points  # to the eye
-    else:
-        towards = np.broadcast_to(-rotation[2], points.shape)  # against the viewing direction
-    height = (points - centre) @ normal  # above the mid-plane (signed)
-    rate = towards @ normal
+    if cam.is_perspective:  # towards the eye
+        towards = (-rotation.T @ translation - points) @ frame.T
+    else:  # against the viewing direction
+        towards = np.broadcast_to(frame @ -rotation[2], local.shape)
     # Along the line of sight p + t towards, the mid-plane is met at t = -height / rate;
-    # behind the palm: met on the way to the camera (t > 0), within the rectangle.
-    t = np.where(np.abs(rate) > 1e-12, -height / np.where(np.abs(rate) > 1e-12, rate, 1.0), -1.0)
-    crossing = points + t[..., None] * towards - centre
-    reach = half[None, None, :] + model.link_radius[:, None, None]
-    inside = (np.abs(crossing @ axes.T) <= reach).all(axis=2)
-    return np.flatnonzero(((t > 0) & inside).any(axis=1))
+    # the palm hides p when that is on the way to the camera (t > 0), inside the rectangle.
+    height, rate = local[:, 0], towards[:, 0]
+    t = -height / np.where(rate == 0, np.inf, rate)
+    inside = (np.abs(local[:, 1:] + t[:, None] * towards[:, 1:]) <= 0.5 * length[1:] + radius[:, None]).all(axis=1)
+    return np.flatnonzero(((t > 0) & inside).reshape(len(_BEHIND_FRACTIONS), -1).any(axis=0))
 
 
 def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start: np.ndarray, end: np.ndarray,
