@@ -13,6 +13,7 @@ import numpy as np
 
 from tracker import AcquireConfig, Camera, FeatureConfig, HandModel, TrackerConfig, VerifyConfig
 from tracker.calibration import CalibrationConfig
+from tracker.occlusion import OcclusionConfig
 
 RIG_NAMES = ("mouse", "full-mono", "full-stereo")
 
@@ -75,9 +76,13 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 # takes the edge-pair test there and where links overlap (README, "Fast motion"); the full
 # hand's fingers lie side by side about a finger's width apart, where a widened search takes
 # the neighbour's edges, so the full-hand rigs keep the default fixed search.
+# Its palm lies on the table and the camera looks at it from the fingers' side, so the palm
+# hides no finger (none but the proximal links in 3,000 random mouse states): the full hand's
+# test for links behind the palm (`OcclusionConfig.behind_palm`) is off, it cost 5% of a frame.
 MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31, motion_margin=2.5,
                                                      pairs_where_overlapping=True),
-                              verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7), polish_below=0.95)
+                              verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7), polish_below=0.95,
+                              occlusion=OcclusionConfig(behind_palm=False))
 
 # The one full-hand view sees flexion mostly as foreshortening and depth: the change of each
 # link's image width along it (its slope in depth, under perspective) is measured too

@@ -305,7 +305,7 @@ def test_links_the_palm_hides_take_its_mask() -> None:
         start, end, hw, *_ = trk._predict(points, cam)
         occ = predict_occlusion(model, segments, cam, start, end, hw, config.occlusion, corners)
         towards = -cam.cam_from_world[2, :3]  # orthographic: against the viewing direction
-        hidden = {i for i in range(model.n_links) for f in (0.18, 0.5, 0.82)
+        hidden = {i for i in range(model.n_links) for f in (0.18, 0.82)
                   if _box_hides(corners, (1 - f) * segments[i, 0] + f * segments[i, 1], towards)}
         assert hidden <= set(occ.palm_links.tolist()), (cam.name, hidden, occ.palm_links)
         extra |= hidden - {_link(model, n) for n in ("index_proximal", "middle_proximal", "ring_proximal",

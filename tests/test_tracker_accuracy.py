@@ -73,7 +73,7 @@ def test_wider_motion_with_overlapping_fingers(rig_name: str) -> None:
 
 STATIC_HELD_FROM_TRUTH = 23
 """Of the 40 random static full-stereo poses below, how many a tracker started at the truth
-must hold within `hard_cases.GOOD_MM` at its fifth frame: 26 measured (12 + 14 of the two
+must hold within `hard_cases.GOOD_MM` at its fifth frame: 25 measured (13 + 12 of the two
 pose seeds, σ = 2), 20 before the links hidden by the palm took its mask (README, "Tracker
 accuracy"). Not 19 of 20 (issue 9's bar for a search from no state): the palm is placed only
 through the fingers' bases, and on these poses a pixel of feature error moves it 0.5-3.7 mm."""

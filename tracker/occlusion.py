@@ -233,19 +233,27 @@ def _proximal_links(model: HandModel) -> np.ndarray:
                      if np.any(model.link_chain == c)], dtype=int)
 
 
-_BEHIND_FRACTIONS = np.array([0.18, 0.5, 0.82])
+_BEHIND_FRACTIONS = np.array([0.18, 0.82])
 """Points along each link's axis tested for lying behind the palm (`_links_behind_palm`):
-the link detector's normals span 0.18-0.82 of the axis."""
+the ends of the span of the link detector's normals (`FeatureConfig.axis_range`)."""
 
 
 @lru_cache(maxsize=8)
-def _palm_axes(model: HandModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The palm box's axes, the thinnest (the mid-plane's normal) first, as indices of the
-    corners that span them from corner 0 (`BOX_CORNERS` order: corner 4 ix + 2 iy + iz);
-    their full lengths; and each link's radius repeated per `_BEHIND_FRACTIONS` point."""
+def _behind_palm_constants(model: HandModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For `_links_behind_palm`: the corners spanning the palm box's axes from corner 0, the
+    thinnest (the mid-plane's normal) first (`BOX_CORNERS` order: corner 4 ix + 2 iy + iz);
+    the axes' full lengths; the (3 n_links, 2 n_links) weights that take the links' axis end
+    points to their `_BEHIND_FRACTIONS` points (fraction-major); and how far from the palm's
+    centre, along its two long axes, a line of sight may cross the mid-plane and be hidden
+    (half the palm, plus the link's radius), per point."""
     order = np.argsort(model.palm_half_extents)
-    radius = np.tile(model.link_radius, len(_BEHIND_FRACTIONS))
-    return np.array([4, 2, 1])[order], 2 * np.asarray(model.palm_half_extents)[order], radius
+    length = 2 * np.asarray(model.palm_half_extents, dtype=float)[order]
+    n = model.n_links
+    weights = np.zeros((len(_BEHIND_FRACTIONS), n, n, 2))
+    weights[:, np.arange(n), np.arange(n), 0] = 1 - _BEHIND_FRACTIONS[:, None]
+    weights[:, np.arange(n), np.arange(n), 1] = _BEHIND_FRACTIONS[:, None]
+    reach = 0.5 * length[1:] + np.tile(model.link_radius, len(_BEHIND_FRACTIONS))[:, None]
+    return np.array([4, 2, 1])[order], length, weights.reshape(-1, 2 * n), reach
 
 
 def _links_behind_palm(model: HandModel, segments: np.ndarray, cam: Camera, palm_corners: np.ndarray) -> np.ndarray:
@@ -254,23 +262,25 @@ def _links_behind_palm(model: HandModel, segments: np.ndarray, cam: Camera, palm
     mid-plane inside the palm's rectangle, grown by the link's radius. A finger curled
     under the palm, or lying behind it, is seen only where it comes out beside the palm;
     its profiles that reach the palm's image hold the palm's outline, not the finger's edges."""
-    corner, length, radius = _palm_axes(model)
+    corner, length, weights, reach = _behind_palm_constants(model)
     c = palm_corners
-    frame = (c[corner] - c[0]) / length[:, None]
-    f = _BEHIND_FRACTIONS[:, None, None]
-    points = ((1 - f) * segments[:, 0] + f * segments[:, 1]).reshape(-1, 3)  # (3 n, 3), fraction-major
+    frame = (c[corner] - c[0]) / length[:, None]  # rows: the palm's axes, the normal first
+    points = weights @ segments.reshape(-1, 3)
     local = (points - 0.5 * (c[0] + c[7])) @ frame.T
     rotation, translation = cam.cam_from_world[:3, :3], cam.cam_from_world[:3, 3]
-    if cam.is_perspective:  # towards the eye
-        towards = (-rotation.T @ translation - points) @ frame.T
-    else:  # against the viewing direction
-        towards = np.broadcast_to(frame @ -rotation[2], local.shape)
     # Along the line of sight p + t towards, the mid-plane is met at t = -height / rate;
     # the palm hides p when that is on the way to the camera (t > 0), inside the rectangle.
-    height, rate = local[:, 0], towards[:, 0]
-    t = -height / np.where(rate == 0, np.inf, rate)
-    inside = (np.abs(local[:, 1:] + t[:, None] * towards[:, 1:]) <= 0.5 * length[1:] + radius[:, None]).all(axis=1)
-    return np.flatnonzero(((t > 0) & inside).reshape(len(_BEHIND_FRACTIONS), -1).any(axis=0))
+    if cam.is_perspective:  # towards the eye
+        towards = (-rotation.T @ translation - points) @ frame.T
+        t = -local[:, 0] / np.where(towards[:, 0] == 0, np.inf, towards[:, 0])
+        along = towards[:, 1:]
+    else:  # against the viewing direction, the same for every point
+        towards = frame @ -rotation[2]
+        if towards[0] == 0:  # the palm seen edge-on hides nothing
+            return np.zeros(0, dtype=int)
+        t, along = local[:, 0] * (-1.0 / towards[0]), towards[1:]
+    hidden = (t > 0) & (np.abs(local[:, 1:] + t[:, None] * along) <= reach).all(axis=1)
+    return np.flatnonzero(hidden.reshape(len(_BEHIND_FRACTIONS), -1).any(axis=0))
 
 
 def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start: np.ndarray, end: np.ndarray,
@@ -283,6 +293,8 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     palm_corners : (8, 3) the palm box's world corners (`HandModel.palm_corners`); None (or
     `OcclusionConfig.palm` off, or a corner behind the camera): the palm masks nothing.
     Links behind the camera never occlude (their projections are not finite)."""
+    reach = radius + 0.5 * config.edge_band
+    lo, hi = np.minimum(start, end) - reach[:, None], np.maximum(start, end) + reach[:, None]
     palm, palm_links = None, _proximal_links(model)
     if config.palm and palm_corners is not None:
         in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
@@ -290,11 +302,15 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
             corners = cam.project_camera_points(in_cam).astype(np.float32)
             palm = cv2.convexHull(corners)[:, 0, :].astype(float)
             if config.behind_palm:
-                palm_links = np.union1d(palm_links, _links_behind_palm(model, segments, cam, palm_corners))
+                # A point the palm hides projects inside the palm's image grown by the link's
+                # radius: only when another link's box meets that is the 3-D test needed.
+                grow = float(reach.max(initial=0.0))
+                meets = ((lo <= corners.max(axis=0) + grow) & (hi >= corners.min(axis=0) - grow)).all(axis=1)
+                meets[palm_links] = False
+                if meets.any():
+                    palm_links = np.union1d(palm_links, _links_behind_palm(model, segments, cam, palm_corners))
     # Bounding boxes first (all pairs at once), then the segment distances of the pairs
     # whose boxes meet.
-    reach = radius + 0.5 * config.edge_band
-    lo, hi = np.minimum(start, end) - reach[:, None], np.maximum(start, end) + reach[:, None]
     below = (lo[:, None, 0] <= hi[None, :, 0]) & (lo[:, None, 1] <= hi[None, :, 1])  # box i starts before box j ends
     i, j = np.nonzero(_pairs(model) & below & below.T)  # NaN (behind the camera) compares False
     if len(i) == 0:
