@@ -7,7 +7,7 @@ A rig is a hand model, its calibrated cameras and a renderer that draws it throu
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -79,12 +79,18 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
                                                      pairs_where_overlapping=True),
                               verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7), polish_below=0.95)
 
+# The full hand's free palm may be turned any way: its search tries orientations over all 3-D
+# rotations, the fingers' curls on a grid, fits the predicted contour to the blob's outline and
+# ranks by overlap (`tracker.acquire`; README, "Confidence and re-acquisition").
+FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation_candidates=4, hypotheses=2,
+                             curl_grid=4, fine_grid=5, contour_steps=30, rank_by_overlap=True)
+
 # The one full-hand view sees flexion mostly as foreshortening and depth: the change of each
 # link's image width along it (its slope in depth, under perspective) is measured too
 # (`TrackerConfig.width_weight`; README, "Tracker accuracy"). Its fit falls under the lost
 # threshold on some clean frames by a pixel or two, which more passes of the same fit mend:
 # the search keeps the continued fit once it verifies (`AcquireConfig.keep_verified_start`).
-MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=AcquireConfig(keep_verified_start=True))
+MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=replace(FULL_ACQUIRE, keep_verified_start=True))
 
 # Native image sizes: the mouse rig's real-time loop renders 320x240; the full hand's
 # fingers are only ~12 px wide there, and at 640x480 both full-hand rigs track more
@@ -102,7 +108,8 @@ _FULL_CALIBRATION = CalibrationConfig(groups="fingers")
 _RIGS: dict[str, RigSpec] = {
     "mouse": (HandModel.mouse, _mouse_cameras, MOUSE_TRACKER, (320, 240), CalibrationConfig(tracker=MOUSE_TRACKER)),
     "full-mono": (HandModel.full, _full_mono_cameras, MONO_TRACKER, (640, 480), _FULL_CALIBRATION),
-    "full-stereo": (HandModel.full, _full_stereo_cameras, TrackerConfig(), (640, 480), _FULL_CALIBRATION),
+    "full-stereo": (HandModel.full, _full_stereo_cameras, TrackerConfig(acquire=FULL_ACQUIRE), (640, 480),
+                    _FULL_CALIBRATION),
 }
 
 

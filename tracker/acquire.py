@@ -53,6 +53,9 @@ RECENT_SILHOUETTES = 8
 """Silhouettes kept by `Acquirer.silhouettes` for states asked for again (and posed hands
 kept in the palm frame per finger state, `Acquirer._draw_all`)."""
 
+OUTLINE_STEP = 3
+"""A blob's outline is kept every this many of its (half-resolution) pixels (`Blob.outline`)."""
+
 
 @dataclass(frozen=True)
 class AcquireConfig:
@@ -97,6 +100,42 @@ class AcquireConfig:
     states after fast motion (random actions at 30 Hz: 8 more frames > 5 mm off unflagged
     with it on)."""
 
+    rotation_directions: int = 0
+    """A free palm's orientations searched over all 3-D rotations: this many directions of
+    the palm's normal, spread evenly over the sphere (`rotation_grid`), each with
+    `rotation_rolls` turns about it. 0: the start state turned about the vertical alone
+    (`palm_turns`)."""
+    rotation_rolls: int = 12
+    """Turns about each normal direction of that grid."""
+    rotation_candidates: int = 6
+    """Orientations of the grid, best overlap first and at least `distinct_angle` apart, whose
+    fingers are searched."""
+    distinct_angle: float = 0.5
+    """Rotation (rad) between two orientations kept as different candidates."""
+    curl_grid: int = 0
+    """A free palm's fingers on a grid of curls, this many values each of the first flexion
+    and of the later flexions together (the abductions stay at the start state), finger by
+    finger, for the best overlap. 0: no finger search on the full hand."""
+    fine_grid: int = 0
+    """Then, for the `hypotheses` best candidates, every flexion state of each finger on a grid
+    of this many values (after the contour fit, before another). 0: none."""
+    local_turn: float = 0.12
+    """Turns (rad) about each axis tried by the overlap ascent of a candidate's orientation,
+    halved each round (`polish_rounds`)."""
+    contour_steps: int = 0
+    """Gauss-Newton steps fitting the model's predicted occluding contour to the blob's
+    outline by its distance transform (`Acquirer.align`) before the edge fit takes over. 0: none."""
+    contour_scale: float = 6.0
+    """Pixels at which a contour point's distance to the outline starts to count less
+    (Cauchy weight): a point far off is more likely a wrong finger than a small error."""
+
+    rank_by_overlap: bool = False
+    """Results below `accept_above` are ranked by their silhouette's overlap with the blobs,
+    and each hypothesis is a result as it stands as well as refined, not by confidence alone:
+    on the full hand one wrong finger sets the confidence (a minimum) near 0 for nearly
+    every hypothesis, while the overlap still tells a palm in place; and the edge fit from
+    wrong fingers often pulls a placed palm off. False: by confidence (the mouse)."""
+
     def __post_init__(self) -> None:
         if self.hypotheses < 1 or self.refine_passes < 1 or self.finger_grid < 2 or self.palm_iterations < 1:
             raise ValueError(f"AcquireConfig needs hypotheses, refine_passes, palm_iterations >= 1 and "
@@ -115,6 +154,10 @@ class Blob:
     """Centroid u, v (full-resolution pixels), principal angle (rad), area (full-resolution pixels²)."""
     area: int
     """Pixels of `mask` (half resolution)."""
+    outline: np.ndarray
+    """Points (n, 2) along the mask's outer outline, every `OUTLINE_STEP`-th pixel, in full-resolution pixels."""
+    distance: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    """The outline's signed distance and its gradient (`Acquirer._signed_distance`), once asked for."""
 
 
 def moments_of(mask: np.ndarray) -> np.ndarray | None:
@@ -154,6 +197,10 @@ class Acquirer:
         self._in_palm: dict[bytes, np.ndarray] = {}
         self._start_area = [float(sil.sum()) * 4 for sil in self.silhouettes(model.start_state())]
         self._finger_values = self._finger_grid()
+        self._curls = self._flexion_grid(self.config.curl_grid, coupled=True)
+        self._fine = self._flexion_grid(self.config.fine_grid, coupled=False)
+        self._rotations = (rotation_grid(self.config.rotation_directions, self.config.rotation_rolls)
+                           if model.palm == "free" and self.config.rotation_directions else None)
 
     # ------------------------------------------------------------------ model silhouettes
     def silhouettes(self, q: np.ndarray) -> list[np.ndarray]:
@@ -191,12 +238,15 @@ class Acquirer:
             self._in_palm[key] = np.concatenate([(links - trans) @ rot, self._palm_corners])
         return [self._draw(points, camera) for camera in range(len(self.cameras))]
 
-    def _draw(self, points: np.ndarray, camera: int) -> np.ndarray:
-        """The silhouette of posed world points (link ends, then palm corners) in a camera."""
+    def _draw(self, points: np.ndarray, camera: int, links: list[int] | None = None,
+              base: np.ndarray | None = None) -> np.ndarray:
+        """The silhouette of posed world points (link ends, then palm corners) in a camera;
+        given `links`, only those links, drawn over a copy of `base` (with no base, over the
+        palm: the silhouette of the hand without the other links)."""
         n, cam = self.model.n_links, self.cameras[camera]
         rot_t, trans, scale, centre, radius = self._projection[camera]
         in_cam = points @ rot_t + trans
-        mask = np.zeros_like(self._buffers[camera])
+        mask = np.zeros_like(self._buffers[camera]) if base is None else base.copy()
         if cam.is_perspective:
             depth = in_cam[:, 2]
             if not depth.min() > 1e-3:  # part of the hand behind the camera (or NaN): nothing drawn
@@ -212,9 +262,13 @@ class Acquirer:
         thickness = np.maximum(np.round(radius), 1).astype(int)  # half the diameter at half scale
         # One cv2.line per link: the same pixels as a two-point open polyline, with less
         # conversion work per call (plain Python ints).
-        for (u0, v0, u1, v1), t in zip(fixed[: 2 * n].reshape(n, 4).tolist(), thickness.tolist(), strict=True):
+        ends = fixed[: 2 * n].reshape(n, 4)
+        if links is not None:
+            ends, thickness = ends[links], thickness[links]
+        for (u0, v0, u1, v1), t in zip(ends.tolist(), thickness.tolist(), strict=True):
             cv2.line(mask, (u0, v0), (u1, v1), 1, t, cv2.LINE_8, 3)
-        cv2.fillConvexPoly(mask, cv2.convexHull(fixed[2 * n:]), 1, cv2.LINE_8, 3)
+        if base is None:
+            cv2.fillConvexPoly(mask, cv2.convexHull(fixed[2 * n:]), 1, cv2.LINE_8, 3)
         return mask
 
     # ------------------------------------------------------------------ segmentation
@@ -240,7 +294,9 @@ class Acquirer:
             lo, hi = self.config.area_range
             if mom is None or not lo * self._start_area[i] <= mom[3] <= hi * self._start_area[i]:
                 return None
-            blobs.append(Blob(mask=mask, moments=mom, area=int(np.count_nonzero(mask))))
+            contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+            outline = np.concatenate([c.reshape(-1, 2) for c in contours])[::OUTLINE_STEP] * 2.0 + 0.5
+            blobs.append(Blob(mask=mask, moments=mom, area=int(np.count_nonzero(mask)), outline=outline))
         return blobs
 
     # ------------------------------------------------------------------ hypotheses
@@ -340,12 +396,7 @@ class Acquirer:
         return grid
 
     def _iou(self, q: np.ndarray, blobs: list[Blob]) -> float:
-        inter = union = 0
-        for sil, blob in zip(self.silhouettes(q), blobs, strict=True):
-            both = int(np.count_nonzero(sil & blob.mask))
-            inter += both
-            union += int(np.count_nonzero(sil)) + blob.area - both
-        return inter / union if union else 0.0
+        return _overlap(self.silhouettes(q), blobs)
 
     def _palm_starts(self) -> list[np.ndarray]:
         """Start states of the palm search: the start state turned about the vertical by each
@@ -406,6 +457,9 @@ class Acquirer:
         included) and everything polished. Lazily, so that a search that accepts an early
         hypothesis pays nothing for the later ones."""
         cfg = self.config
+        if self._rotations is not None:
+            yield from self._free_hypotheses(blobs)
+            return
         placed, jac = [], None
         for start in self._palm_starts():  # the starts differ in turn alone: one Jacobian serves all
             q, jac = self.match_palm(start, blobs, turn=False, jacobian=jac)
@@ -416,6 +470,279 @@ class Acquirer:
                 q = self._search_fingers(q, blobs)
                 q, _ = self.match_palm(q, blobs)
             yield self._polish(q, blobs)
+
+    # ------------------------------------------------------------------ free palm: all rotations
+    def _flexion_grid(self, n: int, coupled: bool) -> list[tuple[np.ndarray, list[int], list[np.ndarray]]]:
+        """Per finger: its flexion states, its links and the values tried, `n` fractions of each state's
+        range; `coupled`: the first flexion and the later ones together (n * n values), else
+        every flexion on its own (n ** states). Abductions stay where they are."""
+        model = self.model
+        fractions = np.linspace(0.1, 0.9, n) if coupled else np.linspace(0.05, 0.95, n)
+        out = []
+        for c, chain in enumerate(model.chains):
+            flex = np.array([model.state_index(f"{chain.name}_{j.name}") for j in chain.joints
+                             if j.actuated and "abd" not in j.name])
+            if n == 0 or len(flex) == 0:
+                continue
+            lo, span = model.lower[flex], model.upper[flex] - model.lower[flex]
+            if coupled:
+                combos = [np.array([a] + [b] * (len(flex) - 1)) for a in fractions for b in fractions]
+            else:
+                combos = [np.array(v) for v in itertools.product(fractions, repeat=len(flex))]
+            out.append((flex, np.flatnonzero(model.link_chain == c).tolist(), [lo + v * span for v in combos]))
+        return out
+
+    def _rotated(self, q: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        out = q.copy()
+        out[:4] = quaternion_from_matrix(rotation)
+        return out
+
+    def place(self, q: np.ndarray, blobs: list[Blob]) -> np.ndarray:
+        """q with its free palm moved so that the predicted silhouettes' centroids (and, in a
+        perspective camera, areas) match the blobs'. The silhouette moves with the palm, so
+        each step solves, in least squares over the cameras, for the translation that moves
+        the palm origin's image by the centroid's offset and, in a perspective camera, its
+        depth by the square root of the areas' ratio: exact in an orthographic view (one
+        step; two cameras triangulate the blob), two steps under perspective. Two
+        silhouettes a step, where `match_palm` measures a Jacobian."""
+        perspective = any(cam.is_perspective for cam in self.cameras)
+        for _ in range(2 if perspective else 1):
+            rows, offsets = [], []
+            for cam, sil, blob in zip(self.cameras, self.silhouettes(q), blobs, strict=True):
+                mom = moments_of(sil)
+                if mom is None:
+                    return q
+                rotation = cam.cam_from_world[:3, :3]
+                x, y, z = cam.to_camera(q[None, 4:7])[0]
+                if cam.is_perspective:
+                    grad = np.array([[cam.alpha_u / z, 0, -cam.alpha_u * x / z**2],
+                                     [0, cam.alpha_v / z, -cam.alpha_v * y / z**2]])
+                    rows += [grad @ rotation, cam.alpha_u / z * rotation[2:]]
+                    offsets += [blob.moments[:2] - mom[:2], [cam.alpha_u * (np.sqrt(mom[3] / blob.moments[3]) - 1)]]
+                else:
+                    rows.append(np.diag([cam.alpha_u, cam.alpha_v]) @ rotation[:2])
+                    offsets.append(blob.moments[:2] - mom[:2])
+            move = np.linalg.lstsq(np.concatenate(rows), np.concatenate(offsets), rcond=None)[0]
+            q = q.copy()
+            q[4:7] += move
+            q = self.model.clip(q)
+        return q
+
+    def _search_curls(self, q: np.ndarray, blobs: list[Blob], grid: list[tuple[np.ndarray, list[int], list[np.ndarray]]]
+                      ) -> tuple[float, np.ndarray]:
+        """Finger by finger, the grid's flexions whose silhouette best overlaps the blobs. Only
+        the finger moves, so only its links are drawn, over the rest of the hand drawn once."""
+        model, iou = self.model, self._iou(q, blobs)
+        for flex, links, values in grid:
+            others = [k for k in range(model.n_links) if k not in links]
+            points = np.concatenate([model.link_segments(model.forward(q)).reshape(-1, 3),
+                                     model.palm_corners(model.forward(q))])
+            rest = [self._draw(points, c, others) for c in range(len(self.cameras))]
+            for value in values:
+                trial = q.copy()
+                trial[flex] = value
+                ends = model.link_segments(model.forward(trial)).reshape(-1, 3)
+                trial_iou = _overlap([self._draw(ends, c, links, rest[c]) for c in range(len(self.cameras))], blobs)
+                if trial_iou > iou:
+                    iou, q = trial_iou, trial
+        return iou, q
+
+    def _turn_ascent(self, q: np.ndarray, blobs: list[Blob], iou: float) -> tuple[float, np.ndarray]:
+        """Coordinate ascent of the overlap over turns of the palm about the world's axes
+        (`local_turn`, halved each round), the palm placed again after each turn."""
+        size = self.config.local_turn
+        for _ in range(self.config.polish_rounds):
+            for axis in np.eye(3):
+                for sign in (1.0, -1.0):
+                    turn = cv2.Rodrigues(sign * size * axis)[0]
+                    trial = self.place(self._rotated(q, turn @ matrix_from_quaternion(q[:4])), blobs)
+                    trial_iou = self._iou(trial, blobs)
+                    if trial_iou > iou:
+                        q, iou = trial, trial_iou
+                        break
+            size /= 2
+        return iou, q
+
+    def _free_hypotheses(self, blobs: list[Blob]) -> Iterator[tuple[float, np.ndarray]]:
+        """A free palm's hypotheses over all 3-D rotations (`rotation_directions`): every
+        orientation of the grid, fingers at the start state, placed on the blobs (position
+        and depth, `match_palm`) and ranked by overlap; for the best distinct ones, the
+        fingers' curls searched, the orientation ascended, the curls again, then the contour
+        fit (`align`)."""
+        cfg, start = self.config, self.model.start_state()
+        placed = []
+        for rotation in self._rotations:
+            q = self.place(self._rotated(start, rotation), blobs)
+            placed.append((self._iou(q, blobs), q))
+        placed.sort(key=lambda t: -t[0])
+        kept: list[np.ndarray] = []
+        candidates = []
+        for _, q in placed:
+            rotation = matrix_from_quaternion(q[:4])
+            if all(_angle(rotation, other) >= cfg.distinct_angle for other in kept):
+                kept.append(rotation)
+                iou, q = self._search_curls(q, blobs, self._curls)
+                q = self.place(q, blobs)
+                iou, q = self._turn_ascent(q, blobs, self._iou(q, blobs))
+                iou, q = self._search_curls(q, blobs, self._curls)
+                if cfg.contour_steps:
+                    q = self.align(q, blobs)
+                    iou = self._iou(q, blobs)
+                candidates.append((iou, q))
+            if len(kept) >= cfg.rotation_candidates:
+                break
+        candidates.sort(key=lambda t: -t[0])
+        for iou, q in candidates[: cfg.hypotheses]:
+            if self._fine:
+                iou, q = self._search_curls(q, blobs, self._fine)
+                if cfg.contour_steps:
+                    q = self.align(q, blobs)
+                    iou = self._iou(q, blobs)
+            yield iou, q
+
+    # ------------------------------------------------------------------ contour alignment
+    def _signed_distance(self, blob: Blob) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The blob outline's signed distance (half-resolution pixels, negative inside) and
+        its gradient along u and v, computed once per blob."""
+        if blob.distance is None:
+            inside = cv2.distanceTransform(blob.mask, cv2.DIST_L2, 3)
+            outside = cv2.distanceTransform(1 - blob.mask, cv2.DIST_L2, 3)
+            signed = np.where(blob.mask > 0, 0.5 - inside, outside - 0.5).astype(np.float32)
+            grad_v, grad_u = np.gradient(signed)
+            blob.distance = (signed, grad_u.astype(np.float32), grad_v.astype(np.float32))
+        return blob.distance
+
+    def _contour(self, q: np.ndarray, blobs: list[Blob], with_jacobian: bool = True
+                 ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Residuals (full-resolution pixels) of the model's predicted occluding contour
+        against the blobs' outlines: at points on both sides of every link's image, the
+        fingertips' caps and the palm box's image outline, in every camera, each point's
+        signed distance to the blob's outline; points another part of the predicted hand
+        covers (not on its silhouette's outline) or outside the image are left out. And
+        their Jacobians (n, n_states): the distance's gradient times the pixel Jacobian of
+        the point (paper eq. 7-10; the side offset of a link's image is taken as rigid)."""
+        model = self.model
+        pose = model.forward(q)
+        ends = model.link_segments(pose)
+        fractions = np.linspace(0.1, 0.9, 5)
+        axis_points = (ends[:, :1] + fractions[None, :, None] * (ends[:, 1:] - ends[:, :1])).reshape(-1, 3)
+        corners = model.palm_corners(pose)
+        n_axis = len(axis_points)
+        chain = np.concatenate([np.repeat(model.link_chain, len(fractions)), np.arange(len(model.chains)),
+                                np.zeros(8, int)])
+        frame = np.concatenate([np.repeat(model.link_frame, len(fractions)), model.tip_frame, np.zeros(8, int)])
+        points = np.concatenate([axis_points, model.tips(pose), corners])
+        dp = model.point_jacobian(q, pose, chain, frame, points) if with_jacobian else None
+        radius = np.concatenate([np.repeat(model.link_radius, len(fractions)), model.link_radius[model.tip_link]])
+        res, jacs = [], []
+        for cam, sil, blob in zip(self.cameras, self.silhouettes(q), blobs, strict=True):
+            in_cam = cam.to_camera(points)
+            if not in_cam[:, 2].min() > 1e-3 and cam.is_perspective:
+                continue
+            uv = cam.project_camera_points(in_cam)
+            duv = None if dp is None else cam.pixel_jacobian(in_cam, dp)
+            scale = cam.alpha_u / in_cam[:, 2] if cam.is_perspective else np.full(len(points), cam.alpha_u)
+            # Link sides: the axis point moved by the link's image radius across its image direction.
+            link_uv = uv[:n_axis].reshape(model.n_links, len(fractions), 2)
+            seg_uv = cam.project(ends.reshape(-1, 3)).reshape(model.n_links, 2, 2)
+            along = _unit(seg_uv[:, 1] - seg_uv[:, 0])
+            normal = np.stack([-along[:, 1], along[:, 0]], axis=1)
+            rho = (radius[:n_axis] * scale[:n_axis]).reshape(model.n_links, len(fractions), 1)
+            sides = [link_uv + rho * normal[:, None], link_uv - rho * normal[:, None]]
+            outward = [np.broadcast_to(sign * normal[:, None], link_uv.shape) for sign in (1.0, -1.0)]
+            tip_uv = uv[n_axis:n_axis + len(model.chains)]
+            tip_dir = along[model.tip_link]
+            tip_rho = radius[n_axis:, None] * scale[n_axis:n_axis + len(model.chains), None]
+            samples = [s.reshape(-1, 2) for s in sides] + [tip_uv + tip_rho * tip_dir]
+            normals = [o.reshape(-1, 2) for o in outward] + [tip_dir]
+            carriers = [np.arange(n_axis), np.arange(n_axis), n_axis + np.arange(len(model.chains))]
+            # The palm box's image outline: its corners' convex hull, sampled along each side.
+            corner_uv = uv[-8:]
+            hull = cv2.convexHull(corner_uv.astype(np.float32), returnPoints=False).ravel()
+            if len(hull) >= 3:
+                a, b = hull, np.roll(hull, -1)
+                s = np.linspace(0.15, 0.85, 4)
+                samples.append((corner_uv[a][:, None] * (1 - s)[None, :, None]
+                                + corner_uv[b][:, None] * s[None, :, None]).reshape(-1, 2))
+                side = corner_uv[b] - corner_uv[a]
+                centre = corner_uv[hull].mean(axis=0)
+                out_n = _unit(np.stack([side[:, 1], -side[:, 0]], axis=1))
+                out_n *= np.sign(((corner_uv[a] - centre) * out_n).sum(axis=1))[:, None]
+                normals.append(np.repeat(out_n, len(s), axis=0))
+                carriers.append(np.stack([a, b], axis=1))
+            uvs = np.concatenate(samples)
+            outs = np.concatenate(normals)
+            # On the predicted silhouette's outline: just outside the point, no other part of the hand.
+            probe = np.round((uvs + 2.0 * outs - 0.5) / 2).astype(int)
+            h, w = sil.shape
+            inside_image = (probe[:, 0] >= 0) & (probe[:, 0] < w) & (probe[:, 1] >= 0) & (probe[:, 1] < h)
+            keep = inside_image.copy()
+            keep[inside_image] = sil[probe[inside_image, 1], probe[inside_image, 0]] == 0
+            signed, grad_u, grad_v = self._signed_distance(blob)
+            kept_uv, kept_normal = uvs[keep], outs[keep]
+            half = (kept_uv - 0.5) / 2
+            res.append(2.0 * _bilinear(signed, half))
+            # And the other way: each point of the blob's outline to the nearest predicted one,
+            # along its normal; a part of the blob no predicted contour comes near (a finger the
+            # model holds curled) pulls one there.
+            outline = blob.outline
+            nearest = np.argmin(((outline[:, None] - kept_uv[None]) ** 2).sum(axis=2), axis=1) if len(kept_uv) else None
+            if nearest is not None:
+                res.append(((kept_uv[nearest] - outline) * kept_normal[nearest]).sum(axis=1))
+            if duv is None:
+                continue
+            grad = np.stack([_bilinear(grad_u, half), _bilinear(grad_v, half)], axis=1)
+            rows = []
+            for carrier in carriers:
+                if carrier.ndim == 1:
+                    rows.append(duv[carrier])
+                else:  # palm outline samples: interpolated between their corners
+                    first_corner = n_axis + len(model.chains)
+                    ja, jb = duv[first_corner + carrier[:, 0]], duv[first_corner + carrier[:, 1]]
+                    s = np.linspace(0.15, 0.85, 4)
+                    rows.append((ja[:, None] * (1 - s)[None, :, None, None] + jb[:, None] * s[None, :, None, None])
+                                .reshape(-1, 2, model.n_states))
+            sample_jac = np.concatenate(rows)[keep]
+            jacs.append(np.einsum("na,nas->ns", grad, sample_jac))
+            if nearest is not None:
+                jacs.append(np.einsum("na,nas->ns", kept_normal[nearest], sample_jac[nearest]))
+        r = np.concatenate(res) if res else np.zeros(0)
+        return r, (np.concatenate(jacs) if jacs else np.zeros((0, model.n_states))) if with_jacobian else None
+
+    def align(self, q: np.ndarray, blobs: list[Blob]) -> np.ndarray:
+        """q moved so that the model's predicted occluding contour lies on the blobs'
+        outlines (`_contour`): robust damped Gauss-Newton (Cauchy weights at
+        `contour_scale`), each step kept only where it lowers the robust cost. The distance
+        transform pulls a contour from wherever it lies, so this attracts the model from much
+        further than the edge fit's search window, but only to the outline: the edge fit
+        finishes the job (`search`)."""
+        c2 = self.config.contour_scale ** 2
+        damping = 1e-2
+
+        def cost(r: np.ndarray) -> float:
+            return float(np.log1p(r * r / c2).sum()) / max(len(r), 1)
+
+        r, jac = self._contour(q, blobs)
+        current = cost(r)
+        for _ in range(self.config.contour_steps):
+            if len(r) < self.model.n_states:
+                break
+            w = 1.0 / (1.0 + r * r / c2)
+            normal = (jac * w[:, None]).T @ jac
+            diag = np.diag(normal).copy()
+            step = np.linalg.solve(normal + damping * np.diag(diag + 1e-6 * diag.mean()) , (jac * w[:, None]).T @ r)
+            trial = self.model.clip(q - step)
+            r_new, _ = self._contour(trial, blobs, with_jacobian=False)
+            new = cost(r_new)
+            if new < current and len(r_new) >= 0.8 * len(r):
+                q, current = trial, new
+                r, jac = self._contour(q, blobs)
+                damping = max(damping / 3, 1e-4)
+            else:
+                damping *= 10
+                if damping > 1e3:
+                    break
+        return q
 
     # ------------------------------------------------------------------ search
     def search(self, frames: Sequence[np.ndarray], refine: Refine, verify: Callable[[np.ndarray], Verification],
@@ -448,11 +775,20 @@ class Acquirer:
         first, last = [], []
         if start is not None and best is None:  # near the blob: tried first; far from it (the hand jumped): last
             (first if self._iou(start, blobs) >= self.config.start_overlap else last).append(start)
+        cfg = self.config
+
+        def rank(found: tuple[np.ndarray, Verification]) -> tuple[bool, float]:
+            accepted = found[1].confidence >= cfg.accept_above
+            return accepted, self._iou(found[0], blobs) if cfg.rank_by_overlap else found[1].confidence
+
         for q in itertools.chain(first, (q for _, q in self.hypotheses(blobs)), last):
-            found = self._refined(q, None, refine, verify)
-            if best is None or found[1].confidence > best[1].confidence:
-                best = found
-            if best[1].confidence >= self.config.accept_above:
+            tried = [self._refined(q, None, refine, verify)]
+            if cfg.rank_by_overlap:  # the edge fit from wrong fingers can pull a well placed palm off
+                tried.append((q, verify(q)))
+            for found in tried:
+                if best is None or rank(found) > rank(best):
+                    best = found
+            if best[1].confidence >= cfg.accept_above:
                 break
         return best
 
@@ -463,3 +799,55 @@ class Acquirer:
         refinement did not end on one."""
         refined, evidence = refine(q, enough)
         return refined, evidence if evidence is not None else verify(refined)
+
+
+def rotation_grid(directions: int, rolls: int) -> np.ndarray:
+    """Rotation matrices (directions * rolls, 3, 3) spread over all 3-D rotations,
+    deterministically: the palm's normal (its y axis) turned to each of `directions`
+    directions on a Fibonacci sphere (nearly even spacing), then rolled about it by each of
+    `rolls` even turns."""
+    i = np.arange(directions) + 0.5
+    height = 1 - 2 * i / directions
+    azimuth = np.pi * (3 - np.sqrt(5)) * i
+    ring = np.sqrt(1 - height**2)
+    normals = np.stack([ring * np.cos(azimuth), height, ring * np.sin(azimuth)], axis=1)
+    out = []
+    for normal in normals:
+        axis = np.cross([0.0, 1.0, 0.0], normal)
+        sin, cos = np.linalg.norm(axis), normal[1]
+        # The shortest turn from y onto the normal (about x when they are opposite).
+        turn = axis / sin * np.arctan2(sin, cos) if sin > 1e-9 else np.array([np.pi if cos < 0 else 0.0, 0, 0])
+        tilt = cv2.Rodrigues(turn)[0]
+        out += [tilt @ rot_y(2 * np.pi * k / rolls) for k in range(rolls)]
+    return np.array(out)
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    """The angle (rad) of the rotation between rotation matrices a and b."""
+    return float(np.arccos(np.clip((np.trace(a.T @ b) - 1) / 2, -1.0, 1.0)))
+
+
+def _unit(vectors: np.ndarray) -> np.ndarray:
+    return vectors / np.maximum(np.linalg.norm(vectors, axis=1, keepdims=True), 1e-9)
+
+
+def _bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """`image` (h, w) sampled bilinearly at points uv (n, 2), clamped to its border."""
+    h, w = image.shape
+    u = np.clip(uv[:, 0], 0, w - 1.001)
+    v = np.clip(uv[:, 1], 0, h - 1.001)
+    u0, v0 = u.astype(int), v.astype(int)
+    fu, fv = u - u0, v - v0
+    top = image[v0, u0] * (1 - fu) + image[v0, u0 + 1] * fu
+    bottom = image[v0 + 1, u0] * (1 - fu) + image[v0 + 1, u0 + 1] * fu
+    return top * (1 - fv) + bottom * fv
+
+
+def _overlap(silhouettes: Sequence[np.ndarray], blobs: list[Blob]) -> float:
+    """Intersection over union of silhouettes and blobs, pooled over the cameras."""
+    inter = union = 0
+    for sil, blob in zip(silhouettes, blobs, strict=True):
+        both = int(np.count_nonzero(sil & blob.mask))
+        inter += both
+        union += int(np.count_nonzero(sil)) + blob.area - both
+    return inter / union if union else 0.0

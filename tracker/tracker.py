@@ -222,6 +222,8 @@ class Tracker:
         self.acquired = q0 is not None
         """The hand has been found (given q0, or verified after a global search)."""
         self._failed_searches = 0
+        self._carried = False
+        """Not yet found, and the estimate is the best search result so far (not the start state)."""
         self.q = model.start_state() if q0 is None else model.clip(q0)
         self._q_previous: np.ndarray | None = None
         self._observed = np.ones(model.n_states, dtype=bool)
@@ -281,6 +283,7 @@ class Tracker:
             raise ValueError("Tracker.reset(None) needs TrackerConfig.acquire for the global search")
         self.acquired = q0 is not None
         self._failed_searches = 0
+        self._carried = False
         self.q = self.model.start_state() if q0 is None else self.model.clip(q0)
         self._q_previous = None
         self._observed = np.ones(self.model.n_states, dtype=bool)
@@ -356,10 +359,14 @@ class Tracker:
             acq = self.acquirer.config
             found = self.acquirer.search(
                 frames, refine=lambda start, enough: self._refine(frames, start, acq.refine_passes, enough),
-                verify=lambda state: self.verifier.verify(frames, state), start=q if self.acquired else None,
+                verify=lambda state: self.verifier.verify(frames, state),
+                start=q if self.acquired or self._carried else None,
                 start_enough=cfg.verify.lost_below if was_verified and acq.keep_verified_start else None)
-            if found is not None and found[1].confidence > report.confidence and (
-                    self.acquired or found[1].confidence >= acq.accept_above):
+            # Never found yet (q0=None): the search's best, even unaccepted, is a better estimate
+            # than the start state, and the next frame's search starts from it (it stays lost).
+            carry = found is not None and not self.acquired and found[1].confidence < acq.accept_above
+            if found is not None and (carry or (found[1].confidence > report.confidence and (
+                    self.acquired or found[1].confidence >= acq.accept_above))):
                 # Better supported than the per-frame fit: the new estimate, at rest, judged by
                 # the same rule (`lost_below`). Accepted (confidence at least `accept_above`):
                 # the hand is found again (`reacquired`); else the next frame's fit at least
@@ -367,8 +374,9 @@ class Tracker:
                 q = found[0]
                 self.q, self._q_previous = q.copy(), q.copy()
                 self._observed = np.ones(self.model.n_states, dtype=bool)
+                self._carried = carry
                 report.confidence, report.finger_confidence = found[1].confidence, found[1].finger_confidence()
-                report.lost = found[1].confidence < cfg.verify.lost_below
+                report.lost = carry or found[1].confidence < cfg.verify.lost_below
                 if found[1].confidence >= acq.accept_above:
                     evidence = found[1]
                     self.acquired = True
