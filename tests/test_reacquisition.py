@@ -5,13 +5,15 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import cv2
 import numpy as np
 import pytest
 
 import digiteyes_env
 from digiteyes_env import hard_cases
 from tracker import AcquireConfig, Acquirer, Tracker, Verification
-from tracker.acquire import moments_of
+from tracker.acquire import _angle, moments_of, rotation_grid
+from tracker.rotations import matrix_from_quaternion, quaternion_from_matrix
 
 WITHIN_FRAMES = 5
 """Frames allowed from the hand's return (or the first frame) to an estimate within 2 mm."""
@@ -147,3 +149,83 @@ def test_the_palm_placement_with_a_kept_jacobian_and_kept_silhouettes(mouse_rig)
     assert acquirer.silhouettes(moved)[0].any()
     fresh = Acquirer(model, mouse_rig.cameras, AcquireConfig())
     assert all(np.array_equal(a, b) for a, b in zip(acquirer.silhouettes(moved), fresh._draw_all(moved), strict=True))
+
+
+@pytest.fixture(scope="module")
+def stereo_rig():
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
+    yield rig
+    rig.close()
+
+
+def _rotation_error(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(_angle(matrix_from_quaternion(a[:4]), matrix_from_quaternion(b[:4]))))
+
+
+def test_the_rotation_grid_covers_every_3d_rotation() -> None:
+    # The full rig's grid (30 normals x 10 rolls): every one of 500 random rotations lies
+    # within 31 deg of one of its rotations (measured 29.3), half of them within 20 (18.3).
+    grid = rotation_grid(30, 10)
+    assert grid.shape == (300, 3, 3) and np.allclose(grid @ grid.transpose(0, 2, 1), np.eye(3), atol=1e-9)
+    rng = np.random.default_rng(0)
+    quats = rng.normal(size=(500, 4))
+    nearest = [min(_angle(matrix_from_quaternion(q / np.linalg.norm(q)), g) for g in grid) for q in quats]
+    assert np.degrees(max(nearest)) < 31 and np.degrees(np.median(nearest)) < 20, np.degrees(np.median(nearest))
+
+
+def test_the_free_palm_is_placed_on_the_blobs_and_the_contour_fit_pulls_it_in(stereo_rig) -> None:
+    # Random full-hand poses: the palm moved 42 mm off is placed (two orthographic views: the
+    # centroids triangulated) so that the predicted silhouette's centroid is the blob's within
+    # 2 px in both views; from the truth turned 15 deg and 14 mm off, the contour fit
+    # (`Acquirer.align`) raises the overlap on every pose and brings the palm's rotation back
+    # to within 5 deg on most (measured 0.7-8.0 deg, median 3.2).
+    model = stereo_rig.model
+    acquirer = Acquirer(model, stereo_rig.cameras, stereo_rig.tracker_config.acquire)
+    turned, aligned = [], []
+    for truth in hard_cases.static_poses(stereo_rig, 6, seed=11):
+        blobs = acquirer.segment([np.ascontiguousarray(im) for im in stereo_rig.render(truth)])
+        assert blobs is not None
+        off = truth.copy()
+        off[4:7] += [0.03, -0.02, 0.025]
+        placed = acquirer.place(model.clip(off), blobs)
+        for sil, blob in zip(acquirer.silhouettes(placed), blobs, strict=True):
+            mom = moments_of(sil)
+            assert mom is not None and np.hypot(*(mom[:2] - blob.moments[:2])) < 2.0
+        start = truth.copy()
+        start[:4] = quaternion_from_matrix(cv2.Rodrigues(np.array([0.2, -0.15, 0.1]))[0]
+                                           @ matrix_from_quaternion(truth[:4]))
+        start[4:7] += [0.01, 0.0, -0.01]
+        fitted = acquirer.align(start, blobs)
+        assert acquirer._iou(fitted, blobs) > acquirer._iou(start, blobs)
+        turned.append(_rotation_error(start, truth))
+        aligned.append(_rotation_error(fitted, truth))
+    assert min(turned) > 14 and max(aligned) < 10 and np.median(aligned) < 5, aligned
+
+
+def test_no_start_state_keeps_its_best_search_result_while_lost(stereo_rig) -> None:
+    # A full-hand pose whose search result is not accepted (confidence below `accept_above`):
+    # the frame stays lost, but the estimate is the search's best, much nearer the truth than
+    # the start state, and the next frame's search starts from it.
+    model = stereo_rig.model
+    truth = hard_cases.static_poses(stereo_rig, 1, seed=2024)[0]
+    images = stereo_rig.render(truth)
+    trk = Tracker(model, stereo_rig.cameras, None, stereo_rig.tracker_config)
+    starts = []
+    search = trk.acquirer.search
+    trk.acquirer.search = lambda *args, **kw: starts.append(kw["start"]) or search(*args, **kw)
+    first = trk.update(images)
+    assert trk.report.lost and not trk.report.reacquired and not trk.acquired
+    assert max(hard_cases.errors(model, model, first, truth)) < 0.2 * max(
+        hard_cases.errors(model, model, model.start_state(), truth))
+    trk.update(images)
+    assert starts[0] is None and np.array_equal(starts[1], first)
+
+
+@pytest.mark.slow
+def test_no_start_state_finds_random_full_hand_poses(stereo_rig) -> None:
+    """Full-stereo, q0=None on 20 random static poses (palm turned anywhere): within 2 mm in
+    5 frames for at least 7 (measured 9; from the truth the fit itself holds 10)."""
+    poses = hard_cases.static_poses(stereo_rig, 20, seed=2024)
+    rows = hard_cases.run_acquisition(stereo_rig, poses, start="none", frames=WITHIN_FRAMES)
+    assert all(0.0 <= r["confidence"] <= 1.0 and np.isfinite([r["tip_mm"], r["palm_mm"]]).all() for r in rows)
+    assert sum(r["good"] for r in rows) >= 7, [round(max(r["tip_mm"], r["palm_mm"]), 1) for r in rows]

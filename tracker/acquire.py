@@ -502,11 +502,11 @@ class Acquirer:
         perspective camera, areas) match the blobs'. The silhouette moves with the palm, so
         each step solves, in least squares over the cameras, for the translation that moves
         the palm origin's image by the centroid's offset and, in a perspective camera, its
-        depth by the square root of the areas' ratio: exact in an orthographic view (one
-        step; two cameras triangulate the blob), two steps under perspective. Two
-        silhouettes a step, where `match_palm` measures a Jacobian."""
-        perspective = any(cam.is_perspective for cam in self.cameras)
-        for _ in range(2 if perspective else 1):
+        depth by the square root of the areas' ratio (two orthographic cameras triangulate
+        the blob). Exact in an orthographic view but where the image's border or the limits
+        cut the silhouette, so two steps; two silhouettes each, where `match_palm` measures
+        a Jacobian."""
+        for _ in range(2):
             rows, offsets = [], []
             for cam, sil, blob in zip(self.cameras, self.silhouettes(q), blobs, strict=True):
                 mom = moments_of(sil)
