@@ -26,9 +26,27 @@ finds the hand from the images without any prior state:
 
 The tracker accepts the result as the hand found again only when its confidence clears
 `AcquireConfig.accept_above`; a result the image supports better than the per-frame fit,
-but not that well, becomes the estimate while the frame stays lost.
-Generic over hand models and cameras; on the full hand (27 DOF) the finger grid is skipped
-and the search is weaker (README).
+but not that well, becomes the estimate while the frame stays lost (and, before the hand was
+ever found, the search's best result does, and the next frame's search starts from it).
+
+A free palm (the full hand, 27 DOF) may be turned any way, and its blob's moments cannot
+tell a 3-D rotation; there (`AcquireConfig.rotation_directions`) steps 2-3 are instead:
+
+2. **Every orientation of a grid over all 3-D rotations** (`rotation_grid`), fingers at the
+   start state, is placed on the blobs (`place`: the centroids triangulated, the depth from
+   the area under perspective) and ranked by overlap.
+3. For the best few distinct ones, **the fingers' curls** on a coarse grid (first flexion x
+   the later ones together), the orientation ascended, the curls again, then **the contour
+   fit** (`align`): the model's predicted occluding contour pulled onto the blob's outline by
+   its distance transform, Gauss-Newton with analytic Jacobians (paper eq. 7-10), which
+   attracts the model from much further than the edge fit's search window; for the best of
+   them every flexion on a finer grid and the contour fit again.
+
+Each is verified as it stands and refined by the edge fit, and the results are ranked by
+their overlap with the blobs (`AcquireConfig.rank_by_overlap`): one wrong finger puts the
+confidence, a minimum, near 0 for nearly every hypothesis, and the edge fit from wrong
+fingers often pulls a well placed palm off.
+Generic over hand models and cameras (README, "Confidence and re-acquisition").
 """
 
 from __future__ import annotations
@@ -154,10 +172,11 @@ class Blob:
     """Centroid u, v (full-resolution pixels), principal angle (rad), area (full-resolution pixels²)."""
     area: int
     """Pixels of `mask` (half resolution)."""
-    outline: np.ndarray
-    """Points (n, 2) along the mask's outer outline, every `OUTLINE_STEP`-th pixel, in full-resolution pixels."""
     distance: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     """The outline's signed distance and its gradient (`Acquirer._signed_distance`), once asked for."""
+    outline: np.ndarray | None = None
+    """Points (n, 2) along the mask's outer outline, every `OUTLINE_STEP`-th pixel, in
+    full-resolution pixels (`Acquirer._signed_distance`), once asked for."""
 
 
 def moments_of(mask: np.ndarray) -> np.ndarray | None:
@@ -294,9 +313,7 @@ class Acquirer:
             lo, hi = self.config.area_range
             if mom is None or not lo * self._start_area[i] <= mom[3] <= hi * self._start_area[i]:
                 return None
-            contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-            outline = np.concatenate([c.reshape(-1, 2) for c in contours])[::OUTLINE_STEP] * 2.0 + 0.5
-            blobs.append(Blob(mask=mask, moments=mom, area=int(np.count_nonzero(mask)), outline=outline))
+            blobs.append(Blob(mask=mask, moments=mom, area=int(np.count_nonzero(mask))))
         return blobs
 
     # ------------------------------------------------------------------ hypotheses
@@ -502,11 +519,13 @@ class Acquirer:
         perspective camera, areas) match the blobs'. The silhouette moves with the palm, so
         each step solves, in least squares over the cameras, for the translation that moves
         the palm origin's image by the centroid's offset and, in a perspective camera, its
-        depth by the square root of the areas' ratio (two orthographic cameras triangulate
-        the blob). Exact in an orthographic view but where the image's border or the limits
-        cut the silhouette, so two steps; two silhouettes each, where `match_palm` measures
-        a Jacobian."""
-        for _ in range(2):
+        depth by the square root of the areas' ratio: exact in an orthographic view (one
+        step; two cameras triangulate the blob) but where the image's border or the limits
+        cut the silhouette, two steps under perspective. Two silhouettes a step, where
+        `match_palm` measures a Jacobian. (Two steps in orthographic views too placed more
+        exactly but found fewer poses: 6 and 3 of 20 on the two pose seeds, README.)"""
+        perspective = any(cam.is_perspective for cam in self.cameras)
+        for _ in range(2 if perspective else 1):
             rows, offsets = [], []
             for cam, sil, blob in zip(self.cameras, self.silhouettes(q), blobs, strict=True):
                 mom = moments_of(sil)
@@ -602,9 +621,13 @@ class Acquirer:
 
     # ------------------------------------------------------------------ contour alignment
     def _signed_distance(self, blob: Blob) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The blob outline's signed distance (half-resolution pixels, negative inside) and
-        its gradient along u and v, computed once per blob."""
+        """The blob outline's signed distance (half-resolution pixels, negative inside), its
+        gradient along u and v, and its outline's points (`Blob.outline`), computed once per
+        blob. (At full resolution, the image thresholded near the blob, it found fewer poses:
+        6 of 20 where this finds 9, README.)"""
         if blob.distance is None:
+            contours, _ = cv2.findContours(blob.mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+            blob.outline = np.concatenate([c.reshape(-1, 2) for c in contours])[::OUTLINE_STEP] * 2.0 + 0.5
             inside = cv2.distanceTransform(blob.mask, cv2.DIST_L2, 3)
             outside = cv2.distanceTransform(1 - blob.mask, cv2.DIST_L2, 3)
             signed = np.where(blob.mask > 0, 0.5 - inside, outside - 0.5).astype(np.float32)
@@ -686,6 +709,7 @@ class Acquirer:
             # along its normal; a part of the blob no predicted contour comes near (a finger the
             # model holds curled) pulls one there.
             outline = blob.outline
+            assert outline is not None  # set with the distance
             nearest = np.argmin(((outline[:, None] - kept_uv[None]) ** 2).sum(axis=2), axis=1) if len(kept_uv) else None
             if nearest is not None:
                 res.append(((kept_uv[nearest] - outline) * kept_normal[nearest]).sum(axis=1))

@@ -278,7 +278,8 @@ class Tracker:
 
     def reset(self, q0: np.ndarray | None = None) -> None:
         """Start tracking again from the known state q0, or (q0=None) search for the hand in
-        the coming frames (the estimate is the model's start state until it is found)."""
+        the coming frames (the estimate is the model's start state, then the search's best result, until
+        it is found)."""
         if q0 is None and self.acquirer is None:
             raise ValueError("Tracker.reset(None) needs TrackerConfig.acquire for the global search")
         self.acquired = q0 is not None
@@ -329,7 +330,9 @@ class Tracker:
         (`report.lost`), or before the hand was ever found (``q0=None``), the global search
         (`tracker.acquire`) looks for the hand in the image alone and its result replaces the
         estimate when the image supports it better (`report.reacquired` when it clears
-        `AcquireConfig.accept_above`). A frame verified below `TrackerConfig.polish_below` is
+        `AcquireConfig.accept_above`); before the hand was ever found its best result is the
+        estimate even below that (the frame stays lost) and the next frame's search starts
+        from it. A frame verified below `TrackerConfig.polish_below` is
         first polished by more detection passes."""
         frames = self.check_images(images)
         cfg = self.config
