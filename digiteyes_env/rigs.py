@@ -7,7 +7,7 @@ A rig is a hand model, its calibrated cameras and a renderer that draws it throu
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -90,7 +90,10 @@ FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation
 # (`TrackerConfig.width_weight`; README, "Tracker accuracy"). Its fit falls under the lost
 # threshold on some clean frames by a pixel or two, which more passes of the same fit mend:
 # the search keeps the continued fit once it verifies (`AcquireConfig.keep_verified_start`).
-MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=replace(FULL_ACQUIRE, keep_verified_start=True))
+# The whole-rotation search does not help the one view (0 of 20 random poses found from no
+# start state on either pose seed, as without it, at 3x the cost of a lost frame: its
+# silhouette leaves the palm's rotation ambiguous, README), so it keeps the original search.
+MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=AcquireConfig(keep_verified_start=True))
 
 # Native image sizes: the mouse rig's real-time loop renders 320x240; the full hand's
 # fingers are only ~12 px wide there, and at 640x480 both full-hand rigs track more
