@@ -81,6 +81,37 @@ def comma_separated(item: Callable[[str], object]) -> Callable[[str], list]:
     return parse
 
 
+def rng_seed(value: str) -> int:
+    """argparse type: a seed, an integer >= 0 (what numpy and gymnasium take)."""
+    try:
+        number = int(value)
+    except ValueError:
+        number = -1
+    if number < 0:
+        raise argparse.ArgumentTypeError(f"expected a seed, an integer >= 0, got {value!r}")
+    return number
+
+
+def non_negative(value: str) -> float:
+    """argparse type: a finite number >= 0 (a noise level, a delay)."""
+    return _finite(value, lambda x: x >= 0, "a finite number >= 0")
+
+
+def positive(value: str) -> float:
+    """argparse type: a finite number > 0 (a rate, a duration)."""
+    return _finite(value, lambda x: x > 0, "a finite number > 0")
+
+
+def _finite(value: str, allowed: Callable[[float], bool], expected: str) -> float:
+    try:
+        number = float(value)
+    except ValueError:
+        number = math.nan
+    if not (math.isfinite(number) and allowed(number)):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {value!r}")
+    return number
+
+
 def out_dir(value: str) -> Path:
     """argparse type: a folder to write results in; it may exist already, but nothing on the
     way to it may be a file. Nothing is created here (see `output_folder`)."""

@@ -29,7 +29,7 @@ from digiteyes_env.sensor import Sensor as HandSensor
 from digiteyes_env.sensor import SensorConfig
 from tasks import FreeTask, PointingConfig, PointingTask, SphereConfig, SphereTask
 from tasks.base import SELECT
-from tracker import HandModel, HandShape
+from tracker import HandModel, HandShape, checks
 from tracker.calibration import calibrate, calibration_motion
 from tracker.tracker import REPORT_FIELDS
 
@@ -99,6 +99,35 @@ def _copied(value: Any) -> Any:
     return copy.deepcopy(value)
 
 
+RESET_OPTIONS = ("processing_delay",)
+"""The keys `MouseEnv.reset` takes in ``options``."""
+
+
+def _reset_options(options: object) -> dict:
+    """`reset`'s options, checked: None or a dict of `RESET_OPTIONS`; a processing delay is a
+    number of seconds >= 0 or a (low, high) pair of them, low <= high. Else ValueError."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise ValueError(f"reset options must be a dict (keys {RESET_OPTIONS}) or None, got {type(options).__name__}")
+    unknown = sorted(set(options) - set(RESET_OPTIONS), key=str)
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; the options are {RESET_OPTIONS}")
+    if "processing_delay" not in options:
+        return options
+    delay = options["processing_delay"]
+    if np.isscalar(delay):
+        checks.number("processing_delay", delay, minimum=0, unit="s")
+        return options
+    pair = list(delay) if isinstance(delay, list | tuple) or (isinstance(delay, np.ndarray) and delay.ndim == 1) else []
+    if len(pair) != 2:
+        raise ValueError(f"processing_delay must be a number (s) or a (low, high) pair, got {delay!r}")
+    low, high = (checks.number("processing_delay", d, minimum=0, unit="s") for d in pair)
+    if low > high:
+        raise ValueError(f"processing_delay range must have low <= high, got {delay!r}")
+    return options
+
+
 def observation_layout(task_names: tuple[str, ...], state_names: tuple[str, ...]) -> list[tuple[str, str]]:
     """(name, meaning) of every element of the vector observation, in order."""
     rows = [("cursor_x", "cursor x (display m)"), ("cursor_y", "cursor height (display m)"),
@@ -139,8 +168,7 @@ class MouseEnv(gym.Env):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         if observation not in OBSERVATION_MODES:
             raise ValueError(f"observation must be one of {OBSERVATION_MODES}, got {observation!r}")
-        if not control_hz > 0:
-            raise ValueError(f"control_hz must be > 0, got {control_hz}")
+        checks.number("control_hz", control_hz, positive=True, unit="Hz")
         if max_episode_time is not None and not max_episode_time > 0:
             raise ValueError(f"max_episode_time must be > 0 s or None, got {max_episode_time}")
         self.render_mode = render_mode
@@ -157,7 +185,7 @@ class MouseEnv(gym.Env):
                                  "(they would be ignored)")
         else:
             defaults = SensorConfig()
-            sensor = SensorConfig(mode=sensor, camera_hz=camera_hz or DEFAULT_CAMERA_HZ,
+            sensor = SensorConfig(mode=sensor, camera_hz=DEFAULT_CAMERA_HZ if camera_hz is None else camera_hz,
                                   processing_delay=defaults.processing_delay if processing_delay is None
                                   else processing_delay,
                                   image_noise=defaults.image_noise if image_noise is None else image_noise)
@@ -269,7 +297,7 @@ class MouseEnv(gym.Env):
         self._task_rng = np.random.default_rng(rng.integers(2**63))
         sensor_rng = np.random.default_rng(rng.integers(2**63))
         shape_rng = np.random.default_rng(rng.integers(2**63))  # drawn last: the other streams are unchanged
-        delay = (options or {}).get("processing_delay", self._processing_delay)
+        delay = _reset_options(options).get("processing_delay", self._processing_delay)
         if not np.isscalar(delay):
             low, high = delay
             delay = rng.uniform(low, high)

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from digiteyes_env.mjcf import hand_mjcf, mujoco_joint_names
-from tracker import Camera, HandModel
+from tracker import Camera, HandModel, checks
 
 # EGL is the headless default; a user's own choice (osmesa, glfw) is respected.
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -45,8 +45,8 @@ class HandRenderer:
         seed: int | None = None,
         marker_radius: float | None = None,
     ) -> None:
-        if noise_sigma < 0:
-            raise ValueError(f"noise_sigma must be >= 0 grey levels, got {noise_sigma}")
+        noise_sigma = checks.number("noise_sigma", noise_sigma, minimum=0, unit="grey levels")
+        seed = checks.seed("seed", seed)
         sizes = {(c.width, c.height) for c in cameras}
         if len(sizes) != 1:
             raise ValueError(f"all cameras of a renderer must share one image size, got {sorted(sizes)}")
@@ -68,7 +68,7 @@ class HandRenderer:
 
     def reseed(self, seed: int | None) -> None:
         """Restart the sensor noise from `seed` (the same seed gives the same noisy images)."""
-        self.rng = np.random.default_rng(seed)
+        self.rng = np.random.default_rng(checks.seed("seed", seed))
         self._noise = None
 
     # ------------------------------------------------------------------ state

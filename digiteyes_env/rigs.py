@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tracker import AcquireConfig, Camera, FeatureConfig, HandModel, TrackerConfig, VerifyConfig
+from tracker import AcquireConfig, Camera, FeatureConfig, HandModel, TrackerConfig, VerifyConfig, checks
 from tracker.calibration import CalibrationConfig
 
 RIG_NAMES = ("mouse", "full-mono", "full-stereo")
@@ -178,8 +178,9 @@ def rig(name: str, *, width: int | None = None, height: int | None = None, noise
         raise ValueError(f"rig {name!r} renders {kind}; got "
                          f"{model.name if isinstance(model, HandModel) else type(model).__name__!r}")
     return Rig(name=name, model=model, cameras=make_cameras(int(width), int(height)),
-               tracker_config=tracker_config, calibration_config=calibration_config, noise_sigma=noise_sigma,
-               seed=seed)
+               tracker_config=tracker_config, calibration_config=calibration_config,
+               noise_sigma=checks.number("noise_sigma", noise_sigma, minimum=0, unit="grey levels"),
+               seed=checks.seed("seed", seed))
 
 
 def asset_path(name: str) -> str:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from digiteyes_env.rigs import Rig
-from tracker import FrameReport, HandModel, Tracker, TrackerConfig
+from tracker import FrameReport, HandModel, Tracker, TrackerConfig, checks
 
 SENSOR_MODES = ("tracker", "ideal")
 
@@ -45,10 +45,11 @@ class SensorConfig:
     def __post_init__(self) -> None:
         if self.mode not in SENSOR_MODES:
             raise ValueError(f"sensor mode must be one of {SENSOR_MODES}, got {self.mode!r}")
-        if self.camera_hz <= 0:
-            raise ValueError(f"camera_hz must be > 0, got {self.camera_hz}")
-        if self.processing_delay < 0:
-            raise ValueError(f"processing_delay must be >= 0 s, got {self.processing_delay}")
+        checks.number("camera_hz", self.camera_hz, positive=True, unit="Hz")
+        checks.number("processing_delay", self.processing_delay, minimum=0, unit="s")
+        checks.number("image_noise", self.image_noise, minimum=0, unit="grey levels")
+        checks.number("ideal_noise_translation", self.ideal_noise_translation, minimum=0, unit="m")
+        checks.number("ideal_noise_angle", self.ideal_noise_angle, minimum=0, unit="rad")
 
 
 @dataclass

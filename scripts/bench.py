@@ -56,7 +56,7 @@ from scipy.optimize import least_squares
 import digiteyes_env
 from agents.engine import write_json
 from digiteyes_env.accuracy import PRIMARY_METRIC, accuracy, ground_truth, tips_in_view
-from digiteyes_env.cli import out_dir
+from digiteyes_env.cli import out_dir, positive, rng_seed
 from digiteyes_env.envs import DEFAULT_CAMERA_HZ, DEFAULT_CONTROL_HZ
 from digiteyes_env.hand_sim import HandSimulation
 from digiteyes_env.hard_cases import GOOD_MM, errors
@@ -622,8 +622,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=out_dir, required=True, help="output folder (created)")
     parser.add_argument("--only", choices=sorted(SECTIONS), action="append", help="run only these sections")
-    parser.add_argument("--seconds", type=float, default=1.5, help="timing window per measurement")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the benchmark states")
+    parser.add_argument("--seconds", type=positive, default=1.5, help="timing window per measurement")
+    parser.add_argument("--seed", type=rng_seed, default=0, help="seed of the benchmark states")
     parser.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
     parser.add_argument("--wall", action="store_true", help="time with the wall clock instead of CPU time")
     args = parser.parse_args()

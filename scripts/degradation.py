@@ -46,7 +46,7 @@ from digiteyes_env.accuracy import (
     NOISE_SIGMAS,
     run_condition,
 )
-from digiteyes_env.cli import choice, comma_separated, out_dir, output_folder, rig_name
+from digiteyes_env.cli import choice, comma_separated, out_dir, output_folder, rig_name, rng_seed
 from digiteyes_env.hard_cases import BAD_FRAME_KINDS, RECOVERY_FIELDS, run_recovery, summarise_recovery
 from digiteyes_env.stress import CAMERA_RATES, FAST_BARS, HAND_SPEEDS, SPEED_FIELDS, largest_tracked, speed_condition
 
@@ -173,7 +173,7 @@ def main() -> None:
     parser.add_argument("--rigs", type=comma_separated(rig_name),
                         default=",".join(digiteyes_env.RIG_NAMES), help="comma-separated rigs (default: %(default)s)")
     parser.add_argument("--frames", type=int, default=200, help="tracked frames per condition (default: %(default)s)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the motion and the sensor noise")
+    parser.add_argument("--seed", type=rng_seed, default=0, help="seed of the motion and the sensor noise")
     parser.add_argument("--sigmas", type=comma_separated(float), default=",".join(f"{v:g}" for v in NOISE_SIGMAS),
                         help="noise sweep, grey levels (default: %(default)s)")
     parser.add_argument("--steps", type=comma_separated(int), default=",".join(map(str, MOTION_STEPS)),

@@ -35,7 +35,17 @@ from typing import Any
 
 from agents.engine import ENGINES
 from agents.study import MEASURES, USER_KINDS, StudySpec, format_summary, run_study
-from digiteyes_env.cli import choice, comma_separated, hand_shape, mapping_preset, out_dir, output_folder
+from digiteyes_env.cli import (
+    choice,
+    comma_separated,
+    hand_shape,
+    mapping_preset,
+    non_negative,
+    out_dir,
+    output_folder,
+    positive,
+    rng_seed,
+)
 from digiteyes_env.envs import HAND_SHAPES
 from digiteyes_env.interface import MAPPING_PRESETS
 from digiteyes_env.sensor import SENSOR_MODES
@@ -79,26 +89,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--users", type=comma_separated(str), default=["human"],
                    help=f"comma-separated users: {', '.join(USER_KINDS)} (a model.zip from scripts/train_user.py) "
                         "(default: human, the motor model of agents.human)")
-    p.add_argument("--seeds", type=comma_separated(int), default=[0, 1, 2],
+    p.add_argument("--seeds", type=comma_separated(rng_seed), default=[0, 1, 2],
                    help="comma-separated seeds (default: 0,1,2)")
     p.add_argument("--sensors", "--sensor", type=comma_separated(sensor_mode), default=["tracker"],
                    help="hand sensors: the DigitEyes tracker on rendered images and/or the ideal sensor "
                         "(default: tracker)")
-    p.add_argument("--control-hz", type=comma_separated(float), default=[60.0],
+    p.add_argument("--control-hz", type=comma_separated(positive), default=[60.0],
                    help="control and display rates, Hz (default: 60)")
-    p.add_argument("--camera-hz", type=comma_separated(float), default=None,
+    p.add_argument("--camera-hz", type=comma_separated(positive), default=None,
                    help="camera rates, Hz (default: the env's, 10: the paper's)")
-    p.add_argument("--processing-delay", type=comma_separated(float), default=[0.0],
+    p.add_argument("--processing-delay", type=comma_separated(non_negative), default=[0.0],
                    help="extra delays from capture to estimate, s (default: 0)")
     p.add_argument("--hands", type=comma_separated(hand_shape), default=None,
                    help=f"users' hands: {' and/or '.join(HAND_SHAPES)} (a new ANSUR II hand each episode, "
                         "calibrated at reset) (default: nominal)")
     p.add_argument("--axis", type=_axis, action="append", default=[],
                    help="another axis, KEY=V1,V2: any env keyword or SensorConfig field (repeatable)")
-    p.add_argument("--image-noise", type=float, default=2.0, help="camera image noise, grey levels (default: 2)")
-    p.add_argument("--ideal-noise-translation", type=float, default=0.0,
+    p.add_argument("--image-noise", type=non_negative, default=2.0, help="camera image noise, grey levels (default: 2)")
+    p.add_argument("--ideal-noise-translation", type=non_negative, default=0.0,
                    help="ideal sensor: noise std on the palm position, m (default: 0)")
-    p.add_argument("--ideal-noise-angle", type=float, default=0.0,
+    p.add_argument("--ideal-noise-angle", type=non_negative, default=0.0,
                    help="ideal sensor: noise std on the joint angles, rad (default: 0)")
     p.add_argument("--measures", type=comma_separated(measure), default=list(MEASURES),
                    help="what to measure: pointing (per user) and/or interface (default: both)")

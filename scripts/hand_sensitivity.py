@@ -19,7 +19,7 @@ import argparse
 import time
 
 from agents.engine import run_rows
-from digiteyes_env.cli import choice, comma_separated, out_dir, output_folder, rig_name
+from digiteyes_env.cli import choice, comma_separated, out_dir, output_folder, rig_name, rng_seed
 from digiteyes_env.hand_shapes import (
     BAR_HANDS,
     CPU_BAR_S,
@@ -46,7 +46,7 @@ def main() -> None:
                         help="comma-separated labels of the hands to run (default: all of the set)")
     parser.add_argument("--frames", type=int, default=None,
                         help="frames of the test motion (default: 500 for the mouse, 180 for the full hand)")
-    parser.add_argument("--seed", type=int, default=None,
+    parser.add_argument("--seed", type=rng_seed, default=None,
                         help="seed of the test motion (default: each rig's test motion, accuracy.TEST_MOTIONS)")
     args = parser.parse_args()
     hands = HAND_SETS[args.hands]

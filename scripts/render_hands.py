@@ -7,26 +7,34 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
 import cv2
 import numpy as np
 
 import digiteyes_env
+from digiteyes_env.cli import non_negative, out_dir, output_folder, rng_seed
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, required=True, help="output folder (created)")
+    parser.add_argument("--out", type=out_dir, required=True, help="output folder (created)")
     parser.add_argument("--width", type=int, default=None, help="image width (pixels; default: each rig's native size)")
     parser.add_argument("--height", type=int, default=None, help="image height (pixels; with --width)")
-    parser.add_argument("--noise", type=float, default=2.0, help="sensor noise sigma (grey levels)")
+    parser.add_argument("--noise", type=non_negative, default=2.0, help="sensor noise sigma (grey levels)")
     parser.add_argument("--random", type=int, default=2, help="random states per rig besides the start state")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the random states and the noise")
+    parser.add_argument("--seed", type=rng_seed, default=0, help="seed of the random states and the noise")
     args = parser.parse_args()
     if (args.width is None) != (args.height is None):
         parser.error("give both --width and --height, or neither")
-    args.out.mkdir(parents=True, exist_ok=True)
+    if args.width is not None and min(args.width, args.height) < 16:
+        parser.error(f"--width and --height must be at least 16 pixels, got {args.width}x{args.height}")
+    if args.random < 0:
+        parser.error(f"--random must be >= 0, got {args.random}")
+    with output_folder(args.out):
+        _render(args)
+
+
+def _render(args: argparse.Namespace) -> None:
     rng = np.random.default_rng(args.seed)
     written = []
     for name in digiteyes_env.RIG_NAMES:

@@ -39,7 +39,7 @@ from tqdm import tqdm
 import digiteyes_env  # noqa: F401  (registers the envs)
 from agents.paper import FIGURE6_FRAMES, PAPER_FRAMES, PHASES, THUMB_EVENT, PaperUser, paper_motion
 from agents.rollout import rollout
-from digiteyes_env.cli import mapping_preset, out_dir, output_folder
+from digiteyes_env.cli import mapping_preset, non_negative, out_dir, output_folder, rng_seed
 from tasks.metrics import decoupling_matrix, noise_amplification, segment_deltas
 from tasks.records import json_ready
 
@@ -59,10 +59,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--out", type=out_dir, required=True, help="output folder (created)")
     parser.add_argument("--frames", type=int, default=PAPER_FRAMES,
                         help=f"frames to run from the start of the motion (default {PAPER_FRAMES}, the paper's)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the env (image noise)")
+    parser.add_argument("--seed", type=rng_seed, default=0, help="seed of the env (image noise)")
     parser.add_argument("--sensor", choices=("tracker", "ideal"), default="tracker",
                         help="tracker: render and track (the paper); ideal: the true state")
-    parser.add_argument("--image-noise", type=float, default=2.0, help="camera sensor noise (grey levels)")
+    parser.add_argument("--image-noise", type=non_negative, default=2.0, help="camera sensor noise (grey levels)")
     parser.add_argument("--mapping", type=mapping_preset, default="plain",
                         help="interface mapping preset (default: the paper's plain scaling)")
     parser.add_argument("--no-figures", action="store_true", help="skip the figures (frames.csv and summary.json only)")

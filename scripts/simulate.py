@@ -43,7 +43,7 @@ from tqdm import tqdm
 import digiteyes_env  # noqa: F401  (registers the envs)
 from agents.rollout import rollout
 from agents.study import check_user, make_pointing_env, make_user
-from digiteyes_env.cli import hand_shape, mapping_preset, out_dir, output_folder
+from digiteyes_env.cli import hand_shape, mapping_preset, non_negative, out_dir, output_folder, positive, rng_seed
 from digiteyes_env.envs import DEFAULT_CAMERA_HZ, DEFAULT_CONTROL_HZ
 from digiteyes_env.interface import MAPPING_PRESETS
 from tasks import PointingConfig, fitts_analysis
@@ -79,18 +79,18 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help="target radii, display m, comma-separated; W = 2 r (default %(default)s)")
     parser.add_argument("--trials-per-episode", type=int, default=None,
                         help="trials per env episode (default: one block of every condition)")
-    parser.add_argument("--max-trial-time", type=float, default=defaults.max_trial_time,
+    parser.add_argument("--max-trial-time", type=positive, default=defaults.max_trial_time,
                         help="a trial without a selection times out after this (s)")
     parser.add_argument("--mapping", type=mapping_preset, default="plain",
                         help=f"interface mapping preset: {', '.join(MAPPING_PRESETS)} (default plain)")
-    parser.add_argument("--processing-delay", type=float, default=0.0, help="extra sensor latency (s)")
-    parser.add_argument("--control-hz", type=float, default=DEFAULT_CONTROL_HZ, help="control and display rate (Hz)")
-    parser.add_argument("--camera-hz", type=float, default=DEFAULT_CAMERA_HZ, help="camera rate (Hz)")
-    parser.add_argument("--image-noise", type=float, default=2.0, help="camera sensor noise (grey levels)")
+    parser.add_argument("--processing-delay", type=non_negative, default=0.0, help="extra sensor latency (s)")
+    parser.add_argument("--control-hz", type=positive, default=DEFAULT_CONTROL_HZ, help="control and display rate (Hz)")
+    parser.add_argument("--camera-hz", type=positive, default=DEFAULT_CAMERA_HZ, help="camera rate (Hz)")
+    parser.add_argument("--image-noise", type=non_negative, default=2.0, help="camera sensor noise (grey levels)")
     parser.add_argument("--hands", type=hand_shape, default="nominal",
                         help="the user's hand: nominal (the preset the tracker assumes) or population (a new ANSUR II "
                         "hand every episode, calibrated at reset) (default nominal)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the env episodes and the user")
+    parser.add_argument("--seed", type=rng_seed, default=0, help="seed of the env episodes and the user")
     args = parser.parse_args(argv)
     if args.trials < 1:
         parser.error("--trials must be >= 1")

@@ -26,7 +26,7 @@ import time
 import digiteyes_env
 from agents.engine import run_rows
 from digiteyes_env.accuracy import ACCURACY_FIELDS, MOTIONS, NOISE_SIGMA, measure_motion, summarise_accuracy
-from digiteyes_env.cli import comma_separated, out_dir, output_folder, rig_name
+from digiteyes_env.cli import comma_separated, out_dir, output_folder, rig_name, rng_seed
 
 
 def main() -> None:
@@ -38,7 +38,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=None,
                         help="frames per motion (default: 500 for the mouse, 180 for the full hand, as the tests: "
                         "digiteyes_env.accuracy.FRAMES)")
-    parser.add_argument("--seed", type=int, default=1, help="seed of the first motion (default: %(default)s)")
+    parser.add_argument("--seed", type=rng_seed, default=1, help="seed of the first motion (default: %(default)s)")
     parser.add_argument("--amplitude", type=float, default=None,
                         help="joint motion amplitude, a fraction of each joint's range (default: 0.25 for the mouse, "
                         "0.08 for the full hand, as the tests)")

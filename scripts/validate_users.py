@@ -17,6 +17,7 @@ import argparse
 from pathlib import Path
 
 from agents.validity import ValidityConfig, run_study
+from digiteyes_env.cli import positive, rng_seed
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -34,11 +35,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, required=True, help="output folder (created)")
     parser.add_argument("--lags", type=_floats, default=(0.0, 0.075, 0.225), help="processing delays (s)")
     parser.add_argument("--camera-hz", type=_floats, default=(10.0, 30.0, 60.0), help="camera rates (Hz)")
-    parser.add_argument("--control-hz", type=float, default=60.0, help="control and display rate (Hz)")
+    parser.add_argument("--control-hz", type=positive, default=60.0, help="control and display rate (Hz)")
     parser.add_argument("--sensor", choices=("ideal", "tracker"), default="ideal")
     parser.add_argument("--episodes", type=int, default=30, help="episodes of 18 trials per condition")
     parser.add_argument("--learned", type=Path, default=None, help="also a learned user (model.zip)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=rng_seed, default=0)
     args = parser.parse_args(argv)
     if args.learned is not None and not args.learned.exists():
         parser.error(f"--learned {args.learned}: no such file")

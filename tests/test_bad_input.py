@@ -10,7 +10,7 @@ import digiteyes_env
 from digiteyes_env.mjcf import mujoco_camera_attributes
 from digiteyes_env.render import HandRenderer
 from digiteyes_env.rigs import native_size
-from tracker import Camera, HandModel
+from tracker import Camera, HandModel, HandShape, Tracker, calibrate, calibration_motion
 
 
 # ---------------------------------------------------------------------- states
@@ -216,3 +216,157 @@ def test_missing_gl_backend_says_what_to_install(backend: str) -> None:
     assert result.returncode != 0
     assert "RuntimeError: MuJoCo could not create an OpenGL context" in result.stderr
     assert "apt-get install libegl1" in result.stderr
+
+
+# ---------------------------------------------------------------------- public API arguments
+def test_hand_model_presets_take_only_a_hand_shape() -> None:
+    for bad in ("x", 1, {}, {"hand_length": 0.2}):  # {} was taken as "no shape" (falsy), "x" crashed
+        for preset in (HandModel.mouse, HandModel.full):
+            with pytest.raises(ValueError, match="HandShape"):
+                preset(shape=bad)
+    assert HandModel.mouse(shape=None).shape == HandShape()
+
+
+def test_sample_state_rejects_a_non_generator_and_a_bad_margin() -> None:
+    m = HandModel.mouse()
+    for bad in (None, 5, np.random.RandomState(0)):
+        with pytest.raises(ValueError, match=r"numpy\.random\.Generator"):
+            m.sample_state(bad)
+    for margin in (-0.1, 0.5, 0.6, np.nan, "0.1"):  # 0.6 said "high - low < 0", NaN raised OverflowError
+        with pytest.raises(ValueError, match="margin"):
+            m.sample_state(np.random.default_rng(0), margin=margin)
+
+
+def test_hand_shape_sampling_arguments() -> None:
+    for bad in (None, 3):
+        with pytest.raises(ValueError, match=r"numpy\.random\.Generator"):
+            HandShape.sample(bad)
+    with pytest.raises(ValueError, match="ansur2"):
+        HandShape.sample(np.random.default_rng(0), population=["ansur2"])
+    for bad in ("50", None, np.nan):
+        with pytest.raises(ValueError, match="percentile"):
+            HandShape.percentile(bad, "male")
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"alpha_u": 0.0}, "nonzero"), ({"alpha_v": np.nan}, "alpha_v"), ({"u0": np.inf}, "u0"), ({"v0": "1"}, "v0"),
+    ({"width": 320.5}, "image size"), ({"height": "240"}, "image size"), ({"width": True}, "image size"),
+    ({"cam_from_world": np.full((4, 4), np.nan)}, "rigid"), ({"cam_from_world": 2 * np.eye(4)}, "rigid"),
+    ({"cam_from_world": np.diag([1.0, 1.0, -1.0, 1.0])}, "rigid"), ({"cam_from_world": np.ones((4, 4))}, "rigid"),
+])
+def test_camera_rejects_what_no_camera_is(change: dict, match: str) -> None:
+    good = dict(name="c", width=320, height=240, alpha_u=300.0, alpha_v=300.0, u0=159.5, v0=119.5,
+                cam_from_world=np.eye(4))
+    with pytest.raises(ValueError, match=match):
+        Camera(**{**good, **change})
+    cam = Camera(**{**good, "width": np.int64(320), "alpha_u": -300.0})  # a mirrored image is a camera
+    assert type(cam.width) is int
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(eye=(0.0, 0.0, 0.0)), "differ"), (dict(eye=(np.nan, 0.3, 0.0)), "finite"),
+    (dict(eye=(0.3, 0.3)), r"finite points \(3,\)"),
+    (dict(fovy=0.0), "fovy"), (dict(fovy=np.pi), "fovy"), (dict(fovy=-1.0), "fovy"), (dict(fovy=np.nan), "fovy"),
+    (dict(projection="orthographic", view_height=0.0), "view_height"), (dict(width=320.5), "image size"),
+])
+def test_look_at_rejects_degenerate_views(kwargs: dict, match: str) -> None:
+    args = dict(eye=(0.3, 0.3, 0.0), target=(0.0, 0.0, 0.0)) | kwargs
+    with pytest.raises(ValueError, match=match):
+        Camera.look_at("c", args.pop("eye"), args.pop("target"), **args)
+
+
+def test_project_rejects_non_numeric_points_and_marks_points_behind() -> None:
+    cam = Camera.look_at("c", (0.3, 0.3, 0.0), (0.0, 0.0, 0.0))
+    for bad in ("abc", [[0.0, 0.0, 0.0], [1.0, 2.0]], None):
+        with pytest.raises(ValueError, match=r"\(n, 3\)"):
+            cam.project(bad)
+    uv = cam.project(np.array([[0.6, 0.6, 0.0], [np.nan, 0.0, 0.0], [0.0, 0.0, 0.0]]))
+    assert np.isnan(uv[:2]).all() and np.isfinite(uv[2]).all()  # behind the camera, NaN in: NaN rows
+
+
+def test_tracker_rejects_what_is_not_a_model_cameras_or_config(rigs) -> None:
+    r = rigs["mouse"]
+    q0 = r.model.start_state()
+    for bad in (None, "mouse", r.model.shape):
+        with pytest.raises(ValueError, match="HandModel"):
+            Tracker(bad, r.cameras, q0)
+    for bad in (None, "abc", [None], [r.cameras[0], "side"], iter(r.cameras)):
+        with pytest.raises(ValueError, match="Camera"):
+            Tracker(r.model, bad, q0)
+    for bad in ("x", {"iterations": 2}):
+        with pytest.raises(ValueError, match="TrackerConfig"):
+            Tracker(r.model, r.cameras, q0, bad)
+    # One camera may be given bare, as one image may.
+    image = r.render(q0)
+    np.testing.assert_array_equal(Tracker(r.model, r.cameras[0], q0).update(image),
+                                  Tracker(r.model, r.cameras, q0).update(image))
+
+
+def test_calibration_rejects_what_is_not_a_model_or_frames(rigs) -> None:
+    r = rigs["mouse"]
+    q0 = r.model.start_state()
+    with pytest.raises(ValueError, match="frames"):
+        calibrate(r.model, r.cameras, None, q0)
+    with pytest.raises(ValueError, match="HandModel"):
+        calibrate(None, r.cameras, [r.render(q0)] * 10, q0)
+    with pytest.raises(ValueError, match="HandModel"):
+        calibration_motion(None, 20)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(noise_sigma=np.nan), "noise_sigma"), (dict(noise_sigma=np.inf), "noise_sigma"),
+    (dict(noise_sigma="2"), "noise_sigma"), (dict(seed=1.5), "seed"), (dict(seed="a"), "seed"), (dict(seed=-1), "seed"),
+])
+def test_rig_rejects_bad_noise_and_seed_when_made(kwargs: dict, match: str) -> None:
+    """A NaN noise rendered black frames (with a RuntimeWarning), a float seed raised a TypeError
+    from numpy at the first render."""
+    with pytest.raises(ValueError, match=match):
+        digiteyes_env.rig("mouse", **kwargs)
+    cams = digiteyes_env.rig("mouse").cameras
+    with pytest.raises(ValueError, match=match):
+        HandRenderer(HandModel.mouse(), cams, **kwargs)
+
+
+# ---------------------------------------------------------------------- the envs' arguments
+@pytest.mark.parametrize("env_id", ["DigitEyes/Pointing-v0", "DigitEyes/SphereManipulation-v0"])
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(camera_hz=0), "camera_hz"),  # was silently the default 10 Hz
+    (dict(camera_hz=np.nan), "camera_hz"), (dict(camera_hz=np.inf), "camera_hz"),  # inf hung the first step
+    (dict(camera_hz="10"), "camera_hz"), (dict(control_hz=np.inf), "control_hz"), (dict(control_hz="60"), "control_hz"),
+    (dict(processing_delay=np.nan), "processing_delay"), (dict(processing_delay=np.inf), "processing_delay"),
+    (dict(processing_delay="0.1"), "processing_delay"), (dict(image_noise=-1.0), "image_noise"),
+    (dict(image_noise=np.nan), "image_noise"),
+])
+def test_env_rejects_bad_clocks_and_noise(env_id: str, kwargs: dict, match: str) -> None:
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match=rf"{match} must be a finite number"):
+        gym.make(env_id, sensor="ideal", disable_env_checker=True, **kwargs)
+
+
+def test_sensor_config_rejects_non_finite_values() -> None:
+    from digiteyes_env.sensor import SensorConfig
+
+    for name in ("camera_hz", "processing_delay", "image_noise", "ideal_noise_translation", "ideal_noise_angle"):
+        for bad in (np.nan, np.inf, -1.0, "1", None):
+            with pytest.raises(ValueError, match=name):
+                SensorConfig(**{name: bad})
+
+
+@pytest.mark.parametrize("options, match", [
+    ({"procesing_delay": 0.1}, "unknown reset option"),  # a typo was silently ignored
+    ("processing_delay", "dict"), ([("processing_delay", 0.1)], "dict"),
+    ({"processing_delay": None}, "pair"), ({"processing_delay": (0.1,)}, "pair"),
+    ({"processing_delay": (0.1, 0.2, 0.3)}, "pair"), ({"processing_delay": np.nan}, "finite"),
+    ({"processing_delay": (0.0, np.nan)}, "finite"), ({"processing_delay": (0.2, 0.1)}, "low <= high"),
+    ({"processing_delay": "x"}, "finite"),
+])
+def test_env_reset_rejects_bad_options(options, match: str) -> None:
+    import gymnasium as gym
+
+    env = gym.make("DigitEyes/Pointing-v0", sensor="ideal", disable_env_checker=True)
+    with pytest.raises(ValueError, match=match):
+        env.reset(seed=0, options=options)
+    _, info = env.reset(seed=0, options={"processing_delay": np.array([0.1, 0.1])})
+    assert info["processing_delay"] == 0.1
+    env.close()

@@ -149,6 +149,27 @@ def test_train_user_rejects_bad_arguments_before_making_anything(tmp_path: Path)
     assert not (tmp_path / "new").exists()
 
 
+@pytest.mark.parametrize("script, args, option", [
+    ("reproduce_paper.py", ["--image-noise", "-1"], "--image-noise"),  # a traceback, after writing frames.csv
+    ("reproduce_paper.py", ["--image-noise", "nan"], "--image-noise"),  # ran, on black frames
+    ("reproduce_paper.py", ["--seed", "-1"], "--seed"),
+    ("simulate.py", ["--camera-hz", "inf"], "--camera-hz"),  # hung
+    ("simulate.py", ["--control-hz", "inf"], "--control-hz"),  # ZeroDivisionError
+    ("simulate.py", ["--processing-delay", "nan"], "--processing-delay"),
+    ("render_hands.py", ["--width", "5", "--height", "5"], "--width"),
+    ("render_hands.py", ["--noise", "-1"], "--noise"),
+    ("tracker_accuracy.py", ["--seed", "-3"], "--seed"),
+    ("evaluate_mappings.py", ["--camera-hz", "10,0"], "--camera-hz"),
+    ("validate_users.py", ["--control-hz", "inf"], "--control-hz"),
+])
+def test_bad_numbers_are_argparse_errors_before_any_output(tmp_path: Path, script: str, args: list[str],
+                                                            option: str) -> None:
+    out = tmp_path / "run"
+    line = _one_line_error(_run([str(ROOT / "scripts" / script), "--out", str(out), *args], timeout=120))
+    assert option in line
+    assert not out.exists()
+
+
 def test_train_user_help_keeps_the_example_lines() -> None:
     done = _run([str(TRAIN), "--help"], timeout=120)
     assert done.returncode == 0, done.stderr

@@ -33,7 +33,7 @@ of every other frame's state, which is then estimated from the images.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -168,6 +168,7 @@ def calibration_motion(model: HandModel, n_frames: int = CALIBRATION_FRAMES, q0:
     flex their joints (the proximal joint's bump spans the window, the next joints' bumps come later and
     shorter, so the joint angles vary independently) and abducts outwards. A free palm rolls
     by PALM_ROLL first and back last; a palm on the table keeps still."""
+    _check_model(model)
     if not isinstance(n_frames, int | np.integer) or n_frames < 10:
         raise ValueError(f"n_frames must be an integer >= 10, got {n_frames!r}")
     q0 = model.start_state() if q0 is None else model.clip(q0)
@@ -215,6 +216,12 @@ def calibration_motion(model: HandModel, n_frames: int = CALIBRATION_FRAMES, q0:
     return np.array([model.clip(q) for q in states])
 
 
+def _check_model(model: HandModel) -> None:
+    if not isinstance(model, HandModel):
+        raise ValueError(f"model must be a tracker.HandModel (HandModel.mouse() or .full()), "
+                         f"got {type(model).__name__}")
+
+
 def _quaternion_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a ⊗ b of (w, x, y, z) quaternions: rotation b in the frame of a."""
     w1, x1, y1, z1 = a
@@ -237,9 +244,13 @@ def calibrate(model: HandModel, cameras: Sequence[Camera], frames: Sequence[Sequ
     `CalibrationReport` as ``.calibration``. Malformed input raises ValueError."""
     config = config or CalibrationConfig()
     cpu0 = time.process_time()
+    _check_model(model)
     if model.shape is None:
         raise ValueError(f"hand model {model.name!r} was not built from a preset; calibration needs "
                          "HandModel.mouse() or HandModel.full()")
+    if not isinstance(frames, Iterable):
+        raise ValueError(f"frames must be a sequence of frames, each a list of images (one per camera), "
+                         f"got {type(frames).__name__}")
     frames = list(frames)
     if len(frames) < 10:
         raise ValueError(f"calibration needs the images of at least 10 frames, got {len(frames)}")

@@ -8,9 +8,12 @@ point has Z > 0. Pixel (u, v): u to the right, v down, integer values at pixel c
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from tracker import checks
 
 PROJECTIONS = ("perspective", "orthographic")
 
@@ -41,11 +44,25 @@ class Camera:
     def __post_init__(self) -> None:
         if self.projection not in PROJECTIONS:
             raise ValueError(f"projection must be one of {PROJECTIONS}, got {self.projection!r}")
-        if self.width <= 0 or self.height <= 0:
-            raise ValueError(f"image size must be positive, got {self.width}x{self.height}")
+        size = (self.width, self.height)
+        if not all(isinstance(n, numbers.Integral) and not isinstance(n, bool) and n > 0 for n in size):
+            raise ValueError(f"image size must be positive integers, got {self.width!r}x{self.height!r}")
+        object.__setattr__(self, "width", int(self.width))
+        object.__setattr__(self, "height", int(self.height))
+        for name in ("alpha_u", "alpha_v", "u0", "v0"):
+            checks.number(name, getattr(self, name))
+        if self.alpha_u == 0 or self.alpha_v == 0:  # negative is a mirrored image, zero no image
+            raise ValueError(f"alpha_u and alpha_v must be nonzero, got {self.alpha_u!r}, {self.alpha_v!r}")
         pose = np.asarray(self.cam_from_world, dtype=float)
         if pose.shape != (4, 4):
             raise ValueError(f"cam_from_world must be a (4, 4) transform, got shape {pose.shape}")
+        rotation = pose[:3, :3]
+        # A projection of a scaled, sheared or mirrored frame is no camera's: say so here, not
+        # in a tracker that cannot fit such an image.
+        if not (np.isfinite(pose).all() and np.allclose(pose[3], (0.0, 0.0, 0.0, 1.0))
+                and np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6) and np.linalg.det(rotation) > 0):
+            raise ValueError("cam_from_world must be a finite rigid transform (a rotation and a translation, "
+                             "last row 0 0 0 1)")
         object.__setattr__(self, "cam_from_world", pose)
 
     # ------------------------------------------------------------------ construction
@@ -69,7 +86,11 @@ class Camera:
         view_height : height of the viewed region (m), orthographic cameras.
         """
         eye, target, up = (np.asarray(v, dtype=float) for v in (eye, target, up))
+        if any(v.shape != (3,) or not np.isfinite(v).all() for v in (eye, target, up)):
+            raise ValueError(f"eye, target and up must be finite points (3,), got {eye}, {target}, {up}")
         forward = target - eye
+        if np.linalg.norm(forward) < 1e-9:
+            raise ValueError(f"camera eye and target must differ, both are {eye}")
         forward /= np.linalg.norm(forward)
         right = np.cross(forward, up)
         if np.linalg.norm(right) < 1e-9:
@@ -80,9 +101,11 @@ class Camera:
         world_from_cam[:3, :3] = np.column_stack([right, down, forward])
         world_from_cam[:3, 3] = eye
         if projection == "perspective":
+            if not 0 < checks.number("fovy", fovy) < np.pi:
+                raise ValueError(f"fovy must be within (0, pi) rad, got {fovy!r}")
             alpha = (height / 2) / np.tan(fovy / 2)
         else:
-            alpha = height / view_height
+            alpha = height / checks.number("view_height", view_height, positive=True, unit="m")
         return cls(
             name=name,
             width=width,
@@ -166,7 +189,10 @@ class Camera:
 
 
 def _as_points(points: np.ndarray) -> np.ndarray:
-    arr = np.asarray(points, dtype=float)
+    try:
+        arr = np.asarray(points, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"points must be numbers of shape (n, 3), got {type(points).__name__}") from err
     if arr.ndim == 1 and arr.shape[0] == 3:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != 3:

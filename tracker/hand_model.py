@@ -32,6 +32,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from tracker import checks
 from tracker.rotations import (
     matrix_from_quaternion,
     matrix_from_quaternion_derivatives,
@@ -220,13 +221,13 @@ class HandModel:
     def full(cls, shape: HandShape | None = None) -> HandModel:
         """The paper's 27-DOF hand: 28 states (palm quaternion, translation, 4 × 4 + 5), of
         `shape` (default `HandShape()`, the preset hand exactly)."""
-        return _full_hand(shape or HandShape())
+        return _full_hand(_shape(shape))
 
     @classmethod
     def mouse(cls, shape: HandShape | None = None) -> HandModel:
         """The paper's 8-state 3D-mouse hand: palm on the table, index 3, little 1, thumb 1,
         of `shape` (default `HandShape()`, the preset hand exactly)."""
-        return _mouse_hand(shape or HandShape())
+        return _mouse_hand(_shape(shape))
 
     def with_shape(self, shape: HandShape) -> HandModel:
         """The same preset (mouse or full) with another shape; ValueError for a hand not
@@ -270,7 +271,11 @@ class HandModel:
         return out
 
     def sample_state(self, rng: np.random.Generator, margin: float = 0.05) -> np.ndarray:
-        """A random state inside the limits, `margin` (fraction of range) away from them."""
+        """A random state inside the limits, `margin` (fraction of range, at least 0
+        and below 0.5) away from them."""
+        checks.generator("rng", rng)
+        if not 0 <= checks.number("margin", margin) < 0.5:
+            raise ValueError(f"margin must be a fraction of each state's range, >= 0 and < 0.5, got {margin!r}")
         span = self.upper - self.lower
         q = rng.uniform(self.lower + margin * span, self.upper - margin * span)
         if self.palm == "free":
@@ -427,6 +432,15 @@ class HandModel:
         out[:, :, 0] = out[:, :, g:].sum(axis=2) + anchor[:, 0:1] * rotation[:, 0]
         out[:, :, 1] = anchor[:, 1:2] * rotation[:, 1] + anchor[:, 2:3] * rotation[:, 2]
         return out
+
+
+def _shape(shape: HandShape | None) -> HandShape:
+    """The preset's `shape` argument: a HandShape, or None for today's hand."""
+    if shape is None:
+        return HandShape()
+    if not isinstance(shape, HandShape):
+        raise ValueError(f"shape must be a tracker.HandShape (or None for the preset hand), got {type(shape).__name__}")
+    return shape
 
 
 def _all_finite(arr: np.ndarray) -> bool:

@@ -36,6 +36,8 @@ from types import MappingProxyType
 
 import numpy as np
 
+from tracker import checks
+
 NOMINAL_HAND_LENGTH = 0.183
 """Hand length of the preset hands (m). The full preset's middle finger reaches 94.0 mm from
 its MCP joint to the tip centre plus a 7.4 mm tip radius; Buchholz et al. (1992) put the
@@ -145,7 +147,7 @@ def find_population(name: str | Population) -> Population:
     """A population by name (or itself); ValueError listing the names when unknown."""
     if isinstance(name, Population):
         return name
-    if name not in POPULATIONS:
+    if not isinstance(name, str) or name not in POPULATIONS:
         raise ValueError(f"unknown population {name!r}; choose one of {tuple(POPULATIONS)}")
     return POPULATIONS[name]
 
@@ -220,6 +222,7 @@ class HandShape:
         """A hand drawn from `population`: the sex at random in equal numbers (or `sex`,
         "female" or "male"), then (length, breadth) from that sex's bivariate normal. Link
         proportions are the proportional model's (no per-link variation)."""
+        checks.generator("rng", rng)
         pop = find_population(population)
         stats = pop.sex(sex if sex is not None else ("female" if rng.random() < 0.5 else "male"))
         mean = np.array([stats.length_mean, stats.breadth_mean])
@@ -233,7 +236,7 @@ class HandShape:
     def percentile(cls, p: float, sex: str, population: str | Population = "ansur2") -> HandShape:
         """The hand whose length and breadth both lie at percentile `p` (0-100, exclusive)
         of `sex` in `population` (normal quantiles)."""
-        if not 0 < p < 100:
+        if not 0 < checks.number("percentile", p) < 100:
             raise ValueError(f"percentile must be within 0-100 (exclusive), got {p!r}")
         stats = find_population(population).sex(sex)
         z = NormalDist().inv_cdf(p / 100)

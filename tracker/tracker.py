@@ -210,8 +210,16 @@ class Tracker:
 
     def __init__(self, model: HandModel, cameras: Sequence[Camera], q0: np.ndarray | None = None,
                  config: TrackerConfig | None = None) -> None:
+        if not isinstance(model, HandModel):
+            raise ValueError(f"model must be a tracker.HandModel, got {type(model).__name__}")
+        if isinstance(cameras, Camera):
+            cameras = [cameras]
+        if not isinstance(cameras, list | tuple) or not all(isinstance(c, Camera) for c in cameras):
+            raise ValueError(f"cameras must be a list of tracker.Camera, got {cameras!r:.80}")
         if len(cameras) == 0:
             raise ValueError("Tracker needs at least one camera")
+        if config is not None and not isinstance(config, TrackerConfig):
+            raise ValueError(f"config must be a TrackerConfig or None, got {type(config).__name__}")
         self.model = model
         self.cameras = list(cameras)
         self.config = config or TrackerConfig()
