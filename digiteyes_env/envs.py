@@ -169,6 +169,8 @@ class MouseEnv(gym.Env):
         if observation not in OBSERVATION_MODES:
             raise ValueError(f"observation must be one of {OBSERVATION_MODES}, got {observation!r}")
         checks.number("control_hz", control_hz, positive=True, unit="Hz")
+        if not (isinstance(image_size, tuple | list) and len(image_size) == 2):
+            raise ValueError(f"image_size must be a (width, height) pair of pixels, got {image_size!r}")
         if max_episode_time is not None and not max_episode_time > 0:
             raise ValueError(f"max_episode_time must be > 0 s or None, got {max_episode_time}")
         self.render_mode = render_mode

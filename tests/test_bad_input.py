@@ -26,6 +26,8 @@ def test_non_numeric_state_raises(model: HandModel) -> None:
     for bad in (["a"] * model.n_states, "abc", {"palm_x": 0.0}):
         with pytest.raises(ValueError, match=rf"\({model.n_states},\)"):
             model.forward(bad)
+    with pytest.raises(ValueError, match="real numbers"):  # numpy casts it with a warning, dropping 1j
+        model.check_state(np.zeros(model.n_states, complex) + 1j)
     # None converts to NaN: reported as non-finite, naming the states.
     with pytest.raises(ValueError, match=rf"non-finite.*{model.state_names[0]}"):
         model.forward([None] * model.n_states)
@@ -335,12 +337,13 @@ def test_rig_rejects_bad_noise_and_seed_when_made(kwargs: dict, match: str) -> N
     (dict(camera_hz="10"), "camera_hz"), (dict(control_hz=np.inf), "control_hz"), (dict(control_hz="60"), "control_hz"),
     (dict(processing_delay=np.nan), "processing_delay"), (dict(processing_delay=np.inf), "processing_delay"),
     (dict(processing_delay="0.1"), "processing_delay"), (dict(image_noise=-1.0), "image_noise"),
-    (dict(image_noise=np.nan), "image_noise"),
+    (dict(image_noise=np.nan), "image_noise"), (dict(image_size=(320,)), "image_size"),
+    (dict(image_size="320x240"), "image_size"),
 ])
 def test_env_rejects_bad_clocks_and_noise(env_id: str, kwargs: dict, match: str) -> None:
     import gymnasium as gym
 
-    with pytest.raises(ValueError, match=rf"{match} must be a finite number"):
+    with pytest.raises(ValueError, match=rf"{match} must be a"):
         gym.make(env_id, sensor="ideal", disable_env_checker=True, **kwargs)
 
 

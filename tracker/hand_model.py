@@ -244,6 +244,8 @@ class HandModel:
 
     def check_state(self, q: np.ndarray) -> np.ndarray:
         """`q` as a float64 array, or ValueError when it is not a finite (n_states,) vector."""
+        if getattr(q, "dtype", None) is not None and q.dtype.kind == "c":  # numpy would drop the imaginary part
+            raise ValueError(f"hand state must be real numbers, shape ({self.n_states},), got dtype {q.dtype}")
         try:
             arr = np.asarray(q, dtype=np.float64)
         except (TypeError, ValueError) as err:
