@@ -304,6 +304,22 @@ def test_tracker_rejects_what_is_not_a_model_cameras_or_config(rigs) -> None:
                                   Tracker(r.model, r.cameras, q0).update(image))
 
 
+@pytest.mark.parametrize("field, bad", [
+    ("iterations", 0), ("iterations", 1.5), ("detection_passes", 0), ("polish_passes", -1),
+    ("stabiliser_angle", 0.0), ("stabiliser_translation", np.nan), ("stabiliser_quaternion", -1.0),
+    ("velocity_prediction", np.nan),  # raised "hand state has non-finite values" from the first update
+    ("tip_weight", -1.0), ("refine_motion", np.nan), ("hold_check_motion", -np.inf), ("robust_residual", "3"),
+    ("wide_search_found", 1.5), ("polish_below", -0.1), ("link_points", ()), ("link_points", (0.2, 1.2)),
+    ("link_points", [0.2, 0.8]), ("features", None), ("verify", "strict"), ("acquire", True), ("occlusion", {}),
+])
+def test_tracker_config_rejects_bad_settings(field: str, bad: object) -> None:
+    from tracker import TrackerConfig
+
+    with pytest.raises(ValueError, match=field):
+        TrackerConfig(**{field: bad})
+    TrackerConfig().without_extensions()  # infinity means "never" where it is documented so
+
+
 def test_calibration_rejects_what_is_not_a_model_or_frames(rigs) -> None:
     r = rigs["mouse"]
     q0 = r.model.start_state()

@@ -10,12 +10,14 @@ import numpy as np
 
 
 def number(what: str, value: object, *, minimum: float | None = None, positive: bool = False,
-           unit: str = "") -> float:
+           unit: str = "", infinite_ok: bool = False) -> float:
     """`value` as a float when it is a finite real number (not a bool; > 0 when `positive`,
-    >= `minimum` when given), else ValueError: "camera_hz must be a finite number > 0 Hz, got nan"."""
+    >= `minimum` when given; +inf too when `infinite_ok`, for settings where it means "never"),
+    else ValueError: "camera_hz must be a finite number > 0 Hz, got nan"."""
     bound = " > 0" if positive else f" >= {minimum:g}" if minimum is not None else ""
-    expected = f"a finite number{bound}{' ' + unit if unit else ''}"
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+    expected = f"a {'' if infinite_ok else 'finite '}number{bound}{' ' + unit if unit else ''}"
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or math.isnan(value) or (
+            math.isinf(value) and not (infinite_ok and value > 0)):
         raise ValueError(f"{what} must be {expected}, got {value!r}")
     if (positive and not value > 0) or (minimum is not None and not value >= minimum):
         raise ValueError(f"{what} must be {expected}, got {value!r}")

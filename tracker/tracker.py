@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
+from tracker import checks
 from tracker.acquire import AcquireConfig, Acquirer
 from tracker.camera import Camera
 from tracker.features import FeatureConfig, detect_features
@@ -119,6 +120,25 @@ class TrackerConfig:
     nearer link are masked, mostly hidden links measure nothing."""
 
     def __post_init__(self) -> None:
+        for name in ("iterations", "detection_passes", "polish_passes"):
+            checks.integer(name, getattr(self, name), minimum=1)
+        for name in ("stabiliser_angle", "stabiliser_translation", "stabiliser_quaternion"):
+            checks.number(name, getattr(self, name), positive=True)  # zero leaves an unseen state's step singular
+        for name in ("velocity_prediction", "tip_weight"):
+            checks.number(name, getattr(self, name), minimum=0)
+        for name in ("refine_motion", "hold_check_motion", "observed_variance", "robust_residual"):
+            checks.number(name, getattr(self, name), minimum=0, infinite_ok=True)  # inf: never (without_extensions)
+        for name in ("wide_search_found", "polish_below"):
+            if not 0 <= checks.number(name, getattr(self, name)) <= 1:
+                raise ValueError(f"{name} must be a fraction within 0-1, got {getattr(self, name)!r}")
+        if not (isinstance(self.link_points, tuple) and self.link_points
+                and all(0 <= checks.number("link_points", f) <= 1 for f in self.link_points)):
+            raise ValueError(f"link_points must be a non-empty tuple of fractions within 0-1, got {self.link_points!r}")
+        for name, kind in (("features", FeatureConfig), ("verify", VerifyConfig), ("occlusion", OcclusionConfig)):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"{name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
+        if not (self.acquire is None or isinstance(self.acquire, AcquireConfig)):
+            raise ValueError(f"acquire must be an AcquireConfig or None, got {type(self.acquire).__name__}")
         if not (self.width_weight >= 0 and self.width_gate > 0):
             raise ValueError(f"width_weight must be >= 0 and width_gate > 0 pixels, got {self.width_weight}, "
                              f"{self.width_gate}")
