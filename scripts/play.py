@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import argparse
 
-from digiteyes_env.cli import env_id, out_dir, rng_seed
+from digiteyes_env.cli import env_id, out_dir, positive, rng_seed
 from digiteyes_env.display import headless_display
 from digiteyes_env.player import play
 
@@ -54,14 +54,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--sensor", default="tracker", choices=("tracker", "ideal"),
                         help="tracker: the DigitEyes tracker estimates the hand from the camera image (default); "
                              "ideal: the true hand state (plus the env's sensor noise)")
-    parser.add_argument("--seconds", type=float, default=None, help="quit after this many seconds (wall clock)")
+    parser.add_argument("--seconds", type=positive, default=None, help="quit after this many seconds (wall clock)")
     parser.add_argument("--frames", type=int, default=None, help="quit after this many env steps")
     parser.add_argument("--out", type=out_dir, default=None, metavar="DIR",
                         help="folder (created) for session.csv, final.png and summary.json; nothing written if omitted")
     parser.add_argument("--seed", type=rng_seed, default=0, help="seed of env.reset (targets, sensor noise)")
     parser.add_argument("--scripted", action="store_true",
                         help="drive the hand by a built-in demo sequence of key presses (posted as pygame events)")
-    parser.add_argument("--fps", type=float, default=None,
+    parser.add_argument("--fps", type=positive, default=None,
                         help="frames (= steps) per second; default: 10 (PLAY_HZ), unpaced when headless")
     parser.add_argument("--key-speed", type=float, default=1.0,
                         help="multiplier of every key, wheel and drag speed (default 1; see Controls)")

@@ -94,6 +94,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.trials < 1:
         parser.error("--trials must be >= 1")
+    if args.trials_per_episode is not None and args.trials_per_episode < 1:  # 0 was taken as "not given"
+        parser.error("--trials-per-episode must be >= 1")
     if not (args.control_hz > 0 and args.camera_hz > 0):
         parser.error("--control-hz and --camera-hz must be > 0")
     if args.user == "learned" and args.model is None:

@@ -14,10 +14,11 @@ endpoints.png, speed_profiles.png). A rerun into the same folder continues an in
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from agents.validity import ValidityConfig, run_study
-from digiteyes_env.cli import positive, rng_seed
+from digiteyes_env.cli import out_dir, positive, rng_seed
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -25,14 +26,14 @@ def _floats(text: str) -> tuple[float, ...]:
         values = tuple(float(v) for v in text.split(",") if v.strip())
     except ValueError as e:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from e
-    if not values or any(v < 0 for v in values):
-        raise argparse.ArgumentTypeError(f"expected non-negative numbers, got {text!r}")
+    if not values or not all(math.isfinite(v) and v >= 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected finite non-negative numbers, got {text!r}")
     return values
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, required=True, help="output folder (created)")
+    parser.add_argument("--out", type=out_dir, required=True, help="output folder (created)")
     parser.add_argument("--lags", type=_floats, default=(0.0, 0.075, 0.225), help="processing delays (s)")
     parser.add_argument("--camera-hz", type=_floats, default=(10.0, 30.0, 60.0), help="camera rates (Hz)")
     parser.add_argument("--control-hz", type=positive, default=60.0, help="control and display rate (Hz)")

@@ -161,6 +161,10 @@ def test_train_user_rejects_bad_arguments_before_making_anything(tmp_path: Path)
     ("tracker_accuracy.py", ["--seed", "-3"], "--seed"),
     ("evaluate_mappings.py", ["--camera-hz", "10,0"], "--camera-hz"),
     ("validate_users.py", ["--control-hz", "inf"], "--control-hz"),
+    ("validate_users.py", ["--camera-hz", "10,inf"], "--camera-hz"),
+    ("simulate.py", ["--trials-per-episode", "0"], "--trials-per-episode"),  # ran, as if not given
+    ("play.py", ["--frames", "3", "--fps", "-1"], "--fps"),
+    ("play.py", ["--seconds", "-1"], "--seconds"),  # ran, and wrote a session of 0 steps
 ])
 def test_bad_numbers_are_argparse_errors_before_any_output(tmp_path: Path, script: str, args: list[str],
                                                             option: str) -> None:
