@@ -233,3 +233,11 @@ def test_no_start_state_finds_random_full_hand_poses(stereo_rig) -> None:
     rows = hard_cases.run_acquisition(stereo_rig, poses, start="none", frames=WITHIN_FRAMES)
     assert all(0.0 <= r["confidence"] <= 1.0 and np.isfinite([r["tip_mm"], r["palm_mm"]]).all() for r in rows)
     assert sum(r["good"] for r in rows) >= 7, [round(max(r["tip_mm"], r["palm_mm"]), 1) for r in rows]
+
+
+@pytest.mark.parametrize("bad", [{"rotation_directions": -1}, {"rotation_rolls": 0}, {"rotation_candidates": 0},
+                                 {"curl_grid": 1}, {"fine_grid": -2}, {"contour_steps": -1},
+                                 {"contour_scale": 0.0}, {"distinct_angle": float("nan")}, {"local_turn": -0.1}])
+def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
+    with pytest.raises(ValueError, match="AcquireConfig"):
+        AcquireConfig(**bad)

@@ -160,6 +160,15 @@ class AcquireConfig:
                              f"finger_grid >= 2, got {self}")
         if not (0.0 <= self.accept_above <= 1.0 and 0.0 <= self.start_overlap <= 1.0):
             raise ValueError(f"accept_above and start_overlap must be in [0, 1], got {self}")
+        grids = (self.curl_grid, self.fine_grid)
+        if (self.rotation_directions < 0 or self.rotation_rolls < 1 or self.rotation_candidates < 1
+                or self.contour_steps < 0 or min(grids) < 0 or 1 in grids):
+            raise ValueError(f"AcquireConfig needs rotation_directions, contour_steps >= 0, rotation_rolls and "
+                             f"rotation_candidates >= 1, curl_grid and fine_grid 0 or >= 2, got {self}")
+        if not (self.distinct_angle >= 0 and self.local_turn >= 0 and self.contour_scale > 0
+                and np.isfinite([self.distinct_angle, self.local_turn, self.contour_scale]).all()):
+            raise ValueError(f"AcquireConfig needs distinct_angle, local_turn >= 0 and contour_scale > 0, finite, "
+                             f"got {self}")
 
 
 @dataclass
