@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from digiteyes_env.motion import respect_table
-from tracker import HandModel
+from tracker import HandModel, checks
 
 _SQRT2 = np.sqrt(2.0)
 
@@ -95,6 +95,8 @@ class HandSimulation:
             raise ValueError(f"tremor amplitudes must be >= 0 and the band 0 < low <= high Hz, got "
                              f"{c.tremor_translation}, {c.tremor_angle}, {c.tremor_band}")
         speeds = dict(c.max_speed)
+        for name, speed in {**speeds, "finger_max_speed": c.finger_max_speed}.items():
+            checks.number(f"max speed of {name}", speed, positive=True, unit="m/s or rad/s")
         self.max_speed = np.array([speeds.get(n, c.finger_max_speed) for n in model.state_names])
         is_translation = np.array([n in ("palm_x", "palm_y", "palm_z") for n in model.state_names])
         self._tremor_rms = np.where(is_translation, c.tremor_translation, c.tremor_angle)

@@ -389,3 +389,14 @@ def test_env_reset_rejects_bad_options(options, match: str) -> None:
     _, info = env.reset(seed=0, options={"processing_delay": np.array([0.1, 0.1])})
     assert info["processing_delay"] == 0.1
     env.close()
+
+
+def test_hand_simulation_rejects_bad_speeds() -> None:
+    """A NaN speed failed the first step with a message about the hand state, a negative one
+    moved the hand against its action, a zero one left users dividing by it (`affordances`)."""
+    from digiteyes_env.hand_sim import HandSimConfig, HandSimulation
+
+    for config in (HandSimConfig(finger_max_speed=np.nan), HandSimConfig(finger_max_speed=-1.0),
+                   HandSimConfig(max_speed=(("palm_x", 0.0),)), HandSimConfig(max_speed=(("palm_ry", "fast"),))):
+        with pytest.raises(ValueError, match="max speed of"):
+            HandSimulation(HandModel.mouse(), config)
