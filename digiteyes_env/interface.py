@@ -27,7 +27,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from tasks.workspace import DEFAULT_WORKSPACE, Workspace
-from tracker import HandModel
+from tracker import HandModel, checks
 
 
 @dataclass(frozen=True)
@@ -77,6 +77,21 @@ class ScalingConfig:
     little: ButtonConfig = LITTLE_BUTTON
     workspace: Workspace = DEFAULT_WORKSPACE
     """Cursor space; the cursor is clipped to it."""
+
+    def __post_init__(self) -> None:
+        for name in ("palm_centre", "palm_gain"):
+            pair = getattr(self, name)
+            if not (isinstance(pair, tuple | list) and len(pair) == 2):
+                raise ValueError(f"{name} must be an (x, z) pair, got {pair!r}")
+            for value in pair:
+                checks.number(name, value)
+        checks.number("height_zero", self.height_zero, unit="m")
+        checks.number("gain", self.gain, positive=True)
+        if 0 in self.palm_gain or checks.number("height_gain", self.height_gain) == 0:  # the inverse divides by them
+            raise ValueError(f"palm_gain and height_gain must be nonzero, got {self.palm_gain}, {self.height_gain}")
+        for name, kind in (("thumb", ButtonConfig), ("little", ButtonConfig), ("workspace", Workspace)):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"{name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
 
 
 class Hysteresis:

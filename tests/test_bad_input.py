@@ -400,3 +400,17 @@ def test_hand_simulation_rejects_bad_speeds() -> None:
                    HandSimConfig(max_speed=(("palm_x", 0.0),)), HandSimConfig(max_speed=(("palm_ry", "fast"),))):
         with pytest.raises(ValueError, match="max speed of"):
             HandSimulation(HandModel.mouse(), config)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(gain=np.nan), "gain"),  # the cursor came out NaN
+    (dict(gain=0.0), "gain"), (dict(palm_gain=np.nan), "palm_gain"),  # a TypeError at the first state
+    (dict(palm_gain=(4.0, 0.0)), "nonzero"), (dict(height_gain=0.0), "nonzero"), (dict(palm_centre=(0.0,)), "pair"),
+    (dict(palm_centre=(np.nan, 0.0)), "palm_centre"), (dict(height_zero=np.inf), "height_zero"),
+    (dict(thumb="x"), "ButtonConfig"), (dict(workspace=None), "Workspace"),
+])
+def test_scaling_config_rejects_what_would_make_a_nan_or_crashing_cursor(kwargs: dict, match: str) -> None:
+    from digiteyes_env.interface import ScalingConfig
+
+    with pytest.raises(ValueError, match=match):
+        ScalingConfig(**kwargs)
