@@ -100,9 +100,9 @@ class PointingConfig:
     """Random directions tried, at once, when placing a target (see `PointingTask`)."""
 
     def __post_init__(self) -> None:
-        if not self.distances or any(not d > 0 for d in self.distances):
+        if not self.distances or any(not 0 < d < np.inf for d in self.distances):
             raise ValueError(f"distances must be a non-empty tuple of positive metres, got {self.distances!r}")
-        if not self.radii or any(not r > 0 for r in self.radii):
+        if not self.radii or any(not 0 < r < np.inf for r in self.radii):
             raise ValueError(f"radii must be a non-empty tuple of positive metres, got {self.radii!r}")
         if 2 * max(self.radii) > float(np.min(self.workspace.size)):
             raise ValueError(f"a target of radius {max(self.radii)} m does not fit the workspace {self.workspace}")

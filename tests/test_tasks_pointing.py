@@ -292,3 +292,5 @@ def test_bad_inputs_raise_with_messages():
         PointingConfig(condition_order="latin")
     with pytest.raises(ValueError, match="radii"):
         PointingConfig(radii=(0.0,))
+    with pytest.raises(ValueError, match="distances"):
+        PointingConfig(distances=(0.1, np.inf))  # was taken: a target "infinitely" far, an infinite ID
