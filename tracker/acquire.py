@@ -594,7 +594,7 @@ class Acquirer:
     def _free_hypotheses(self, blobs: list[Blob]) -> Iterator[tuple[float, np.ndarray]]:
         """A free palm's hypotheses over all 3-D rotations (`rotation_directions`): every
         orientation of the grid, fingers at the start state, placed on the blobs (position
-        and depth, `match_palm`) and ranked by overlap; for the best distinct ones, the
+        and depth, `place`) and ranked by overlap; for the best distinct ones, the
         fingers' curls searched, the orientation ascended, the curls again, then the contour
         fit (`align`)."""
         cfg, start = self.config, self.model.start_state()
