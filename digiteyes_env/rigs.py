@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tracker import AcquireConfig, Camera, FeatureConfig, HandModel, TrackerConfig, VerifyConfig
+from tracker import AcquireConfig, Camera, FeatureConfig, HandModel, TrackerConfig, VerifyConfig, checks
 from tracker.calibration import CalibrationConfig
 from tracker.occlusion import OcclusionConfig
 
@@ -84,11 +84,20 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
                               verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7), polish_below=0.95,
                               occlusion=OcclusionConfig(behind_palm=False))
 
+# The full hand's free palm may be turned any way: its search tries orientations over all 3-D
+# rotations, the fingers' curls on a grid, fits the predicted contour to the blob's outline and
+# ranks by overlap (`tracker.acquire`; README, "Confidence and re-acquisition").
+FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation_candidates=4, hypotheses=2,
+                             curl_grid=4, fine_grid=5, contour_steps=30, rank_by_overlap=True)
+
 # The one full-hand view sees flexion mostly as foreshortening and depth: the change of each
 # link's image width along it (its slope in depth, under perspective) is measured too
 # (`TrackerConfig.width_weight`; README, "Tracker accuracy"). Its fit falls under the lost
 # threshold on some clean frames by a pixel or two, which more passes of the same fit mend:
 # the search keeps the continued fit once it verifies (`AcquireConfig.keep_verified_start`).
+# The whole-rotation search does not help the one view (0 of 20 random poses found from no
+# start state on either pose seed, as without it, at 3x the cost of a lost frame: its
+# silhouette leaves the palm's rotation ambiguous, README), so it keeps the original search.
 MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=AcquireConfig(keep_verified_start=True))
 
 # Native image sizes: the mouse rig's real-time loop renders 320x240; the full hand's
@@ -107,7 +116,8 @@ _FULL_CALIBRATION = CalibrationConfig(groups="fingers")
 _RIGS: dict[str, RigSpec] = {
     "mouse": (HandModel.mouse, _mouse_cameras, MOUSE_TRACKER, (320, 240), CalibrationConfig(tracker=MOUSE_TRACKER)),
     "full-mono": (HandModel.full, _full_mono_cameras, MONO_TRACKER, (640, 480), _FULL_CALIBRATION),
-    "full-stereo": (HandModel.full, _full_stereo_cameras, TrackerConfig(), (640, 480), _FULL_CALIBRATION),
+    "full-stereo": (HandModel.full, _full_stereo_cameras, TrackerConfig(acquire=FULL_ACQUIRE), (640, 480),
+                    _FULL_CALIBRATION),
 }
 
 
@@ -183,8 +193,9 @@ def rig(name: str, *, width: int | None = None, height: int | None = None, noise
         raise ValueError(f"rig {name!r} renders {kind}; got "
                          f"{model.name if isinstance(model, HandModel) else type(model).__name__!r}")
     return Rig(name=name, model=model, cameras=make_cameras(int(width), int(height)),
-               tracker_config=tracker_config, calibration_config=calibration_config, noise_sigma=noise_sigma,
-               seed=seed)
+               tracker_config=tracker_config, calibration_config=calibration_config,
+               noise_sigma=checks.number("noise_sigma", noise_sigma, minimum=0, unit="grey levels"),
+               seed=checks.seed("seed", seed))
 
 
 def asset_path(name: str) -> str:

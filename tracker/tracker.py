@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
+from tracker import checks
 from tracker.acquire import AcquireConfig, Acquirer
 from tracker.camera import Camera
 from tracker.features import FeatureConfig, detect_features
@@ -119,6 +120,25 @@ class TrackerConfig:
     nearer link are masked, mostly hidden links measure nothing."""
 
     def __post_init__(self) -> None:
+        for name in ("iterations", "detection_passes", "polish_passes"):
+            checks.integer(name, getattr(self, name), minimum=1)
+        for name in ("stabiliser_angle", "stabiliser_translation", "stabiliser_quaternion"):
+            checks.number(name, getattr(self, name), positive=True)  # zero leaves an unseen state's step singular
+        for name in ("velocity_prediction", "tip_weight"):
+            checks.number(name, getattr(self, name), minimum=0)
+        for name in ("refine_motion", "hold_check_motion", "observed_variance", "robust_residual"):
+            checks.number(name, getattr(self, name), minimum=0, infinite_ok=True)  # inf: never (without_extensions)
+        for name in ("wide_search_found", "polish_below"):
+            if not 0 <= checks.number(name, getattr(self, name)) <= 1:
+                raise ValueError(f"{name} must be a fraction within 0-1, got {getattr(self, name)!r}")
+        if not (isinstance(self.link_points, tuple) and self.link_points
+                and all(0 <= checks.number("link_points", f) <= 1 for f in self.link_points)):
+            raise ValueError(f"link_points must be a non-empty tuple of fractions within 0-1, got {self.link_points!r}")
+        for name, kind in (("features", FeatureConfig), ("verify", VerifyConfig), ("occlusion", OcclusionConfig)):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"{name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
+        if not (self.acquire is None or isinstance(self.acquire, AcquireConfig)):
+            raise ValueError(f"acquire must be an AcquireConfig or None, got {type(self.acquire).__name__}")
         if not (self.width_weight >= 0 and self.width_gate > 0):
             raise ValueError(f"width_weight must be >= 0 and width_gate > 0 pixels, got {self.width_weight}, "
                              f"{self.width_gate}")
@@ -210,8 +230,16 @@ class Tracker:
 
     def __init__(self, model: HandModel, cameras: Sequence[Camera], q0: np.ndarray | None = None,
                  config: TrackerConfig | None = None) -> None:
+        if not isinstance(model, HandModel):
+            raise ValueError(f"model must be a tracker.HandModel, got {type(model).__name__}")
+        if isinstance(cameras, Camera):
+            cameras = [cameras]
+        if not isinstance(cameras, list | tuple) or not all(isinstance(c, Camera) for c in cameras):
+            raise ValueError(f"cameras must be a list of tracker.Camera, got {cameras!r:.80}")
         if len(cameras) == 0:
             raise ValueError("Tracker needs at least one camera")
+        if config is not None and not isinstance(config, TrackerConfig):
+            raise ValueError(f"config must be a TrackerConfig or None, got {type(config).__name__}")
         self.model = model
         self.cameras = list(cameras)
         self.config = config or TrackerConfig()
@@ -222,6 +250,8 @@ class Tracker:
         self.acquired = q0 is not None
         """The hand has been found (given q0, or verified after a global search)."""
         self._failed_searches = 0
+        self._carried = False
+        """Not yet found, and the estimate is the best search result so far (not the start state)."""
         self.q = model.start_state() if q0 is None else model.clip(q0)
         self._q_previous: np.ndarray | None = None
         self._observed = np.ones(model.n_states, dtype=bool)
@@ -276,11 +306,13 @@ class Tracker:
 
     def reset(self, q0: np.ndarray | None = None) -> None:
         """Start tracking again from the known state q0, or (q0=None) search for the hand in
-        the coming frames (the estimate is the model's start state until it is found)."""
+        the coming frames (the estimate is the model's start state, then the search's best result, until
+        it is found)."""
         if q0 is None and self.acquirer is None:
             raise ValueError("Tracker.reset(None) needs TrackerConfig.acquire for the global search")
         self.acquired = q0 is not None
         self._failed_searches = 0
+        self._carried = False
         self.q = self.model.start_state() if q0 is None else self.model.clip(q0)
         self._q_previous = None
         self._observed = np.ones(self.model.n_states, dtype=bool)
@@ -326,7 +358,9 @@ class Tracker:
         (`report.lost`), or before the hand was ever found (``q0=None``), the global search
         (`tracker.acquire`) looks for the hand in the image alone and its result replaces the
         estimate when the image supports it better (`report.reacquired` when it clears
-        `AcquireConfig.accept_above`). A frame verified below `TrackerConfig.polish_below` is
+        `AcquireConfig.accept_above`); before the hand was ever found its best result is the
+        estimate even below that (the frame stays lost) and the next frame's search starts
+        from it. A frame verified below `TrackerConfig.polish_below` is
         first polished by more detection passes."""
         frames = self.check_images(images)
         cfg = self.config
@@ -356,10 +390,14 @@ class Tracker:
             acq = self.acquirer.config
             found = self.acquirer.search(
                 frames, refine=lambda start, enough: self._refine(frames, start, acq.refine_passes, enough),
-                verify=lambda state: self.verifier.verify(frames, state), start=q if self.acquired else None,
+                verify=lambda state: self.verifier.verify(frames, state),
+                start=q if self.acquired or self._carried else None,
                 start_enough=cfg.verify.lost_below if was_verified and acq.keep_verified_start else None)
-            if found is not None and found[1].confidence > report.confidence and (
-                    self.acquired or found[1].confidence >= acq.accept_above):
+            # Never found yet (q0=None): the search's best, even unaccepted, is a better estimate
+            # than the start state, and the next frame's search starts from it (it stays lost).
+            carry = found is not None and not self.acquired and found[1].confidence < acq.accept_above
+            if found is not None and (carry or (found[1].confidence > report.confidence and (
+                    self.acquired or found[1].confidence >= acq.accept_above))):
                 # Better supported than the per-frame fit: the new estimate, at rest, judged by
                 # the same rule (`lost_below`). Accepted (confidence at least `accept_above`):
                 # the hand is found again (`reacquired`); else the next frame's fit at least
@@ -367,8 +405,9 @@ class Tracker:
                 q = found[0]
                 self.q, self._q_previous = q.copy(), q.copy()
                 self._observed = np.ones(self.model.n_states, dtype=bool)
+                self._carried = carry
                 report.confidence, report.finger_confidence = found[1].confidence, found[1].finger_confidence()
-                report.lost = found[1].confidence < cfg.verify.lost_below
+                report.lost = carry or found[1].confidence < cfg.verify.lost_below
                 if found[1].confidence >= acq.accept_above:
                     evidence = found[1]
                     self.acquired = True
