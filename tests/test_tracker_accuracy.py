@@ -71,24 +71,33 @@ def test_wider_motion_with_overlapping_fingers(rig_name: str) -> None:
         assert np.isfinite(row[metric]) and row[metric] <= bar, (metric, row)
 
 
-STATIC_HELD_FROM_TRUTH = 23
-"""Of the 40 random static full-stereo poses below, how many a tracker started at the truth
-must hold within `hard_cases.GOOD_MM` at its fifth frame: 25 measured (13 + 12 of the two
-pose seeds, σ = 2), 20 before the links hidden by the palm took its mask (README, "Tracker
-accuracy"). Not 19 of 20 (issue 9's bar for a search from no state): the palm is placed only
-through the fingers' bases, and on these poses a pixel of feature error moves it 0.5-3.7 mm."""
+STATIC_HELD_FROM_TRUTH = 22
+"""Of the 40 random static full-stereo poses below, how many the per-frame fit started at the
+truth must hold within `hard_cases.GOOD_MM` after five frames of the same image: 24 measured
+(13 + 11 of the two pose seeds, σ = 2), 20 before the links hidden by the palm took its mask
+(README, "Random static poses held from the truth"). The fit alone (`Tracker.fit`): what the
+per-frame path holds, without the verification and the search that `update` adds. Not 19 of
+20 (issue 9's bar for a search from no state): the palm is placed only through the fingers'
+bases, and on these poses a pixel of feature error moves it 0.5-3.7 mm."""
 
 
 @pytest.mark.slow
-def test_full_stereo_holds_random_static_poses_from_the_truth() -> None:
+def test_full_stereo_fit_holds_random_static_poses_from_the_truth() -> None:
     import digiteyes_env
     from digiteyes_env import hard_cases
+    from tracker import Tracker
 
     rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
+    model, errors = rig.model, []
     try:
-        rows = [row for seed in (2024, 7)
-                for row in hard_cases.run_acquisition(rig, hard_cases.static_poses(rig, 20, seed=seed), start="truth")]
+        for seed in (2024, 7):
+            for q in hard_cases.static_poses(rig, 20, seed=seed):
+                images = rig.render(q)
+                trk = Tracker(model, rig.cameras, q, rig.tracker_config)
+                for _ in range(5):
+                    estimate = trk.fit(images)
+                errors.append(max(hard_cases.errors(model, model, estimate, q)))
     finally:
         rig.close()
-    held = sum(row["good"] for row in rows)
-    assert held >= STATIC_HELD_FROM_TRUTH, [round(max(r["tip_mm"], r["palm_mm"]), 1) for r in rows]
+    held = sum(e <= hard_cases.GOOD_MM for e in errors)
+    assert held >= STATIC_HELD_FROM_TRUTH, [round(e, 1) for e in errors]
