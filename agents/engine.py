@@ -320,10 +320,11 @@ def _run_local(jobs: Sequence[Job], workers: int, address: str | None) -> Iterab
                             continue
                         yield job, result, attempts[job.key], seconds
             finally:  # interrupted too: stop the workers now instead of finishing their jobs
+                # Taken before the shutdown, which drops the pool's table of its processes.
+                busy = list((getattr(pool, "_processes", None) or {}).values()) if futures else []
                 pool.shutdown(wait=not futures, cancel_futures=True)
-                if futures:
-                    for process in list(getattr(pool, "_processes", {}).values()):
-                        process.terminate()
+                for process in busy:
+                    process.terminate()
     finally:
         for k, v in saved.items():
             if v is None:

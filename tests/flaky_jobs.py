@@ -16,3 +16,12 @@ def fail_once(marker: str, value: int) -> dict:
 
 def always_fail(value: int) -> dict:
     raise RuntimeError(f"this job always fails (value {value})")
+
+
+def mark_later(marker: str, seconds: float, value: int) -> dict:
+    """Sleeps `seconds`, then creates the file `marker`: a job still running when its worker is stopped leaves none."""
+    import time
+
+    time.sleep(seconds)
+    Path(marker).write_text("finished")
+    return {"row": {"value": value}}

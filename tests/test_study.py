@@ -185,6 +185,32 @@ def test_an_interrupted_study_rerun_ends_with_every_job_exactly_once(reference: 
     assert _tables(out) == _tables(reference)
 
 
+def test_ctrl_c_stops_the_local_workers_and_keeps_the_finished_jobs(tmp_path: Path, monkeypatch) -> None:
+    """Ctrl-C while a job runs: KeyboardInterrupt reaches the caller, the finished job's row
+    stays, and the busy worker is stopped. It raised AttributeError instead (the pool's table
+    of processes read after the shutdown had dropped it), and the worker ran on."""
+    import agents.engine
+
+    real_wait, calls = agents.engine.wait, []
+
+    def wait_then_ctrl_c(*args, **kwargs):
+        calls.append(1)
+        if len(calls) > 1:  # the first job is in; the second is running
+            raise KeyboardInterrupt
+        return real_wait(*args, **kwargs)
+
+    monkeypatch.setattr(agents.engine, "wait", wait_then_ctrl_c)
+    marker = tmp_path / "finished"
+    jobs = [Job(key="fast", fn="flaky_jobs:mark_later", kwargs={"marker": str(tmp_path / "fast"), "seconds": 0.0,
+                                                               "value": 1}),
+            Job(key="slow", fn="flaky_jobs:mark_later", kwargs={"marker": str(marker), "seconds": 2.0, "value": 2})]
+    with pytest.raises(KeyboardInterrupt):
+        run_jobs(jobs, tmp_path / "out", job_fields=("value",), workers=1, progress=False)
+    assert [r["value"] for r in read_table(tmp_path / "out" / "jobs.csv")] == [1]
+    time.sleep(3.0)
+    assert not marker.exists()  # the slow job's worker was stopped, not left to finish
+
+
 def test_a_failed_job_is_retried_once_then_reported_not_fatal(tmp_path: Path) -> None:
     jobs = [Job(key=f"v={v}", fn="flaky_jobs:fail_once", kwargs={"marker": str(tmp_path / f"m{v}"), "value": v},
                 labels={"v": v}) for v in range(3)]
