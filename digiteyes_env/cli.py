@@ -20,6 +20,7 @@ import dataclasses
 import difflib
 import inspect
 import math
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -138,6 +139,17 @@ def output_folder(path: Path) -> Iterator[Path]:
         if created:
             _remove_if_empty(path, created)
         raise
+
+
+@contextmanager
+def exit_on_interrupt() -> Iterator[None]:
+    """Around a script's entry point: Ctrl-C ends it with exit status 130 and one line instead
+    of a traceback (what the run wrote under --out stays, `output_folder`)."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        print("interrupted: the results written so far stay under --out", file=sys.stderr)
+        raise SystemExit(130) from None
 
 
 def _remove_if_empty(path: Path, created: list[Path]) -> None:

@@ -39,7 +39,7 @@ from tqdm import tqdm
 import digiteyes_env  # noqa: F401  (registers the envs)
 from agents.paper import FIGURE6_FRAMES, PAPER_FRAMES, PHASES, THUMB_EVENT, PaperUser, paper_motion
 from agents.rollout import rollout
-from digiteyes_env.cli import mapping_preset, non_negative, out_dir, output_folder, rng_seed
+from digiteyes_env.cli import exit_on_interrupt, mapping_preset, non_negative, out_dir, output_folder, rng_seed
 from tasks.metrics import decoupling_matrix, noise_amplification, segment_deltas
 from tasks.records import json_ready
 
@@ -364,4 +364,5 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    with exit_on_interrupt():
+        main()

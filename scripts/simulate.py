@@ -43,7 +43,16 @@ from tqdm import tqdm
 import digiteyes_env  # noqa: F401  (registers the envs)
 from agents.rollout import rollout
 from agents.study import check_user, make_pointing_env, make_user
-from digiteyes_env.cli import hand_shape, mapping_preset, non_negative, out_dir, output_folder, positive, rng_seed
+from digiteyes_env.cli import (
+    exit_on_interrupt,
+    hand_shape,
+    mapping_preset,
+    non_negative,
+    out_dir,
+    output_folder,
+    positive,
+    rng_seed,
+)
 from digiteyes_env.envs import DEFAULT_CAMERA_HZ, DEFAULT_CONTROL_HZ
 from digiteyes_env.interface import MAPPING_PRESETS
 from tasks import PointingConfig, fitts_analysis
@@ -207,4 +216,5 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    with exit_on_interrupt():
+        main()

@@ -18,7 +18,7 @@ import math
 from pathlib import Path
 
 from agents.validity import ValidityConfig, run_study
-from digiteyes_env.cli import out_dir, positive, rng_seed
+from digiteyes_env.cli import exit_on_interrupt, out_dir, positive, rng_seed
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -59,4 +59,5 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with exit_on_interrupt():
+        main()

@@ -174,6 +174,30 @@ def test_bad_numbers_are_argparse_errors_before_any_output(tmp_path: Path, scrip
     assert not out.exists()
 
 
+@pytest.mark.parametrize("script, args, table", [
+    ("reproduce_paper.py", ["--no-figures"], "frames.csv"),
+    ("simulate.py", ["--sensor", "ideal", "--trials", "2000"], "trials.csv"),
+])
+def test_ctrl_c_ends_a_script_in_one_line_and_keeps_its_rows(tmp_path: Path, script: str, args: list[str],
+                                                             table: str) -> None:
+    """Ctrl-C printed a KeyboardInterrupt traceback from these two (the others said one line)."""
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / script), "--out", str(out), *args], cwd=ROOT,
+                            env=_user_env(False), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and (not (out / table).exists() or
+                                           len((out / table).read_text().splitlines()) < 3):
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr[-2000:]
+    assert "Traceback" not in stderr and "interrupted" in stderr
+    assert len((out / table).read_text().splitlines()) >= 3  # header and the rows written before
+
+
 def test_train_user_help_keeps_the_example_lines() -> None:
     done = _run([str(TRAIN), "--help"], timeout=120)
     assert done.returncode == 0, done.stderr
