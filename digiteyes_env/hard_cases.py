@@ -145,11 +145,15 @@ def static_poses(rig: Rig, n: int, seed: int) -> np.ndarray:
     palm turned uniformly over all 3-D rotations (`HandModel.sample_state`)."""
     rng = np.random.default_rng(seed)
     poses: list[np.ndarray] = []
+    tries = 0
     while len(poses) < n:
+        if tries == 1000 * n:  # the full rigs keep about one state in four in view
+            raise ValueError(f"rig {rig.name!r}: only {len(poses)} of {tries} random states keep the hand in view")
+        tries += 1
         q = respect_table(rig.model, rig.model.sample_state(rng, margin=0.0))
         if _hand_in_view(rig, q):
             poses.append(q)
-    return np.array(poses)
+    return np.array(poses).reshape(n, rig.model.n_states)
 
 
 ACQUISITION_FIELDS = ("rig", "seed", "pose", "start", "frames", "tip_mm", "palm_mm", "good", "first_good",
@@ -160,16 +164,19 @@ first_good the first frame (0-based) within `GOOD_MM`, -1 if none."""
 
 def run_acquisition(rig: Rig, poses: np.ndarray, start: str = "none", frames: int = 5, seed: int = 0
                     ) -> list[dict]:
-    """`acquire_pose` on each of `poses`: one row of `ACQUISITION_FIELDS` per pose."""
+    """`acquire_pose` on each of `poses` (each rendered once, in order): one row of
+    `ACQUISITION_FIELDS` per pose."""
     return [acquire_pose(rig, q, start, frames, pose=k, seed=seed) for k, q in enumerate(poses)]
 
 
-def acquire_pose(rig: Rig, q: np.ndarray, start: str = "none", frames: int = 5, pose: int = 0, seed: int = 0
-                 ) -> dict:
+def acquire_pose(rig: Rig, q: np.ndarray, start: str = "none", frames: int = 5, pose: int = 0, seed: int = 0,
+                 images: list[np.ndarray] | None = None) -> dict:
     """The static pose q held for `frames` frames, tracked with the rig's settings by a new
     `Tracker` started with no state (`start="none"`: ``q0=None``, the search of the images
     alone) or at the truth (`start="truth"`: what the per-frame fit holds, the search's
-    ceiling). A row of `ACQUISITION_FIELDS`; `pose` and `seed` label it."""
+    ceiling). `images`: q's rendered images (default: rendered here; pass the same ones to
+    compare the two starts on one noise draw). A row of `ACQUISITION_FIELDS`; `pose` and
+    `seed` label it."""
     import time
 
     from tracker import Tracker
@@ -178,7 +185,7 @@ def acquire_pose(rig: Rig, q: np.ndarray, start: str = "none", frames: int = 5, 
         raise ValueError(f"start must be 'none' or 'truth', got {start!r}")
     if frames < 1:
         raise ValueError(f"frames must be >= 1, got {frames}")
-    images = rig.render(q)
+    images = rig.render(q) if images is None else images
     trk = Tracker(rig.model, rig.cameras, None if start == "none" else q, rig.tracker_config)
     clock = time.process_time()
     good = []

@@ -297,10 +297,13 @@ def acquire(args: argparse.Namespace, config: dict) -> None:
     rigs = {name: digiteyes_env.rig(name, noise_sigma=NOISE_SIGMA, seed=args.seed + 30_000) for name in args.rigs}
     try:
         poses = {name: static_poses(rig, args.acquisition, args.seed) for name, rig in rigs.items()}
+        # Each pose rendered once (one noise draw) for both starts.
+        images = {(name, k): rigs[name].render(q) for name in args.rigs for k, q in enumerate(poses[name])}
         jobs = [(name, start, k) for name in args.rigs for start in ("none", "truth") for k in range(args.acquisition)]
         csv_path = args.out / "acquisition.csv"
         rows, interrupted = run_rows(
-            jobs, lambda j: acquire_pose(rigs[j[0]], poses[j[0]][j[2]], j[1], pose=j[2], seed=args.seed),
+            jobs, lambda j: acquire_pose(rigs[j[0]], poses[j[0]][j[2]], j[1], pose=j[2], seed=args.seed,
+                                         images=images[j[0], j[2]]),
             csv_path, ACQUISITION_FIELDS,
             report=lambda rows: {"config": config, "summary": summarise_acquisition(rows), "rows": rows},
             describe=lambda j: f"{j[0]} from {j[1]} pose {j[2]}", unit="pose",

@@ -223,21 +223,34 @@ def test_no_start_state_keeps_its_best_search_result_while_lost(stereo_rig) -> N
         hard_cases.errors(model, model, model.start_state(), truth))
     trk.update(images)
     assert starts[0] is None and np.array_equal(starts[1], first)
+    # After three unaccepted searches in a row the search runs every third frame; a frame
+    # without it keeps the best result, still lost, its confidence that of the kept estimate.
+    third = trk.update(images)
+    kept = trk.update(images)
+    assert len(starts) == 3 and np.array_equal(kept, third) and trk.report.lost
+    frames = trk.check_images(images)
+    assert trk.report.confidence == trk.verifier.verify(frames, kept).confidence
 
 
 @pytest.mark.slow
-def test_no_start_state_finds_random_full_hand_poses(stereo_rig) -> None:
+def test_no_start_state_finds_random_full_hand_poses() -> None:
     """Full-stereo, q0=None on 20 random static poses (palm turned anywhere): within 2 mm in
-    5 frames for at least 7 (measured 9; from the truth the fit itself holds 10)."""
-    poses = hard_cases.static_poses(stereo_rig, 20, seed=2024)
-    rows = hard_cases.run_acquisition(stereo_rig, poses, start="none", frames=WITHIN_FRAMES)
+    5 frames for at least 7 (measured 9; from the truth the fit itself holds 12). A rig of its
+    own: its noise draws do not depend on which tests used the module's rig before."""
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
+    try:
+        rows = hard_cases.run_acquisition(rig, hard_cases.static_poses(rig, 20, seed=2024), start="none",
+                                          frames=WITHIN_FRAMES)
+    finally:
+        rig.close()
     assert all(0.0 <= r["confidence"] <= 1.0 and np.isfinite([r["tip_mm"], r["palm_mm"]]).all() for r in rows)
     assert sum(r["good"] for r in rows) >= 7, [round(max(r["tip_mm"], r["palm_mm"]), 1) for r in rows]
 
 
 @pytest.mark.parametrize("bad", [{"rotation_directions": -1}, {"rotation_rolls": 0}, {"rotation_candidates": 0},
                                  {"curl_grid": 1}, {"fine_grid": -2}, {"contour_steps": -1},
-                                 {"contour_scale": 0.0}, {"distinct_angle": float("nan")}, {"local_turn": -0.1}])
+                                 {"contour_scale": 0.0}, {"distinct_angle": float("nan")}, {"local_turn": -0.1},
+                                 {"rotation_rolls": 2.5}, {"hypotheses": "3"}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
         AcquireConfig(**bad)

@@ -58,6 +58,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from tracker import checks
 from tracker.camera import Camera
 from tracker.hand_model import HandModel
 from tracker.rotations import matrix_from_quaternion, quaternion_from_matrix, rot_y
@@ -155,6 +156,10 @@ class AcquireConfig:
     wrong fingers often pulls a placed palm off. False: by confidence (the mouse)."""
 
     def __post_init__(self) -> None:
+        for name in ("palm_iterations", "finger_grid", "max_finger_states", "finger_sweeps", "polish_rounds",
+                     "hypotheses", "refine_passes", "rotation_directions", "rotation_rolls", "rotation_candidates",
+                     "curl_grid", "fine_grid", "contour_steps"):
+            checks.integer(f"AcquireConfig.{name}", getattr(self, name), minimum=0)
         if self.hypotheses < 1 or self.refine_passes < 1 or self.finger_grid < 2 or self.palm_iterations < 1:
             raise ValueError(f"AcquireConfig needs hypotheses, refine_passes, palm_iterations >= 1 and "
                              f"finger_grid >= 2, got {self}")
@@ -782,7 +787,9 @@ class Acquirer:
                start: np.ndarray | None = None, start_enough: float | None = None
                ) -> tuple[np.ndarray, Verification] | None:
         """The first refined state whose verified confidence reaches `accept_above`, else the
-        most confident one tried, with its verification; None when the images hold no hand.
+        most confident one tried (with `AcquireConfig.rank_by_overlap`: the one, refined or as
+        it stands, whose silhouette best overlaps the blobs), with its verification; None when
+        the images hold no hand.
         Tried in order of promise: `start` (the per-frame estimate, if given) when it overlaps
         the blob (`AcquireConfig.start_overlap`), the blob's hypotheses one by one
         (`hypotheses`), then a start that did not overlap. `refine(q, enough)` runs the

@@ -304,7 +304,7 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
             if config.behind_palm:
                 # A point the palm hides projects inside the palm's image grown by the link's
                 # radius: only when another link's box meets that is the 3-D test needed.
-                grow = float(reach.max(initial=0.0))
+                grow = float(np.nanmax(reach, initial=0.0))  # a link behind a perspective camera: NaN
                 meets = ((lo <= corners.max(axis=0) + grow) & (hi >= corners.min(axis=0) - grow)).all(axis=1)
                 meets[palm_links] = False
                 if meets.any():

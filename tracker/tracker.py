@@ -170,7 +170,8 @@ class FrameReport:
     iterations: int
     """Gauss-Newton steps taken."""
     lost: bool
-    """The estimate is not verified by the image: `confidence` < `VerifyConfig.lost_below`."""
+    """The estimate is not verified by the image: `confidence` < `VerifyConfig.lost_below`;
+    and always before the hand was ever found (``q0=None`` and no search result accepted)."""
     step_norm: float
     """Norm of the last Gauss-Newton step (state units)."""
     confidence: float = 0.0
@@ -372,8 +373,12 @@ class Tracker:
         else:
             q = self.q.copy()
             self.frame += 1
+            # Never found: the estimate (the start state, or the search's best so far) is not
+            # tracked, but its report says how well the image supports it; lost until found.
+            kept = self.verifier.verify(frames, q)
             self.report = FrameReport(residual_rms=0.0, links_found=[0] * len(frames), tips_found=[0] * len(frames),
-                                      features_expected=0, iterations=0, lost=True, step_norm=0.0)
+                                      features_expected=0, iterations=0, lost=True, step_norm=0.0,
+                                      confidence=kept.confidence, finger_confidence=kept.finger_confidence())
         report = self.report
         assert report is not None
         if fitted is not None and not report.lost and self.verifier.decisive_support(fitted) < cfg.polish_below:
@@ -398,10 +403,10 @@ class Tracker:
             carry = found is not None and not self.acquired and found[1].confidence < acq.accept_above
             if found is not None and (carry or (found[1].confidence > report.confidence and (
                     self.acquired or found[1].confidence >= acq.accept_above))):
-                # Better supported than the per-frame fit: the new estimate, at rest, judged by
-                # the same rule (`lost_below`). Accepted (confidence at least `accept_above`):
-                # the hand is found again (`reacquired`); else the next frame's fit at least
-                # starts from the better state.
+                # Better supported than the per-frame fit (or, never found, the best so far): the
+                # new estimate, at rest, judged by the same rule (`lost_below`). Accepted
+                # (confidence at least `accept_above`): the hand is found again (`reacquired`);
+                # else the next frame's fit or search at least starts from the better state.
                 q = found[0]
                 self.q, self._q_previous = q.copy(), q.copy()
                 self._observed = np.ones(self.model.n_states, dtype=bool)
