@@ -872,7 +872,10 @@ def _unit(vectors: np.ndarray) -> np.ndarray:
 
 
 def _bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """`image` (h, w) sampled bilinearly at points uv (n, 2), clamped to its border."""
+    """`image` (h, w) sampled bilinearly at points uv (n, 2), clamped to its border.
+    Not `features.sample`: `cv2.remap` rounds sub-pixel positions to 1/32 px, which puts
+    steps into the contour fit's residuals as a state moves; its Gauss-Newton steps want
+    them smooth."""
     h, w = image.shape
     u = np.clip(uv[:, 0], 0, w - 1.001)
     v = np.clip(uv[:, 1], 0, h - 1.001)
