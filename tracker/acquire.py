@@ -42,7 +42,10 @@ tell a 3-D rotation; there (`AcquireConfig.rotation_directions`) steps 2-3 are i
    attracts the model from much further than the edge fit's search window; for the best of
    them every flexion on a finer grid and the contour fit again.
 
-Each is verified as it stands and refined by the edge fit, and the results are ranked by
+Each is verified as it stands and refined by the edge fit; the search's start (the best result
+so far, the next frame) has its fingers chosen by the image's edges instead (`choose_fingers`:
+other flexions of each finger, each refined and verified, the best supported outline kept),
+which the silhouettes cannot tell apart. The results are ranked by
 their overlap with the blobs (`AcquireConfig.rank_by_overlap`): one wrong finger puts the
 confidence, a minimum, near 0 for nearly every hypothesis, and the edge fit from wrong
 fingers often pulls a well placed palm off.
@@ -148,6 +151,16 @@ class AcquireConfig:
     """Pixels at which a contour point's distance to the outline starts to count less
     (Cauchy weight): a point far off is more likely a wrong finger than a small error."""
 
+    finger_choices: int = 0
+    """A free palm's search start near the blob (the best result so far before the hand was
+    ever found, or the lost per-frame estimate) has its fingers chosen by the image's edges:
+    this many other flexions of each finger of the fine grid, each refined by the edge fit
+    and verified (`Acquirer.choose_fingers`). 0: the start is only refined."""
+    choice_spacing: float = 0.35
+    """A finger's choices differ by at least this much (rad) in some flexion."""
+    choice_enough: float = 0.8
+    """A finger whose outline's verified support is at least this keeps its flexions."""
+
     rank_by_overlap: bool = False
     """Results below `accept_above` are ranked by their silhouette's overlap with the blobs,
     and each hypothesis is a result as it stands as well as refined, not by confidence alone:
@@ -158,7 +171,7 @@ class AcquireConfig:
     def __post_init__(self) -> None:
         for name in ("palm_iterations", "finger_grid", "max_finger_states", "finger_sweeps", "polish_rounds",
                      "hypotheses", "refine_passes", "rotation_directions", "rotation_rolls", "rotation_candidates",
-                     "curl_grid", "fine_grid", "contour_steps"):
+                     "curl_grid", "fine_grid", "contour_steps", "finger_choices"):
             checks.integer(f"AcquireConfig.{name}", getattr(self, name), minimum=0)
         if self.hypotheses < 1 or self.refine_passes < 1 or self.finger_grid < 2 or self.palm_iterations < 1:
             raise ValueError(f"AcquireConfig needs hypotheses, refine_passes, palm_iterations >= 1 and "
@@ -171,9 +184,10 @@ class AcquireConfig:
             raise ValueError(f"AcquireConfig needs rotation_directions, contour_steps >= 0, rotation_rolls and "
                              f"rotation_candidates >= 1, curl_grid and fine_grid 0 or >= 2, got {self}")
         if not (self.distinct_angle >= 0 and self.local_turn >= 0 and self.contour_scale > 0
-                and np.isfinite([self.distinct_angle, self.local_turn, self.contour_scale]).all()):
-            raise ValueError(f"AcquireConfig needs distinct_angle, local_turn >= 0 and contour_scale > 0, finite, "
-                             f"got {self}")
+                and self.choice_spacing >= 0 and 0 <= self.choice_enough <= 1
+                and np.isfinite([self.distinct_angle, self.local_turn, self.contour_scale, self.choice_spacing]).all()):
+            raise ValueError(f"AcquireConfig needs distinct_angle, local_turn, choice_spacing >= 0, finite, "
+                             f"contour_scale > 0 and choice_enough in [0, 1], got {self}")
 
 
 @dataclass
@@ -232,6 +246,7 @@ class Acquirer:
         self._finger_values = self._finger_grid()
         self._curls = self._flexion_grid(self.config.curl_grid, coupled=True)
         self._fine = self._flexion_grid(self.config.fine_grid, coupled=False)
+        self._fine_names = [model.chains[model.link_chain[links[0]]].name for _, links, _ in self._fine]
         self._rotations = (rotation_grid(self.config.rotation_directions, self.config.rotation_rolls)
                            if model.palm == "free" and self.config.rotation_directions else None)
 
@@ -563,22 +578,66 @@ class Acquirer:
 
     def _search_curls(self, q: np.ndarray, blobs: list[Blob], grid: list[tuple[np.ndarray, list[int], list[np.ndarray]]]
                       ) -> tuple[float, np.ndarray]:
-        """Finger by finger, the grid's flexions whose silhouette best overlaps the blobs. Only
-        the finger moves, so only its links are drawn, over the rest of the hand drawn once."""
-        model, iou = self.model, self._iou(q, blobs)
+        """Finger by finger, the grid's flexions whose silhouette best overlaps the blobs."""
+        iou = self._iou(q, blobs)
         for flex, links, values in grid:
-            others = [k for k in range(model.n_links) if k not in links]
-            points = np.concatenate([model.link_segments(model.forward(q)).reshape(-1, 3),
-                                     model.palm_corners(model.forward(q))])
-            rest = [self._draw(points, c, others) for c in range(len(self.cameras))]
-            for value in values:
-                trial = q.copy()
-                trial[flex] = value
-                ends = model.link_segments(model.forward(trial)).reshape(-1, 3)
-                trial_iou = _overlap([self._draw(ends, c, links, rest[c]) for c in range(len(self.cameras))], blobs)
-                if trial_iou > iou:
-                    iou, q = trial_iou, trial
+            overlaps = self._finger_overlaps(q, blobs, flex, links, values)
+            best = int(np.argmax(overlaps))
+            if overlaps[best] > iou:
+                iou, q = float(overlaps[best]), q.copy()
+                q[flex] = values[best]
         return iou, q
+
+    def _finger_overlaps(self, q: np.ndarray, blobs: list[Blob], flex: np.ndarray, links: list[int],
+                         values: list[np.ndarray]) -> np.ndarray:
+        """The overlap with the blobs of q with one finger's flexions `flex` set to each of
+        `values`. Only the finger moves, so only its links are drawn, over the rest of the
+        hand drawn once."""
+        model = self.model
+        pose = model.forward(q)
+        others = [k for k in range(model.n_links) if k not in links]
+        points = np.concatenate([model.link_segments(pose).reshape(-1, 3), model.palm_corners(pose)])
+        rest = [self._draw(points, c, others) for c in range(len(self.cameras))]
+        out = np.empty(len(values))
+        trial = q.copy()
+        for i, value in enumerate(values):
+            trial[flex] = value
+            ends = model.link_segments(model.forward(trial)).reshape(-1, 3)
+            out[i] = _overlap([self._draw(ends, c, links, rest[c]) for c in range(len(self.cameras))], blobs)
+        return out
+
+    def choose_fingers(self, q: np.ndarray, blobs: list[Blob], refine: Refine,
+                       verify: Callable[[np.ndarray], Verification]) -> tuple[np.ndarray, Verification]:
+        """q's fingers chosen by the image's edges, and its verification: the silhouettes admit
+        several flexions of a finger (one bent towards a camera and one straight look alike),
+        but the right one puts its outline on the image's edges. q is refined (`refine`, the
+        tracker's edge fit) and verified; then finger by finger, for those whose verified
+        support is below `choice_enough`, `finger_choices` other flexions from the fine grid
+        (`fine_grid`; the best overlaps, at least `choice_spacing` apart) are each set on the
+        state, refined and verified, and the state whose whole outline is best supported
+        (`Verification.support`) is kept for the next finger. (Judged by that finger's support
+        alone, or by the confidence, it chose worse: the edge fit from a wrong other finger
+        moves the palm, and one wrong finger sets the confidence near 0.)"""
+        cfg, model = self.config, self.model
+        best, evidence = self._refined(q, None, refine, verify)
+        for (flex, links, values), name in zip(self._fine, self._fine_names, strict=True):
+            if evidence.finger_support[name] >= cfg.choice_enough:
+                continue
+            overlaps = self._finger_overlaps(best, blobs, flex, links, values)
+            chosen: list[np.ndarray] = [best[flex]]
+            for i in np.argsort(-overlaps, kind="stable"):
+                if len(chosen) > cfg.finger_choices:
+                    break
+                if all(np.abs(values[i] - c).max() >= cfg.choice_spacing for c in chosen):
+                    chosen.append(values[i])
+            base = best
+            for value in chosen[1:]:
+                trial = base.copy()
+                trial[flex] = value
+                refined, trial_evidence = self._refined(model.clip(trial), None, refine, verify)
+                if trial_evidence.support > evidence.support:
+                    best, evidence = refined, trial_evidence
+        return best, evidence
 
     def _turn_ascent(self, q: np.ndarray, blobs: list[Blob], iou: float) -> tuple[float, np.ndarray]:
         """Coordinate ascent of the overlap over turns of the palm about the world's axes
@@ -821,8 +880,15 @@ class Acquirer:
             accepted = found[1].confidence >= cfg.accept_above
             return accepted, self._iou(found[0], blobs) if cfg.rank_by_overlap else found[1].confidence
 
-        for q in itertools.chain(first, (q for _, q in self.hypotheses(blobs)), last):
-            tried = [self._refined(q, None, refine, verify)]
+        # A start near the blob (the best so far, or the lost per-frame estimate) mostly has its
+        # palm in place and wrong fingers: they are chosen by the edges (`finger_choices`).
+        tagged = itertools.chain(((q, True) for q in first), ((q, False) for _, q in self.hypotheses(blobs)),
+                                 ((q, False) for q in last))
+        for q, near in tagged:
+            if near and cfg.finger_choices and self._fine:
+                tried = [self.choose_fingers(q, blobs, refine, verify)]
+            else:
+                tried = [self._refined(q, None, refine, verify)]
             if cfg.rank_by_overlap:  # the edge fit from wrong fingers can pull a well placed palm off
                 tried.append((q, verify(q)))
             for found in tried:
