@@ -87,9 +87,11 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
 # The full hand's free palm may be turned any way: its search tries orientations over all 3-D
 # rotations, the fingers' curls on a grid, fits the predicted contour to the blob's outline and
 # ranks by overlap; from the next frame on, its best result so far has its fingers chosen by the
-# image's edges, 3 other flexions of each finger (`tracker.acquire`; README, "Confidence and re-acquisition").
+# image's edges, 3 other flexions and abductions of each finger (`tracker.acquire`; README,
+# "Confidence and re-acquisition").
 FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation_candidates=4, hypotheses=2,
-                             curl_grid=4, fine_grid=5, contour_steps=30, rank_by_overlap=True, finger_choices=3)
+                             curl_grid=4, fine_grid=5, contour_steps=30, rank_by_overlap=True, finger_choices=3,
+                             choice_abductions=3)
 
 # The one full-hand view sees flexion mostly as foreshortening and depth: the change of each
 # link's image width along it (its slope in depth, under perspective) is measured too

@@ -232,10 +232,47 @@ def test_no_start_state_keeps_its_best_search_result_while_lost(stereo_rig) -> N
     assert trk.report.confidence == trk.verifier.verify(frames, kept).confidence
 
 
+def test_the_edges_choose_a_finger_the_silhouettes_cannot() -> None:
+    # Random full-hand poses with the index finger's flexions set far off (the rest true): the
+    # edge fit from there alone leaves the index > 0.8 rad off on every pose (measured
+    # 0.90-1.66); choosing among its other flexions by the image's edges (`choose_fingers`)
+    # raises the outline's support on every pose (0.49-0.73 -> 0.80-0.95) and brings the index
+    # within 0.2 rad on 5 of 6 (0.02-0.14). A rig of its own: its noise draws do not depend on
+    # the tests before it.
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
+    try:
+        model = rig.model
+        flex = [model.state_index(f"index_{joint}") for joint in ("mcp", "pip", "dip")]
+        alone, chosen = [], []
+        for truth in hard_cases.static_poses(rig, 6, seed=11):
+            trk = Tracker(model, rig.cameras, truth, rig.tracker_config)
+            frames = trk.check_images(rig.render(truth))
+            blobs = trk.acquirer.segment(frames)
+            assert blobs is not None
+            wrong = truth.copy()
+            wrong[flex] = np.where(truth[flex] > 0.7, 0.15, 1.2)
+
+            def refine(q, enough, trk=trk, frames=frames):
+                return trk._refine(frames, q, trk.acquirer.config.refine_passes, enough)
+
+            def verify(q, trk=trk, frames=frames):
+                return trk.verifier.verify(frames, q)
+
+            refined, before = trk.acquirer._refined(wrong, None, refine, verify)
+            q, after = trk.acquirer.choose_fingers(wrong, blobs, refine, verify)
+            assert after.support > before.support
+            alone.append(np.abs(refined[flex] - truth[flex]).max())
+            chosen.append(np.abs(q[flex] - truth[flex]).max())
+    finally:
+        rig.close()
+    assert min(alone) > 0.8 and sum(e < 0.2 for e in chosen) >= 5, (alone, chosen)
+
+
 @pytest.mark.slow
 def test_no_start_state_finds_random_full_hand_poses() -> None:
     """Full-stereo, q0=None on 20 random static poses (palm turned anywhere): within 2 mm in
-    5 frames for at least 7 (measured 9; from the truth the fit itself holds 12). A rig of its
+    5 frames for at least 10 (measured 11; 9 before the fingers were chosen by the edges;
+    from the truth the tracker holds 11). A rig of its
     own: its noise draws do not depend on which tests used the module's rig before."""
     rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
     try:
@@ -244,13 +281,14 @@ def test_no_start_state_finds_random_full_hand_poses() -> None:
     finally:
         rig.close()
     assert all(0.0 <= r["confidence"] <= 1.0 and np.isfinite([r["tip_mm"], r["palm_mm"]]).all() for r in rows)
-    assert sum(r["good"] for r in rows) >= 7, [round(max(r["tip_mm"], r["palm_mm"]), 1) for r in rows]
+    assert sum(r["good"] for r in rows) >= 10, [round(max(r["tip_mm"], r["palm_mm"]), 1) for r in rows]
 
 
 @pytest.mark.parametrize("bad", [{"rotation_directions": -1}, {"rotation_rolls": 0}, {"rotation_candidates": 0},
                                  {"curl_grid": 1}, {"fine_grid": -2}, {"contour_steps": -1},
                                  {"contour_scale": 0.0}, {"distinct_angle": float("nan")}, {"local_turn": -0.1},
-                                 {"rotation_rolls": 2.5}, {"hypotheses": "3"}])
+                                 {"rotation_rolls": 2.5}, {"hypotheses": "3"}, {"finger_choices": -1},
+                                 {"choice_spacing": float("inf")}, {"choice_enough": 1.5}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
         AcquireConfig(**bad)

@@ -156,8 +156,12 @@ class AcquireConfig:
     ever found, or the lost per-frame estimate) has its fingers chosen by the image's edges:
     this many other flexions of each finger of the fine grid, each refined by the edge fit
     and verified (`Acquirer.choose_fingers`). 0: the start is only refined."""
+    choice_abductions: int = 0
+    """The choices also turn the finger's (first) abduction, to this many values of its range
+    (each with every flexion of the fine grid): the search's abductions stay at the start
+    state's, and a finger turned aside cannot find its flexions. 0: the flexions alone."""
     choice_spacing: float = 0.35
-    """A finger's choices differ by at least this much (rad) in some flexion."""
+    """A finger's choices differ by at least this much (rad) in some state."""
     choice_enough: float = 0.8
     """A finger whose outline's verified support is at least this keeps its flexions."""
 
@@ -171,7 +175,8 @@ class AcquireConfig:
     def __post_init__(self) -> None:
         for name in ("palm_iterations", "finger_grid", "max_finger_states", "finger_sweeps", "polish_rounds",
                      "hypotheses", "refine_passes", "rotation_directions", "rotation_rolls", "rotation_candidates",
-                     "curl_grid", "fine_grid", "contour_steps", "finger_choices"):
+                     "curl_grid", "fine_grid", "contour_steps", "finger_choices",
+                     "choice_abductions"):
             checks.integer(f"AcquireConfig.{name}", getattr(self, name), minimum=0)
         if self.hypotheses < 1 or self.refine_passes < 1 or self.finger_grid < 2 or self.palm_iterations < 1:
             raise ValueError(f"AcquireConfig needs hypotheses, refine_passes, palm_iterations >= 1 and "
@@ -246,7 +251,9 @@ class Acquirer:
         self._finger_values = self._finger_grid()
         self._curls = self._flexion_grid(self.config.curl_grid, coupled=True)
         self._fine = self._flexion_grid(self.config.fine_grid, coupled=False)
-        self._fine_names = [model.chains[model.link_chain[links[0]]].name for _, links, _ in self._fine]
+        self._choices = self._flexion_grid(self.config.fine_grid, coupled=False,
+                                           abductions=self.config.choice_abductions)
+        self._choice_names = [model.chains[model.link_chain[links[0]]].name for _, links, _ in self._choices]
         self._rotations = (rotation_grid(self.config.rotation_directions, self.config.rotation_rolls)
                            if model.palm == "free" and self.config.rotation_directions else None)
 
@@ -518,24 +525,31 @@ class Acquirer:
             yield self._polish(q, blobs)
 
     # ------------------------------------------------------------------ free palm: all rotations
-    def _flexion_grid(self, n: int, coupled: bool) -> list[tuple[np.ndarray, list[int], list[np.ndarray]]]:
-        """Per finger: its flexion states, its links and the values tried, `n` fractions of each state's
-        range; `coupled`: the first flexion and the later ones together (n * n values), else
-        every flexion on its own (n ** states). Abductions stay where they are."""
+    def _flexion_grid(self, n: int, coupled: bool, abductions: int = 0
+                      ) -> list[tuple[np.ndarray, list[int], list[np.ndarray]]]:
+        """Per finger: its searched states, its links and the values tried, `n` fractions of
+        each flexion's range; `coupled`: the first flexion and the later ones together (n * n
+        values), else every flexion on its own (n ** flexions). Given `abductions`, the
+        finger's first abduction too, on that many fractions of its range (each with every
+        flexion value); else the abductions stay where they are."""
         model = self.model
         fractions = np.linspace(0.1, 0.9, n) if coupled else np.linspace(0.05, 0.95, n)
+        spread = np.linspace(0.1, 0.9, abductions)
         out = []
         for c, chain in enumerate(model.chains):
-            flex = np.array([model.state_index(f"{chain.name}_{j.name}") for j in chain.joints
-                             if j.actuated and "abd" not in j.name])
+            names = [f"{chain.name}_{j.name}" for j in chain.joints if j.actuated]
+            flex = np.array([model.state_index(s) for s in names if "abd" not in s])
+            abd = [model.state_index(s) for s in names if "abd" in s][:1 if abductions else 0]
             if n == 0 or len(flex) == 0:
                 continue
-            lo, span = model.lower[flex], model.upper[flex] - model.lower[flex]
+            states = np.concatenate([abd, flex]).astype(int)
+            lo, span = model.lower[states], model.upper[states] - model.lower[states]
             if coupled:
-                combos = [np.array([a] + [b] * (len(flex) - 1)) for a in fractions for b in fractions]
+                curls = [[a] + [b] * (len(flex) - 1) for a in fractions for b in fractions]
             else:
-                combos = [np.array(v) for v in itertools.product(fractions, repeat=len(flex))]
-            out.append((flex, np.flatnonzero(model.link_chain == c).tolist(), [lo + v * span for v in combos]))
+                curls = [list(v) for v in itertools.product(fractions, repeat=len(flex))]
+            combos = [np.array([a, *v]) for a in spread for v in curls] if abd else [np.array(v) for v in curls]
+            out.append((states, np.flatnonzero(model.link_chain == c).tolist(), [lo + v * span for v in combos]))
         return out
 
     def _rotated(self, q: np.ndarray, rotation: np.ndarray) -> np.ndarray:
@@ -590,7 +604,7 @@ class Acquirer:
 
     def _finger_overlaps(self, q: np.ndarray, blobs: list[Blob], flex: np.ndarray, links: list[int],
                          values: list[np.ndarray]) -> np.ndarray:
-        """The overlap with the blobs of q with one finger's flexions `flex` set to each of
+        """The overlap with the blobs of q with one finger's states `flex` set to each of
         `values`. Only the finger moves, so only its links are drawn, over the rest of the
         hand drawn once."""
         model = self.model
@@ -620,11 +634,11 @@ class Acquirer:
         moves the palm, and one wrong finger sets the confidence near 0.)"""
         cfg, model = self.config, self.model
         best, evidence = self._refined(q, None, refine, verify)
-        for (flex, links, values), name in zip(self._fine, self._fine_names, strict=True):
+        for (states, links, values), name in zip(self._choices, self._choice_names, strict=True):
             if evidence.finger_support[name] >= cfg.choice_enough:
                 continue
-            overlaps = self._finger_overlaps(best, blobs, flex, links, values)
-            chosen: list[np.ndarray] = [best[flex]]
+            overlaps = self._finger_overlaps(best, blobs, states, links, values)
+            chosen: list[np.ndarray] = [best[states]]
             for i in np.argsort(-overlaps, kind="stable"):
                 if len(chosen) > cfg.finger_choices:
                     break
@@ -633,7 +647,7 @@ class Acquirer:
             base = best
             for value in chosen[1:]:
                 trial = base.copy()
-                trial[flex] = value
+                trial[states] = value
                 refined, trial_evidence = self._refined(model.clip(trial), None, refine, verify)
                 if trial_evidence.support > evidence.support:
                     best, evidence = refined, trial_evidence
@@ -885,7 +899,7 @@ class Acquirer:
         tagged = itertools.chain(((q, True) for q in first), ((q, False) for _, q in self.hypotheses(blobs)),
                                  ((q, False) for q in last))
         for q, near in tagged:
-            if near and cfg.finger_choices and self._fine:
+            if near and cfg.finger_choices and self._choices:
                 tried = [self.choose_fingers(q, blobs, refine, verify)]
             else:
                 tried = [self._refined(q, None, refine, verify)]
