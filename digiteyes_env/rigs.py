@@ -90,6 +90,14 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
 FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation_candidates=4, hypotheses=2,
                              curl_grid=4, fine_grid=5, contour_steps=30, rank_by_overlap=True)
 
+# The full hand's palm box is seen against the table with no forearm: its silhouette edges are
+# occluding edges, fitted as line features beside the links' (`TrackerConfig.palm_edge_weight`;
+# the fingers' bases alone left a pixel of feature error moving the palm 0.5-3.7 mm). Weight 2
+# held the most random static poses from the truth on both full-hand rigs (1 and 4 fewer; README,
+# "The palm's outline in the fit"). The mouse's palm lies on the table under its fingers, which
+# pin it already (palm RMS <= 0.56 mm): it keeps the paper's features.
+FULL_PALM_EDGES = 2.0
+
 # The one full-hand view sees flexion mostly as foreshortening and depth: the change of each
 # link's image width along it (its slope in depth, under perspective) is measured too
 # (`TrackerConfig.width_weight`; README, "Tracker accuracy"). Its fit falls under the lost
@@ -98,7 +106,8 @@ FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation
 # The whole-rotation search does not help the one view (0 of 20 random poses found from no
 # start state on either pose seed, as without it, at 3x the cost of a lost frame: its
 # silhouette leaves the palm's rotation ambiguous, README), so it keeps the original search.
-MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=AcquireConfig(keep_verified_start=True))
+MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=AcquireConfig(keep_verified_start=True),
+                             palm_edge_weight=FULL_PALM_EDGES)
 
 # Native image sizes: the mouse rig's real-time loop renders 320x240; the full hand's
 # fingers are only ~12 px wide there, and at 640x480 both full-hand rigs track more
@@ -116,7 +125,8 @@ _FULL_CALIBRATION = CalibrationConfig(groups="fingers")
 _RIGS: dict[str, RigSpec] = {
     "mouse": (HandModel.mouse, _mouse_cameras, MOUSE_TRACKER, (320, 240), CalibrationConfig(tracker=MOUSE_TRACKER)),
     "full-mono": (HandModel.full, _full_mono_cameras, MONO_TRACKER, (640, 480), _FULL_CALIBRATION),
-    "full-stereo": (HandModel.full, _full_stereo_cameras, TrackerConfig(acquire=FULL_ACQUIRE), (640, 480),
+    "full-stereo": (HandModel.full, _full_stereo_cameras,
+                    TrackerConfig(acquire=FULL_ACQUIRE, palm_edge_weight=FULL_PALM_EDGES), (640, 480),
                     _FULL_CALIBRATION),
 }
 

@@ -397,3 +397,56 @@ def detect_tips(image: np.ndarray, centre: np.ndarray, direction: np.ndarray, ha
     empty = np.zeros((0, 2))
     _, found, tip = detect_features(image, empty, empty, np.zeros(0), centre, direction, half_width, config)
     return found, tip
+
+
+@dataclass(frozen=True)
+class PalmEdges:
+    """The palm box's silhouette edges measured in one image (`detect_palm_edges`)."""
+
+    found: np.ndarray
+    """Bool (n_edges,): a clean line was measured along the edge."""
+    normal: np.ndarray
+    """(n_edges, 2): unit normal [a, b] of each measured line."""
+    rho: np.ndarray
+    """(n_edges,): line offset, a u + b v = rho."""
+
+
+def detect_palm_edges(image: np.ndarray, profiles_at: np.ndarray, shown: np.ndarray, polarity: float,
+                      config: FeatureConfig) -> PalmEdges:
+    """Measure the palm box's silhouette edges as lines, like the links' (paper, eq. 3).
+
+    profiles_at : (n_edges, k, p, 2) pixel positions of p profile samples, 1 pixel apart and
+        running outwards across the predicted silhouette edge (its middle sample on it), at k
+        points along each edge (`Verifier.outline`'s palm samples).
+    shown : bool (n_edges, k): the image can show the edge there (it is on the predicted
+        silhouette, with background predicted outside it: no finger in front of or behind it).
+    polarity : +1 where the hand is brighter than what lies behind it.
+    On each shown profile the strongest edge of the predicted polarity (the intensity falling
+    outwards, for +1) above the detectors' noise threshold is the edge point, refined to a
+    fraction of a pixel; a line is fitted to each edge's points as to a link's midpoints
+    (`min_edge_pairs`, `max_line_rms`, `max_angle_change` against the predicted direction).
+    Edges shorter in the image than `min_link_pixels` are not measured."""
+    n_edges, k, p = profiles_at.shape[:3]
+    along = profiles_at[:, -1, p // 2] - profiles_at[:, 0, p // 2]
+    span = np.sqrt((along**2).sum(axis=1))
+    predicted_dir = along / np.maximum(span, 1e-9)[:, None]
+    length = span * k / max(k - 1, 1)  # the samples lie at the middles of k equal parts
+    rows = profiles_at.reshape(n_edges * k, p, 2)
+    values = sample(image, rows)
+    # Outward drop of intensity (polarity +1) at samples 1 .. p-2, in grey levels per pixel.
+    strength = polarity * 0.5 * (values[:, :-2] - values[:, 2:])
+    visible = shown.reshape(-1)
+    threshold = _edge_threshold(strength[visible], config) if visible.any() else np.inf
+    inner = strength[:, 1:-1]
+    peak = (inner >= strength[:, :-2]) & (inner > strength[:, 2:]) & (inner > threshold)
+    best = np.argmax(np.where(peak, inner, -np.inf), axis=1)
+    ok = peak.any(axis=1) & visible
+    at = np.arange(len(best))
+    left, centre, right = strength[at, best], strength[at, best + 1], strength[at, best + 2]
+    curvature = left - 2 * centre + right
+    shift = np.clip(0.5 * (left - right) / np.where(curvature < 0, curvature, -1.0), -0.5, 0.5)
+    offset = best + 2 + shift - p // 2  # pixels outwards from the predicted edge
+    outwards = rows[:, p // 2 + 1] - rows[:, p // 2]
+    points = (rows[:, p // 2] + offset[:, None] * outwards).reshape(n_edges, k, 2)
+    found, normal, rho, _ = _fit_lines(points, ok.reshape(n_edges, k), predicted_dir, config)
+    return PalmEdges(found=found & (length >= config.min_link_pixels), normal=normal, rho=rho)

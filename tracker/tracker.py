@@ -20,9 +20,10 @@ import numpy as np
 from tracker import checks
 from tracker.acquire import AcquireConfig, Acquirer
 from tracker.camera import Camera
-from tracker.features import FeatureConfig, detect_features
-from tracker.hand_model import HandModel
+from tracker.features import FeatureConfig, detect_features, detect_palm_edges
+from tracker.hand_model import HandModel, HandPose
 from tracker.occlusion import OcclusionConfig, predict_occlusion
+from tracker.verify import _EDGES as BOX_EDGES
 from tracker.verify import Verification, Verifier, VerifyConfig
 
 MAX_REFINEMENTS = 2
@@ -96,6 +97,18 @@ class TrackerConfig:
     width_gate: float = 2.0
     """Measured width changes farther than this (pixels; ~3 times their noise) from the
     prediction's are dropped: a width measured on a wrong edge."""
+    palm_edge_weight: float = 0.0
+    """Weight of the palm box's silhouette edges as line features, relative to the links'
+    (0: none, the paper's tracker, which places the palm only through the fingers' bases).
+    With no forearm the box's silhouette edges are occluding edges against the table: each
+    edge predicted on the silhouette with background beside it (`Verifier.outline`, no
+    finger over or behind it) is measured as a line (`features.detect_palm_edges`) and
+    gives eq. 3's residual at `link_points` along the box edge. The full-hand rigs use it
+    (README, "The palm's outline in the fit")."""
+    palm_edge_samples: int = 8
+    """Profiles across each palm silhouette edge."""
+    palm_edge_reach: int = 6
+    """Half length (pixels) of those profiles: how far off its prediction an edge is found."""
     features: FeatureConfig = field(default_factory=FeatureConfig)
     """Settings of the link and tip detectors."""
     verify: VerifyConfig = field(default_factory=VerifyConfig)
@@ -120,7 +133,7 @@ class TrackerConfig:
     nearer link are masked, mostly hidden links measure nothing."""
 
     def __post_init__(self) -> None:
-        for name in ("iterations", "detection_passes", "polish_passes"):
+        for name in ("iterations", "detection_passes", "polish_passes", "palm_edge_samples"):
             checks.integer(name, getattr(self, name), minimum=1)
         for name in ("stabiliser_angle", "stabiliser_translation", "stabiliser_quaternion"):
             checks.number(name, getattr(self, name), positive=True)  # zero leaves an unseen state's step singular
@@ -139,6 +152,8 @@ class TrackerConfig:
                 raise ValueError(f"{name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
         if not (self.acquire is None or isinstance(self.acquire, AcquireConfig)):
             raise ValueError(f"acquire must be an AcquireConfig or None, got {type(self.acquire).__name__}")
+        checks.number("palm_edge_weight", self.palm_edge_weight, minimum=0)
+        checks.integer("palm_edge_reach", self.palm_edge_reach, minimum=2)
         if not (self.width_weight >= 0 and self.width_gate > 0):
             raise ValueError(f"width_weight must be >= 0 and width_gate > 0 pixels, got {self.width_weight}, "
                              f"{self.width_gate}")
@@ -146,11 +161,12 @@ class TrackerConfig:
     def without_extensions(self) -> TrackerConfig:
         """These settings with the occlusion and fast-motion extensions off: no occlusion
         masks, no widened, repeated or polishing search, no held-estimate check, every state
-        extrapolated, no width residuals (the tracker as the 1994 paper assumes: no
-        occlusion, slow motion). The benchmark's baseline."""
+        extrapolated, no width residuals, no palm edges (the tracker as the 1994 paper
+        assumes: no occlusion, slow motion, the palm placed through the fingers). The
+        benchmark's baseline."""
         return replace(self, occlusion=replace(self.occlusion, enabled=False), refine_motion=float("inf"),
                        hold_check_motion=float("inf"), polish_below=0.0,
-                       wide_search_found=0.0, observed_variance=float("inf"), width_weight=0.0,
+                       wide_search_found=0.0, observed_variance=float("inf"), width_weight=0.0, palm_edge_weight=0.0,
                        features=replace(self.features, motion_margin=0.0, pairs_where_overlapping=False))
 
 
@@ -224,6 +240,13 @@ class Measurements:
     last link's line fixed the tip's side-to-side place, else the projection onto the
     finger's image axis (the tip search itself measures only the along-axis place). None:
     the identity for all."""
+    palm_edge: np.ndarray | None = None
+    """(e,) palm box edges (`BOX_EDGES` rows) with a measured silhouette line; None: none
+    measured (`TrackerConfig.palm_edge_weight` 0)."""
+    palm_normal: np.ndarray | None = None
+    """(e, 2) unit normals of those lines."""
+    palm_rho: np.ndarray | None = None
+    """(e,) their offsets: a u + b v = rho."""
 
 
 class Tracker:
@@ -274,6 +297,22 @@ class Tracker:
         # Residual points: link-axis points, then the tips; the DH frame that carries each.
         self._point_chain = np.concatenate([model.link_chain[self._link_of_point], np.arange(len(model.chains))])
         self._point_frame = np.concatenate([model.link_frame[self._link_of_point], model.tip_frame])
+        # The palm's silhouette edges (`palm_edge_weight`): found where the verification's
+        # outline puts them (the box's silhouette in each camera, with polarity and which
+        # samples have background outside), sampled more densely and farther out; their
+        # residual points are `link_points` along each box edge, carried by the palm (frame 0).
+        self._palm_outline = None
+        if self.config.palm_edge_weight > 0:
+            self._palm_outline = Verifier(model, self.cameras, replace(
+                self.config.verify, palm_edge_samples=self.config.palm_edge_samples))
+            reach = self.config.palm_edge_reach
+            self.palm_outline_reach = self._palm_outline.config.reach
+            self._palm_offsets = np.arange(-reach, reach + 1, dtype=float)[None, :, None]
+            box = model.palm_box
+            self._palm_edge_points = np.concatenate([(1 - f) * box[BOX_EDGES[:, 0]] + f * box[BOX_EDGES[:, 1]]
+                                                     for f in fractions], axis=1).reshape(-1, 3)
+            self._point_chain = np.concatenate([self._point_chain, np.zeros(len(self._palm_edge_points), int)])
+            self._point_frame = np.concatenate([self._point_frame, np.zeros(len(self._palm_edge_points), int)])
 
     def _make_stabiliser(self) -> np.ndarray:
         cfg, model = self.config, self.model
@@ -584,7 +623,7 @@ class Tracker:
         palm_corners = model.palm_corners(pose)
         last = model.tip_link
         measured, expected, image_motion = [], 0, 0.0
-        for cam, image in zip(self.cameras, frames, strict=True):
+        for camera, (cam, image) in enumerate(zip(self.cameras, frames, strict=True)):
             start, end, link_hw, tip_uv, tip_hw, link_visible, tip_visible = self._predict(points, cam)
             tip_dir = _unit(end[last] - start[last])
             motion = None
@@ -634,12 +673,38 @@ class Tracker:
                                        (1 - f1) * segments[idx, 0] + f1 * segments[idx, 1]])
                 predicted = self._predicted_width_change(cam, ends, idx)[0]
                 width_change[np.abs(predicted - width_change) > self.config.width_gate] = np.nan
+            palm = {} if self._palm_outline is None else self._measure_palm(image, pose, camera, fcfg,
+                                                                             start, end, link_hw)
             measured.append(Measurements(link_index=idx, normal=links.normal[idx], rho=links.rho[idx],
                                          tip_chain=np.flatnonzero(tip_ok), tip_point=tip_point[tip_ok],
-                                         width_change=width_change, tip_projection=projection))
+                                         width_change=width_change, tip_projection=projection, **palm))
         if search == "motion" and remember:
             self._image_motion = image_motion
         return measured, expected
+
+    def _measure_palm(self, image: np.ndarray, pose: HandPose, camera: int, fcfg: FeatureConfig,
+                      start: np.ndarray, end: np.ndarray, link_hw: np.ndarray) -> dict[str, np.ndarray]:
+        """The palm's silhouette edges measured in one camera's image around their prediction
+        from `pose` (`TrackerConfig.palm_edge_weight`), the links predicted at `start`, `end`
+        (n_links, 2) with half widths `link_hw` (pixels): `Measurements`' palm fields."""
+        assert self._palm_outline is not None
+        coords, shown = self._palm_outline.outline(pose, camera)
+        k, n_edges = self.config.palm_edge_samples, len(BOX_EDGES)
+        # The outline's last samples are the palm's, k per box edge in `BOX_EDGES` order, its
+        # row `reach` the outline point, the next one a pixel outwards: the profiles are
+        # laid out from them `palm_edge_reach` each way.
+        reach = self.palm_outline_reach
+        on_edge = coords[reach, -k * n_edges:]
+        at = on_edge[:, None, :] + self._palm_offsets * (coords[reach + 1, -k * n_edges:] - on_edge)[:, None, :]
+        at = at.reshape(n_edges, k, -1, 2)
+        # Not where a finger's predicted image comes within the profile's reach: the
+        # outline's visibility (background just outside) is a coarse mask, and a finger
+        # beside, over or behind the edge has edges of its own.
+        shown = shown[-k * n_edges:] & (_segment_distance(on_edge, start, end) - link_hw[None, :]
+                                        > self.config.palm_edge_reach).all(axis=1)
+        edges = detect_palm_edges(image, at, shown.reshape(n_edges, k), self.config.verify.polarity, fcfg)
+        idx = np.flatnonzero(edges.found)
+        return {"palm_edge": idx, "palm_normal": edges.normal[idx], "palm_rho": edges.rho[idx]}
 
     def _width_change(self, width: np.ndarray, fcfg: FeatureConfig) -> np.ndarray:
         """Measured change (n,) of link widths (n, samples_per_link; NaN where not measured)
@@ -661,14 +726,21 @@ class Tracker:
                   with_shape: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """Stacked residual vector R (pixels) of all cameras and, optionally, its Jacobian dR/dq;
         `with_shape` appends the columns dR/dθ of the model's shape (`HandModel.shape_jacobian`,
-        for calibration)."""
+        for calibration; not with palm edges, whose box's shape Jacobian is not modelled)."""
         model = self.model
         pose = model.forward(q)
         segments = model.link_segments(pose)
         frac = self._link_fractions
         link_points = (1 - frac)[:, None] * segments[self._link_of_point, 0] + frac[:, None] * segments[
             self._link_of_point, 1]
-        points = np.concatenate([link_points, model.tips(pose)])
+        parts = [link_points, model.tips(pose)]
+        if self._palm_outline is not None:
+            if with_shape:
+                raise ValueError("residuals(with_shape=True) does not model the palm box's shape: "
+                                 "calibrate with TrackerConfig.palm_edge_weight 0")
+            rotation, translation = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
+            parts.append(self._palm_edge_points @ rotation.T + translation)
+        points = np.concatenate(parts)
         dp = model.point_jacobian(q, pose, self._point_chain, self._point_frame, points) if with_jacobian else None
         if dp is not None and with_shape:
             fractions = np.concatenate([frac, np.ones(len(model.chains))])
@@ -676,6 +748,7 @@ class Tracker:
             dp = np.concatenate([dp, shape_dp], axis=2)
         n_per_link = len(self.config.link_points)
         n_link_pts = len(link_points)
+        first_palm = n_link_pts + len(model.chains)
         res_parts, jac_parts = [], []
         for cam, m in zip(self.cameras, measured, strict=True):
             rows = (m.link_index[:, None] * n_per_link + np.arange(n_per_link)[None, :]).ravel()
@@ -698,6 +771,15 @@ class Tracker:
                 res_parts.append(width_res)
                 if width_jac is not None:
                     jac_parts.append(width_jac)
+            if m.palm_edge is not None and len(m.palm_edge):
+                # Eq. 3 for the palm's silhouette edges: measured line against points on the box edge.
+                at = first_palm + (m.palm_edge[:, None] * n_per_link + np.arange(n_per_link)[None, :]).ravel()
+                palm_uv, palm_duv = _project(cam, points[at], None if dp is None else dp[at])
+                palm_normal = np.repeat(m.palm_normal, n_per_link, axis=0) * self.config.palm_edge_weight
+                res_parts.append((palm_normal * palm_uv).sum(axis=1)
+                                 - np.repeat(m.palm_rho, n_per_link) * self.config.palm_edge_weight)
+                if palm_duv is not None:
+                    jac_parts.append(np.einsum("na,nas->ns", palm_normal, palm_duv))
         residual = np.concatenate(res_parts)
         jacobian = np.concatenate(jac_parts) if dp is not None else None
         return residual, jacobian
@@ -794,6 +876,14 @@ def _project(cam: Camera, points: np.ndarray, dp_world: np.ndarray | None
         return uv, duv
     uv = in_cam[:, :2] * scale + (cam.u0, cam.v0)
     return uv, None if dp_cam is None else dp_cam[:, :2, :] * scale[None, :, None]
+
+
+def _segment_distance(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Distances (n, m) of points (n, 2) from segments start -> end (m, 2)."""
+    axis = end - start
+    t = ((points[:, None, :] - start[None]) * axis[None]).sum(axis=2) / np.maximum((axis**2).sum(axis=1), 1e-12)
+    nearest = start[None] + np.clip(t, 0.0, 1.0)[..., None] * axis[None]
+    return np.sqrt(((points[:, None, :] - nearest) ** 2).sum(axis=2))
 
 
 def _distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
