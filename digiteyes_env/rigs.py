@@ -92,11 +92,13 @@ FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation
 
 # The full hand's palm box is seen against the table with no forearm: its silhouette edges are
 # occluding edges, fitted as line features beside the links' (`TrackerConfig.palm_edge_weight`;
-# the fingers' bases alone left a pixel of feature error moving the palm 0.5-3.7 mm). Weight 2
-# held the most random static poses from the truth on both full-hand rigs (1 and 4 fewer; README,
-# "The palm's outline in the fit"). The mouse's palm lies on the table under its fingers, which
-# pin it already (palm RMS <= 0.56 mm): it keeps the paper's features.
-FULL_PALM_EDGES = 2.0
+# the fingers' bases alone left a pixel of feature error moving the palm 0.5-3.7 mm). The weights
+# (1 for the two views, 2 for the one) held the most random static poses from the truth and
+# tracked the smooth motions best (README, "The palm's outline in the fit"). The mouse's palm
+# lies on the table under its fingers, which pin it already (palm RMS <= 0.56 mm): it keeps the
+# paper's features.
+STEREO_PALM_EDGES = 1.0
+MONO_PALM_EDGES = 2.0
 
 # The one full-hand view sees flexion mostly as foreshortening and depth: the change of each
 # link's image width along it (its slope in depth, under perspective) is measured too
@@ -107,7 +109,7 @@ FULL_PALM_EDGES = 2.0
 # start state on either pose seed, as without it, at 3x the cost of a lost frame: its
 # silhouette leaves the palm's rotation ambiguous, README), so it keeps the original search.
 MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=AcquireConfig(keep_verified_start=True),
-                             palm_edge_weight=FULL_PALM_EDGES)
+                             palm_edge_weight=MONO_PALM_EDGES)
 
 # Native image sizes: the mouse rig's real-time loop renders 320x240; the full hand's
 # fingers are only ~12 px wide there, and at 640x480 both full-hand rigs track more
@@ -126,7 +128,7 @@ _RIGS: dict[str, RigSpec] = {
     "mouse": (HandModel.mouse, _mouse_cameras, MOUSE_TRACKER, (320, 240), CalibrationConfig(tracker=MOUSE_TRACKER)),
     "full-mono": (HandModel.full, _full_mono_cameras, MONO_TRACKER, (640, 480), _FULL_CALIBRATION),
     "full-stereo": (HandModel.full, _full_stereo_cameras,
-                    TrackerConfig(acquire=FULL_ACQUIRE, palm_edge_weight=FULL_PALM_EDGES), (640, 480),
+                    TrackerConfig(acquire=FULL_ACQUIRE, palm_edge_weight=STEREO_PALM_EDGES), (640, 480),
                     _FULL_CALIBRATION),
 }
 

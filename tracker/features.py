@@ -421,7 +421,7 @@ def detect_palm_edges(image: np.ndarray, profiles_at: np.ndarray, shown: np.ndar
     shown : bool (n_edges, k): the image can show the edge there (it is on the predicted
         silhouette, with background predicted outside it: no finger in front of or behind it).
     polarity : +1 where the hand is brighter than what lies behind it.
-    On each shown profile the strongest edge of the predicted polarity (the intensity falling
+    On each shown profile the outermost edge of the predicted polarity (the intensity falling
     outwards, for +1) above the detectors' noise threshold is the edge point, refined to a
     fraction of a pixel; a line is fitted to each edge's points as to a link's midpoints
     (`min_edge_pairs`, `max_line_rms`, `max_angle_change` against the predicted direction).
@@ -439,7 +439,11 @@ def detect_palm_edges(image: np.ndarray, profiles_at: np.ndarray, shown: np.ndar
     threshold = _edge_threshold(strength[visible], config) if visible.any() else np.inf
     inner = strength[:, 1:-1]
     peak = (inner >= strength[:, :-2]) & (inner > strength[:, 2:]) & (inner > threshold)
-    best = np.argmax(np.where(peak, inner, -np.inf), axis=1)
+    # The outermost such edge: where the box's face beside the silhouette edge is seen nearly
+    # edge-on, its crease with the face in front is an edge of the same polarity a pixel or two
+    # inside, often the stronger one (on the strongest, the full-stereo fit's palm drifted 3 mm
+    # and its joints 10 degrees over a smooth motion).
+    best = peak.shape[1] - 1 - np.argmax(peak[:, ::-1], axis=1)
     ok = peak.any(axis=1) & visible
     at = np.arange(len(best))
     left, centre, right = strength[at, best], strength[at, best + 1], strength[at, best + 2]

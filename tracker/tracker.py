@@ -26,6 +26,11 @@ from tracker.occlusion import OcclusionConfig, predict_occlusion
 from tracker.verify import _EDGES as BOX_EDGES
 from tracker.verify import Verification, Verifier, VerifyConfig
 
+PALM_CREASE_GAP = 3.0
+"""A palm silhouette edge is not measured where another edge of the box sharing no corner with it
+projects this close (pixels): the two intensity steps merge (full-stereo's smooth motion: palm
+RMS 0.33 -> 0.24 mm with the outermost edge taken; 0.27 at 7 px)."""
+
 MAX_REFINEMENTS = 2
 """Extra detection passes (each with `TrackerConfig.iterations` steps) a frame may take after
 large steps (`TrackerConfig.refine_motion`); a redone first pass (`wide_search_found`) takes
@@ -309,6 +314,9 @@ class Tracker:
             self.palm_outline_reach = self._palm_outline.config.reach
             self._palm_offsets = np.arange(-reach, reach + 1, dtype=float)[None, :, None]
             box = model.palm_box
+            # Per palm sample (k per edge), the box edges that share no corner with its own.
+            self._box_edges_apart = np.repeat([[not set(e) & set(f) for f in BOX_EDGES.tolist()]
+                                               for e in BOX_EDGES.tolist()], self.config.palm_edge_samples, axis=0)
             self._palm_edge_points = np.concatenate([(1 - f) * box[BOX_EDGES[:, 0]] + f * box[BOX_EDGES[:, 1]]
                                                      for f in fractions], axis=1).reshape(-1, 3)
             self._point_chain = np.concatenate([self._point_chain, np.zeros(len(self._palm_edge_points), int)])
@@ -702,6 +710,11 @@ class Tracker:
         # beside, over or behind the edge has edges of its own.
         shown = shown[-k * n_edges:] & (_segment_distance(on_edge, start, end) - link_hw[None, :]
                                         > self.config.palm_edge_reach).all(axis=1)
+        # Nor where another edge of the box that shares no corner with this one (the crease
+        # beyond a face seen nearly edge-on) lies within `PALM_CREASE_GAP`: the two steps merge.
+        corners = _project(self.cameras[camera], self.model.palm_corners(pose), None)[0]
+        apart = _segment_distance(on_edge, corners[BOX_EDGES[:, 0]], corners[BOX_EDGES[:, 1]])
+        shown &= ((apart > PALM_CREASE_GAP) | ~self._box_edges_apart).all(axis=1)
         edges = detect_palm_edges(image, at, shown.reshape(n_edges, k), self.config.verify.polarity, fcfg)
         idx = np.flatnonzero(edges.found)
         return {"palm_edge": idx, "palm_normal": edges.normal[idx], "palm_rho": edges.rho[idx]}
