@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tracker.features import FeatureConfig, detect_links, detect_tips
+from tracker.features import FeatureConfig, detect_links, detect_palm_edges, detect_tips
 
 WIDTH, HEIGHT = 200, 150
 SUPER = 8
@@ -264,3 +264,43 @@ def test_detect_tips_rejects_blank_and_off_image() -> None:
     # A tip whose search line runs off the image is not trusted either.
     found, _ = detect_tips(image, np.array([[WIDTH - 3.0, 75.0]]), d, np.array([TIP_HW]), CFG)
     assert not found[0]
+
+
+# ---------------------------------------------------------------------- palm edges
+def _palm_edge_profiles(u: float, v0: float, v1: float, k: int = 8, reach: int = 6) -> np.ndarray:
+    """Profiles (1, k, 2 reach + 1, 2) across a vertical edge predicted at u, from v0 to v1,
+    running outwards along +u a pixel apart (as `Tracker` lays them out)."""
+    v = v0 + (np.arange(k) + 0.5) / k * (v1 - v0)
+    offsets = np.arange(-reach, reach + 1, dtype=float)
+    at = np.zeros((1, k, len(offsets), 2))
+    at[0, :, :, 0] = u + offsets[None, :]
+    at[0, :, :, 1] = v[:, None]
+    return at
+
+
+@pytest.mark.parametrize("noise", [0.0, 2.0])
+def test_detect_palm_edges_takes_the_outermost_edge(noise: float) -> None:
+    # A bright face (u < 97.5), a grey face seen nearly edge-on (97.5 <= u < 100.3), the dark
+    # table beyond: the silhouette is the grey face's outer boundary at u = 100.3, though the
+    # crease at 97.5 is the stronger step (230 -> 140 against 140 -> 60).
+    rng = np.random.default_rng(3)
+    uu = np.arange(WIDTH)[None, :] + np.zeros((HEIGHT, 1))
+    image = np.clip(60.0 + 80.0 * np.clip(100.3 - uu + 0.5, 0, 1) + 90.0 * np.clip(97.5 - uu + 0.5, 0, 1), 0, 255)
+    image = np.clip(np.rint(image + rng.normal(0.0, noise, image.shape)), 0, 255).astype(np.uint8)
+    edges = detect_palm_edges(image, _palm_edge_profiles(99.0, 30.0, 120.0), np.ones((1, 8), bool), 1.0, CFG)
+    assert edges.found[0]
+    normal, rho = edges.normal[0], edges.rho[0]
+    assert abs(abs(normal[0]) - 1.0) < 1e-3
+    assert abs(rho / normal[0] - 100.3) < 0.25, rho / normal[0]  # the edge's u, whichever way the normal turns
+
+
+def test_detect_palm_edges_measures_only_what_is_shown() -> None:
+    image = np.full((HEIGHT, WIDTH), 60, np.uint8)
+    image[:, :100] = 220
+    at = _palm_edge_profiles(100.0, 30.0, 120.0)
+    shown = np.zeros((1, 8), bool)
+    shown[0, :3] = True  # fewer than `min_edge_pairs` profiles
+    assert not detect_palm_edges(image, at, shown, 1.0, CFG).found[0]
+    assert detect_palm_edges(image, at, np.ones((1, 8), bool), 1.0, CFG).found[0]
+    # The other polarity (a hand darker than the table) finds no edge here.
+    assert not detect_palm_edges(image, at, np.ones((1, 8), bool), -1.0, CFG).found[0]

@@ -65,8 +65,9 @@ def _assert_jacobian_matches(trk: Tracker, q: np.ndarray, measured, where: str) 
 @pytest.mark.parametrize(
     "config",
     [TrackerConfig(), TrackerConfig(tip_weight=2.5, link_points=(0.1, 0.5, 0.9)),
-     TrackerConfig(width_weight=1.5, width_gate=50.0)],  # every width residual kept
-    ids=["default", "weighted", "widths"],
+     TrackerConfig(width_weight=1.5, width_gate=50.0),  # every width residual kept
+     TrackerConfig(palm_edge_weight=1.5)],
+    ids=["default", "weighted", "widths", "palm_edges"],
 )
 def test_residual_jacobian_matches_finite_differences(rig_name: str, config: TrackerConfig, rigs) -> None:
     r = rigs[rig_name]
@@ -82,6 +83,8 @@ def test_residual_jacobian_matches_finite_differences(rig_name: str, config: Tra
         measured, expected = trk.measure(frames, predicted)
         n_found = sum(len(m.link_index) + len(m.tip_chain) for m in measured)
         assert expected > 0 and n_found >= 0.5 * expected, f"state {k}: found {n_found} of {expected} features"
+        if config.palm_edge_weight > 0:
+            assert sum(len(m.palm_edge) for m in measured) >= 2, f"state {k}: no palm edges measured"
         # At the prediction, at the truth, and at a state away from both.
         for label, q in (("prediction", predicted), ("truth", truth), ("away", _perturbed(model, rng, truth, 1.0))):
             _assert_jacobian_matches(trk, q, measured, f"{rig_name} state {k} at {label}")
@@ -378,3 +381,48 @@ def test_the_polish_answers_the_fingers_not_the_palm(rigs, palm: float, index: f
     trk._refine = lambda *args, **kw: refined.append(1) or refine(*args, **kw)
     trk.update(images)
     assert not trk.report.lost and bool(refined) == polished
+
+
+# ---------------------------------------------------------------------- the palm's silhouette edges
+def _least_squares_palm_mm(rig, config: TrackerConfig, q: np.ndarray) -> float:
+    """Palm position error (mm) of the fit's least-squares minimum on the features measured
+    at the true state q (frozen; the Gauss-Newton step iterated to convergence)."""
+    trk = Tracker(rig.model, rig.cameras, q, config)
+    measured, _ = trk.measure(trk.check_images(rig.render(q)), q, remember=False)
+    x = q.copy()
+    for _ in range(30):
+        solved = trk._gauss_newton_step(x, measured)
+        assert solved is not None
+        x = trk.clip(x - solved[0])
+    return 1000 * float(np.linalg.norm(x[4:7] - q[4:7]))
+
+
+def test_palm_edges_pin_the_full_stereo_palm(rigs) -> None:
+    """With the palm box's silhouette edges in the fit (the rig's `palm_edge_weight`), the
+    least-squares minimum of noise-free features measured at the truth keeps the palm within
+    0.5 mm on 10 random static poses (0.08-0.39 mm measured); placed through the fingers'
+    bases alone it lies 2.8-6.2 mm off on 4 of them (README, "The palm's outline in the fit")."""
+    from digiteyes_env import hard_cases
+
+    rig = rigs["full-stereo"]
+    assert rig.tracker_config.palm_edge_weight > 0
+    without = dataclasses.replace(rig.tracker_config, palm_edge_weight=0.0)
+    poses = hard_cases.static_poses(rig, 10, seed=2024)
+    fitted = [_least_squares_palm_mm(rig, rig.tracker_config, q) for q in poses]
+    fingers_only = [_least_squares_palm_mm(rig, without, q) for q in poses]
+    assert max(fitted) <= 0.5, [round(e, 2) for e in fitted]
+    assert sum(e > 2.0 for e in fingers_only) >= 3, [round(e, 2) for e in fingers_only]
+
+
+def test_palm_edge_settings_are_checked_and_calibration_refuses_them(rigs) -> None:
+    for bad in ({"palm_edge_weight": -1.0}, {"palm_edge_samples": 0}, {"palm_edge_reach": 1}):
+        with pytest.raises(ValueError):
+            TrackerConfig(**bad)
+    assert TrackerConfig().without_extensions().palm_edge_weight == 0.0
+    rig = rigs["full-stereo"]
+    q = rig.model.start_state()
+    trk = Tracker(rig.model, rig.cameras, q, rig.tracker_config)
+    measured, _ = trk.measure(trk.check_images(rig.render(q)), q)
+    assert sum(len(m.palm_edge) for m in measured) > 0
+    with pytest.raises(ValueError, match="palm box's shape"):
+        trk.residuals(q, measured, with_shape=True)

@@ -71,23 +71,25 @@ def test_wider_motion_with_overlapping_fingers(rig_name: str) -> None:
         assert np.isfinite(row[metric]) and row[metric] <= bar, (metric, row)
 
 
-STATIC_HELD_FROM_TRUTH = 22
-"""Of the 40 random static full-stereo poses below, how many the per-frame fit started at the
-truth must hold within `hard_cases.GOOD_MM` after five frames of the same image: 24 measured
-(13 + 11 of the two pose seeds, σ = 2), 20 before the links hidden by the palm took its mask
-(README, "Random static poses held from the truth"). The fit alone (`Tracker.fit`): what the
-per-frame path holds, without the verification and the search that `update` adds. Not 19 of
-20 (issue 9's bar for a search from no state): the palm is placed only through the fingers'
-bases, and on these poses a pixel of feature error moves it 0.5-3.7 mm."""
+STATIC_HELD_FROM_TRUTH = {"full-stereo": 34, "full-mono": 23}
+"""Of the 40 random static full-hand poses below, how many the per-frame fit started at the
+truth must hold within `hard_cases.GOOD_MM` after five frames of the same image (σ = 2): 36
+and 25 measured (19 + 17 and 14 + 11 of the two pose seeds) with the palm box's silhouette
+edges in the fit, 23 and 5 without them (`palm_edge_weight` 0; README, "The palm's outline in
+the fit"). The fit alone (`Tracker.fit`): what the per-frame path holds, without the
+verification and the search that `update` adds. Full-mono's misses are the palm's
+depth along the camera's rays, which one view pins to 1-2 mm at best on many poses (its
+Cramér-Rao bound, README), and fingers whose overlapping links bias their lines."""
 
 
 @pytest.mark.slow
-def test_full_stereo_fit_holds_random_static_poses_from_the_truth() -> None:
+@pytest.mark.parametrize("rig_name", list(STATIC_HELD_FROM_TRUTH))
+def test_full_hand_fit_holds_random_static_poses_from_the_truth(rig_name: str) -> None:
     import digiteyes_env
     from digiteyes_env import hard_cases
     from tracker import Tracker
 
-    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
+    rig = digiteyes_env.rig(rig_name, noise_sigma=2.0, seed=9)
     model, errors = rig.model, []
     try:
         for seed in (2024, 7):
@@ -100,4 +102,4 @@ def test_full_stereo_fit_holds_random_static_poses_from_the_truth() -> None:
     finally:
         rig.close()
     held = sum(e <= hard_cases.GOOD_MM for e in errors)
-    assert held >= STATIC_HELD_FROM_TRUTH, [round(e, 1) for e in errors]
+    assert held >= STATIC_HELD_FROM_TRUTH[rig_name], [round(e, 1) for e in errors]

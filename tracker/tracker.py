@@ -314,9 +314,11 @@ class Tracker:
             self.palm_outline_reach = self._palm_outline.config.reach
             self._palm_offsets = np.arange(-reach, reach + 1, dtype=float)[None, :, None]
             box = model.palm_box
-            # Per palm sample (k per edge), the box edges that share no corner with its own.
-            self._box_edges_apart = np.repeat([[not set(e) & set(f) for f in BOX_EDGES.tolist()]
-                                               for e in BOX_EDGES.tolist()], self.config.palm_edge_samples, axis=0)
+            # Per palm sample (k per edge), how close each box edge may project: `PALM_CREASE_GAP`
+            # for those that share no corner with its own, any distance for the others.
+            apart = np.array([[not set(e) & set(f) for f in BOX_EDGES.tolist()] for e in BOX_EDGES.tolist()])
+            self._palm_clearance = np.repeat(np.where(apart, PALM_CREASE_GAP, -np.inf),
+                                             self.config.palm_edge_samples, axis=0)
             self._palm_edge_points = np.concatenate([(1 - f) * box[BOX_EDGES[:, 0]] + f * box[BOX_EDGES[:, 1]]
                                                      for f in fractions], axis=1).reshape(-1, 3)
             self._point_chain = np.concatenate([self._point_chain, np.zeros(len(self._palm_edge_points), int)])
@@ -681,8 +683,8 @@ class Tracker:
                                        (1 - f1) * segments[idx, 0] + f1 * segments[idx, 1]])
                 predicted = self._predicted_width_change(cam, ends, idx)[0]
                 width_change[np.abs(predicted - width_change) > self.config.width_gate] = np.nan
-            palm = {} if self._palm_outline is None else self._measure_palm(image, pose, camera, fcfg,
-                                                                             start, end, link_hw)
+            palm = {} if self._palm_outline is None else self._measure_palm(image, pose, camera, fcfg, start, end,
+                                                                             link_hw, palm_corners)
             measured.append(Measurements(link_index=idx, normal=links.normal[idx], rho=links.rho[idx],
                                          tip_chain=np.flatnonzero(tip_ok), tip_point=tip_point[tip_ok],
                                          width_change=width_change, tip_projection=projection, **palm))
@@ -691,33 +693,46 @@ class Tracker:
         return measured, expected
 
     def _measure_palm(self, image: np.ndarray, pose: HandPose, camera: int, fcfg: FeatureConfig,
-                      start: np.ndarray, end: np.ndarray, link_hw: np.ndarray) -> dict[str, np.ndarray]:
+                      start: np.ndarray, end: np.ndarray, link_hw: np.ndarray, palm_corners: np.ndarray
+                      ) -> dict[str, np.ndarray]:
         """The palm's silhouette edges measured in one camera's image around their prediction
         from `pose` (`TrackerConfig.palm_edge_weight`), the links predicted at `start`, `end`
-        (n_links, 2) with half widths `link_hw` (pixels): `Measurements`' palm fields."""
+        (n_links, 2) with half widths `link_hw` (pixels), the box's corners `palm_corners`
+        (8, 3, world): `Measurements`' palm fields."""
         assert self._palm_outline is not None
         coords, shown = self._palm_outline.outline(pose, camera)
         k, n_edges = self.config.palm_edge_samples, len(BOX_EDGES)
         # The outline's last samples are the palm's, k per box edge in `BOX_EDGES` order, its
-        # row `reach` the outline point, the next one a pixel outwards: the profiles are
-        # laid out from them `palm_edge_reach` each way.
+        # row `reach` the outline point, the next one a pixel outwards.
         reach = self.palm_outline_reach
-        on_edge = coords[reach, -k * n_edges:]
-        at = on_edge[:, None, :] + self._palm_offsets * (coords[reach + 1, -k * n_edges:] - on_edge)[:, None, :]
-        at = at.reshape(n_edges, k, -1, 2)
-        # Not where a finger's predicted image comes within the profile's reach: the
-        # outline's visibility (background just outside) is a coarse mask, and a finger
-        # beside, over or behind the edge has edges of its own.
-        shown = shown[-k * n_edges:] & (_segment_distance(on_edge, start, end) - link_hw[None, :]
-                                        > self.config.palm_edge_reach).all(axis=1)
-        # Nor where another edge of the box that shares no corner with this one (the crease
-        # beyond a face seen nearly edge-on) lies within `PALM_CREASE_GAP`: the two steps merge.
-        corners = _project(self.cameras[camera], self.model.palm_corners(pose), None)[0]
-        apart = _segment_distance(on_edge, corners[BOX_EDGES[:, 0]], corners[BOX_EDGES[:, 1]])
-        shown &= ((apart > PALM_CREASE_GAP) | ~self._box_edges_apart).all(axis=1)
-        edges = detect_palm_edges(image, at, shown.reshape(n_edges, k), self.config.verify.polarity, fcfg)
+        on_edge, outwards = coords[reach, -k * n_edges:], coords[reach + 1, -k * n_edges:]
+        rows = np.flatnonzero(shown[-k * n_edges:])
+        none = {"palm_edge": np.zeros(0, int), "palm_normal": np.zeros((0, 2)), "palm_rho": np.zeros(0)}
+        if len(rows) < fcfg.min_edge_pairs:
+            return none
+        # Not where a finger's predicted image comes within the profile's reach (the outline's
+        # visibility, background just outside, is a coarse mask, and a finger beside, over or
+        # behind the edge has edges of its own), nor where another edge of the box sharing no
+        # corner with this one (the crease beyond a face seen nearly edge-on) lies within
+        # `PALM_CREASE_GAP`, where the two steps merge: one distance test for both.
+        corners = _project(self.cameras[camera], palm_corners, None)[0]
+        limit = np.concatenate([np.broadcast_to(link_hw + self.config.palm_edge_reach, (len(rows), len(link_hw))),
+                                self._palm_clearance[rows]], axis=1)
+        distance = _segment_distance(on_edge[rows], np.concatenate([start, corners[BOX_EDGES[:, 0]]]),
+                                     np.concatenate([end, corners[BOX_EDGES[:, 1]]]))
+        rows = rows[(distance > limit).all(axis=1)]
+        candidates = np.flatnonzero(np.bincount(rows // k, minlength=n_edges) >= fcfg.min_edge_pairs)
+        if not len(candidates):
+            return none
+        sel = (candidates[:, None] * k + np.arange(k)).ravel()
+        # Profiles `palm_edge_reach` each way, a pixel apart.
+        at = on_edge[sel, None, :] + self._palm_offsets * (outwards[sel] - on_edge[sel])[:, None, :]
+        seen = np.zeros(k * n_edges, bool)
+        seen[rows] = True
+        edges = detect_palm_edges(image, at.reshape(len(candidates), k, -1, 2), seen[sel].reshape(-1, k),
+                                  self.config.verify.polarity, fcfg)
         idx = np.flatnonzero(edges.found)
-        return {"palm_edge": idx, "palm_normal": edges.normal[idx], "palm_rho": edges.rho[idx]}
+        return {"palm_edge": candidates[idx], "palm_normal": edges.normal[idx], "palm_rho": edges.rho[idx]}
 
     def _width_change(self, width: np.ndarray, fcfg: FeatureConfig) -> np.ndarray:
         """Measured change (n,) of link widths (n, samples_per_link; NaN where not measured)
