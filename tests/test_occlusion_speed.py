@@ -313,10 +313,18 @@ def test_links_the_palm_hides_take_its_mask() -> None:
     assert extra  # the pose has fingers behind the palm
     expected = {}
     for behind in (False, True):
-        cfg = dataclasses.replace(config, occlusion=dataclasses.replace(config.occlusion, behind_palm=behind))
+        # Without the palm's own silhouette edges in the fit, which hold the palm here even
+        # without the mask (checked last): the mask's effect alone.
+        cfg = dataclasses.replace(config, palm_edge_weight=0.0,
+                                  occlusion=dataclasses.replace(config.occlusion, behind_palm=behind))
         trk = Tracker(model, rig.cameras, q, cfg)
         expected[behind] = trk.measure(trk.check_images(images), q, remember=False)[1]
         trk.fit(images)
         palm_mm = hard_cases.errors(model, model, trk.q, q)[1]
         assert (palm_mm < 2.0) == behind, (behind, palm_mm)
     assert expected[True] < expected[False] - 4, expected
+    assert config.palm_edge_weight > 0
+    trk = Tracker(model, rig.cameras, q, dataclasses.replace(
+        config, occlusion=dataclasses.replace(config.occlusion, behind_palm=False)))
+    trk.fit(images)
+    assert hard_cases.errors(model, model, trk.q, q)[1] < 2.0

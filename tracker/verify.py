@@ -5,8 +5,11 @@ and tip points found near its prediction. A fit that has latched onto the wrong 
 have a small residual, so the residual cannot say whether it is right. Here the fitted
 state is checked against the image directly, in every camera: the model's predicted
 occluding outline (both sides of every link capsule, its rounded fingertip, and the
-silhouette edges of the palm box, which the fit does not use at all) is sampled every few
-pixels, and a sample is *supported* when the strongest edge across the outline there, within
+silhouette edges of the palm box, which the paper's fit does not use at all; the full-hand
+rigs' fit measures them as lines too, `TrackerConfig.palm_edge_weight`, so there the palm's
+support is partly the fit's own evidence: README, "The palm's outline in the fit", for the
+confidence bars measured with it) is sampled every few pixels, and a sample is *supported*
+when the strongest edge across the outline there, within
 `VerifyConfig.reach` pixels, has the predicted polarity (the hand brighter than what lies
 behind it) and lies within `VerifyConfig.tolerance` pixels of the predicted outline.
 
