@@ -4,8 +4,10 @@ Each frame (paper, section 4): the previous estimate predicts every link's image
 every fingertip; the detectors measure link lines and tip points around those predictions;
 then a few Gauss-Newton steps ``q <- q - (JᵀJ + S)⁻¹ JᵀR`` (eq. 1) fit the model to them,
 with the tip residuals ``v = H[P(q)] - t`` (eq. 2) and link residuals
-``l = mᵀ H[P(q)] - rho`` (eq. 3) of all cameras stacked into one update. Jacobians come from
-the kinematic Jacobians projected by eq. 7–10 (`Camera.pixel_jacobian`).
+``l = mᵀ H[P(q)] - rho`` (eq. 3) of all cameras stacked into one update; where
+`TrackerConfig.palm_edge_weight` asks for them, the palm box's silhouette edges are measured
+as lines too and give eq. 3's residuals against points on the box's edges. Jacobians come
+from the kinematic Jacobians projected by eq. 7–10 (`Camera.pixel_jacobian`).
 
 The tracker sees only images, cameras, the model's geometry and the starting state.
 """
@@ -123,8 +125,8 @@ class TrackerConfig:
     """A frame verified (not lost) whose fingers are supported below this (the weakest judged
     decisive finger, `VerifyConfig.decisive_fingers`) gets `polish_passes` more detection
     passes from its estimate, kept when the image supports them better: a fit that lags fast
-    motion catches up within the frame. The palm's support does not ask for it: the fit
-    places the palm only through the fingers' bases, so a palm outline a pixel off with
+    motion catches up within the frame. The palm's support does not ask for it: the mouse's
+    fit places the palm only through the fingers' bases, so a palm outline a pixel off with
     every finger in place is no lag, and more passes would find the same features. 0: never
     (the full-hand rigs); the mouse rig polishes below 0.95 (README, "Confidence and
     re-acquisition")."""
