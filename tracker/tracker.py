@@ -311,7 +311,10 @@ class Tracker:
         self._palm_outline = None
         if self.config.palm_edge_weight > 0:
             self._palm_outline = Verifier(model, self.cameras, replace(
-                self.config.verify, palm_edge_samples=self.config.palm_edge_samples))
+                # Only its palm samples are read: one link sample a side and one on each tip
+                # keep the rest cheap (the silhouette mask is the same).
+                self.config.verify, palm_edge_samples=self.config.palm_edge_samples, side_samples=1,
+                tip_angles=(0.0,)))
             reach = self.config.palm_edge_reach
             self.palm_outline_reach = self._palm_outline.config.reach
             self._palm_offsets = np.arange(-reach, reach + 1, dtype=float)[None, :, None]
@@ -911,9 +914,12 @@ def _project(cam: Camera, points: np.ndarray, dp_world: np.ndarray | None
 def _segment_distance(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
     """Distances (n, m) of points (n, 2) from segments start -> end (m, 2)."""
     axis = end - start
-    t = ((points[:, None, :] - start[None]) * axis[None]).sum(axis=2) / np.maximum((axis**2).sum(axis=1), 1e-12)
-    nearest = start[None] + np.clip(t, 0.0, 1.0)[..., None] * axis[None]
-    return np.sqrt(((points[:, None, :] - nearest) ** 2).sum(axis=2))
+    offset = points[:, None, :] - start[None]
+    t = np.einsum("nmk,mk->nm", offset, axis)
+    t /= np.maximum(np.einsum("mk,mk->m", axis, axis), 1e-12)
+    np.clip(t, 0.0, 1.0, out=t)
+    offset -= t[..., None] * axis  # from the nearest point of each segment
+    return np.sqrt(np.einsum("nmk,nmk->nm", offset, offset))
 
 
 def _distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
