@@ -316,7 +316,7 @@ class Tracker:
                 self.config.verify, palm_edge_samples=self.config.palm_edge_samples, side_samples=1,
                 tip_angles=(0.0,)))
             reach = self.config.palm_edge_reach
-            self.palm_outline_reach = self._palm_outline.config.reach
+            self._palm_outline_reach = self._palm_outline.config.reach
             self._palm_offsets = np.arange(-reach, reach + 1, dtype=float)[None, :, None]
             box = model.palm_box
             # Per palm sample (k per edge), how close each box edge may project: `PALM_CREASE_GAP`
@@ -709,7 +709,7 @@ class Tracker:
         k, n_edges = self.config.palm_edge_samples, len(BOX_EDGES)
         # The outline's last samples are the palm's, k per box edge in `BOX_EDGES` order, its
         # row `reach` the outline point, the next one a pixel outwards.
-        reach = self.palm_outline_reach
+        reach = self._palm_outline_reach
         on_edge, outwards = coords[reach, -k * n_edges:], coords[reach + 1, -k * n_edges:]
         rows = np.flatnonzero(shown[-k * n_edges:])
         none = {"palm_edge": np.zeros(0, int), "palm_normal": np.zeros((0, 2)), "palm_rho": np.zeros(0)}

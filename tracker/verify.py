@@ -9,9 +9,9 @@ silhouette edges of the palm box, which the paper's fit does not use at all; the
 rigs' fit measures them as lines too, `TrackerConfig.palm_edge_weight`, so there the palm's
 support is partly the fit's own evidence: README, "The palm's outline in the fit", for the
 confidence bars measured with it) is sampled every few pixels, and a sample is *supported*
-when the strongest edge across the outline there, within
-`VerifyConfig.reach` pixels, has the predicted polarity (the hand brighter than what lies
-behind it) and lies within `VerifyConfig.tolerance` pixels of the predicted outline.
+when the strongest edge across the outline there, within `VerifyConfig.reach` pixels, has
+the predicted polarity (the hand brighter than what lies behind it) and lies within
+`VerifyConfig.tolerance` pixels of the predicted outline.
 
 Only outline the image can show is asked for: a sample whose outside is predicted to be
 another part of the hand (fingers crossing, a finger over the palm) or off the image is not
