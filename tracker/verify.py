@@ -296,8 +296,9 @@ class Verifier:
                 # The face to the left of (dx, dy) in the image, v downwards, lies at -(-dy, dx).
                 self._outwards[case, e] = _edge_turn(e, front)
         self._points = np.empty((r + m, 4))  # homogeneous world points of a state, shared by the cameras
-        self._evidence = np.empty((2, len(self._weights)))  # per sample: visible, supported
-        self._visible, self._supported = self._evidence
+        # Per sample: visible, supported, overflowed (`verify`).
+        self._evidence = np.empty((3, len(self._weights)))
+        self._visible, self._supported, self._overflowed = self._evidence
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
 
     def _camera_constants(self, cam: Camera) -> dict:
@@ -346,7 +347,8 @@ class Verifier:
         profiles = np.empty((1, (len(self._offsets)) * n), np.uint8)  # one row, as cv2.remap samples it
         background_at = np.empty((1, n), np.uint8)  # then which samples are shown, as 1 or 0
         shown = background_at[0]
-        inner, outer = profiles.reshape(-1, n)[:-2], profiles.reshape(-1, n)[2:]
+        rows = profiles.reshape(-1, n)
+        inner, outer = rows[:-2], rows[2:]
         strength = np.empty((len(self._offsets) - 2, n), np.int16)
         key = np.empty_like(strength)
         n_segments = n_links + len(_EDGES)
@@ -375,7 +377,8 @@ class Verifier:
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
                 "lookup": lookup, "lookup_row": lookup[0], "background_at": background_at, "shown": shown,
                 "shown_bool": shown.view(bool), "links_shown": shown[:n_link], "palm_shown": shown[n_link:],
-                "profiles": profiles,
+                "profiles": profiles, "deep_inside": rows[0], "on_outline": rows[self.config.reach],
+                "far_outside": rows[-1],
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
                 "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
                 "strength": strength, "background": strength[-2:], "key": key, "best": np.empty(n, np.int16),
@@ -489,9 +492,9 @@ class Verifier:
         pose = self.model.forward(q)
         points = self._world_points(pose)
         n_chains = self._n_chains
-        counts = None  # per bin: visible, supported samples
-        evidence = self._evidence  # per sample: visible, supported
-        visible, supported = self._visible, self._supported
+        counts = None  # per bin: visible, supported, overflowed samples
+        evidence = self._evidence  # per sample: visible, supported, overflowed
+        visible, supported, overflowed = self._visible, self._supported, self._overflowed
         for camera, image in enumerate(frames):
             coords = self._outline(pose, points, camera)
             if coords is None:
@@ -520,19 +523,35 @@ class Verifier:
             low = k["low"]
             np.subtract(best, 16 * min(math.ceil(2.0 * threshold), 256), out=low)
             np.bitwise_and(low, -32767, out=low)
-            supported[...] = np.equal(low, 1, out=k["odd"])
-            supported *= visible
+            backed = np.equal(low, 1, out=k["odd"])
+            backed &= k["shown_bool"]
+            supported[...] = backed
+            # Overflowed: unsupported where the image is as bright as the hand on the predicted
+            # outline itself, the hand's grey or the table's judged by the supported samples'
+            # profile ends (the hand's grey seen beyond where the model ends it: an object in
+            # front, or a hand reaching further).
+            overflowed.fill(0.0)
+            if np.count_nonzero(backed) >= c.min_finger_samples:
+                level = 0.5 * float(np.median(k["deep_inside"][backed]) + np.median(k["far_outside"][backed]))
+                on = k["on_outline"]
+                overflowed[...] = on >= level if c.polarity > 0 else on <= level
+                overflowed *= visible
+                overflowed -= overflowed * supported
             tally = evidence @ self._tally_matrix
             counts = tally if counts is None else counts + tally
         if counts is None:  # no camera shows any of the outline
-            counts = np.zeros((2, self._tally_matrix.shape[1]))
+            counts = np.zeros((3, self._tally_matrix.shape[1]))
         # Per finger: a handful of numbers, cheaper as Python floats than as numpy calls.
-        seen, backed = counts.tolist()
+        seen, backed, over = counts.tolist()
         ratio = [s / v if v > 0 else 0.0 for s, v in zip(backed, seen, strict=True)]
         palm, min_distal, min_finger = ratio[n_chains], c.min_distal_samples, c.min_finger_samples
-        # A finger's support: its outline's, or its distal part's where smaller and judged.
-        finger = [min(whole, distal) if seen_distal >= min_distal else whole for whole, distal, seen_distal
-                  in zip(ratio[:n_chains], ratio[n_chains + 1:], seen[n_chains + 1:], strict=True)]
+        # A finger's support: its outline's, or its distal part's where smaller and judged. The
+        # distal part is judged on its outline the image can show: where something as bright as
+        # the hand covers it (overflowed samples) it is not asked for; the whole outline still
+        # counts them unsupported.
+        shown_distal = [v - o for v, o in zip(seen[n_chains + 1:], over[n_chains + 1:], strict=True)]
+        finger = [min(whole, s / v) if v >= min_distal else whole for whole, s, v
+                  in zip(ratio[:n_chains], backed[n_chains + 1:], shown_distal, strict=True)]
         judged = [v >= min_finger for v in seen[:n_chains]]
         total_visible = sum(seen[: n_chains + 1])
         names = self.model.chain_names
