@@ -90,6 +90,12 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
 FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation_candidates=4, hypotheses=2,
                              curl_grid=4, fine_grid=5, contour_steps=30, rank_by_overlap=True)
 
+# Two views hold the fit's fingertip under an object of the hand's grey over it, so there the
+# fingertip's outline that the object covers is not asked for (`VerifyConfig.covered_distal_excused`;
+# README, "Confidence and re-acquisition"); one view's fit can follow the object's edge, and
+# the one-camera rigs keep asking for it.
+STEREO_TRACKER = TrackerConfig(acquire=FULL_ACQUIRE, verify=VerifyConfig(covered_distal_excused=True))
+
 # The one full-hand view sees flexion mostly as foreshortening and depth: the change of each
 # link's image width along it (its slope in depth, under perspective) is measured too
 # (`TrackerConfig.width_weight`; README, "Tracker accuracy"). Its fit falls under the lost
@@ -116,8 +122,7 @@ _FULL_CALIBRATION = CalibrationConfig(groups="fingers")
 _RIGS: dict[str, RigSpec] = {
     "mouse": (HandModel.mouse, _mouse_cameras, MOUSE_TRACKER, (320, 240), CalibrationConfig(tracker=MOUSE_TRACKER)),
     "full-mono": (HandModel.full, _full_mono_cameras, MONO_TRACKER, (640, 480), _FULL_CALIBRATION),
-    "full-stereo": (HandModel.full, _full_stereo_cameras, TrackerConfig(acquire=FULL_ACQUIRE), (640, 480),
-                    _FULL_CALIBRATION),
+    "full-stereo": (HandModel.full, _full_stereo_cameras, STEREO_TRACKER, (640, 480), _FULL_CALIBRATION),
 }
 
 

@@ -105,6 +105,16 @@ class VerifyConfig:
     min_distal_samples: int = 4
     """A finger's distal part (last link and tip) is judged on its own only when this many of
     its samples are visible; a fingertip seen end-on is judged with its finger."""
+    covered_distal_excused: bool = False
+    """Judge a finger's distal part without its *overflowed* samples: unsupported ones where
+    the image on the predicted outline is as bright as the hand (nearer the hand's grey than
+    the table's, both the medians of the supported samples' profile ends in that camera), as
+    where an object of the hand's grey covers the fingertip; the finger's whole outline still
+    counts them unsupported. Such a cover cannot be told from the hand reaching further than
+    the model there (a fingertip fitted short of the true one), so this is for rigs whose fit
+    holds the tip under it: two views do (full-stereo), while one view's fit follows the
+    cover's edge and would leave the tip off unflagged (full-mono: 15 of its occluder case's
+    19 frames more than 5 mm off; README)."""
     decisive_fingers: tuple[str, ...] | None = None
     """Fingers whose support enters the confidence (None: all). The 3D mouse reads its cursor
     from the palm and the index finger; its other fingers are reported per finger."""
@@ -531,7 +541,7 @@ class Verifier:
             # profile ends (the hand's grey seen beyond where the model ends it: an object in
             # front, or a hand reaching further).
             overflowed.fill(0.0)
-            if np.count_nonzero(backed) >= c.min_finger_samples:
+            if c.covered_distal_excused and np.count_nonzero(backed) >= c.min_finger_samples:
                 level = 0.5 * float(np.median(k["deep_inside"][backed]) + np.median(k["far_outside"][backed]))
                 on = k["on_outline"]
                 overflowed[...] = on >= level if c.polarity > 0 else on <= level
@@ -545,10 +555,10 @@ class Verifier:
         seen, backed, over = counts.tolist()
         ratio = [s / v if v > 0 else 0.0 for s, v in zip(backed, seen, strict=True)]
         palm, min_distal, min_finger = ratio[n_chains], c.min_distal_samples, c.min_finger_samples
-        # A finger's support: its outline's, or its distal part's where smaller and judged. The
-        # distal part is judged on its outline the image can show: where something as bright as
-        # the hand covers it (overflowed samples) it is not asked for; the whole outline still
-        # counts them unsupported.
+        # A finger's support: its outline's, or its distal part's where smaller and judged. With
+        # `covered_distal_excused` the distal part is judged on the outline the image can show:
+        # where something as bright as the hand covers it (overflowed samples) it is not asked
+        # for; the whole outline still counts them unsupported.
         shown_distal = [v - o for v, o in zip(seen[n_chains + 1:], over[n_chains + 1:], strict=True)]
         finger = [min(whole, s / v) if v >= min_distal else whole for whole, s, v
                   in zip(ratio[:n_chains], backed[n_chains + 1:], shown_distal, strict=True)]
