@@ -1,5 +1,6 @@
-"""The tracker's confidence against the truth on hard cases (mouse rig, image noise 2):
-frames whose estimate is more than 5 mm off are flagged lost, frames within 2 mm are not."""
+"""The tracker's confidence against the truth on hard cases (image noise 2): frames whose
+estimate is more than 5 mm off are flagged lost, frames within 2 mm are not (the mouse and
+full-stereo rigs; full-mono with the other-size hands left out of the first, see below)."""
 
 from __future__ import annotations
 
@@ -31,6 +32,34 @@ def scaled_mouse(scale: float) -> HandModel:
                                            hand_breadth=scale * NOMINAL_HAND_BREADTH))
 
 
+def scaled_full(scale: float) -> HandModel:
+    """The full hand `scale` times the preset's length and breadth."""
+    return HandModel.full(shape=HandShape(hand_length=scale * NOMINAL_HAND_LENGTH,
+                                          hand_breadth=scale * NOMINAL_HAND_BREADTH))
+
+
+def pooled_rows(rig, other_model) -> list[dict]:
+    """`track_case` rows of the rig's pooled cases at every seed of `POOL_SEEDS`."""
+    rows = []
+    for seed in POOL_SEEDS:
+        for case in hard_cases.confidence_cases(rig, seed=seed, other_model=other_model, frames=40):
+            rows += track_case(rig, case)
+    return rows
+
+
+def flag_rates(rows: list[dict]) -> tuple[float, int, float, int, dict]:
+    """(fraction of the frames > 5 mm off flagged, their number, fraction of the frames within
+    2 mm flagged, their number, per case: (bad flagged, bad, good flagged, good))."""
+    worst = np.array([max(r["tip_mm"], r["palm_mm"]) for r in rows])
+    lost = np.array([r["lost"] for r in rows])
+    bad, good = worst > hard_cases.BAD_MM, worst <= hard_cases.GOOD_MM
+    names = np.array([r["case"] for r in rows])
+    by_case = {name: (int(lost[bad & (names == name)].sum()), int((bad & (names == name)).sum()),
+                      int(lost[good & (names == name)].sum()), int((good & (names == name)).sum()))
+               for name in dict.fromkeys(names)}
+    return float(lost[bad].mean()), int(bad.sum()), float(lost[good].mean()), int(good.sum()), by_case
+
+
 def track_case(rig, case: hard_cases.Case, q0=None) -> list[dict]:
     """Per frame: errors (mm), confidence and lost, of the rig's tracker on a case."""
     trk = Tracker(rig.model, rig.cameras, case.truth[0] if q0 is None else q0, rig.tracker_config)
@@ -55,20 +84,48 @@ def mouse_rig():
 
 @pytest.mark.slow
 def test_lost_flags_frames_more_than_5mm_off_and_spares_good_ones(mouse_rig) -> None:
-    rows = []
-    for seed in POOL_SEEDS:
-        for case in hard_cases.confidence_cases(mouse_rig, seed=seed, other_model=scaled_mouse, frames=40):
-            rows += track_case(mouse_rig, case)
-    worst = np.array([max(r["tip_mm"], r["palm_mm"]) for r in rows])
-    lost = np.array([r["lost"] for r in rows])
-    bad, good = worst > hard_cases.BAD_MM, worst <= hard_cases.GOOD_MM
-    by_case = {name: (int(lost[bad & (np.array([r["case"] for r in rows]) == name)].sum()),
-                      int((bad & (np.array([r["case"] for r in rows]) == name)).sum()))
-               for name in dict.fromkeys(r["case"] for r in rows)}
-    assert bad.sum() >= 200 and good.sum() >= 200, (bad.sum(), good.sum())
-    print(f"flagged: {lost[bad].mean():.3f} of {bad.sum()} bad, {lost[good].mean():.3f} of {good.sum()} good", by_case)
-    assert lost[bad].mean() >= FLAG_BAD_AT_LEAST, (lost[bad].mean(), by_case)
-    assert lost[good].mean() <= FLAG_GOOD_AT_MOST, lost[good].mean()
+    flagged_bad, n_bad, flagged_good, n_good, by_case = flag_rates(pooled_rows(mouse_rig, scaled_mouse))
+    assert n_bad >= 200 and n_good >= 200, (n_bad, n_good)
+    print(f"flagged: {flagged_bad:.3f} of {n_bad} bad, {flagged_good:.3f} of {n_good} good", by_case)
+    assert flagged_bad >= FLAG_BAD_AT_LEAST, (flagged_bad, by_case)
+    assert flagged_good <= FLAG_GOOD_AT_MOST, flagged_good
+
+
+@pytest.mark.slow
+def test_full_stereo_flags_frames_more_than_5mm_off_and_spares_good_ones() -> None:
+    """The same bar on the full hand seen by two cameras (every finger decides; an object of
+    the hand's grey over the index tip, `hard_cases.occluder`, leaves its covered outline
+    unasked, `VerifyConfig.covered_distal_excused`). Its lost frames are searched over all
+    3-D rotations (~1 s each), so the pools take ~2 minutes."""
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=5)
+    try:
+        flagged_bad, n_bad, flagged_good, n_good, by_case = flag_rates(pooled_rows(rig, scaled_full))
+    finally:
+        rig.close()
+    assert n_bad >= 200 and n_good >= 200, (n_bad, n_good)
+    print(f"full-stereo flagged: {flagged_bad:.3f} of {n_bad} bad, {flagged_good:.3f} of {n_good} good", by_case)
+    assert flagged_bad >= FLAG_BAD_AT_LEAST, (flagged_bad, by_case)
+    assert flagged_good <= FLAG_GOOD_AT_MOST, (flagged_good, by_case)
+
+
+@pytest.mark.slow
+def test_full_mono_flags_frames_more_than_5mm_off_but_another_hand_size() -> None:
+    """The bar on the full hand seen by one camera, the other-size hands left out of the frames
+    that must be flagged: scaling the hand about the camera's centre leaves a perspective image
+    unchanged, so one view cannot tell a 10% larger hand further away from the model's hand
+    nearer (only calibration can, README); their frames still count among the good ones."""
+    rig = digiteyes_env.rig("full-mono", noise_sigma=2.0, seed=5)
+    try:
+        rows = pooled_rows(rig, scaled_full)
+    finally:
+        rig.close()
+    _, _, flagged_good, n_good, _ = flag_rates(rows)
+    flagged_bad, n_bad, _, _, by_case = flag_rates([r for r in rows if not r["case"].startswith("other_hand")])
+    assert n_bad >= 200 and n_good >= 200, (n_bad, n_good)
+    print(f"full-mono flagged: {flagged_bad:.3f} of {n_bad} bad (other sizes left out), "
+          f"{flagged_good:.3f} of {n_good} good", by_case)
+    assert flagged_bad >= FLAG_BAD_AT_LEAST, (flagged_bad, by_case)
+    assert flagged_good <= FLAG_GOOD_AT_MOST, (flagged_good, by_case)
 
 
 def test_fit_alone_is_the_unverified_per_frame_path(mouse_rig) -> None:
