@@ -310,6 +310,8 @@ class Verifier:
         self._evidence = np.empty((3, len(self._weights)))
         self._visible, self._supported, self._overflowed = self._evidence
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
+        # A grey at least as near the hand's as `level` (the midpoint of the hand's and the table's).
+        self._as_bright_as = np.greater_equal if c.polarity > 0 else np.less_equal
 
     def _camera_constants(self, cam: Camera) -> dict:
         # Samples are judged visible by looking up the point just outside the outline in a
@@ -392,7 +394,7 @@ class Verifier:
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
                 "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
                 "strength": strength, "background": strength[-2:], "key": key, "best": np.empty(n, np.int16),
-                "low": np.empty(n, np.int16), "odd": np.empty(n, bool)}
+                "low": np.empty(n, np.int16), "odd": np.empty(n, bool), "bright": np.empty(n, bool)}
 
     # ------------------------------------------------------------------ geometry
     def _world_points(self, pose: HandPose) -> np.ndarray:
@@ -536,17 +538,18 @@ class Verifier:
             backed = np.equal(low, 1, out=k["odd"])
             backed &= k["shown_bool"]
             supported[...] = backed
-            # Overflowed: unsupported where the image is as bright as the hand on the predicted
-            # outline itself, the hand's grey or the table's judged by the supported samples'
-            # profile ends (the hand's grey seen beyond where the model ends it: an object in
-            # front, or a hand reaching further).
-            overflowed.fill(0.0)
-            if c.covered_distal_excused and np.count_nonzero(backed) >= c.min_finger_samples:
-                level = 0.5 * float(np.median(k["deep_inside"][backed]) + np.median(k["far_outside"][backed]))
-                on = k["on_outline"]
-                overflowed[...] = on >= level if c.polarity > 0 else on <= level
-                overflowed *= visible
-                overflowed -= overflowed * supported
+            # Overflowed: unsupported where the image on the predicted outline itself is nearer
+            # the hand's grey than the table's, both judged by the supported samples' profile
+            # ends (the hand's grey seen beyond where the model ends it: an object in front, or
+            # a hand reaching further).
+            n_backed = np.count_nonzero(backed)
+            if c.covered_distal_excused and n_backed >= c.min_finger_samples:
+                level = 0.5 * float(k["deep_inside"] @ supported + k["far_outside"] @ supported) / n_backed
+                bright = self._as_bright_as(k["on_outline"], level, out=k["bright"])
+                np.subtract(visible, supported, out=overflowed)
+                overflowed *= bright
+            else:
+                overflowed.fill(0.0)
             tally = evidence @ self._tally_matrix
             counts = tally if counts is None else counts + tally
         if counts is None:  # no camera shows any of the outline
