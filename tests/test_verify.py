@@ -58,3 +58,35 @@ def test_mask_lookup_rounds_to_the_nearest_pixel_and_reads_the_border_outside() 
     lookup = np.stack([u, np.ones_like(u)], axis=-1)[None]
     read = cv2.remap(mask, lookup, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=99)
     assert read[0].tolist() == [0, 1, 1, 2, 9, 9, 99, 99]
+
+
+def test_an_object_over_the_fingertip_leaves_its_covered_outline_unasked_but_a_wrong_finger_flagged() -> None:
+    """`VerifyConfig.covered_distal_excused` (the full-stereo rig's): with a disc of the hand's
+    grey over the index tip (`hard_cases.occluder`) the true state verifies, its index ~0.2
+    better supported than when the covered outline is asked for too (then 0.54-0.73, around
+    `lost_below`); a wrong index finger under the same cover (its first or second flexion
+    0.15 / 0.3 rad off, the tip 10-13 mm away) stays lost."""
+    from digiteyes_env import hard_cases
+
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=0)
+    try:
+        covered = [hard_cases.occluder(rig, 8, seed=seed) for seed in range(4)]
+    finally:
+        rig.close()
+    config = rig.tracker_config.verify
+    assert config.covered_distal_excused
+    excused = Verifier(rig.model, rig.cameras, config)
+    asked = Verifier(rig.model, rig.cameras, dataclasses.replace(config, covered_distal_excused=False))
+    names = list(rig.model.state_names)
+    gain = []
+    for case in covered:
+        for i in range(2, 6):  # the disc covers frames 2..5 of 8
+            truth, images = case.truth[i], case.images[i]
+            right, strict = excused.verify(images, truth), asked.verify(images, truth)
+            assert right.confidence >= config.lost_below, right
+            gain.append(right.finger_support["index"] - strict.finger_support["index"])
+            for joint, off in (("index_mcp", 0.15), ("index_mcp", -0.15), ("index_pip", -0.3)):
+                wrong = truth.copy()
+                wrong[names.index(joint)] += off
+                assert excused.verify(images, wrong).confidence < config.lost_below, (joint, off)
+    assert min(gain) > 0.0 and np.mean(gain) >= 0.15, gain
