@@ -90,3 +90,10 @@ def test_an_object_over_the_fingertip_leaves_its_covered_outline_unasked_but_a_w
                 wrong[names.index(joint)] += off
                 assert excused.verify(images, wrong).confidence < config.lost_below, (joint, off)
     assert min(gain) > 0.0 and np.mean(gain) >= 0.15, gain
+
+
+def test_the_covered_distal_setting_is_a_bool() -> None:
+    from tracker import VerifyConfig
+
+    with pytest.raises(ValueError, match="covered_distal_excused"):
+        VerifyConfig(covered_distal_excused=1)

@@ -12,8 +12,10 @@ behind it) and lies within `VerifyConfig.tolerance` pixels of the predicted outl
 
 Only outline the image can show is asked for: a sample whose outside is predicted to be
 another part of the hand (fingers crossing, a finger over the palm) or off the image is not
-counted. A hand hidden by an occluder, out of view, of another size or fitted to the wrong
-edges loses support where the image contradicts the model.
+counted; where a rig asks (`VerifyConfig.covered_distal_excused`), neither is a fingertip's
+outline that something as bright as the hand covers, in the test of its distal part. A hand
+hidden by an occluder, out of view, of another size or fitted to the wrong edges loses support
+where the image contradicts the model.
 
 The confidence of a frame is the smallest of: the palm's support and, for each *decisive*
 finger whose outline is visible enough, the smaller of its whole outline's support and its
@@ -108,13 +110,13 @@ class VerifyConfig:
     covered_distal_excused: bool = False
     """Judge a finger's distal part without its *overflowed* samples: unsupported ones where
     the image on the predicted outline is as bright as the hand (nearer the hand's grey than
-    the table's, both the medians of the supported samples' profile ends in that camera), as
-    where an object of the hand's grey covers the fingertip; the finger's whole outline still
-    counts them unsupported. Such a cover cannot be told from the hand reaching further than
-    the model there (a fingertip fitted short of the true one), so this is for rigs whose fit
-    holds the tip under it: two views do (full-stereo), while one view's fit follows the
-    cover's edge and would leave the tip off unflagged (full-mono: 15 of its occluder case's
-    19 frames more than 5 mm off; README)."""
+    the table's, both the means of the supported samples' profile ends in that camera, where
+    at least `min_finger_samples` are supported), as where an object of the hand's grey covers
+    the fingertip; the finger's whole outline still counts them unsupported. Such a cover
+    cannot be told from the hand reaching further than the model there (a fingertip fitted
+    short of the true one), so this is for rigs whose fit holds the tip under it: two views do
+    (full-stereo), while one view's fit follows the cover's edge and would leave the tip off
+    unflagged (full-mono: 15 of its occluder case's 19 frames more than 5 mm off; README)."""
     decisive_fingers: tuple[str, ...] | None = None
     """Fingers whose support enters the confidence (None: all). The 3D mouse reads its cursor
     from the palm and the index finger; its other fingers are reported per finger."""
@@ -129,6 +131,8 @@ class VerifyConfig:
         if not (isinstance(self.reach, int) and self.reach >= 2 and 0 < min(self.tolerance, self.palm_tolerance)
                 and max(self.tolerance, self.palm_tolerance) < self.reach):
             raise ValueError(f"VerifyConfig needs an integer reach >= 2 and 0 < tolerance < reach, got {self}")
+        if not isinstance(self.covered_distal_excused, bool):
+            raise ValueError(f"covered_distal_excused must be a bool, got {self.covered_distal_excused!r}")
         if self.polarity not in (1.0, -1.0):
             raise ValueError(f"polarity must be +1 or -1, got {self.polarity}")
         if not 0.0 <= self.lost_below <= 1.0:
@@ -535,16 +539,16 @@ class Verifier:
             low = k["low"]
             np.subtract(best, 16 * min(math.ceil(2.0 * threshold), 256), out=low)
             np.bitwise_and(low, -32767, out=low)
-            backed = np.equal(low, 1, out=k["odd"])
-            backed &= k["shown_bool"]
-            supported[...] = backed
+            found = np.equal(low, 1, out=k["odd"])
+            found &= k["shown_bool"]
+            supported[...] = found
             # Overflowed: unsupported where the image on the predicted outline itself is nearer
             # the hand's grey than the table's, both judged by the supported samples' profile
             # ends (the hand's grey seen beyond where the model ends it: an object in front, or
             # a hand reaching further).
-            n_backed = np.count_nonzero(backed)
-            if c.covered_distal_excused and n_backed >= c.min_finger_samples:
-                level = 0.5 * float(k["deep_inside"] @ supported + k["far_outside"] @ supported) / n_backed
+            n_found = np.count_nonzero(found)
+            if c.covered_distal_excused and n_found >= c.min_finger_samples:
+                level = 0.5 * float(k["deep_inside"] @ supported + k["far_outside"] @ supported) / n_found
                 bright = self._as_bright_as(k["on_outline"], level, out=k["bright"])
                 np.subtract(visible, supported, out=overflowed)
                 overflowed *= bright
