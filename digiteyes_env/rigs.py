@@ -93,6 +93,23 @@ FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation
                              curl_grid=4, fine_grid=5, contour_steps=30, rank_by_overlap=True, finger_choices=3,
                              choice_abductions=3)
 
+# The full hand's palm box is seen against the table with no forearm: its silhouette edges are
+# occluding edges, fitted as line features beside the links' (`TrackerConfig.palm_edge_weight`;
+# the fingers' bases alone left a pixel of feature error moving the palm 0.5-3.7 mm). The weights
+# (1 for the two views, 2 for the one) held the most random static poses from the truth and
+# tracked the smooth motions best (README, "The palm's outline in the fit"). The mouse's palm
+# lies on the table under its fingers, which pin it already (palm RMS <= 0.56 mm): it keeps the
+# paper's features.
+STEREO_PALM_EDGES = 1.0
+MONO_PALM_EDGES = 2.0
+
+# Two views hold the fit's fingertip under an object of the hand's grey over it, so there the
+# fingertip's outline that the object covers is not asked for (`VerifyConfig.covered_distal_excused`;
+# README, "Confidence and re-acquisition"); one view's fit can follow the object's edge, and
+# the one-camera rigs keep asking for it.
+STEREO_TRACKER = TrackerConfig(acquire=FULL_ACQUIRE, verify=VerifyConfig(covered_distal_excused=True),
+                               palm_edge_weight=STEREO_PALM_EDGES)
+
 # The one full-hand view sees flexion mostly as foreshortening and depth: the change of each
 # link's image width along it (its slope in depth, under perspective) is measured too
 # (`TrackerConfig.width_weight`; README, "Tracker accuracy"). Its fit falls under the lost
@@ -101,7 +118,8 @@ FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation
 # The whole-rotation search does not help the one view (0 of 20 random poses found from no
 # start state on either pose seed, as without it, at 3x the cost of a lost frame: its
 # silhouette leaves the palm's rotation ambiguous, README), so it keeps the original search.
-MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=AcquireConfig(keep_verified_start=True))
+MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=AcquireConfig(keep_verified_start=True),
+                             palm_edge_weight=MONO_PALM_EDGES)
 
 # Native image sizes: the mouse rig's real-time loop renders 320x240; the full hand's
 # fingers are only ~12 px wide there, and at 640x480 both full-hand rigs track more
@@ -119,8 +137,7 @@ _FULL_CALIBRATION = CalibrationConfig(groups="fingers")
 _RIGS: dict[str, RigSpec] = {
     "mouse": (HandModel.mouse, _mouse_cameras, MOUSE_TRACKER, (320, 240), CalibrationConfig(tracker=MOUSE_TRACKER)),
     "full-mono": (HandModel.full, _full_mono_cameras, MONO_TRACKER, (640, 480), _FULL_CALIBRATION),
-    "full-stereo": (HandModel.full, _full_stereo_cameras, TrackerConfig(acquire=FULL_ACQUIRE), (640, 480),
-                    _FULL_CALIBRATION),
+    "full-stereo": (HandModel.full, _full_stereo_cameras, STEREO_TRACKER, (640, 480), _FULL_CALIBRATION),
 }
 
 
