@@ -271,8 +271,8 @@ def test_the_edges_choose_a_finger_the_silhouettes_cannot() -> None:
 @pytest.mark.slow
 def test_no_start_state_finds_random_full_hand_poses() -> None:
     """Full-stereo, q0=None on 20 random static poses (palm turned anywhere): within 2 mm in
-    5 frames for at least 10 (measured 10; 9 before the fingers were chosen by the image's
-    edges, asserted at 7; from the truth the tracker holds 13). A rig of its
+    5 frames for at least 16 (measured 17; 10 before the fingers were chosen by the image's
+    edges, asserted at 7; from the truth the tracker holds 18). A rig of its
     own: its noise draws do not depend on which tests used the module's rig before."""
     rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
     try:
@@ -281,7 +281,7 @@ def test_no_start_state_finds_random_full_hand_poses() -> None:
     finally:
         rig.close()
     assert all(0.0 <= r["confidence"] <= 1.0 and np.isfinite([r["tip_mm"], r["palm_mm"]]).all() for r in rows)
-    assert sum(r["good"] for r in rows) >= 10, [round(max(r["tip_mm"], r["palm_mm"]), 1) for r in rows]
+    assert sum(r["good"] for r in rows) >= 16, [round(max(r["tip_mm"], r["palm_mm"]), 1) for r in rows]
 
 
 @pytest.mark.parametrize("bad", [{"rotation_directions": -1}, {"rotation_rolls": 0}, {"rotation_candidates": 0},
