@@ -128,7 +128,8 @@ class VerifyConfig:
     fingertip says the fingertip reading is not verified, whichever it is: its fit can follow the
     cover's edge, which has the hand's polarity and supports part of the outline (full-mono under
     `hard_cases.occluder`), and a finger fitted short overflows the same way. Not with
-    `covered_distal_excused`."""
+    `covered_distal_excused`. No rig uses it: on full-mono it flagged more of the frames > 5 mm
+    off but one frame too many within 2 mm (the covered true tips among them; README)."""
     decisive_fingers: tuple[str, ...] | None = None
     """Fingers whose support enters the confidence (None: all). The 3D mouse reads its cursor
     from the palm and the index finger; its other fingers are reported per finger."""
