@@ -92,44 +92,8 @@ def test_an_object_over_the_fingertip_leaves_its_covered_outline_unasked_but_a_w
     assert min(gain) > 0.0 and np.mean(gain) >= 0.15, gain
 
 
-def test_a_covered_fingertip_counts_against_its_finger_where_flagged() -> None:
-    """`VerifyConfig.covered_distal_flagged` (measured on full-mono, not adopted: README): the
-    hand's grey beyond the index tip's outline lowers its support. On clean frames of
-    `hard_cases.occluder` the true states verify as when the rule is off (nothing overflows);
-    under the disc no state verifies better, and some true tips, which one view cannot see
-    there, verify lower."""
-    from digiteyes_env import hard_cases
-
-    rig = digiteyes_env.rig("full-mono", noise_sigma=2.0, seed=0)
-    try:
-        cases = [hard_cases.occluder(rig, 8, seed=seed) for seed in range(4)]
-    finally:
-        rig.close()
-    config = rig.tracker_config.verify
-    asked = Verifier(rig.model, rig.cameras, config)
-    flagged = Verifier(rig.model, rig.cameras, dataclasses.replace(config, covered_distal_flagged=True))
-    names = list(rig.model.state_names)
-    lower = 0
-    for case in cases:
-        for i, (truth, images) in enumerate(zip(case.truth, case.images, strict=True)):
-            a, f = asked.verify(images, truth), flagged.verify(images, truth)
-            if not 2 <= i < 6:  # the disc covers frames 2..5 of 8
-                assert f.confidence == a.confidence and f.finger_support == a.finger_support
-                continue
-            lower += f.finger_support["index"] < a.finger_support["index"]
-            wrong = truth.copy()
-            wrong[names.index("index_pip")] -= 0.3
-            for q in (truth, wrong):
-                assert flagged.verify(images, q).confidence <= asked.verify(images, q).confidence
-    assert lower >= 6, lower  # 8 of the 16 covered frames
-
-
-def test_the_covered_distal_settings_are_bools_and_exclusive() -> None:
+def test_the_covered_distal_setting_is_a_bool() -> None:
     from tracker import VerifyConfig
 
     with pytest.raises(ValueError, match="covered_distal_excused"):
         VerifyConfig(covered_distal_excused=1)
-    with pytest.raises(ValueError, match="covered_distal_flagged"):
-        VerifyConfig(covered_distal_flagged=1)
-    with pytest.raises(ValueError, match="excused or flagged"):
-        VerifyConfig(covered_distal_excused=True, covered_distal_flagged=True)

@@ -121,15 +121,6 @@ class VerifyConfig:
     short of the true one), so this is for rigs whose fit holds the tip under it: two views do
     (full-stereo), while one view's fit follows the cover's edge and would leave the tip off
     unflagged (full-mono: 15 of its occluder case's 19 frames more than 5 mm off; README)."""
-    covered_distal_flagged: bool = False
-    """Count a finger's distal part's overflowed samples (as `covered_distal_excused` finds them)
-    against it: its support is (supported - overflowed) / visible. Where one view cannot tell a
-    cover from a fingertip fitted short of the true one, the hand's grey beyond the model's
-    fingertip says the fingertip reading is not verified, whichever it is: its fit can follow the
-    cover's edge, which has the hand's polarity and supports part of the outline (full-mono under
-    `hard_cases.occluder`), and a finger fitted short overflows the same way. Not with
-    `covered_distal_excused`. No rig uses it: on full-mono it flagged more of the frames > 5 mm
-    off but one frame too many within 2 mm (the covered true tips among them; README)."""
     decisive_fingers: tuple[str, ...] | None = None
     """Fingers whose support enters the confidence (None: all). The 3D mouse reads its cursor
     from the palm and the index finger; its other fingers are reported per finger."""
@@ -144,11 +135,8 @@ class VerifyConfig:
         if not (isinstance(self.reach, int) and self.reach >= 2 and 0 < min(self.tolerance, self.palm_tolerance)
                 and max(self.tolerance, self.palm_tolerance) < self.reach):
             raise ValueError(f"VerifyConfig needs an integer reach >= 2 and 0 < tolerance < reach, got {self}")
-        if not isinstance(self.covered_distal_excused, bool) or not isinstance(self.covered_distal_flagged, bool):
-            raise ValueError(f"covered_distal_excused and covered_distal_flagged must be bools, got "
-                             f"{self.covered_distal_excused!r}, {self.covered_distal_flagged!r}")
-        if self.covered_distal_excused and self.covered_distal_flagged:
-            raise ValueError("a covered fingertip's outline is either excused or flagged, not both")
+        if not isinstance(self.covered_distal_excused, bool):
+            raise ValueError(f"covered_distal_excused must be a bool, got {self.covered_distal_excused!r}")
         if self.polarity not in (1.0, -1.0):
             raise ValueError(f"polarity must be +1 or -1, got {self.polarity}")
         if not 0.0 <= self.lost_below <= 1.0:
@@ -332,7 +320,6 @@ class Verifier:
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
         # A grey at least as near the hand's as `level` (the midpoint of the hand's and the table's).
         self._as_bright_as = np.greater_equal if c.polarity > 0 else np.less_equal
-        self._overflow = c.covered_distal_excused or c.covered_distal_flagged
 
     def _camera_constants(self, cam: Camera) -> dict:
         # Samples are judged visible by looking up the point just outside the outline in a
@@ -564,7 +551,7 @@ class Verifier:
             # ends (the hand's grey seen beyond where the model ends it: an object in front, or
             # a hand reaching further).
             n_found = np.count_nonzero(found)
-            if self._overflow and n_found >= c.min_finger_samples:
+            if c.covered_distal_excused and n_found >= c.min_finger_samples:
                 level = 0.5 * float(k["deep_inside"] @ supported + k["far_outside"] @ supported) / n_found
                 bright = self._as_bright_as(k["on_outline"], level, out=k["bright"])
                 np.subtract(visible, supported, out=overflowed)
@@ -583,14 +570,9 @@ class Verifier:
         # `covered_distal_excused` the distal part is judged on the outline the image can show:
         # where something as bright as the hand covers it (overflowed samples) it is not asked
         # for; the whole outline still counts them unsupported.
-        # With `covered_distal_flagged` they count against it instead: supported less overflowed.
-        distal_seen, distal_backed = seen[n_chains + 1:], backed[n_chains + 1:]
-        if c.covered_distal_excused:
-            distal_seen = [v - o for v, o in zip(distal_seen, over[n_chains + 1:], strict=True)]
-        elif c.covered_distal_flagged:
-            distal_backed = [max(0.0, s - o) for s, o in zip(distal_backed, over[n_chains + 1:], strict=True)]
+        shown_distal = [v - o for v, o in zip(seen[n_chains + 1:], over[n_chains + 1:], strict=True)]
         finger = [min(whole, s / v) if v >= min_distal else whole for whole, s, v
-                  in zip(ratio[:n_chains], distal_backed, distal_seen, strict=True)]
+                  in zip(ratio[:n_chains], backed[n_chains + 1:], shown_distal, strict=True)]
         judged = [v >= min_finger for v in seen[:n_chains]]
         total_visible = sum(seen[: n_chains + 1])
         names = self.model.chain_names
