@@ -287,7 +287,7 @@ def test_detect_palm_edges_takes_the_outermost_edge(noise: float) -> None:
     uu = np.arange(WIDTH)[None, :] + np.zeros((HEIGHT, 1))
     image = np.clip(60.0 + 80.0 * np.clip(100.3 - uu + 0.5, 0, 1) + 90.0 * np.clip(97.5 - uu + 0.5, 0, 1), 0, 255)
     image = np.clip(np.rint(image + rng.normal(0.0, noise, image.shape)), 0, 255).astype(np.uint8)
-    edges = detect_palm_edges(image, _palm_edge_profiles(99.0, 30.0, 120.0), np.ones((1, 8), bool), 1.0, CFG)
+    edges = detect_palm_edges([image], _palm_edge_profiles(99.0, 30.0, 120.0), np.ones((1, 8), bool), 1.0, CFG)
     assert edges.found[0]
     normal, rho = edges.normal[0], edges.rho[0]
     assert abs(abs(normal[0]) - 1.0) < 1e-3
@@ -300,7 +300,7 @@ def test_detect_palm_edges_measures_only_what_is_shown() -> None:
     at = _palm_edge_profiles(100.0, 30.0, 120.0)
     shown = np.zeros((1, 8), bool)
     shown[0, :3] = True  # fewer than `min_edge_pairs` profiles
-    assert not detect_palm_edges(image, at, shown, 1.0, CFG).found[0]
-    assert detect_palm_edges(image, at, np.ones((1, 8), bool), 1.0, CFG).found[0]
+    assert not detect_palm_edges([image], at, shown, 1.0, CFG).found[0]
+    assert detect_palm_edges([image], at, np.ones((1, 8), bool), 1.0, CFG).found[0]
     # The other polarity (a hand darker than the table) finds no edge here.
-    assert not detect_palm_edges(image, at, np.ones((1, 8), bool), -1.0, CFG).found[0]
+    assert not detect_palm_edges([image], at, np.ones((1, 8), bool), -1.0, CFG).found[0]

@@ -13,6 +13,7 @@ Image sampling is one ``cv2.remap`` call per camera for all links.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -411,34 +412,50 @@ class PalmEdges:
     """(n_edges,): line offset, a u + b v = rho."""
 
 
-def detect_palm_edges(image: np.ndarray, profiles_at: np.ndarray, shown: np.ndarray, polarity: float,
-                      config: FeatureConfig) -> PalmEdges:
+def detect_palm_edges(images: Sequence[np.ndarray], profiles_at: np.ndarray, shown: np.ndarray, polarity: float,
+                      config: FeatureConfig, image_of_edge: np.ndarray | None = None) -> PalmEdges:
     """Measure the palm box's silhouette edges as lines, like the links' (paper, eq. 3).
 
+    images : the grey images the edges are measured in (one camera's, or every camera's:
+        all are measured in one vectorised pass).
     profiles_at : (n_edges, k, p, 2) pixel positions of p profile samples, 1 pixel apart and
         running outwards across the predicted silhouette edge (its middle sample on it), at k
         points along each edge (`Verifier.outline`'s palm samples).
     shown : bool (n_edges, k): the image can show the edge there (it is on the predicted
         silhouette, with background predicted outside it: no finger in front of or behind it).
     polarity : +1 where the hand is brighter than what lies behind it.
+    image_of_edge : (n_edges,) which of `images` each edge is measured in (None: the one image).
     On each shown profile the outermost edge of the predicted polarity (the intensity falling
-    outwards, for +1) above the detectors' noise threshold is the edge point, refined to a
-    fraction of a pixel; a line is fitted to each edge's points as to a link's midpoints
-    (`min_edge_pairs`, `max_line_rms`, `max_angle_change` against the predicted direction).
-    Edges shorter in the image than `min_link_pixels` are not measured."""
+    outwards, for +1) above the detectors' noise threshold (each image's own) is the edge
+    point, refined to a fraction of a pixel; a line is fitted to each edge's points as to a
+    link's midpoints (`min_edge_pairs`, `max_line_rms`, `max_angle_change` against the
+    predicted direction). Edges shorter in the image than `min_link_pixels` are not measured."""
     n_edges, k, p = profiles_at.shape[:3]
     along = profiles_at[:, -1, p // 2] - profiles_at[:, 0, p // 2]
     span = np.sqrt((along**2).sum(axis=1))
     predicted_dir = along / np.maximum(span, 1e-9)[:, None]
     length = span * k / max(k - 1, 1)  # the samples lie at the middles of k equal parts
     rows = profiles_at.reshape(n_edges * k, p, 2)
-    values = sample(image, rows)
+    visible = shown.reshape(-1)
+    if image_of_edge is None:
+        if len(images) != 1:
+            raise ValueError(f"detect_palm_edges needs image_of_edge to measure in {len(images)} images")
+        image_of_edge = np.zeros(n_edges, int)
+    image_of_row = np.repeat(image_of_edge, k)
+    values = np.empty(rows.shape[:2], np.float32)
+    used = sorted(set(image_of_edge.tolist()))
+    for i in used:
+        at = image_of_row == i
+        values[at] = sample(images[i], rows[at])
     # Outward drop of intensity (polarity +1) at samples 1 .. p-2, in grey levels per pixel.
     strength = polarity * 0.5 * (values[:, :-2] - values[:, 2:])
-    visible = shown.reshape(-1)
-    threshold = _edge_threshold(strength[visible], config) if visible.any() else np.inf
+    threshold = np.full(len(rows), np.inf, np.float32)  # each image's own, from its shown profiles
+    for i in used:
+        at = image_of_row == i
+        if (at & visible).any():
+            threshold[at] = _edge_threshold(strength[at & visible], config)
     inner = strength[:, 1:-1]
-    peak = (inner >= strength[:, :-2]) & (inner > strength[:, 2:]) & (inner > threshold)
+    peak = (inner >= strength[:, :-2]) & (inner > strength[:, 2:]) & (inner > threshold[:, None])
     # The outermost such edge: where the box's face beside the silhouette edge is seen nearly
     # edge-on, its crease with the face in front is an edge of the same polarity a pixel or two
     # inside, often the stronger one (on the strongest, the full-stereo fit's palm drifted 3 mm

@@ -638,7 +638,8 @@ class Tracker:
         palm_corners = model.palm_corners(pose)
         last = model.tip_link
         measured, expected, image_motion = [], 0, 0.0
-        for camera, (cam, image) in enumerate(zip(self.cameras, frames, strict=True)):
+        link_images: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # per camera: link starts, ends, half widths
+        for cam, image in zip(self.cameras, frames, strict=True):
             start, end, link_hw, tip_uv, tip_hw, link_visible, tip_visible = self._predict(points, cam)
             tip_dir = _unit(end[last] - start[last])
             motion = None
@@ -688,56 +689,73 @@ class Tracker:
                                        (1 - f1) * segments[idx, 0] + f1 * segments[idx, 1]])
                 predicted = self._predicted_width_change(cam, ends, idx)[0]
                 width_change[np.abs(predicted - width_change) > self.config.width_gate] = np.nan
-            palm = {} if self._palm_outline is None else self._measure_palm(image, pose, camera, fcfg, start, end,
-                                                                             link_hw, palm_corners)
+            link_images.append((start, end, link_hw))
             measured.append(Measurements(link_index=idx, normal=links.normal[idx], rho=links.rho[idx],
                                          tip_chain=np.flatnonzero(tip_ok), tip_point=tip_point[tip_ok],
-                                         width_change=width_change, tip_projection=projection, **palm))
+                                         width_change=width_change, tip_projection=projection))
+        if self._palm_outline is not None:  # all cameras' palm edges in one vectorised pass
+            palm = self._measure_palm(frames, pose, link_images, palm_corners, fcfg)
+            for m, (edge, normal, rho) in zip(measured, palm, strict=True):
+                m.palm_edge, m.palm_normal, m.palm_rho = edge, normal, rho
         if search == "motion" and remember:
             self._image_motion = image_motion
         return measured, expected
 
-    def _measure_palm(self, image: np.ndarray, pose: HandPose, camera: int, fcfg: FeatureConfig,
-                      start: np.ndarray, end: np.ndarray, link_hw: np.ndarray, palm_corners: np.ndarray
-                      ) -> dict[str, np.ndarray]:
-        """The palm's silhouette edges measured in one camera's image around their prediction
-        from `pose` (`TrackerConfig.palm_edge_weight`), the links predicted at `start`, `end`
-        (n_links, 2) with half widths `link_hw` (pixels), the box's corners `palm_corners`
-        (8, 3, world): `Measurements`' palm fields."""
+    def _measure_palm(self, frames: list[np.ndarray], pose: HandPose,
+                      link_images: list[tuple[np.ndarray, np.ndarray, np.ndarray]], palm_corners: np.ndarray,
+                      fcfg: FeatureConfig) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The palm's silhouette edges measured in every camera's image (`frames`) around their
+        prediction from `pose` (`TrackerConfig.palm_edge_weight`), given per camera the links
+        predicted at start, end (n_links, 2) with half widths (pixels) (`link_images`) and the
+        box's corners `palm_corners` (8, 3, world): per camera, `Measurements`' palm fields
+        (edges, normals, offsets). The cameras are measured together, in one set of array
+        operations (a frame's few hundred samples cost numpy calls, not arithmetic)."""
         assert self._palm_outline is not None
-        coords, shown = self._palm_outline.outline(pose, camera)
-        k, n_edges = self.config.palm_edge_samples, len(BOX_EDGES)
-        # The outline's last samples are the palm's, k per box edge in `BOX_EDGES` order, its
-        # row `reach` the outline point, the next one a pixel outwards.
-        reach = self._palm_outline_reach
-        on_edge, outwards = coords[reach, -k * n_edges:], coords[reach + 1, -k * n_edges:]
-        rows = np.flatnonzero(shown[-k * n_edges:])
-        none = {"palm_edge": np.zeros(0, int), "palm_normal": np.zeros((0, 2)), "palm_rho": np.zeros(0)}
-        if len(rows) < fcfg.min_edge_pairs:
-            return none
+        k, n_edges, reach = self.config.palm_edge_samples, len(BOX_EDGES), self._palm_outline_reach
+        n_cams, n_links = len(frames), self.model.n_links
+        on_edge = np.empty((n_cams, k * n_edges, 2))
+        outwards = np.empty((n_cams, k * n_edges, 2))
+        shown = np.empty((n_cams, k * n_edges), bool)
+        starts = np.empty((n_cams, n_links + n_edges, 2))
+        ends = np.empty((n_cams, n_links + n_edges, 2))
+        half_width = np.empty((n_cams, n_links))
+        for camera, (start, end, link_hw) in enumerate(link_images):
+            coords, seen = self._palm_outline.outline(pose, camera)
+            # The outline's last samples are the palm's, k per box edge in `BOX_EDGES` order, its
+            # row `reach` the outline point, the next one a pixel outwards.
+            on_edge[camera], outwards[camera] = coords[reach, -k * n_edges:], coords[reach + 1, -k * n_edges:]
+            shown[camera] = seen[-k * n_edges:]
+            corners = _project(self.cameras[camera], palm_corners, None)[0]
+            starts[camera, :n_links], starts[camera, n_links:] = start, corners[BOX_EDGES[:, 0]]
+            ends[camera, :n_links], ends[camera, n_links:] = end, corners[BOX_EDGES[:, 1]]
+            half_width[camera] = link_hw
         # Not where a finger's predicted image comes within the profile's reach (the outline's
         # visibility, background just outside, is a coarse mask, and a finger beside, over or
         # behind the edge has edges of its own), nor where another edge of the box sharing no
         # corner with this one (the crease beyond a face seen nearly edge-on) lies within
         # `PALM_CREASE_GAP`, where the two steps merge: one distance test for both.
-        corners = _project(self.cameras[camera], palm_corners, None)[0]
-        limit = np.concatenate([np.broadcast_to(link_hw + self.config.palm_edge_reach, (len(rows), len(link_hw))),
-                                self._palm_clearance[rows]], axis=1)
-        distance = _segment_distance(on_edge[rows], np.concatenate([start, corners[BOX_EDGES[:, 0]]]),
-                                     np.concatenate([end, corners[BOX_EDGES[:, 1]]]))
-        rows = rows[(distance > limit).all(axis=1)]
-        candidates = np.flatnonzero(np.bincount(rows // k, minlength=n_edges) >= fcfg.min_edge_pairs)
-        if not len(candidates):
-            return none
+        cam_of, sample_of = np.nonzero(shown)  # tested on the shown samples only
+        distance = _segment_distance(on_edge[cam_of, sample_of], starts[cam_of], ends[cam_of])
+        clear = ((distance[:, :n_links] > half_width[cam_of] + self.config.palm_edge_reach).all(axis=1)
+                 & (distance[:, n_links:] > self._palm_clearance[sample_of]).all(axis=1))
+        shown[cam_of[~clear], sample_of[~clear]] = False
+        # Measured: the edges with at least `min_edge_pairs` samples left.
+        cams, candidates = np.nonzero(shown.reshape(n_cams, n_edges, k).sum(axis=2) >= fcfg.min_edge_pairs)
+        empty = (np.zeros(0, int), np.zeros((0, 2)), np.zeros(0))
+        if not len(cams):
+            return [empty] * n_cams
         sel = (candidates[:, None] * k + np.arange(k)).ravel()
+        cam_of = np.repeat(cams, k)
         # Profiles `palm_edge_reach` each way, a pixel apart.
-        at = on_edge[sel, None, :] + self._palm_offsets * (outwards[sel] - on_edge[sel])[:, None, :]
-        seen = np.zeros(k * n_edges, bool)
-        seen[rows] = True
-        edges = detect_palm_edges(image, at.reshape(len(candidates), k, -1, 2), seen[sel].reshape(-1, k),
-                                  self.config.verify.polarity, fcfg)
-        idx = np.flatnonzero(edges.found)
-        return {"palm_edge": candidates[idx], "palm_normal": edges.normal[idx], "palm_rho": edges.rho[idx]}
+        edge_at = on_edge[cam_of, sel]
+        at = edge_at[:, None, :] + self._palm_offsets * (outwards[cam_of, sel] - edge_at)[:, None, :]
+        edges = detect_palm_edges(frames, at.reshape(len(cams), k, -1, 2), shown[cam_of, sel].reshape(-1, k),
+                                  self.config.verify.polarity, fcfg, image_of_edge=cams)
+        out = []
+        for camera in range(n_cams):
+            idx = np.flatnonzero(edges.found & (cams == camera))
+            out.append((candidates[idx], edges.normal[idx], edges.rho[idx]) if len(idx) else empty)
+        return out
 
     def _width_change(self, width: np.ndarray, fcfg: FeatureConfig) -> np.ndarray:
         """Measured change (n,) of link widths (n, samples_per_link; NaN where not measured)
@@ -785,13 +803,18 @@ class Tracker:
         res_parts, jac_parts = [], []
         for cam, m in zip(self.cameras, measured, strict=True):
             rows = (m.link_index[:, None] * n_per_link + np.arange(n_per_link)[None, :]).ravel()
-            sel = np.concatenate([rows, n_link_pts + m.tip_chain])
+            picked = [rows, n_link_pts + m.tip_chain]
+            n_palm = 0 if m.palm_edge is None else len(m.palm_edge) * n_per_link
+            if n_palm:  # the palm edges' points (eq. 3 below), projected with the rest
+                picked.append(first_palm + (m.palm_edge[:, None] * n_per_link + np.arange(n_per_link)[None, :]).ravel())
+            sel = np.concatenate(picked)
             uv, duv = _project(cam, points[sel], None if dp is None else dp[sel])
+            n_feature = len(sel) - n_palm
             normal = np.repeat(m.normal, n_per_link, axis=0)
             n_rows = len(rows)
             link_res = (normal * uv[:n_rows]).sum(axis=1) - np.repeat(m.rho, n_per_link)
-            tip_res = (uv[n_rows:] - m.tip_point) * self.config.tip_weight
-            tip_duv = None if duv is None else duv[n_rows:]
+            tip_res = (uv[n_rows:n_feature] - m.tip_point) * self.config.tip_weight
+            tip_duv = None if duv is None else duv[n_rows:n_feature]
             if m.tip_projection is not None:
                 tip_res = np.einsum("nab,nb->na", m.tip_projection, tip_res)
                 tip_duv = None if tip_duv is None else np.einsum("nab,nbs->nas", m.tip_projection, tip_duv)
@@ -804,15 +827,13 @@ class Tracker:
                 res_parts.append(width_res)
                 if width_jac is not None:
                     jac_parts.append(width_jac)
-            if m.palm_edge is not None and len(m.palm_edge):
+            if n_palm:
                 # Eq. 3 for the palm's silhouette edges: measured line against points on the box edge.
-                at = first_palm + (m.palm_edge[:, None] * n_per_link + np.arange(n_per_link)[None, :]).ravel()
-                palm_uv, palm_duv = _project(cam, points[at], None if dp is None else dp[at])
                 palm_normal = np.repeat(m.palm_normal, n_per_link, axis=0) * self.config.palm_edge_weight
-                res_parts.append((palm_normal * palm_uv).sum(axis=1)
+                res_parts.append((palm_normal * uv[n_feature:]).sum(axis=1)
                                  - np.repeat(m.palm_rho, n_per_link) * self.config.palm_edge_weight)
-                if palm_duv is not None:
-                    jac_parts.append(np.einsum("na,nas->ns", palm_normal, palm_duv))
+                if duv is not None:
+                    jac_parts.append(np.einsum("na,nas->ns", palm_normal, duv[n_feature:]))
         residual = np.concatenate(res_parts)
         jacobian = np.concatenate(jac_parts) if dp is not None else None
         return residual, jacobian
@@ -912,11 +933,11 @@ def _project(cam: Camera, points: np.ndarray, dp_world: np.ndarray | None
 
 
 def _segment_distance(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
-    """Distances (n, m) of points (n, 2) from segments start -> end (m, 2)."""
+    """Distances (n, m) of points (n, 2) from segments start -> end (n, m, 2): each point's own."""
     axis = end - start
-    offset = points[:, None, :] - start[None]
-    t = np.einsum("nmk,mk->nm", offset, axis)
-    t /= np.maximum(np.einsum("mk,mk->m", axis, axis), 1e-12)
+    offset = points[:, None, :] - start
+    t = np.einsum("nmk,nmk->nm", offset, axis)
+    t /= np.maximum(np.einsum("nmk,nmk->nm", axis, axis), 1e-12)
     np.clip(t, 0.0, 1.0, out=t)
     offset -= t[..., None] * axis  # from the nearest point of each segment
     return np.sqrt(np.einsum("nmk,nmk->nm", offset, offset))
