@@ -12,7 +12,9 @@ Sections:
            Targets: mouse >= 1500 frames/s, full-stereo >= 300, >= 5x the peer at equal or
            better accuracy. Also timed, in turn on the same frames: the tracker without its
            occlusion and fast-motion extensions (the 1994 baseline; target: clean frames, free
-           of self-occlusion, cost <= 1.3x it) and without occlusion prediction (its share).
+           of self-occlusion, cost <= 1.3x it), without occlusion prediction (its share) and, on
+           the rigs that fit the palm's outline, without the palm edges (their share, and the cost
+           against the 1994 tracker without them).
   env      steps/s of DigitEyes/Pointing-v0 with the ideal and the tracker sensor, beside the
            floor of the tracker mode (render + Tracker.update alone on the same hand states).
            Targets: ideal >= 10,000 steps/s; the env adds <= 25% over the floor.
@@ -231,6 +233,9 @@ def bench_tracker(seconds: float, seed: int) -> dict:
         variants = {"default": rig.tracker_config, "1994": rig.tracker_config.without_extensions(),
                     "no_occlusion": replace(rig.tracker_config,
                                             occlusion=replace(rig.tracker_config.occlusion, enabled=False))}
+        palm_edges = rig.tracker_config.palm_edge_weight > 0
+        if palm_edges:  # and without the palm's outline in the fit (its share)
+            variants["no_palm_edges"] = replace(rig.tracker_config, palm_edge_weight=0.0)
         times = {k: np.zeros(len(images)) for k in variants}
         repeats, start = 0, clock()
         while repeats == 0 or clock() - start < 3 * seconds:
@@ -266,6 +271,15 @@ def bench_tracker(seconds: float, seed: int) -> dict:
             "occlusion_share_all": float(1 - times["no_occlusion"].sum() / times["default"].sum()),
             "occlusion_share_clean": float(1 - times["no_occlusion"][clean].sum() / times["default"][clean].sum())
             if clean.any() else None,
+            # The palm edges (`TrackerConfig.palm_edge_weight`; None where the rig has none):
+            # their share of the time, and the cost against the 1994 tracker without them.
+            "palm_edge_share_all": float(1 - times["no_palm_edges"].sum() / times["default"].sum())
+            if palm_edges else None,
+            "palm_edge_share_clean": float(1 - times["no_palm_edges"][clean].sum() / times["default"][clean].sum())
+            if palm_edges and clean.any() else None,
+            "cost_vs_1994_clean_without_palm_edges": float(times["no_palm_edges"][clean].sum()
+                                                           / times["1994"][clean].sum())
+            if palm_edges and clean.any() else None,
             "peer_frames_per_s": peer_fps,
             "speed_ratio": tracker_head_fps / peer_fps,
             "peer_residual_evaluations_per_frame": float(nfev.mean()),
@@ -318,14 +332,22 @@ def print_tracker(results: dict) -> None:
     print("  (render: frames/s rendering the same frames, ratio = tracker / render; in view: fraction of true "
           "fingertips inside the images; lost: frames the tracker reported lost)")
     print(f"  cost against the 1994 tracker (occlusion and fast-motion extensions off; target <= "
-          f"{TARGET_COST_VS_1994:g}x on clean frames) and the occlusion prediction's share of the time:")
+          f"{TARGET_COST_VS_1994:g}x on clean frames), the occlusion prediction's and the palm edges' shares of "
+          f"the time, and the cost without the palm edges:")
     for name, r in results["rigs"].items():
         clean = "-" if r["cost_vs_1994_clean"] is None else f"{r['cost_vs_1994_clean']:.2f}x"
         share = "-" if r["occlusion_share_clean"] is None else f"{100 * r['occlusion_share_clean']:.0f}%"
+        palm, palm_all = "", ""
+        if r["palm_edge_share_all"] is not None:
+            palm_clean = "-" if r["palm_edge_share_clean"] is None else f"{100 * r['palm_edge_share_clean']:.0f}%"
+            without = ("-" if r["cost_vs_1994_clean_without_palm_edges"] is None
+                       else f"{r['cost_vs_1994_clean_without_palm_edges']:.2f}x")
+            palm = f", palm edges {palm_clean} (without them {without})"
+            palm_all = f", palm edges {100 * r['palm_edge_share_all']:.0f}%"
         print(f"  {name:12s} clean frames {r['clean_frames']:4d}: {clean} "
               f"{_verdict(r['cost_vs_1994_clean'] is not None and r['cost_vs_1994_clean'] <= TARGET_COST_VS_1994)}"
-              f", occlusion {share}; all frames: {r['cost_vs_1994_all']:.2f}x, occlusion "
-              f"{100 * r['occlusion_share_all']:.0f}%")
+              f", occlusion {share}{palm}; all frames: {r['cost_vs_1994_all']:.2f}x, occlusion "
+              f"{100 * r['occlusion_share_all']:.0f}%{palm_all}")
 
 
 ENV_ID = "DigitEyes/Pointing-v0"

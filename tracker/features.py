@@ -370,13 +370,17 @@ def _fit_lines(pts: np.ndarray, valid: np.ndarray, predicted_dir: np.ndarray, co
         count = valid.sum(axis=1)
         w = valid.astype(float)[..., None]
         mean = (pts * w).sum(axis=1) / np.maximum(count, 1)[:, None]
-        d = (pts - mean[:, None, :]) * w
+        centred = pts - mean[:, None, :]
+        d = centred * w
         sxx, syy, sxy = (d[..., 0] ** 2).sum(1), (d[..., 1] ** 2).sum(1), (d[..., 0] * d[..., 1]).sum(1)
         angle = 0.5 * np.arctan2(2 * sxy, sxx - syy)
-        direction = np.column_stack([np.cos(angle), np.sin(angle)])
-        direction[(direction * predicted_dir).sum(axis=1) < 0] *= -1
-        normal = np.column_stack([-direction[:, 1], direction[:, 0]])
-        distance = np.abs(((pts - mean[:, None, :]) * normal[:, None, :]).sum(axis=2))
+        direction = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+        cos_change = (direction * predicted_dir).sum(axis=1)
+        turn = cos_change < 0  # oriented like the prediction
+        direction[turn] *= -1
+        cos_change = np.abs(cos_change)
+        normal = np.stack([-direction[:, 1], direction[:, 0]], axis=1)
+        distance = np.abs((centred * normal[:, None, :]).sum(axis=2))
         outliers = valid & (distance > OUTLIER_DISTANCE)
         if pass_ == 1 or not outliers.any():  # refit only when the first fit had outliers
             break
@@ -384,7 +388,6 @@ def _fit_lines(pts: np.ndarray, valid: np.ndarray, predicted_dir: np.ndarray, co
     count = valid.sum(axis=1)
     rms = np.sqrt((np.where(valid, distance, 0.0) ** 2).sum(axis=1) / np.maximum(count, 1))
     rho = (normal * mean).sum(axis=1)
-    cos_change = (direction * predicted_dir).sum(axis=1)
     found = (count >= config.min_edge_pairs) & (rms <= config.max_line_rms) & (
         cos_change >= np.cos(config.max_angle_change)
     )
