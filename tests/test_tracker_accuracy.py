@@ -103,3 +103,34 @@ def test_full_hand_fit_holds_random_static_poses_from_the_truth(rig_name: str) -
         rig.close()
     held = sum(e <= hard_cases.GOOD_MM for e in errors)
     assert held >= STATIC_HELD_FROM_TRUTH[rig_name], [round(e, 1) for e in errors]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_full_mono_tracks_as_if_no_bad_frames_had_come_from_the_second_clean_frame(seed: int) -> None:
+    """After 20 blank frames (`hard_cases.run_recovery`'s case) the full-mono tracker is, from
+    the second clean frame on, within 1 mm (index tip height and palm) of the same tracker
+    that saw the hand throughout (the same motion, every frame rendered): the recovery leaves
+    no lag of its own. Seed 0 misses the recovery's 5-frame bar (6 frames) only because the
+    undisturbed tracker is 2.8-4.8 mm off there too (it scores 7 on the same bar; README,
+    "The palm's outline in the fit")."""
+    from digiteyes_env import hard_cases
+    from digiteyes_env.accuracy import NOISE_SIGMA
+    from digiteyes_env.rigs import rig as make_rig
+    from tracker import Tracker
+
+    rig = make_rig("full-mono", noise_sigma=NOISE_SIGMA, seed=seed + 20_000)
+    try:
+        case = hard_cases.bad_frames(rig, "blank", 20, 12, seed)
+        undisturbed = [rig.render(q) for q in case.truth]
+    finally:
+        rig.close()
+    back = int(np.flatnonzero(~case.in_view)[-1]) + 1
+    worst = []
+    for frames in (case.images, undisturbed):
+        trk = Tracker(rig.model, rig.cameras, case.truth[0], rig.tracker_config)
+        estimates = [trk.update(images) for images in frames]
+        worst.append(np.array([max(hard_cases.errors(rig.model, rig.model, q, t))
+                               for q, t in zip(estimates[back + 1:], case.truth[back + 1:], strict=True)]))
+    recovered, reference = worst
+    assert (recovered <= reference + 1.0).all(), (recovered.round(1), reference.round(1))
