@@ -105,15 +105,15 @@ def test_full_hand_fit_holds_random_static_poses_from_the_truth(rig_name: str) -
     assert held >= STATIC_HELD_FROM_TRUTH[rig_name], [round(e, 1) for e in errors]
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", [0, 1])
-def test_full_mono_tracks_as_if_no_bad_frames_had_come_from_the_second_clean_frame(seed: int) -> None:
-    """After 20 blank frames (`hard_cases.run_recovery`'s case) the full-mono tracker is, from
-    the second clean frame on, within 1 mm (index tip height and palm) of the same tracker
-    that saw the hand throughout (the same motion, every frame rendered): the recovery leaves
-    no lag of its own. Seed 0 misses the recovery's 5-frame bar (6 frames) only because the
-    undisturbed tracker is 2.8-4.8 mm off there too (it scores 7 on the same bar; README,
-    "The palm's outline in the fit")."""
+@pytest.mark.parametrize("seed", range(4))
+def test_full_mono_recovers_from_bad_frames_as_soon_as_undisturbed_tracking_is_good(seed: int) -> None:
+    """After 20 blank frames (`hard_cases.run_recovery`'s case) the full-mono tracker comes
+    within 2 mm (`hard_cases.recovery_frames`) no later than the same tracker that saw the
+    hand throughout (the same motion, every frame rendered) does from the same frame: the
+    bad frames cost no frames of their own. Seed 0 misses the recovery's 5-frame bar (6
+    frames) because the undisturbed fit is 2.8-4.8 mm off on that stretch of the motion too
+    (7 frames; README, "The palm's outline in the fit"). Seeds 0-3 measured: 6, 4, 3, 0 frames after the
+    bad ones; 7, 4, 9, 0 undisturbed."""
     from digiteyes_env import hard_cases
     from digiteyes_env.accuracy import NOISE_SIGMA
     from digiteyes_env.rigs import rig as make_rig
@@ -126,11 +126,13 @@ def test_full_mono_tracks_as_if_no_bad_frames_had_come_from_the_second_clean_fra
     finally:
         rig.close()
     back = int(np.flatnonzero(~case.in_view)[-1]) + 1
-    worst = []
+    frames_to_good, errors = [], []
     for frames in (case.images, undisturbed):
         trk = Tracker(rig.model, rig.cameras, case.truth[0], rig.tracker_config)
-        estimates = [trk.update(images) for images in frames]
-        worst.append(np.array([max(hard_cases.errors(rig.model, rig.model, q, t))
-                               for q, t in zip(estimates[back + 1:], case.truth[back + 1:], strict=True)]))
-    recovered, reference = worst
-    assert (recovered <= reference + 1.0).all(), (recovered.round(1), reference.round(1))
+        estimates = np.array([trk.update(images) for images in frames])
+        k = hard_cases.recovery_frames(rig.model, case, estimates)
+        frames_to_good.append(len(frames) if k is None else k)
+        errors.append([round(max(hard_cases.errors(rig.model, rig.model, q, t)), 1)
+                       for q, t in zip(estimates[back:], case.truth[back:], strict=True)])
+    recovered, reference = frames_to_good
+    assert recovered <= reference, (frames_to_good, errors)
