@@ -15,8 +15,10 @@ the predicted polarity (the hand brighter than what lies behind it) and lies wit
 
 Only outline the image can show is asked for: a sample whose outside is predicted to be
 another part of the hand (fingers crossing, a finger over the palm) or off the image is not
-counted. A hand hidden by an occluder, out of view, of another size or fitted to the wrong
-edges loses support where the image contradicts the model.
+counted; where a rig asks (`VerifyConfig.covered_distal_excused`), neither is a fingertip's
+outline that something as bright as the hand covers, in the test of its distal part. A hand
+hidden by an occluder, out of view, of another size or fitted to the wrong edges loses support
+where the image contradicts the model.
 
 The confidence of a frame is the smallest of: the palm's support and, for each *decisive*
 finger whose outline is visible enough, the smaller of its whole outline's support and its
@@ -90,8 +92,9 @@ class VerifyConfig:
     """A sample is supported when the strongest edge on its profile lies this close (pixels)
     to the predicted outline and has the predicted polarity."""
     palm_tolerance: float = 2.5
-    """`tolerance` for the palm's outline: the fit places the palm only through the fingers'
-    bases, so a good fit's palm outline may lie a pixel or two off (full hand, 640x480)."""
+    """`tolerance` for the palm's outline: the paper's fit places the palm only through the
+    fingers' bases, so a good fit's palm outline may lie a pixel or two off (full hand,
+    640x480, without `TrackerConfig.palm_edge_weight`)."""
     min_contrast: float = 12.0
     """Smallest edge accepted (grey levels per pixel)."""
     noise_factor: float = 5.0
@@ -108,6 +111,16 @@ class VerifyConfig:
     min_distal_samples: int = 4
     """A finger's distal part (last link and tip) is judged on its own only when this many of
     its samples are visible; a fingertip seen end-on is judged with its finger."""
+    covered_distal_excused: bool = False
+    """Judge a finger's distal part without its *overflowed* samples: unsupported ones where
+    the image on the predicted outline is as bright as the hand (nearer the hand's grey than
+    the table's, both the means of the supported samples' profile ends in that camera, where
+    at least `min_finger_samples` are supported), as where an object of the hand's grey covers
+    the fingertip; the finger's whole outline still counts them unsupported. Such a cover
+    cannot be told from the hand reaching further than the model there (a fingertip fitted
+    short of the true one), so this is for rigs whose fit holds the tip under it: two views do
+    (full-stereo), while one view's fit follows the cover's edge and would leave the tip off
+    unflagged (full-mono: 15 of its occluder case's 19 frames more than 5 mm off; README)."""
     decisive_fingers: tuple[str, ...] | None = None
     """Fingers whose support enters the confidence (None: all). The 3D mouse reads its cursor
     from the palm and the index finger; its other fingers are reported per finger."""
@@ -122,6 +135,8 @@ class VerifyConfig:
         if not (isinstance(self.reach, int) and self.reach >= 2 and 0 < min(self.tolerance, self.palm_tolerance)
                 and max(self.tolerance, self.palm_tolerance) < self.reach):
             raise ValueError(f"VerifyConfig needs an integer reach >= 2 and 0 < tolerance < reach, got {self}")
+        if not isinstance(self.covered_distal_excused, bool):
+            raise ValueError(f"covered_distal_excused must be a bool, got {self.covered_distal_excused!r}")
         if self.polarity not in (1.0, -1.0):
             raise ValueError(f"polarity must be +1 or -1, got {self.polarity}")
         if not 0.0 <= self.lost_below <= 1.0:
@@ -299,9 +314,12 @@ class Verifier:
                 # The face to the left of (dx, dy) in the image, v downwards, lies at -(-dy, dx).
                 self._outwards[case, e] = _edge_turn(e, front)
         self._points = np.empty((r + m, 4))  # homogeneous world points of a state, shared by the cameras
-        self._evidence = np.empty((2, len(self._weights)))  # per sample: visible, supported
-        self._visible, self._supported = self._evidence
+        # Per sample: visible, supported, overflowed (`verify`).
+        self._evidence = np.empty((3, len(self._weights)))
+        self._visible, self._supported, self._overflowed = self._evidence
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
+        # A grey at least as near the hand's as `level` (the midpoint of the hand's and the table's).
+        self._as_bright_as = np.greater_equal if c.polarity > 0 else np.less_equal
 
     def _camera_constants(self, cam: Camera) -> dict:
         # Samples are judged visible by looking up the point just outside the outline in a
@@ -349,7 +367,8 @@ class Verifier:
         profiles = np.empty((1, (len(self._offsets)) * n), np.uint8)  # one row, as cv2.remap samples it
         background_at = np.empty((1, n), np.uint8)  # then which samples are shown, as 1 or 0
         shown = background_at[0]
-        inner, outer = profiles.reshape(-1, n)[:-2], profiles.reshape(-1, n)[2:]
+        rows = profiles.reshape(-1, n)
+        inner, outer = rows[:-2], rows[2:]
         strength = np.empty((len(self._offsets) - 2, n), np.int16)
         key = np.empty_like(strength)
         n_segments = n_links + len(_EDGES)
@@ -378,11 +397,12 @@ class Verifier:
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
                 "lookup": lookup, "lookup_row": lookup[0], "background_at": background_at, "shown": shown,
                 "shown_bool": shown.view(bool), "links_shown": shown[:n_link], "palm_shown": shown[n_link:],
-                "profiles": profiles,
+                "profiles": profiles, "deep_inside": rows[0], "on_outline": rows[self.config.reach],
+                "far_outside": rows[-1],
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
                 "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
                 "strength": strength, "background": strength[-2:], "key": key, "best": np.empty(n, np.int16),
-                "low": np.empty(n, np.int16), "odd": np.empty(n, bool)}
+                "low": np.empty(n, np.int16), "odd": np.empty(n, bool), "bright": np.empty(n, bool)}
 
     # ------------------------------------------------------------------ geometry
     def _world_points(self, pose: HandPose) -> np.ndarray:
@@ -492,9 +512,9 @@ class Verifier:
         pose = self.model.forward(q)
         points = self._world_points(pose)
         n_chains = self._n_chains
-        counts = None  # per bin: visible, supported samples
-        evidence = self._evidence  # per sample: visible, supported
-        visible, supported = self._visible, self._supported
+        counts = None  # per bin: visible, supported, overflowed samples
+        evidence = self._evidence  # per sample: visible, supported, overflowed
+        visible, supported, overflowed = self._visible, self._supported, self._overflowed
         for camera, image in enumerate(frames):
             coords = self._outline(pose, points, camera)
             if coords is None:
@@ -523,19 +543,36 @@ class Verifier:
             low = k["low"]
             np.subtract(best, 16 * min(math.ceil(2.0 * threshold), 256), out=low)
             np.bitwise_and(low, -32767, out=low)
-            supported[...] = np.equal(low, 1, out=k["odd"])
-            supported *= visible
+            found = np.equal(low, 1, out=k["odd"])
+            found &= k["shown_bool"]
+            supported[...] = found
+            # Overflowed: unsupported where the image on the predicted outline itself is nearer
+            # the hand's grey than the table's, both judged by the supported samples' profile
+            # ends (the hand's grey seen beyond where the model ends it: an object in front, or
+            # a hand reaching further).
+            n_found = np.count_nonzero(found)
+            if c.covered_distal_excused and n_found >= c.min_finger_samples:
+                level = 0.5 * float(k["deep_inside"] @ supported + k["far_outside"] @ supported) / n_found
+                bright = self._as_bright_as(k["on_outline"], level, out=k["bright"])
+                np.subtract(visible, supported, out=overflowed)
+                overflowed *= bright
+            else:
+                overflowed.fill(0.0)
             tally = evidence @ self._tally_matrix
             counts = tally if counts is None else counts + tally
         if counts is None:  # no camera shows any of the outline
-            counts = np.zeros((2, self._tally_matrix.shape[1]))
+            counts = np.zeros((3, self._tally_matrix.shape[1]))
         # Per finger: a handful of numbers, cheaper as Python floats than as numpy calls.
-        seen, backed = counts.tolist()
+        seen, backed, over = counts.tolist()
         ratio = [s / v if v > 0 else 0.0 for s, v in zip(backed, seen, strict=True)]
         palm, min_distal, min_finger = ratio[n_chains], c.min_distal_samples, c.min_finger_samples
-        # A finger's support: its outline's, or its distal part's where smaller and judged.
-        finger = [min(whole, distal) if seen_distal >= min_distal else whole for whole, distal, seen_distal
-                  in zip(ratio[:n_chains], ratio[n_chains + 1:], seen[n_chains + 1:], strict=True)]
+        # A finger's support: its outline's, or its distal part's where smaller and judged. With
+        # `covered_distal_excused` the distal part is judged on the outline the image can show:
+        # where something as bright as the hand covers it (overflowed samples) it is not asked
+        # for; the whole outline still counts them unsupported.
+        shown_distal = [v - o for v, o in zip(seen[n_chains + 1:], over[n_chains + 1:], strict=True)]
+        finger = [min(whole, s / v) if v >= min_distal else whole for whole, s, v
+                  in zip(ratio[:n_chains], backed[n_chains + 1:], shown_distal, strict=True)]
         judged = [v >= min_finger for v in seen[:n_chains]]
         total_visible = sum(seen[: n_chains + 1])
         names = self.model.chain_names
