@@ -339,11 +339,12 @@ def print_tracker(results: dict) -> None:
         share = "-" if r["occlusion_share_clean"] is None else f"{100 * r['occlusion_share_clean']:.0f}%"
         palm, palm_all = "", ""
         if r["palm_edge_share_all"] is not None:
-            palm_clean = "-" if r["palm_edge_share_clean"] is None else f"{100 * r['palm_edge_share_clean']:.0f}%"
+            # A negative share: the rig is faster with them (a fit that holds the hand searches less).
+            palm_clean = "-" if r["palm_edge_share_clean"] is None else f"{100 * r['palm_edge_share_clean']:+.0f}%"
             without = ("-" if r["cost_vs_1994_clean_without_palm_edges"] is None
                        else f"{r['cost_vs_1994_clean_without_palm_edges']:.2f}x")
             palm = f", palm edges {palm_clean} (without them {without})"
-            palm_all = f", palm edges {100 * r['palm_edge_share_all']:.0f}%"
+            palm_all = f", palm edges {100 * r['palm_edge_share_all']:+.0f}%"
         print(f"  {name:12s} clean frames {r['clean_frames']:4d}: {clean} "
               f"{_verdict(r['cost_vs_1994_clean'] is not None and r['cost_vs_1994_clean'] <= TARGET_COST_VS_1994)}"
               f", occlusion {share}{palm}; all frames: {r['cost_vs_1994_all']:.2f}x, occlusion "
