@@ -304,3 +304,25 @@ def test_detect_palm_edges_measures_only_what_is_shown() -> None:
     assert detect_palm_edges([image], at, np.ones((1, 8), bool), 1.0, CFG).found[0]
     # The other polarity (a hand darker than the table) finds no edge here.
     assert not detect_palm_edges([image], at, np.ones((1, 8), bool), -1.0, CFG).found[0]
+
+
+def test_detect_palm_edges_in_several_images_at_once_measures_each_as_alone() -> None:
+    # Two cameras' edges in one call: each image sampled where its own edges ask, each with
+    # its own noise threshold (the noisy image's would hide the quiet one's weak edge).
+    rng = np.random.default_rng(5)
+    quiet = np.full((HEIGHT, WIDTH), 60, np.uint8)
+    quiet[:, :100] = 100  # a 40-grey step: found against a quiet image's threshold
+    noisy = np.full((HEIGHT, WIDTH), 60.0)
+    noisy[:, :120] = 220
+    noisy = np.clip(np.rint(noisy + rng.normal(0.0, 12.0, noisy.shape)), 0, 255).astype(np.uint8)
+    at = np.concatenate([_palm_edge_profiles(100.0, 30.0, 120.0), _palm_edge_profiles(120.0, 20.0, 110.0),
+                         _palm_edge_profiles(100.0, 30.0, 120.0)])
+    shown = np.ones((3, 8), bool)
+    both = detect_palm_edges([quiet, noisy], at, shown, 1.0, CFG, image_of_edge=np.array([0, 1, 1]))
+    alone = [detect_palm_edges([quiet], at[:1], shown[:1], 1.0, CFG),
+             detect_palm_edges([noisy], at[1:], shown[1:], 1.0, CFG)]
+    assert both.found.tolist() == [True, True, False]  # the noisy image has no edge at u = 100
+    for field in ("found", "normal", "rho"):
+        assert np.array_equal(getattr(both, field), np.concatenate([getattr(a, field) for a in alone]))
+    with pytest.raises(ValueError, match="image_of_edge"):
+        detect_palm_edges([quiet, noisy], at, shown, 1.0, CFG)
