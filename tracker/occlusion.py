@@ -304,11 +304,15 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
             if config.behind_palm:
                 # A point the palm hides projects inside the palm's image grown by the link's
                 # radius: only when another link's box meets that is the 3-D test needed.
-                grow = float(np.nanmax(reach, initial=0.0))  # a link behind a perspective camera: NaN
+                # (fmax skips NaN, a link behind a perspective camera, at a fifth of nanmax's cost.)
+                grow = float(np.fmax.reduce(reach, initial=0.0))
                 meets = ((lo <= corners.max(axis=0) + grow) & (hi >= corners.min(axis=0) - grow)).all(axis=1)
                 meets[palm_links] = False
-                if meets.any():
-                    palm_links = np.union1d(palm_links, _links_behind_palm(model, segments, cam, palm_corners))
+                if meets.any():  # the union, sorted (np.union1d's result at a fraction of its cost)
+                    union = np.zeros(model.n_links, dtype=bool)
+                    union[palm_links] = True
+                    union[_links_behind_palm(model, segments, cam, palm_corners)] = True
+                    palm_links = np.flatnonzero(union)
     # Bounding boxes first (all pairs at once), then the segment distances of the pairs
     # whose boxes meet.
     below = (lo[:, None, 0] <= hi[None, :, 0]) & (lo[:, None, 1] <= hi[None, :, 1])  # box i starts before box j ends
