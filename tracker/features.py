@@ -405,7 +405,7 @@ def detect_tips(image: np.ndarray, centre: np.ndarray, direction: np.ndarray, ha
 
 @dataclass(frozen=True)
 class PalmEdges:
-    """The palm box's silhouette edges measured in one image (`detect_palm_edges`)."""
+    """The palm box's silhouette edges measured in one or more images (`detect_palm_edges`)."""
 
     found: np.ndarray
     """Bool (n_edges,): a clean line was measured along the edge."""
