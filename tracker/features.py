@@ -374,12 +374,16 @@ def _fit_lines(pts: np.ndarray, valid: np.ndarray, predicted_dir: np.ndarray, co
         d = centred * w
         sxx, syy, sxy = (d[..., 0] ** 2).sum(1), (d[..., 1] ** 2).sum(1), (d[..., 0] * d[..., 1]).sum(1)
         angle = 0.5 * np.arctan2(2 * sxy, sxx - syy)
-        direction = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+        direction = np.empty(pts.shape[::2])  # (n, 2), filled in place (np.stack costs more than the trig)
+        np.cos(angle, out=direction[:, 0])
+        np.sin(angle, out=direction[:, 1])
         cos_change = (direction * predicted_dir).sum(axis=1)
         turn = cos_change < 0  # oriented like the prediction
         direction[turn] *= -1
         cos_change = np.abs(cos_change)
-        normal = np.stack([-direction[:, 1], direction[:, 0]], axis=1)
+        normal = np.empty_like(direction)
+        np.negative(direction[:, 1], out=normal[:, 0])
+        normal[:, 1] = direction[:, 0]
         distance = np.abs((centred * normal[:, None, :]).sum(axis=2))
         outliers = valid & (distance > OUTLIER_DISTANCE)
         if pass_ == 1 or not outliers.any():  # refit only when the first fit had outliers
