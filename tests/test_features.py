@@ -287,7 +287,7 @@ def test_detect_palm_edges_takes_the_outermost_edge(noise: float) -> None:
     uu = np.arange(WIDTH)[None, :] + np.zeros((HEIGHT, 1))
     image = np.clip(60.0 + 80.0 * np.clip(100.3 - uu + 0.5, 0, 1) + 90.0 * np.clip(97.5 - uu + 0.5, 0, 1), 0, 255)
     image = np.clip(np.rint(image + rng.normal(0.0, noise, image.shape)), 0, 255).astype(np.uint8)
-    edges = detect_palm_edges(image, _palm_edge_profiles(99.0, 30.0, 120.0), np.ones((1, 8), bool), 1.0, CFG)
+    edges = detect_palm_edges([image], _palm_edge_profiles(99.0, 30.0, 120.0), np.ones((1, 8), bool), 1.0, CFG)
     assert edges.found[0]
     normal, rho = edges.normal[0], edges.rho[0]
     assert abs(abs(normal[0]) - 1.0) < 1e-3
@@ -300,7 +300,29 @@ def test_detect_palm_edges_measures_only_what_is_shown() -> None:
     at = _palm_edge_profiles(100.0, 30.0, 120.0)
     shown = np.zeros((1, 8), bool)
     shown[0, :3] = True  # fewer than `min_edge_pairs` profiles
-    assert not detect_palm_edges(image, at, shown, 1.0, CFG).found[0]
-    assert detect_palm_edges(image, at, np.ones((1, 8), bool), 1.0, CFG).found[0]
+    assert not detect_palm_edges([image], at, shown, 1.0, CFG).found[0]
+    assert detect_palm_edges([image], at, np.ones((1, 8), bool), 1.0, CFG).found[0]
     # The other polarity (a hand darker than the table) finds no edge here.
-    assert not detect_palm_edges(image, at, np.ones((1, 8), bool), -1.0, CFG).found[0]
+    assert not detect_palm_edges([image], at, np.ones((1, 8), bool), -1.0, CFG).found[0]
+
+
+def test_detect_palm_edges_in_several_images_at_once_measures_each_as_alone() -> None:
+    # Two cameras' edges in one call: each image sampled where its own edges ask, each with
+    # its own noise threshold (the noisy image's would hide the quiet one's weak edge).
+    rng = np.random.default_rng(5)
+    quiet = np.full((HEIGHT, WIDTH), 60, np.uint8)
+    quiet[:, :100] = 100  # a 40-grey step: found against a quiet image's threshold
+    noisy = np.full((HEIGHT, WIDTH), 60.0)
+    noisy[:, :120] = 220
+    noisy = np.clip(np.rint(noisy + rng.normal(0.0, 12.0, noisy.shape)), 0, 255).astype(np.uint8)
+    at = np.concatenate([_palm_edge_profiles(100.0, 30.0, 120.0), _palm_edge_profiles(120.0, 20.0, 110.0),
+                         _palm_edge_profiles(100.0, 30.0, 120.0)])
+    shown = np.ones((3, 8), bool)
+    both = detect_palm_edges([quiet, noisy], at, shown, 1.0, CFG, image_of_edge=np.array([0, 1, 1]))
+    alone = [detect_palm_edges([quiet], at[:1], shown[:1], 1.0, CFG),
+             detect_palm_edges([noisy], at[1:], shown[1:], 1.0, CFG)]
+    assert both.found.tolist() == [True, True, False]  # the noisy image has no edge at u = 100
+    for field in ("found", "normal", "rho"):
+        assert np.array_equal(getattr(both, field), np.concatenate([getattr(a, field) for a in alone]))
+    with pytest.raises(ValueError, match="image_of_edge"):
+        detect_palm_edges([quiet, noisy], at, shown, 1.0, CFG)

@@ -103,3 +103,36 @@ def test_full_hand_fit_holds_random_static_poses_from_the_truth(rig_name: str) -
         rig.close()
     held = sum(e <= hard_cases.GOOD_MM for e in errors)
     assert held >= STATIC_HELD_FROM_TRUTH[rig_name], [round(e, 1) for e in errors]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_full_mono_recovers_from_bad_frames_as_soon_as_undisturbed_tracking_is_good(seed: int) -> None:
+    """After 20 blank frames (`hard_cases.run_recovery`'s case) the full-mono tracker comes
+    within 2 mm (`hard_cases.recovery_frames`) no later than the same tracker that saw the
+    hand throughout (the same motion, every frame rendered) does from the same frame: the
+    bad frames cost no frames of their own. Seed 0 misses the recovery's 5-frame bar (6
+    frames) because the undisturbed fit is 2.8-4.8 mm off on that stretch of the motion too
+    (7 frames; README, "The palm's outline in the fit"). Seeds 0-3 measured: 6, 4, 3, 0 frames after the
+    bad ones; 7, 4, 9, 0 undisturbed."""
+    from digiteyes_env import hard_cases
+    from digiteyes_env.accuracy import NOISE_SIGMA
+    from digiteyes_env.rigs import rig as make_rig
+    from tracker import Tracker
+
+    rig = make_rig("full-mono", noise_sigma=NOISE_SIGMA, seed=seed + 20_000)
+    try:
+        case = hard_cases.bad_frames(rig, "blank", 20, 12, seed)
+        undisturbed = [rig.render(q) for q in case.truth]
+    finally:
+        rig.close()
+    back = int(np.flatnonzero(~case.in_view)[-1]) + 1
+    frames_to_good, errors = [], []
+    for frames in (case.images, undisturbed):
+        trk = Tracker(rig.model, rig.cameras, case.truth[0], rig.tracker_config)
+        estimates = np.array([trk.update(images) for images in frames])
+        k = hard_cases.recovery_frames(rig.model, case, estimates)
+        frames_to_good.append(len(frames) if k is None else k)
+        errors.append([round(max(hard_cases.errors(rig.model, rig.model, q, t)), 1)
+                       for q, t in zip(estimates[back:], case.truth[back:], strict=True)])
+    recovered, reference = frames_to_good
+    assert recovered <= reference, (frames_to_good, errors)
