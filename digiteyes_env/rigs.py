@@ -115,9 +115,12 @@ STEREO_TRACKER = TrackerConfig(acquire=FULL_ACQUIRE, verify=VerifyConfig(covered
 # (`TrackerConfig.width_weight`; README, "Tracker accuracy"). Its fit falls under the lost
 # threshold on some clean frames by a pixel or two, which more passes of the same fit mend:
 # the search keeps the continued fit once it verifies (`AcquireConfig.keep_verified_start`).
-# The whole-rotation search does not help the one view (0 of 20 random poses found from no
-# start state on either pose seed, as without it, at 3x the cost of a lost frame: its
-# silhouette leaves the palm's rotation ambiguous, README), so it keeps the original search.
+# The whole-rotation search does not help the one view: with the palm's outline in the fit,
+# which holds 13 of 20 random poses from the truth on each of pose seeds 2024 and 7, it finds 0
+# and 1 of them from no start state (30 orientations' fingers searched: 1 and 2), against 0 and
+# 0, at 15x (40x) the CPU of a searched frame. Its one silhouette of a hand with flat fingers
+# does not tell the palm's rotation (the true one ranks 4th-84th of 301 orientations by overlap,
+# README), so it keeps the original search.
 MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=AcquireConfig(keep_verified_start=True),
                              palm_edge_weight=MONO_PALM_EDGES)
 

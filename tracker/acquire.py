@@ -150,12 +150,6 @@ class AcquireConfig:
     contour_scale: float = 6.0
     """Pixels at which a contour point's distance to the outline starts to count less
     (Cauchy weight): a point far off is more likely a wrong finger than a small error."""
-    area_ratio: float = 1.0
-    """The drawn silhouette's area over the segmented blob's for a state in place, which
-    `place` divides out of a perspective camera's depth: where the drawing (capsules of the
-    links' radius, whole half-scale pixels wide) covers more than the thresholded blob,
-    matching the areas alone puts the palm too far. 1: the areas as they are (orthographic
-    views place by the centroids alone)."""
 
     finger_choices: int = 0
     """A free palm's search start near the blob (the best result so far before the hand was
@@ -194,12 +188,11 @@ class AcquireConfig:
                 or self.contour_steps < 0 or min(grids) < 0 or 1 in grids):
             raise ValueError(f"AcquireConfig needs rotation_directions, contour_steps >= 0, rotation_rolls and "
                              f"rotation_candidates >= 1, curl_grid and fine_grid 0 or >= 2, got {self}")
-        if not (self.distinct_angle >= 0 and self.local_turn >= 0 and self.contour_scale > 0 and self.area_ratio > 0
+        if not (self.distinct_angle >= 0 and self.local_turn >= 0 and self.contour_scale > 0
                 and self.choice_spacing >= 0 and 0 <= self.choice_enough <= 1
-                and np.isfinite([self.distinct_angle, self.local_turn, self.contour_scale, self.choice_spacing,
-                                 self.area_ratio]).all()):
+                and np.isfinite([self.distinct_angle, self.local_turn, self.contour_scale, self.choice_spacing]).all()):
             raise ValueError(f"AcquireConfig needs distinct_angle, local_turn, choice_spacing >= 0, finite, "
-                             f"contour_scale, area_ratio > 0 and choice_enough in [0, 1], got {self}")
+                             f"contour_scale > 0 and choice_enough in [0, 1], got {self}")
 
 
 @dataclass
@@ -587,8 +580,7 @@ class Acquirer:
                     grad = np.array([[cam.alpha_u / z, 0, -cam.alpha_u * x / z**2],
                                      [0, cam.alpha_v / z, -cam.alpha_v * y / z**2]])
                     rows += [grad @ rotation, cam.alpha_u / z * rotation[2:]]
-                    offsets += [blob.moments[:2] - mom[:2],
-                                [cam.alpha_u * (np.sqrt(mom[3] / (self.config.area_ratio * blob.moments[3])) - 1)]]
+                    offsets += [blob.moments[:2] - mom[:2], [cam.alpha_u * (np.sqrt(mom[3] / blob.moments[3]) - 1)]]
                 else:
                     rows.append(np.diag([cam.alpha_u, cam.alpha_v]) @ rotation[:2])
                     offsets.append(blob.moments[:2] - mom[:2])
