@@ -414,11 +414,13 @@ def test_palm_edges_pin_the_full_stereo_palm(rigs) -> None:
     assert sum(e > 2.0 for e in fingers_only) >= 3, [round(e, 2) for e in fingers_only]
 
 
-def test_palm_edge_settings_are_checked_and_calibration_refuses_them(rigs) -> None:
-    for bad in ({"palm_edge_weight": -1.0}, {"palm_edge_samples": 0}, {"palm_edge_reach": 1}):
+def test_palm_edge_settings_are_checked_and_shape_residuals_refuse_them(rigs) -> None:
+    for bad in ({"palm_edge_weight": -1.0}, {"palm_edge_samples": 0}, {"palm_edge_samples": 3},
+                {"palm_edge_reach": 1}):
         with pytest.raises(ValueError):
             TrackerConfig(**bad)
-    assert TrackerConfig().without_extensions().palm_edge_weight == 0.0
+    assert rigs["full-stereo"].tracker_config.palm_edge_weight > 0
+    assert rigs["full-stereo"].tracker_config.without_extensions().palm_edge_weight == 0.0
     rig = rigs["full-stereo"]
     q = rig.model.start_state()
     trk = Tracker(rig.model, rig.cameras, q, rig.tracker_config)

@@ -136,3 +136,4 @@ def test_full_mono_recovers_from_bad_frames_as_soon_as_undisturbed_tracking_is_g
                        for q, t in zip(estimates[back:], case.truth[back:], strict=True)])
     recovered, reference = frames_to_good
     assert recovered <= reference, (frames_to_good, errors)
+    assert recovered <= 8, (frames_to_good, errors)  # a tracker that never recovers fails, whatever the reference

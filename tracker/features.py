@@ -8,7 +8,11 @@ beyond the last link along its axis, turned into a measured tip-centre point by 
 back one projected radius. Features that are not found cleanly (no edge pair, low
 contrast, implausible width, off the image, a poor line fit) are rejected, never guessed.
 
-Image sampling is one ``cv2.remap`` call per camera for all links.
+The palm box's silhouette edges (`detect_palm_edges`, the full-hand rigs' fit) are single
+edges of the hand's polarity, the outermost along each profile, fitted as lines too.
+
+Image sampling is one ``cv2.remap`` call per camera for all links, and one per image for
+the palm's edges.
 """
 
 from __future__ import annotations
@@ -374,7 +378,7 @@ def _fit_lines(pts: np.ndarray, valid: np.ndarray, predicted_dir: np.ndarray, co
         d = centred * w
         sxx, syy, sxy = (d[..., 0] ** 2).sum(1), (d[..., 1] ** 2).sum(1), (d[..., 0] * d[..., 1]).sum(1)
         angle = 0.5 * np.arctan2(2 * sxy, sxx - syy)
-        direction = np.empty(pts.shape[::2])  # (n, 2), filled in place (np.stack costs more than the trig)
+        direction = np.empty((len(pts), 2))  # filled in place (np.stack costs more than the trig)
         np.cos(angle, out=direction[:, 0])
         np.sin(angle, out=direction[:, 1])
         cos_change = (direction * predicted_dir).sum(axis=1)

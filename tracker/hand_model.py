@@ -49,6 +49,9 @@ kinematics (the table constraint's search comes back to the state it was given, 
 reads the hand the step left a few calls earlier)."""
 BOX_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
 """Corners of a unit box about its centre, in units of its half extents."""
+BOX_EDGES = np.array([(a, b) for a in range(8) for b in range(a + 1, 8)
+                      if np.count_nonzero(BOX_CORNERS[a] != BOX_CORNERS[b]) == 1])
+"""The box's 12 edges: pairs of `BOX_CORNERS` rows that differ in one coordinate."""
 
 
 @dataclass(frozen=True)

@@ -23,9 +23,8 @@ from tracker import checks
 from tracker.acquire import AcquireConfig, Acquirer
 from tracker.camera import Camera
 from tracker.features import FeatureConfig, detect_features, detect_palm_edges
-from tracker.hand_model import HandModel, HandPose
+from tracker.hand_model import BOX_EDGES, HandModel, HandPose
 from tracker.occlusion import OcclusionConfig, predict_occlusion
-from tracker.verify import _EDGES as BOX_EDGES
 from tracker.verify import Verification, Verifier, VerifyConfig
 
 PALM_CREASE_GAP = 3.0
@@ -113,7 +112,8 @@ class TrackerConfig:
     gives eq. 3's residual at `link_points` along the box edge. The full-hand rigs use it
     (README, "The palm's outline in the fit")."""
     palm_edge_samples: int = 8
-    """Profiles across each palm silhouette edge."""
+    """Profiles across each palm silhouette edge (at least `FeatureConfig.min_edge_pairs`: a
+    line is fitted to the edges they find)."""
     palm_edge_reach: int = 6
     """Half length (pixels) of those profiles: how far off its prediction an edge is found."""
     features: FeatureConfig = field(default_factory=FeatureConfig)
@@ -161,6 +161,9 @@ class TrackerConfig:
             raise ValueError(f"acquire must be an AcquireConfig or None, got {type(self.acquire).__name__}")
         checks.number("palm_edge_weight", self.palm_edge_weight, minimum=0)
         checks.integer("palm_edge_reach", self.palm_edge_reach, minimum=2)
+        if self.palm_edge_samples < self.features.min_edge_pairs:  # no line could ever be fitted
+            raise ValueError(f"palm_edge_samples must be >= features.min_edge_pairs ({self.features.min_edge_pairs}), "
+                             f"got {self.palm_edge_samples}")
         if not (self.width_weight >= 0 and self.width_gate > 0):
             raise ValueError(f"width_weight must be >= 0 and width_gate > 0 pixels, got {self.width_weight}, "
                              f"{self.width_gate}")

@@ -41,18 +41,15 @@ import numpy as np
 
 from tracker.camera import Camera
 from tracker.features import REMAP_ROW
-from tracker.hand_model import BOX_CORNERS, HandModel, HandPose
+from tracker.hand_model import BOX_CORNERS, BOX_EDGES, HandModel, HandPose
 
-# The palm box (corners `BOX_CORNERS`, ±1 in units of its half extents): its 12 edges (corner
-# pairs differing in one coordinate), and for each edge its two faces (face 2 k + (s > 0)
-# is the face x_k = s).
-_EDGES = np.array([(a, b) for a in range(8) for b in range(a + 1, 8)
-                   if np.count_nonzero(BOX_CORNERS[a] != BOX_CORNERS[b]) == 1])
+# The palm box (corners `BOX_CORNERS`, ±1 in units of its half extents): for each of its
+# edges (`BOX_EDGES`) its two faces (face 2 k + (s > 0) is the face x_k = s).
 
 
 def _edge_faces() -> np.ndarray:
     faces = []
-    for a, b in _EDGES:
+    for a, b in BOX_EDGES:
         fixed = [k for k in range(3) if BOX_CORNERS[a, k] == BOX_CORNERS[b, k]]
         faces.append([2 * k + int(BOX_CORNERS[a, k] > 0) for k in fixed])
     return np.array(faces)
@@ -64,7 +61,7 @@ _EDGE_FACES = _edge_faces()
 def _edge_turn(edge: int, face: int) -> float:
     """+1 when `face` (one of the edge's two), seen from outside the box, lies to the left of
     the edge's direction a -> b; -1 when to the right."""
-    a, b = _EDGES[edge]
+    a, b = BOX_EDGES[edge]
     other = _EDGE_FACES[edge][1] if _EDGE_FACES[edge][0] == face else _EDGE_FACES[edge][0]
     outward, inward = np.zeros(3), np.zeros(3)
     outward[face // 2] = 1.0 if face % 2 else -1.0  # face 2 k + (s > 0) is x_k = s
@@ -222,7 +219,7 @@ class Verifier:
         is_tip_link[model.tip_link] = True
         # The links' normals are combinations of the segments' unit frames (`outline`'s `frame`:
         # unit normals, then unit directions, of the links and then the palm box's edges).
-        n_segments = L + len(_EDGES)
+        n_segments = L + len(BOX_EDGES)
         for i in range(L):
             for sign in (1.0, -1.0):
                 for f in self._fractions:
@@ -247,7 +244,7 @@ class Verifier:
                 distal.append(n_chains + 1 + ch)
                 sample_link.append(i)
         self._n_link_samples = len(rows)
-        for e, (a, b) in enumerate(_EDGES):
+        for e, (a, b) in enumerate(BOX_EDGES):
             for t in (np.arange(k_edge) + 0.5) / k_edge:
                 w = np.zeros(m + 2 * L)
                 w[2 * L + a], w[2 * L + b] = 1 - t, t
@@ -264,11 +261,11 @@ class Verifier:
         self._bins = np.array(bins)
         self._distal = np.array(distal)
         # Segments (each link's axis, then each box edge) as differences of projected points.
-        segment_ends = np.concatenate([np.arange(2 * L), 2 * L + _EDGES.ravel()]).reshape(-1, 2)
+        segment_ends = np.concatenate([np.arange(2 * L), 2 * L + BOX_EDGES.ravel()]).reshape(-1, 2)
         self._segment_difference = np.zeros((n_segments, m), np.float32)
         self._segment_difference[np.arange(n_segments), segment_ends[:, 0]] = -1.0
         self._segment_difference[np.arange(n_segments), segment_ends[:, 1]] = 1.0
-        self._edge_of_sample = np.repeat(np.arange(len(_EDGES)), k_edge)
+        self._edge_of_sample = np.repeat(np.arange(len(BOX_EDGES)), k_edge)
         self._pad = int(np.ceil(c.reach + c.outside_offset)) + 2  # odd by default (`_camera_constants`)
         self._sample_link = np.array(sample_link)
         # Tally bins of every sample (its part), then again (its finger's distal part; the palm's
@@ -303,7 +300,7 @@ class Verifier:
         # direction: tabled per case too, as the sign of the edge's normal (-dy, dx) of its
         # direction (dx, dy), for a camera that does not mirror the image (`_camera_constants`).
         self._silhouette = np.zeros((27, len(self._edge_of_sample)), np.uint8)
-        self._outwards = np.ones((27, len(_EDGES)), np.float32)
+        self._outwards = np.ones((27, len(BOX_EDGES)), np.float32)
         for case in range(27):
             axes = (case // 9, case // 3 % 3, case % 3)
             facing = np.array([axes[k] == (1 if s > 0 else 2) for k in range(3) for s in (-1, 1)])
@@ -358,7 +355,7 @@ class Verifier:
         image = np.empty((r + m, 3))
         plane = np.empty((r + m + 2 * n_links, 2), np.float32)  # the runs' points, then the basis
         basis = plane[r:]
-        frame = np.empty((2, n_links + len(_EDGES), 2), np.float32)
+        frame = np.empty((2, n_links + len(BOX_EDGES), 2), np.float32)
         normals = np.empty((n, 2), np.float32)
         padded = np.empty((r + m, 2), np.float32)
         half = np.empty((r + m, 2), np.int32)
@@ -371,7 +368,7 @@ class Verifier:
         inner, outer = rows[:-2], rows[2:]
         strength = np.empty((len(self._offsets) - 2, n), np.int16)
         key = np.empty_like(strength)
-        n_segments = n_links + len(_EDGES)
+        n_segments = n_links + len(BOX_EDGES)
         axis, length = np.empty((n_segments, 2), np.float32), np.empty(n_segments, np.float32)
         pixel_radius = np.empty(n_links + 1)
         return {"outwards": (-self._outwards if mirrors else self._outwards)[:, :, None],
