@@ -288,7 +288,8 @@ def test_no_start_state_finds_random_full_hand_poses() -> None:
                                  {"curl_grid": 1}, {"fine_grid": -2}, {"contour_steps": -1},
                                  {"contour_scale": 0.0}, {"distinct_angle": float("nan")}, {"local_turn": -0.1},
                                  {"rotation_rolls": 2.5}, {"hypotheses": "3"}, {"finger_choices": -1},
-                                 {"choice_spacing": float("inf")}, {"choice_enough": 1.5}])
+                                 {"finger_choices": 3, "fine_grid": 0}, {"choice_spacing": float("inf")},
+                                 {"choice_enough": 1.5}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
         AcquireConfig(**bad)

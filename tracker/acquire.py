@@ -152,8 +152,8 @@ class AcquireConfig:
     (Cauchy weight): a point far off is more likely a wrong finger than a small error."""
 
     finger_choices: int = 0
-    """A free palm's search start near the blob (the best result so far before the hand was
-    ever found, or the lost per-frame estimate) has its fingers chosen by the image's edges:
+    """The search's start near the blob (the best result so far before the hand was ever
+    found, or the lost per-frame estimate) has its fingers chosen by the image's edges:
     this many other flexions of each finger of the fine grid, each refined by the edge fit
     and verified (`Acquirer.choose_fingers`). 0: the start is only refined."""
     choice_abductions: int = 0
@@ -188,6 +188,9 @@ class AcquireConfig:
                 or self.contour_steps < 0 or min(grids) < 0 or 1 in grids):
             raise ValueError(f"AcquireConfig needs rotation_directions, contour_steps >= 0, rotation_rolls and "
                              f"rotation_candidates >= 1, curl_grid and fine_grid 0 or >= 2, got {self}")
+        if self.finger_choices and not self.fine_grid:
+            raise ValueError(f"finger_choices picks among the fine grid's flexions: it needs fine_grid >= 2, "
+                             f"got {self}")
         if not (self.distinct_angle >= 0 and self.local_turn >= 0 and self.contour_scale > 0
                 and self.choice_spacing >= 0 and 0 <= self.choice_enough <= 1
                 and np.isfinite([self.distinct_angle, self.local_turn, self.contour_scale, self.choice_spacing]).all()):
