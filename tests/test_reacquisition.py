@@ -12,7 +12,7 @@ import pytest
 import digiteyes_env
 from digiteyes_env import hard_cases
 from tracker import AcquireConfig, Acquirer, Tracker, Verification
-from tracker.acquire import _angle, moments_of, rotation_grid
+from tracker.acquire import _angle, _overlap, moments_of, rotation_grid
 from tracker.rotations import matrix_from_quaternion, quaternion_from_matrix
 
 WITHIN_FRAMES = 5
@@ -149,6 +149,33 @@ def test_the_palm_placement_with_a_kept_jacobian_and_kept_silhouettes(mouse_rig)
     assert acquirer.silhouettes(moved)[0].any()
     fresh = Acquirer(model, mouse_rig.cameras, AcquireConfig())
     assert all(np.array_equal(a, b) for a, b in zip(acquirer.silhouettes(moved), fresh._draw_all(moved), strict=True))
+
+
+def test_a_hand_imaged_in_two_parts_is_segmented_whole() -> None:
+    # A full-mono pose near the image's top border: the border cuts the hand into two bright
+    # components, the larger (9,664 px) below `area_range`'s 0.25 x the start state's area
+    # (10,530 px), so the largest alone held no hand. Their union is the blob, on the true
+    # silhouette (overlap 0.90). A table holding only specks, each below `part_area` but
+    # together as large as that hand, still holds none.
+    rig = digiteyes_env.rig("full-mono", noise_sigma=2.0, seed=9)
+    try:
+        truth = hard_cases.static_poses(rig, 20, seed=7)[12]
+        images = [np.ascontiguousarray(im) for im in rig.render(truth)]
+        acquirer = Acquirer(rig.model, rig.cameras, rig.tracker_config.acquire)
+        blobs = acquirer.segment(images)
+        assert blobs is not None
+        count, _ = cv2.connectedComponents(blobs[0].mask)
+        assert count - 1 == 2
+        assert _overlap(acquirer.silhouettes(truth), blobs) > 0.85
+        specks = np.full_like(images[0], 60)
+        side = 10  # full-resolution pixels: 100 each, 0.0024 x the start state's area
+        for k in range(140):
+            v, u = divmod(k, 14)
+            specks[20 + 2 * side * v: 20 + 2 * side * v + side, 20 + 2 * side * u: 20 + 2 * side * u + side] = 200
+        assert 140 * side**2 > acquirer.config.area_range[0] * acquirer._start_area[0]
+        assert acquirer.segment([specks]) is None
+    finally:
+        rig.close()
 
 
 @pytest.fixture(scope="module")
@@ -289,7 +316,7 @@ def test_no_start_state_finds_random_full_hand_poses() -> None:
                                  {"contour_scale": 0.0}, {"distinct_angle": float("nan")}, {"local_turn": -0.1},
                                  {"rotation_rolls": 2.5}, {"hypotheses": "3"}, {"finger_choices": -1},
                                  {"finger_choices": 3, "fine_grid": 0}, {"choice_spacing": float("inf")},
-                                 {"choice_enough": 1.5}])
+                                 {"choice_enough": 1.5}, {"part_area": 0.0}, {"part_area": 1.5}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
         AcquireConfig(**bad)

@@ -88,6 +88,11 @@ class AcquireConfig:
     area_range: tuple[float, float] = (0.25, 4.0)
     """The blob's area must be within these multiples of the start state's predicted
     silhouette area (a speck or a flood is no hand)."""
+    part_area: float = 0.05
+    """Where the largest bright blob is too small for the hand (`area_range`), the blob is the
+    union of the bright components each at least this multiple of the start state's predicted
+    silhouette area: the hand may image as several parts, a finger apart from the palm where
+    the image's border cuts across the hand; smaller ones are specks, not hand."""
     palm_iterations: int = 6
     """Gauss-Newton steps of the moment matching."""
     finger_grid: int = 3
@@ -181,8 +186,8 @@ class AcquireConfig:
         if self.hypotheses < 1 or self.refine_passes < 1 or self.finger_grid < 2 or self.palm_iterations < 1:
             raise ValueError(f"AcquireConfig needs hypotheses, refine_passes, palm_iterations >= 1 and "
                              f"finger_grid >= 2, got {self}")
-        if not (0.0 <= self.accept_above <= 1.0 and 0.0 <= self.start_overlap <= 1.0):
-            raise ValueError(f"accept_above and start_overlap must be in [0, 1], got {self}")
+        if not (0.0 <= self.accept_above <= 1.0 and 0.0 <= self.start_overlap <= 1.0 and 0.0 < self.part_area <= 1.0):
+            raise ValueError(f"accept_above and start_overlap must be in [0, 1], part_area in (0, 1], got {self}")
         grids = (self.curl_grid, self.fine_grid)
         if (self.rotation_directions < 0 or self.rotation_rolls < 1 or self.rotation_candidates < 1
                 or self.contour_steps < 0 or min(grids) < 0 or 1 in grids):
@@ -346,10 +351,17 @@ class Acquirer:
             count, labels, stats, _ = cv2.connectedComponentsWithStats(bright, connectivity=8)
             if count < 2:
                 return None
-            largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+            areas = stats[1:, cv2.CC_STAT_AREA]
+            largest = 1 + int(np.argmax(areas))
             mask = (labels == largest).astype(np.uint8)
-            mom = moments_of(mask)
             lo, hi = self.config.area_range
+            if 4 * areas.max() < lo * self._start_area[i]:
+                # Too small for the hand alone: the hand may image as several parts (a finger
+                # apart from the palm where the image's border cuts across the hand), so the
+                # union of those no speck.
+                parts = 1 + np.flatnonzero(4 * areas >= self.config.part_area * self._start_area[i])
+                mask = np.isin(labels, parts).astype(np.uint8)
+            mom = moments_of(mask)
             if mom is None or not lo * self._start_area[i] <= mom[3] <= hi * self._start_area[i]:
                 return None
             blobs.append(Blob(mask=mask, moments=mom, area=int(np.count_nonzero(mask))))
