@@ -295,6 +295,45 @@ def test_the_edges_choose_a_finger_the_silhouettes_cannot() -> None:
     assert min(alone) > 0.8 and np.median(chosen) < 0.2 and max(chosen) < 0.4, (alone, chosen)
 
 
+def test_the_graft_takes_each_finger_from_the_state_that_supports_it(stereo_rig) -> None:
+    # Two states of one palm (the truth's), each with one finger bent far off: the index in
+    # one, the middle in the other, each confidence low. The graft takes each finger from the
+    # state that supports it best: both right, the whole outline better supported than
+    # either's (measured: 0.73 and 0.77 -> 0.97; the index tip 89 mm off refined alone, 0.2 mm
+    # grafted). A state of another palm (10 mm away) lends it no finger.
+    model = stereo_rig.model
+    truth = hard_cases.static_poses(stereo_rig, 1, seed=2024)[0]
+    trk = Tracker(model, stereo_rig.cameras, truth, stereo_rig.tracker_config)
+    frames = trk.check_images(stereo_rig.render(truth))
+    acquirer = trk.acquirer
+
+    def refine(q, enough):
+        return trk._refine(frames, q, acquirer.config.refine_passes, enough)
+
+    def verify(q):
+        return trk.verifier.verify(frames, q)
+
+    def bent(finger: str) -> np.ndarray:
+        q = truth.copy()
+        flex = [model.state_index(f"{finger}_{joint}") for joint in ("mcp", "pip", "dip")]
+        q[flex] = np.where(truth[flex] > 0.7, 0.15, 1.2)
+        return model.clip(q)
+
+    index_off, middle_off = bent("index"), bent("middle")
+    pool = [(q, verify(q)) for q in (index_off, middle_off)]
+    assert all(e.confidence < 0.5 for _, e in pool)
+    alone, _ = acquirer._refined(index_off, None, refine, verify)  # the edge fit alone: the index stays off
+    assert hard_cases.errors(model, model, alone, truth)[0] > 20.0
+    grafted = acquirer.graft(pool[0], pool, refine, verify)
+    assert grafted is not None
+    q, evidence = grafted
+    assert evidence.support > max(e.support for _, e in pool)
+    assert max(hard_cases.errors(model, model, q, truth)) < 1.0
+    far = middle_off.copy()
+    far[4:7] += [0.01, 0.0, 0.0]
+    assert acquirer.graft(pool[0], [pool[0], (far, verify(far))], refine, verify) is None
+
+
 @pytest.mark.slow
 def test_no_start_state_finds_random_full_hand_poses() -> None:
     """Full-stereo, q0=None on 20 random static poses (palm turned anywhere): within 2 mm in
@@ -316,7 +355,8 @@ def test_no_start_state_finds_random_full_hand_poses() -> None:
                                  {"contour_scale": 0.0}, {"distinct_angle": float("nan")}, {"local_turn": -0.1},
                                  {"rotation_rolls": 2.5}, {"hypotheses": "3"}, {"finger_choices": -1},
                                  {"finger_choices": 3, "fine_grid": 0}, {"choice_spacing": float("inf")},
-                                 {"choice_enough": 1.5}, {"part_area": 0.0}, {"part_area": 1.5}])
+                                 {"choice_enough": 1.5}, {"part_area": 0.0}, {"part_area": 1.5},
+                                 {"graft_reach": -0.001}, {"graft_turn": float("nan")}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
         AcquireConfig(**bad)

@@ -75,6 +75,10 @@ RECENT_SILHOUETTES = 8
 """Silhouettes kept by `Acquirer.silhouettes` for states asked for again (and posed hands
 kept in the palm frame per finger state, `Acquirer._draw_all`)."""
 
+POOL_KEPT = 64
+"""Verified states of the last search kept for the next one's graft (`Acquirer.graft`),
+where it continues from the last one's result."""
+
 OUTLINE_STEP = 3
 """A blob's outline is kept every this many of its (half-resolution) pixels (`Blob.outline`)."""
 
@@ -170,6 +174,17 @@ class AcquireConfig:
     choice_enough: float = 0.8
     """A finger whose outline's verified support is at least this keeps its flexions."""
 
+    graft_fingers: bool = False
+    """An unaccepted search's best result also has each finger grafted from the verified state
+    that supports it best among those with its palm, this search's and, where it continues
+    from the last search's result (the hand never found yet), the last one's too
+    (`Acquirer.graft`); the grafted state, refined, wins where it ranks higher or its whole
+    outline is better supported. False: none."""
+    graft_reach: float = 0.004
+    """Palm positions (m) within this of the best result's count as its palm for the graft."""
+    graft_turn: float = 0.1
+    """Palm rotations (rad) within this of the best result's count as its palm for the graft."""
+
     rank_by_overlap: bool = False
     """Results below `accept_above` are ranked by their silhouette's overlap with the blobs,
     and each hypothesis is a result as it stands as well as refined, not by confidence alone:
@@ -196,6 +211,9 @@ class AcquireConfig:
         if self.finger_choices and not self.fine_grid:
             raise ValueError(f"finger_choices picks among the fine grid's flexions: it needs fine_grid >= 2, "
                              f"got {self}")
+        if not (self.graft_reach >= 0 and self.graft_turn >= 0
+                and np.isfinite([self.graft_reach, self.graft_turn]).all()):
+            raise ValueError(f"AcquireConfig needs graft_reach and graft_turn >= 0 and finite, got {self}")
         if not (self.distinct_angle >= 0 and self.local_turn >= 0 and self.contour_scale > 0
                 and self.choice_spacing >= 0 and 0 <= self.choice_enough <= 1
                 and np.isfinite([self.distinct_angle, self.local_turn, self.contour_scale, self.choice_spacing]).all()):
@@ -262,6 +280,11 @@ class Acquirer:
         self._choices = self._flexion_grid(self.config.fine_grid, coupled=False,
                                            abductions=self.config.choice_abductions)
         self._choice_names = [model.chains[model.link_chain[links[0]]].name for _, links, _ in self._choices]
+        self._finger_states = [(chain.name, np.array([model.state_index(f"{chain.name}_{j.name}")
+                                                      for j in chain.joints if j.actuated], int))
+                               for chain in model.chains]
+        self._pool: list[tuple[np.ndarray, Verification]] = []
+        self._last: np.ndarray | None = None
         self._rotations = (rotation_grid(self.config.rotation_directions, self.config.rotation_rolls)
                            if model.palm == "free" and self.config.rotation_directions else None)
 
@@ -913,19 +936,60 @@ class Acquirer:
         # palm in place and wrong fingers: they are chosen by the edges (`finger_choices`).
         tagged = itertools.chain(((q, True) for q in first), ((q, False) for _, q in self.hypotheses(blobs)),
                                  ((q, False) for q in last))
+        continued = start is not None and self._last is not None and np.array_equal(start, self._last)
+        pool = list(self._pool) if continued else []
+        verified = self._pooling(pool, verify)
         for q, near in tagged:
             if near and cfg.finger_choices and self._choices:
-                tried = [self.choose_fingers(q, blobs, refine, verify)]
+                tried = [self.choose_fingers(q, blobs, refine, verified)]
             else:
-                tried = [self._refined(q, None, refine, verify)]
+                tried = [self._refined(q, None, refine, verified)]
             if cfg.rank_by_overlap:  # the edge fit from wrong fingers can pull a well placed palm off
-                tried.append((q, verify(q)))
-            for found in tried:
+                tried.append((q, verified(q)))
+            for found in tried:  # each already in the pool (`verified`)
                 if best is None or rank(found) > rank(best):
                     best = found
             if best[1].confidence >= cfg.accept_above:
                 break
+        if cfg.graft_fingers and best is not None and best[1].confidence < cfg.accept_above:
+            grafted = self.graft(best, pool, refine, verified)
+            if grafted is not None and (rank(grafted) > rank(best) or grafted[1].support > best[1].support):
+                best = grafted
+        self._pool = pool[-POOL_KEPT:]
+        self._last = None if best is None else best[0].copy()
         return best
+
+    @staticmethod
+    def _pooling(pool: list[tuple[np.ndarray, Verification]], verify: Callable[[np.ndarray], Verification]
+                 ) -> Callable[[np.ndarray], Verification]:
+        """`verify`, each state it verifies also put in `pool` (the choices' trials among them)."""
+        def verified(q: np.ndarray) -> Verification:
+            evidence = verify(q)
+            pool.append((q, evidence))
+            return evidence
+        return verified
+
+    def graft(self, anchor: tuple[np.ndarray, Verification], pool: list[tuple[np.ndarray, Verification]],
+              refine: Refine, verify: Callable[[np.ndarray], Verification]
+              ) -> tuple[np.ndarray, Verification] | None:
+        """The anchor's palm with each finger taken from the verified state of `pool` whose
+        palm is the anchor's (within `graft_reach` and `graft_turn`) and that supports that
+        finger best, refined and verified; None where no finger changes. Given the palm, the
+        fingers are nearly independent, and the states the search verifies often each hold
+        a different finger right: one wrong finger sets a state's confidence near 0."""
+        cfg, model = self.config, self.model
+        q = anchor[0]
+        rotation = matrix_from_quaternion(q[:4])
+        near = [(p, e) for p, e in pool if np.linalg.norm(p[4:7] - q[4:7]) <= cfg.graft_reach
+                and _angle(rotation, matrix_from_quaternion(p[:4])) <= cfg.graft_turn]
+        out = q.copy()
+        for name, states in self._finger_states:
+            judged = [(e.finger_support[name], p) for p, e in near if e.finger_judged[name]]
+            if judged:
+                out[states] = max(judged, key=lambda t: t[0])[1][states]
+        if np.array_equal(out, q):
+            return None
+        return self._refined(model.clip(out), None, refine, verify)
 
     @staticmethod
     def _refined(q: np.ndarray, enough: float | None, refine: Refine,
