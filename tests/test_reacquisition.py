@@ -334,6 +334,45 @@ def test_the_graft_takes_each_finger_from_the_state_that_supports_it(stereo_rig)
     assert acquirer.graft(pool[0], [pool[0], (far, verify(far))], refine, verify) is None
 
 
+def test_a_continued_search_builds_the_next_orientations(stereo_rig) -> None:
+    # Searches of one run, each from the last one's result, on the same images: with
+    # `explore_rounds` 3 the second and third build their candidates from orientations the
+    # earlier ones passed over (each at least `distinct_angle` from every earlier one), the
+    # fourth from the top again; with 1, every search builds the same ones. A search from a
+    # start that is not the last result starts the run afresh.
+    model = stereo_rig.model
+    truth = hard_cases.static_poses(stereo_rig, 1, seed=7)[0]
+    trk = Tracker(model, stereo_rig.cameras, truth, stereo_rig.tracker_config)
+    frames = trk.check_images(stereo_rig.render(truth))
+
+    def verify(q):
+        return trk.verifier.verify(frames, q)
+
+    def refine(q, enough):  # the edge fit left out: only which orientations are built is asked
+        return q, None
+
+    for rounds in (3, 1):
+        config = replace(stereo_rig.tracker_config.acquire, explore_rounds=rounds, finger_choices=0,
+                         graft_fingers=False)
+        acquirer = Acquirer(model, stereo_rig.cameras, config)
+        built, start = [], None
+        for _ in range(4):
+            found = acquirer.search(frames, refine, verify, start=start)
+            assert found is not None
+            start = found[0]
+            built.append(acquirer._explored[-1])
+        apart = [min(_angle(a, b) for a in built[i] for b in built[j]) for i, j in ((0, 1), (0, 2), (1, 2), (0, 3))]
+        if rounds == 3:
+            assert min(apart[:3]) >= config.distinct_angle and apart[3] == 0.0, apart
+        else:
+            assert max(apart) == 0.0, apart
+    acquirer = Acquirer(model, stereo_rig.cameras, replace(config, explore_rounds=3))
+    first = acquirer.search(frames, refine, verify)
+    assert first is not None
+    acquirer.search(frames, refine, verify, start=first[0] + 1e-6)  # not the last result: from the top
+    assert len(acquirer._explored) == 1 and min(_angle(a, b) for a in acquirer._explored[0] for b in built[0]) == 0
+
+
 @pytest.mark.slow
 def test_no_start_state_finds_random_full_hand_poses() -> None:
     """Full-stereo, q0=None on 20 random static poses (palm turned anywhere): within 2 mm in
@@ -356,7 +395,7 @@ def test_no_start_state_finds_random_full_hand_poses() -> None:
                                  {"rotation_rolls": 2.5}, {"hypotheses": "3"}, {"finger_choices": -1},
                                  {"finger_choices": 3, "fine_grid": 0}, {"choice_spacing": float("inf")},
                                  {"choice_enough": 1.5}, {"part_area": 0.0}, {"part_area": 1.5},
-                                 {"graft_reach": -0.001}, {"graft_turn": float("nan")}])
+                                 {"explore_rounds": 0}, {"graft_reach": -0.001}, {"graft_turn": float("nan")}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
         AcquireConfig(**bad)

@@ -180,6 +180,12 @@ class AcquireConfig:
     from the last search's result (the hand never found yet), the last one's too
     (`Acquirer.graft`); the grafted state, refined, wins where it ranks higher or its whole
     outline is better supported. False: none."""
+    explore_rounds: int = 1
+    """A search that continues from the last one's result (the hand never found yet) builds its
+    candidates from the next orientations of the grid's ranking, those the run's earlier
+    searches passed over (the same images rank the same ones first, whose best result is the
+    start already), for up to this many searches in a row, then from the top again (the hand
+    may have turned meanwhile). 1: every search from the top."""
     graft_reach: float = 0.004
     """Palm positions (m) within this of the best result's count as its palm for the graft."""
     graft_turn: float = 0.1
@@ -196,10 +202,11 @@ class AcquireConfig:
         for name in ("palm_iterations", "finger_grid", "max_finger_states", "finger_sweeps", "polish_rounds",
                      "hypotheses", "refine_passes", "rotation_directions", "rotation_rolls", "rotation_candidates",
                      "curl_grid", "fine_grid", "contour_steps", "finger_choices",
-                     "choice_abductions"):
+                     "choice_abductions", "explore_rounds"):
             checks.integer(f"AcquireConfig.{name}", getattr(self, name), minimum=0)
-        if self.hypotheses < 1 or self.refine_passes < 1 or self.finger_grid < 2 or self.palm_iterations < 1:
-            raise ValueError(f"AcquireConfig needs hypotheses, refine_passes, palm_iterations >= 1 and "
+        if (self.hypotheses < 1 or self.refine_passes < 1 or self.finger_grid < 2 or self.palm_iterations < 1
+                or self.explore_rounds < 1):
+            raise ValueError(f"AcquireConfig needs hypotheses, refine_passes, palm_iterations, explore_rounds >= 1 and "
                              f"finger_grid >= 2, got {self}")
         if not (0.0 <= self.accept_above <= 1.0 and 0.0 <= self.start_overlap <= 1.0 and 0.0 < self.part_area <= 1.0):
             raise ValueError(f"accept_above and start_overlap must be in [0, 1], part_area in (0, 1], got {self}")
@@ -285,6 +292,7 @@ class Acquirer:
                                for chain in model.chains]
         self._pool: list[tuple[np.ndarray, Verification]] = []
         self._last: np.ndarray | None = None
+        self._explored: list[list[np.ndarray]] = []
         self._rotations = (rotation_grid(self.config.rotation_directions, self.config.rotation_rolls)
                            if model.palm == "free" and self.config.rotation_directions else None)
 
@@ -712,7 +720,8 @@ class Acquirer:
         orientation of the grid, fingers at the start state, placed on the blobs (position
         and depth, `place`) and ranked by overlap; for the best distinct ones, the
         fingers' curls searched, the orientation ascended, the curls again, then the contour
-        fit (`align`)."""
+        fit (`align`). Orientations the run's earlier searches built (`explore_rounds`) are
+        passed over."""
         cfg, start = self.config, self.model.start_state()
         placed = []
         for rotation in self._rotations:
@@ -720,10 +729,12 @@ class Acquirer:
             placed.append((self._iou(q, blobs), q))
         placed.sort(key=lambda t: -t[0])
         kept: list[np.ndarray] = []
+        skipped = [r for rotations in self._explored for r in rotations]
+        self._explored.append(kept)
         candidates = []
         for _, q in placed:
             rotation = matrix_from_quaternion(q[:4])
-            if all(_angle(rotation, other) >= cfg.distinct_angle for other in kept):
+            if all(_angle(rotation, other) >= cfg.distinct_angle for other in kept + skipped):
                 kept.append(rotation)
                 iou, q = self._search_curls(q, blobs, self._curls)
                 q = self.place(q, blobs)
@@ -937,6 +948,8 @@ class Acquirer:
         tagged = itertools.chain(((q, True) for q in first), ((q, False) for _, q in self.hypotheses(blobs)),
                                  ((q, False) for q in last))
         continued = start is not None and self._last is not None and np.array_equal(start, self._last)
+        if not continued or len(self._explored) >= cfg.explore_rounds:
+            self._explored = []
         pool = list(self._pool) if continued else []
         verified = self._pooling(pool, verify)
         for q, near in tagged:
