@@ -186,6 +186,12 @@ class AcquireConfig:
     searches passed over (the same images rank the same ones first, whose best result is the
     start already), for up to this many searches in a row, then from the top again (the hand
     may have turned meanwhile). 1: every search from the top."""
+    explore_curls: tuple[float, ...] = ()
+    """The continued searches of a run (`explore_rounds`) rank the orientations with the
+    fingers curled instead of at the start state's: every flexion at the first of these
+    fractions of its range for the second search, the next for the third, and so on (a
+    curled hand's silhouette ranks the orientations near its own better than a flat one's
+    does). Empty: the start state's fingers for every search."""
     graft_reach: float = 0.004
     """Palm positions (m) within this of the best result's count as its palm for the graft."""
     graft_turn: float = 0.1
@@ -218,6 +224,8 @@ class AcquireConfig:
         if self.finger_choices and not self.fine_grid:
             raise ValueError(f"finger_choices picks among the fine grid's flexions: it needs fine_grid >= 2, "
                              f"got {self}")
+        if not all(isinstance(c, (int, float)) and 0.0 <= c <= 1.0 for c in self.explore_curls):
+            raise ValueError(f"AcquireConfig.explore_curls must be fractions in [0, 1], got {self}")
         if not (self.graft_reach >= 0 and self.graft_turn >= 0
                 and np.isfinite([self.graft_reach, self.graft_turn]).all()):
             raise ValueError(f"AcquireConfig needs graft_reach and graft_turn >= 0 and finite, got {self}")
@@ -293,6 +301,8 @@ class Acquirer:
         self._pool: list[tuple[np.ndarray, Verification]] = []
         self._last: np.ndarray | None = None
         self._explored: list[list[np.ndarray]] = []
+        self._flexions = np.array([i for _, states in self._finger_states for i in states
+                                   if "abd" not in model.state_names[i]], int)
         self._rotations = (rotation_grid(self.config.rotation_directions, self.config.rotation_rolls)
                            if model.palm == "free" and self.config.rotation_directions else None)
 
@@ -723,6 +733,12 @@ class Acquirer:
         fit (`align`). Orientations the run's earlier searches built (`explore_rounds`) are
         passed over."""
         cfg, start = self.config, self.model.start_state()
+        rounds = len(self._explored)  # this search's place in the run
+        if 0 < rounds <= len(cfg.explore_curls):
+            curl = cfg.explore_curls[rounds - 1]
+            start = start.copy()
+            start[self._flexions] = self.model.lower[self._flexions] + curl * (
+                self.model.upper[self._flexions] - self.model.lower[self._flexions])
         placed = []
         for rotation in self._rotations:
             q = self.place(self._rotated(start, rotation), blobs)
