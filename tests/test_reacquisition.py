@@ -374,19 +374,22 @@ def test_a_continued_search_builds_the_next_orientations(stereo_rig) -> None:
 
 
 @pytest.mark.slow
-def test_no_start_state_finds_random_full_hand_poses() -> None:
+@pytest.mark.parametrize(("seed", "at_least"), [(2024, 16), (11, 10)])
+def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -> None:
     """Full-stereo, q0=None on 20 random static poses (palm turned anywhere): within 2 mm in
-    5 frames for at least 16 (measured 17; 10 before the fingers were chosen by the image's
-    edges, asserted at 7; from the truth the tracker holds 18). A rig of its
-    own: its noise draws do not depend on which tests used the module's rig before."""
+    5 frames. Pose seed 2024: at least 16 (measured 17; 10 before the fingers were chosen by
+    the image's edges; from the truth the tracker holds 18). Pose seed 11: at least 10
+    (measured 12; 5 before the grafted fingers and the continued searches' next
+    orientations). A rig of its own: its noise draws do not depend on which tests used the
+    module's rig before."""
     rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
     try:
-        rows = hard_cases.run_acquisition(rig, hard_cases.static_poses(rig, 20, seed=2024), start="none",
+        rows = hard_cases.run_acquisition(rig, hard_cases.static_poses(rig, 20, seed=seed), start="none",
                                           frames=WITHIN_FRAMES)
     finally:
         rig.close()
     assert all(0.0 <= r["confidence"] <= 1.0 and np.isfinite([r["tip_mm"], r["palm_mm"]]).all() for r in rows)
-    assert sum(r["good"] for r in rows) >= 16, [round(max(r["tip_mm"], r["palm_mm"]), 1) for r in rows]
+    assert sum(r["good"] for r in rows) >= at_least, [round(max(r["tip_mm"], r["palm_mm"]), 1) for r in rows]
 
 
 @pytest.mark.parametrize("bad", [{"rotation_directions": -1}, {"rotation_rolls": 0}, {"rotation_candidates": 0},

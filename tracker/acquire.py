@@ -48,7 +48,13 @@ other flexions of each finger, each refined and verified, the best supported out
 which the silhouettes cannot tell apart. The results are ranked by
 their overlap with the blobs (`AcquireConfig.rank_by_overlap`): one wrong finger puts the
 confidence, a minimum, near 0 for nearly every hypothesis, and the edge fit from wrong
-fingers often pulls a well placed palm off.
+fingers often pulls a well placed palm off. The states the search verified often each hold a
+different finger right: an unaccepted best result has each finger grafted from the verified
+state of its palm that supports that finger best (`graft`, `AcquireConfig.graft_fingers`),
+refined. And the searches of a run that never found the hand, each continuing from the last
+one's result, build the next orientations of the ranking, not the same ones again, ranked
+with the fingers curled (`AcquireConfig.explore_rounds`, `explore_curls`): a flat hand's
+silhouette ranks the orientation near a curled hand's anywhere from 1st to 75th of 300.
 Generic over hand models and cameras (README, "Confidence and re-acquisition").
 """
 
