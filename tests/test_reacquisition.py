@@ -398,7 +398,8 @@ def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -
                                  {"rotation_rolls": 2.5}, {"hypotheses": "3"}, {"finger_choices": -1},
                                  {"finger_choices": 3, "fine_grid": 0}, {"choice_spacing": float("inf")},
                                  {"choice_enough": 1.5}, {"part_area": 0.0}, {"part_area": 1.5},
-                                 {"explore_rounds": 0}, {"explore_curls": (0.4, 1.5)}, {"graft_reach": -0.001}, {"graft_turn": float("nan")}])
+                                 {"explore_rounds": 0}, {"explore_curls": (0.4, 1.5)}, {"graft_reach": -0.001},
+                                 {"graft_turn": float("nan")}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
         AcquireConfig(**bad)
