@@ -87,7 +87,10 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
 # The full hand's free palm may be turned any way: its search tries orientations over all 3-D
 # rotations, the fingers' curls on a grid, fits the predicted contour to the blob's outline and
 # ranks by overlap; from the next frame on, its best result so far has its fingers chosen by the
-# image's edges, 3 other flexions and abductions of each finger (`tracker.acquire`; README,
+# image's edges, 3 other flexions and abductions of each finger; an unaccepted best result has
+# each finger grafted from the verified state of its palm that supports it best; and the next
+# two searches of a run that never found the hand build the next 4 orientations each, ranked
+# with the fingers curled to 0.4 and then 0.8 of their range (`tracker.acquire`; README,
 # "Confidence and re-acquisition").
 FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation_candidates=4, hypotheses=2,
                              curl_grid=4, fine_grid=5, contour_steps=30, rank_by_overlap=True, finger_choices=3,
