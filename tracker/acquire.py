@@ -181,11 +181,12 @@ class AcquireConfig:
     """A finger whose outline's verified support is at least this keeps its flexions."""
 
     graft_fingers: bool = False
-    """An unaccepted search's best result also has each finger grafted from the verified state
-    that supports it best among those with its palm, this search's and, where it continues
-    from the last search's result (the hand never found yet), the last one's too
-    (`Acquirer.graft`); the grafted state, refined, wins where it ranks higher or its whole
-    outline is better supported. False: none."""
+    """A search for a hand never found (no start, or continuing from the last search's result)
+    whose best result is not accepted has each of its fingers grafted from the verified state
+    that supports it best among those with its palm, this search's and, where it continues,
+    the last one's too (`Acquirer.graft`); the grafted state, refined, wins where it ranks
+    higher or its whole outline is better supported. (A lost per-frame estimate's search
+    keeps its own result.) False: none."""
     explore_rounds: int = 1
     """A search that continues from the last one's result (the hand never found yet) builds its
     candidates from the next orientations of the grid's ranking, those the run's earlier
@@ -986,7 +987,10 @@ class Acquirer:
                     best = found
             if best[1].confidence >= cfg.accept_above:
                 break
-        if cfg.graft_fingers and best is not None and best[1].confidence < cfg.accept_above:
+        # Only while the hand was never found (no start, or the last search's result): a lost
+        # per-frame estimate's search keeps its own rule.
+        if (cfg.graft_fingers and (start is None or continued) and best is not None
+                and best[1].confidence < cfg.accept_above):
             grafted = self.graft(best, pool, refine, verified)
             if grafted is not None and (rank(grafted) > rank(best) or grafted[1].support > best[1].support):
                 best = grafted
