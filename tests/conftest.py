@@ -43,6 +43,19 @@ def rng() -> np.random.Generator:
     return np.random.default_rng(20240611)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def sb3_logdir(tmp_path_factory: pytest.TempPathFactory):
+    """SB3's `learn()` without a logger makes a fresh /tmp/SB3-<date> folder each call (its
+    `configure(folder=None)`); point it into pytest's own temporary tree, which pytest prunes."""
+    before = os.environ.get("SB3_LOGDIR")
+    os.environ["SB3_LOGDIR"] = str(tmp_path_factory.mktemp("sb3"))
+    yield
+    if before is None:
+        os.environ.pop("SB3_LOGDIR")
+    else:
+        os.environ["SB3_LOGDIR"] = before
+
+
 @pytest.fixture(scope="session")
 def rigs():
     """One noiseless rig per name at the default size; their renderers (GL contexts) are shared."""
