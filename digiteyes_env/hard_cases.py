@@ -107,25 +107,39 @@ def occluder(rig: Rig, n: int, seed: int, radius_px: float = 14.0, grey: int = 2
 
 
 def out_of_view(rig: Rig, n_away: int, n_back: int, seed: int, away: float = 0.3) -> Case:
-    """The hand slides `away` metres along a random direction on the table (out of view),
-    in 5 frames, stays there for `n_away` frames, and reappears at a random state within the
-    limits for `n_back` frames (holding still). Mouse (table) hands only."""
+    """The hand slides `away` metres along a random direction parallel to the table (out of
+    view), in 5 frames, stays there for `n_away` frames, and reappears at a random state within
+    the limits for `n_back` frames (holding still). A table hand reappears anywhere on the
+    table; a free (full) hand at a random state with the hand in view (`static_poses`' rule),
+    its palm turned uniformly over all 3-D rotations."""
     model = rig.model
-    if model.palm != "table":
-        raise ValueError("out_of_view slides a table hand; got the free-palm model")
     rng = np.random.default_rng(seed)
     start = model.start_state()
     direction = rng.normal(size=2)
     direction /= np.linalg.norm(direction)
+    along = ([model.state_index("palm_x"), model.state_index("palm_z")] if model.palm == "free"
+             else slice(0, 2))
     leave = [start.copy() for _ in range(5 + n_away)]
     for i, q in enumerate(leave):
-        q[:2] += direction * away * min(1.0, (i + 1) / 5)
-    back = respect_table(model, model.sample_state(rng, margin=0.05))
+        q[along] += direction * away * min(1.0, (i + 1) / 5)
+    if model.palm == "table":
+        back = respect_table(model, model.sample_state(rng, margin=0.05))
+    else:
+        back = _in_view_state(rig, rng)
     truth = np.array([start, *leave, *[back] * n_back])
     renderer = rig.renderer
     frames = [renderer.render_unclipped(q) for q in truth]
     in_view = np.array([_hand_in_view(rig, q) for q in truth])
     return Case(f"out_of_view away={away:g}m", truth, frames, model, in_view)
+
+
+def _in_view_state(rig: Rig, rng: np.random.Generator, tries: int = 1000) -> np.ndarray:
+    """A random state within the limits, on or above the table, with the hand in view."""
+    for _ in range(tries):  # the full rigs keep about one state in four in view
+        q = respect_table(rig.model, rig.model.sample_state(rng, margin=0.0))
+        if _hand_in_view(rig, q):
+            return q
+    raise ValueError(f"rig {rig.name!r}: none of {tries} random states keeps the hand in view")
 
 
 def _hand_in_view(rig: Rig, q: np.ndarray) -> bool:
@@ -144,16 +158,7 @@ def static_poses(rig: Rig, n: int, seed: int) -> np.ndarray:
     the hand in view (every fingertip and the palm origin inside every image); a full hand's
     palm turned uniformly over all 3-D rotations (`HandModel.sample_state`)."""
     rng = np.random.default_rng(seed)
-    poses: list[np.ndarray] = []
-    tries = 0
-    while len(poses) < n:
-        if tries == 1000 * n:  # the full rigs keep about one state in four in view
-            raise ValueError(f"rig {rig.name!r}: only {len(poses)} of {tries} random states keep the hand in view")
-        tries += 1
-        q = respect_table(rig.model, rig.model.sample_state(rng, margin=0.0))
-        if _hand_in_view(rig, q):
-            poses.append(q)
-    return np.array(poses).reshape(n, rig.model.n_states)
+    return np.array([_in_view_state(rig, rng) for _ in range(n)]).reshape(n, rig.model.n_states)
 
 
 ACQUISITION_FIELDS = ("rig", "seed", "pose", "start", "frames", "tip_mm", "palm_mm", "good", "first_good",
@@ -280,8 +285,7 @@ def confidence_cases(rig: Rig, seed: int, other_model: Callable[[float], HandMod
     cases = [Case("smooth", smooth, [rig.render(q) for q in smooth], rig.model, np.ones(len(smooth), bool)),
              random_actions(rig, frames, seed, 0.1), random_actions(rig, frames, seed + 1, 1 / 30),
              occluder(rig, frames, seed + 2), self_occlusion(rig, frames, seed + 3)]
-    if rig.model.palm == "table":
-        cases.append(out_of_view(rig, frames // 4, frames // 4, seed + 4))
+    cases.append(out_of_view(rig, frames // 4, frames // 4, seed + 4))
     cases += [bad_frames(rig, kind, 10, 10, seed + 5 + k) for k, kind in enumerate(BAD_FRAME_KINDS)]
     if other_model is not None:
         cases += [other_hand(rig, other_model(s), frames, seed + 9, f"other_hand x{s:g}") for s in (1.1, 0.9)]
@@ -310,7 +314,7 @@ RECOVERY_FIELDS = ("rig", "kind", "seed", "frames_away", "recovery_frames", "rec
 
 
 def run_recovery(rig_name: str, kind: str, seed: int, frames_away: int = 20, frames_back: int = 12) -> dict:
-    """One recovery: the hand leaves the view (`out_of_view`, table hands only) or bad frames
+    """One recovery: the hand leaves the view (`out_of_view`) or bad frames
     of `kind` replace it for `frames_away` frames, then `frames_back` clean frames; tracked
     with the rig's settings from the true start. A row of `RECOVERY_FIELDS`
     (recovery_frames: `recovery_frames`, -1 when never within 2 mm)."""

@@ -57,8 +57,8 @@ from digiteyes_env.accuracy import (
 from digiteyes_env.cli import choice, comma_separated, out_dir, output_folder, rig_name, rng_seed
 from digiteyes_env.hard_cases import (
     ACQUISITION_FIELDS,
-    BAD_FRAME_KINDS,
     RECOVERY_FIELDS,
+    RECOVERY_KINDS,
     acquire_pose,
     run_recovery,
     static_poses,
@@ -270,7 +270,7 @@ def sweep(args: argparse.Namespace, conditions: list[tuple], run: Callable[[tupl
 def recover(args: argparse.Namespace, config: dict) -> None:
     """The recovery-time runs, written as they finish, and their distribution."""
     jobs = [(name, kind, args.seed + i) for name in args.rigs
-            for kind in (("out_of_view", *BAD_FRAME_KINDS) if name == "mouse" else BAD_FRAME_KINDS)
+            for kind in RECOVERY_KINDS
             for i in range(args.recovery)]
     csv_path = args.out / "recovery.csv"
     rows, interrupted = run_rows(

@@ -148,3 +148,23 @@ def test_fit_alone_is_the_unverified_per_frame_path(mouse_rig) -> None:
     assert updated.report.lost and not fitted.report.lost
     with pytest.raises(ValueError):
         fitted.fit([np.zeros((3, 3), np.uint8)])
+
+
+def test_a_full_hand_out_of_view_is_flagged_until_found_again() -> None:
+    """The free hand slides out of both views and comes back at a random pose: every frame
+    whose estimate is more than 5 mm off is flagged lost, whether the hand is leaving, away,
+    or back in view and not yet found (while it is still partly in view the fit may follow
+    it, and that is not flagged)."""
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=5)
+    try:
+        case = hard_cases.out_of_view(rig, n_away=3, n_back=6, seed=3)
+        assert (~case.in_view).sum() >= 5 and case.in_view[-6:].all()
+        back = case.truth[-1]
+        assert ((rig.model.lower <= back) & (back <= rig.model.upper)).all()
+        rows = track_case(rig, case)
+    finally:
+        rig.close()
+    bad = [max(r["tip_mm"], r["palm_mm"]) > hard_cases.BAD_MM for r in rows]
+    assert sum(bad) >= 5  # at least the frames with the hand wholly away
+    assert all(r["lost"] for r, b in zip(rows, bad, strict=True) if b), [
+        (round(r["tip_mm"], 1), round(r["palm_mm"], 1), r["lost"]) for r in rows]
