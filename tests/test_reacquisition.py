@@ -373,6 +373,40 @@ def test_a_continued_search_builds_the_next_orientations(stereo_rig) -> None:
     assert len(acquirer._explored) == 1 and min(_angle(a, b) for a in acquirer._explored[0] for b in built[0]) == 0
 
 
+def test_a_nudged_index_leaves_the_edge_fits_nearby_minimum() -> None:
+    # Two random full-hand poses with one index state set a little off (mcp +-0.25 rad, pip
+    # +-0.3), the rest true: the edge fit from there leaves the index tip more than 2 mm off
+    # on 3 of the 8 (measured 6.7, 18.1 and 12.4 mm), where the fit from the truth holds it;
+    # nudging the index (`Acquirer.nudge`, the rig's settings) brings each of them within 2 mm
+    # (0.2, 0.4, 0.2). A rig of its own: its noise draws do not depend on the tests before it.
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
+    try:
+        model = rig.model
+        poses = hard_cases.static_poses(rig, 20, seed=11)
+        off, nudged = [], []
+        for truth in poses[[7, 9]]:
+            trk = Tracker(model, rig.cameras, truth, rig.tracker_config)
+            frames = trk.check_images(rig.render(truth))
+
+            def refine(q, enough, trk=trk, frames=frames):
+                return trk._refine(frames, q, trk.acquirer.config.refine_passes, enough)
+
+            def verify(q, trk=trk, frames=frames):
+                return trk.verifier.verify(frames, q)
+
+            for name, turn in (("index_mcp", 0.25), ("index_mcp", -0.25), ("index_pip", 0.3), ("index_pip", -0.3)):
+                start = truth.copy()
+                start[model.state_index(name)] += turn
+                refined = trk.acquirer._refined(model.clip(start), None, refine, verify)
+                if hard_cases.errors(model, model, refined[0], truth)[0] > hard_cases.GOOD_MM:
+                    off.append(refined)
+                    q, _ = trk.acquirer.nudge(refined, refine, verify)
+                    nudged.append(max(hard_cases.errors(model, model, q, truth)))
+    finally:
+        rig.close()
+    assert len(off) >= 3 and max(nudged) <= hard_cases.GOOD_MM, nudged
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(("seed", "at_least"), [(2024, 16), (11, 10)])
 def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -> None:
@@ -399,7 +433,12 @@ def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -
                                  {"finger_choices": 3, "fine_grid": 0}, {"choice_spacing": float("inf")},
                                  {"choice_enough": 1.5}, {"part_area": 0.0}, {"part_area": 1.5},
                                  {"explore_rounds": 0}, {"explore_curls": (0.4, 1.5)}, {"graft_reach": -0.001},
-                                 {"graft_turn": float("nan")}])
+                                 {"graft_turn": float("nan")}, {"nudge_step": 0.0}, {"nudge_fingers": (1,)}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
         AcquireConfig(**bad)
+
+
+def test_nudged_fingers_must_be_the_models(stereo_rig) -> None:
+    with pytest.raises(ValueError, match="nudge_fingers"):
+        Acquirer(stereo_rig.model, stereo_rig.cameras, AcquireConfig(nudge_fingers=("pinky",)))

@@ -199,6 +199,13 @@ class AcquireConfig:
     fractions of its range for the second search, the next for the third, and so on (a
     curled hand's silhouette ranks the orientations near its own better than a flat one's
     does). Empty: the start state's fingers for every search."""
+    nudge_fingers: tuple[str, ...] = ()
+    """A search for a hand never found whose best result is not accepted then nudges these
+    fingers where their support is below `choice_enough` (`Acquirer.nudge`): each state
+    moved by `nudge_step`, refined and verified. On full-stereo the index alone, the finger
+    the interface reads (each costs 2 refinements per state, 8 for a finger). Empty: none."""
+    nudge_step: float = 0.2
+    """Radians a nudged finger's state is moved each way (`nudge_fingers`)."""
     graft_reach: float = 0.004
     """Palm positions (m) within this of the best result's count as its palm for the graft."""
     graft_turn: float = 0.1
@@ -233,6 +240,9 @@ class AcquireConfig:
                              f"got {self}")
         if not all(isinstance(c, (int, float)) and 0.0 <= c <= 1.0 for c in self.explore_curls):
             raise ValueError(f"AcquireConfig.explore_curls must be fractions in [0, 1], got {self}")
+        if not (self.nudge_step > 0 and np.isfinite(self.nudge_step)) or not all(
+                isinstance(n, str) for n in self.nudge_fingers):
+            raise ValueError(f"AcquireConfig needs nudge_step > 0 and finite, nudge_fingers names, got {self}")
         if not (self.graft_reach >= 0 and self.graft_turn >= 0
                 and np.isfinite([self.graft_reach, self.graft_turn]).all()):
             raise ValueError(f"AcquireConfig needs graft_reach and graft_turn >= 0 and finite, got {self}")
@@ -305,6 +315,9 @@ class Acquirer:
         self._finger_states = [(chain.name, np.array([model.state_index(f"{chain.name}_{j.name}")
                                                       for j in chain.joints if j.actuated], int))
                                for chain in model.chains]
+        if not set(self.config.nudge_fingers) <= set(model.chain_names):
+            raise ValueError(f"AcquireConfig.nudge_fingers {self.config.nudge_fingers} must be fingers of the model: "
+                             f"{model.chain_names}")
         self._pool: list[tuple[np.ndarray, Verification]] = []
         self._last: np.ndarray | None = None
         self._explored: list[list[np.ndarray]] = []
@@ -994,8 +1007,38 @@ class Acquirer:
             grafted = self.graft(best, pool, refine, verified)
             if grafted is not None and (rank(grafted) > rank(best) or grafted[1].support > best[1].support):
                 best = grafted
+            if cfg.nudge_fingers:
+                best = self.nudge(best, refine, verified)
         self._pool = pool[-POOL_KEPT:]
         self._last = None if best is None else best[0].copy()
+        return best
+
+    def nudge(self, found: tuple[np.ndarray, Verification], refine: Refine,
+              verify: Callable[[np.ndarray], Verification]) -> tuple[np.ndarray, Verification]:
+        """`found` with each finger of `nudge_fingers` whose support is below `choice_enough`
+        nudged: each of its states moved by +-`nudge_step` in turn, refined and verified, the
+        state that supports that finger best kept (its whole outline breaking ties). The edge
+        fit from a finger a little off settles a few millimetres off at its tip, where the
+        fit from the truth holds it: a nearby start finds the basin. The palm stays put, so
+        the finger's own support judges it (not so `choose_fingers`, whose choices move the
+        palm)."""
+        cfg, model = self.config, self.model
+
+        def score(state: tuple[np.ndarray, Verification], name: str) -> tuple[float, float]:
+            return state[1].finger_support[name], state[1].support
+
+        best = found
+        for name, states in self._finger_states:
+            if name not in cfg.nudge_fingers or best[1].finger_support[name] >= cfg.choice_enough:
+                continue
+            base = best[0]
+            for state in states:
+                for sign in (1.0, -1.0):
+                    trial = base.copy()
+                    trial[state] += sign * cfg.nudge_step
+                    tried = self._refined(model.clip(trial), None, refine, verify)
+                    if score(tried, name) > score(best, name):
+                        best = tried
         return best
 
     @staticmethod
