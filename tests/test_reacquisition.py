@@ -408,14 +408,15 @@ def test_a_nudged_index_leaves_the_edge_fits_nearby_minimum() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("seed", "at_least"), [(2024, 16), (11, 10)])
+@pytest.mark.parametrize(("seed", "at_least"), [(2024, 16), (7, 17), (11, 12)])
 def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -> None:
     """Full-stereo, q0=None on 20 random static poses (palm turned anywhere): within 2 mm in
     5 frames. Pose seed 2024: at least 16 (measured 17; 10 before the fingers were chosen by
-    the image's edges; from the truth the tracker holds 18). Pose seed 11: at least 10
-    (measured 12; 5 before the grafted fingers and the continued searches' next
-    orientations). A rig of its own: its noise draws do not depend on which tests used the
-    module's rig before."""
+    the image's edges; from the truth the tracker holds 18). Pose seeds 7 and 11: at least 17
+    and 12 (measured 19 and 14; 11 and 5 before the grafted fingers, the continued searches'
+    next orientations and the nudged index). The margin is for the noise draws, which
+    change with any change to what is rendered before. A rig of its own: its noise draws do
+    not depend on which tests used the module's rig before."""
     rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
     try:
         rows = hard_cases.run_acquisition(rig, hard_cases.static_poses(rig, 20, seed=seed), start="none",
