@@ -88,7 +88,8 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
 # rotations, the fingers' curls on a grid, fits the predicted contour to the blob's outline and
 # ranks by overlap; from the next frame on, its best result so far has its fingers chosen by the
 # image's edges, 3 other flexions and abductions of each finger; an unaccepted best result has
-# each finger grafted from the verified state of its palm that supports it best; and the next
+# each finger grafted from the verified state of its palm that supports it best, then its
+# index (the finger the interface reads) nudged by 0.2 rad in each state; and the next
 # two searches of a run that never found the hand build the next 4 orientations each, ranked
 # with the fingers curled to 0.4 and then 0.8 of their range (`tracker.acquire`; README,
 # "Confidence and re-acquisition").

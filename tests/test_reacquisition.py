@@ -414,9 +414,9 @@ def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -
     5 frames. Pose seed 2024: at least 16 (measured 17; 10 before the fingers were chosen by
     the image's edges; from the truth the tracker holds 18). Pose seeds 7 and 11: at least 17
     and 12 (measured 19 and 14; 11 and 5 before the grafted fingers, the continued searches'
-    next orientations and the nudged index). The margin is for the noise draws, which
-    change with any change to what is rendered before. A rig of its own: its noise draws do
-    not depend on which tests used the module's rig before."""
+    next orientations and the nudged index). The margin: a small change anywhere in the fit
+    moves single poses across 2 mm. A rig of its own: its noise draws do not depend on which
+    tests used the module's rig before."""
     rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
     try:
         rows = hard_cases.run_acquisition(rig, hard_cases.static_poses(rig, 20, seed=seed), start="none",
