@@ -54,9 +54,10 @@ state of its palm that supports that finger best (`graft`, `AcquireConfig.graft_
 refined, and then the fingers of `AcquireConfig.nudge_fingers` (full-stereo: the index) that
 its image supports poorly are nudged (`nudge`: each state moved a little each way, refined and
 verified), since the edge fit from a finger a little off settles a few millimetres off at
-its tip, where the fit from the truth holds it. And the searches of a run that never found the hand, each continuing from the last
-one's result, build the next orientations of the ranking, not the same ones again, ranked
-with the fingers curled (`AcquireConfig.explore_rounds`, `explore_curls`): a flat hand's
+its tip, where the fit from the truth holds it. (Both only while the hand was never found.)
+And the searches of a run that never found the hand, each continuing from the last one's
+result, build the next orientations of the ranking, not the same ones again, ranked with
+the fingers curled (`AcquireConfig.explore_rounds`, `explore_curls`): a flat hand's
 silhouette ranks the orientation near a curled hand's anywhere from 1st to 75th of 300.
 Generic over hand models and cameras (README, "Confidence and re-acquisition").
 """
