@@ -1006,9 +1006,8 @@ class Acquirer:
                 break
         # Only while the hand was never found (no start, or the last search's result): a lost
         # per-frame estimate's search keeps its own rule.
-        if (cfg.graft_fingers and (start is None or continued) and best is not None
-                and best[1].confidence < cfg.accept_above):
-            grafted = self.graft(best, pool, refine, verified)
+        if (start is None or continued) and best is not None and best[1].confidence < cfg.accept_above:
+            grafted = self.graft(best, pool, refine, verified) if cfg.graft_fingers else None
             if grafted is not None and (rank(grafted) > rank(best) or grafted[1].support > best[1].support):
                 best = grafted
             if cfg.nudge_fingers:
