@@ -47,6 +47,42 @@ def test_palm_silhouette_normals_point_away_from_the_box(rig_name: str, variant)
     assert outward == checked
 
 
+@pytest.mark.parametrize("rig_name", ["mouse", "full-stereo", "full-mono"])
+@pytest.mark.parametrize("variant", [lambda cam: cam, _orthographic, _mirrored],
+                         ids=["as is", "orthographic", "mirrored"])
+def test_palm_outline_is_the_outlines_palm_part_bit_for_bit(rig_name: str, variant) -> None:
+    """`Verifier.palm_outlines` (the tracker's palm edges) places the palm's samples alone: the
+    same outline points, points a pixel outwards and visibility as `outline` gives them, bit
+    for bit, with the tracker's palm verifier (one link sample a side, one on each tip) and
+    the default one; and none shown where `outline` shows none (part of the hand behind a
+    perspective camera)."""
+    rig = digiteyes_env.rig(rig_name, seed=0)
+    model, cameras = rig.model, [variant(cam) for cam in rig.cameras]
+    rig.close()
+    config = rig.tracker_config.verify
+    palm_config = dataclasses.replace(config, palm_edge_samples=8, side_samples=1, tip_angles=(0.0,))
+    rng = np.random.default_rng(1)
+    states = [model.sample_state(rng, margin=0.0) for _ in range(40)]
+    shown_total, missing = 0, 0
+    for verifier in (Verifier(model, cameras, palm_config), Verifier(model, cameras, config)):
+        reach, first_palm = verifier.config.reach, verifier._n_link_samples
+        for q in states:
+            pose = model.forward(q)
+            for i, palm in enumerate(verifier.palm_outlines(pose)):
+                coords, shown = verifier.outline(pose, i)
+                if palm is None:
+                    missing += 1
+                    assert not shown.any()
+                    continue
+                on, out, seen = palm
+                assert on.tobytes() == coords[reach, first_palm:].tobytes()
+                assert out.tobytes() == coords[reach + 1, first_palm:].tobytes()
+                assert seen.tolist() == shown[first_palm:].tolist()
+                shown_total += int(seen.sum())
+    assert shown_total >= 300  # the palm's outline was seen
+    assert missing <= len(states)  # most states in front of every camera
+
+
 def test_mask_lookup_rounds_to_the_nearest_pixel_and_reads_the_border_outside() -> None:
     """The visibility lookup (`Verifier._outline`) leaves to `cv2.remap` what it relies on:
     a float map read at its nearest pixel, and a point outside the mask read as the border

@@ -319,7 +319,6 @@ class Tracker:
                 self.config.verify, palm_edge_samples=self.config.palm_edge_samples, side_samples=1,
                 tip_angles=(0.0,)))
             reach = self.config.palm_edge_reach
-            self._palm_outline_reach = self._palm_outline.config.reach
             self._palm_offsets = np.arange(-reach, reach + 1, dtype=float)[None, :, None]
             box = model.palm_box
             # Per palm sample (k per edge), how close each box edge may project: `PALM_CREASE_GAP`
@@ -714,7 +713,7 @@ class Tracker:
         (edges, normals, offsets). The cameras are measured together, in one set of array
         operations (a frame's few hundred samples cost numpy calls, not arithmetic)."""
         assert self._palm_outline is not None
-        k, n_edges, reach = self.config.palm_edge_samples, len(BOX_EDGES), self._palm_outline_reach
+        k, n_edges = self.config.palm_edge_samples, len(BOX_EDGES)
         n_cams, n_links = len(frames), self.model.n_links
         on_edge = np.empty((n_cams, k * n_edges, 2))
         outwards = np.empty((n_cams, k * n_edges, 2))
@@ -722,12 +721,15 @@ class Tracker:
         starts = np.empty((n_cams, n_links + n_edges, 2))
         ends = np.empty((n_cams, n_links + n_edges, 2))
         half_width = np.empty((n_cams, n_links))
-        for camera, (start, end, link_hw) in enumerate(link_images):
-            coords, seen = self._palm_outline.outline(pose, camera)
-            # The outline's last samples are the palm's, k per box edge in `BOX_EDGES` order, its
-            # row `reach` the outline point, the next one a pixel outwards.
-            on_edge[camera], outwards[camera] = coords[reach, -k * n_edges:], coords[reach + 1, -k * n_edges:]
-            shown[camera] = seen[-k * n_edges:]
+        outlines = self._palm_outline.palm_outlines(pose)
+        for camera, ((start, end, link_hw), palm) in enumerate(zip(link_images, outlines, strict=True)):
+            # The outline's palm samples, k per box edge in `BOX_EDGES` order: the outline point,
+            # the point a pixel outwards, which the image can show (none: part of the hand
+            # behind the camera).
+            if palm is None:
+                shown[camera] = False
+            else:
+                on_edge[camera], outwards[camera], shown[camera] = palm
             corners = _project(self.cameras[camera], palm_corners, None)[0]
             starts[camera, :n_links], starts[camera, n_links:] = start, corners[BOX_EDGES[:, 0]]
             ends[camera, :n_links], ends[camera, n_links:] = end, corners[BOX_EDGES[:, 1]]

@@ -311,6 +311,12 @@ class Verifier:
                 # The face to the left of (dx, dy) in the image, v downwards, lies at -(-dy, dx).
                 self._outwards[case, e] = _edge_turn(e, front)
         self._points = np.empty((r + m, 4))  # homogeneous world points of a state, shared by the cameras
+        # `palm_outline`: the palm samples' rows of the products, their points from the box's
+        # corners alone (the other weights are 0), and the offsets of its rows.
+        n_link = self._n_link_samples
+        self._palm_weights = np.ascontiguousarray(self._weights[n_link:, 2 * L:2 * L + 8])
+        assert not self._weights[n_link:, :2 * L].any() and not self._weights[n_link:, 2 * L + 8:].any()
+        self._palm_offset_column = self._offsets_out[[c.reach, c.reach + 1, -1]][:, None, None].copy()
         # Per sample: visible, supported, overflowed (`verify`).
         self._evidence = np.empty((3, len(self._weights)))
         self._visible, self._supported, self._overflowed = self._evidence
@@ -371,6 +377,9 @@ class Verifier:
         n_segments = n_links + len(BOX_EDGES)
         axis, length = np.empty((n_segments, 2), np.float32), np.empty(n_segments, np.float32)
         pixel_radius = np.empty(n_links + 1)
+        palm_coords = np.empty((3, n - n_link, 2), np.float32)
+        palm_lookup = np.empty((1, n - n_link, 2), np.float32)
+        palm_background_at = np.empty((1, n - n_link), np.uint8)
         return {"outwards": (-self._outwards if mirrors else self._outwards)[:, :, None],
                 "inverse_depth": np.empty(m), "pixel_radius": pixel_radius,
                 "radius_column": pixel_radius[None, :n_links, None],
@@ -399,7 +408,15 @@ class Verifier:
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
                 "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
                 "strength": strength, "background": strength[-2:], "key": key, "best": np.empty(n, np.int16),
-                "low": np.empty(n, np.int16), "odd": np.empty(n, bool), "bright": np.empty(n, bool)}
+                "low": np.empty(n, np.int16), "odd": np.empty(n, bool), "bright": np.empty(n, bool),
+                # `palm_outline`'s: the box edges' segment frames, the corners' pixels, and its
+                # own samples' normals, points, rows (outline, a pixel outwards, outside) and lookup.
+                "edge_axis": axis[n_links:], "edge_length": length[n_links:],
+                "edge_length_column": length[n_links:, None], "edge_direction": frame[1, n_links:],
+                "corners_uv": basis[2 * n_links:m], "palm_normals": np.empty((n - n_link, 2), np.float32),
+                "palm_pts": np.empty((n - n_link, 2), np.float32),
+                "palm_coords": palm_coords, "palm_lookup": palm_lookup, "palm_lookup_row": palm_lookup[0],
+                "palm_background_at": palm_background_at, "palm_shown_only": palm_background_at[0]}
 
     # ------------------------------------------------------------------ geometry
     def _world_points(self, pose: HandPose) -> np.ndarray:
@@ -430,8 +447,84 @@ class Verifier:
         A frame costs a few dozen numpy calls on ~200 samples, and their number, not their
         arithmetic, is the cost: each step is written to keep it small (buffers filled in
         place, products with precomputed weights instead of gathers and copies)."""
-        cam, k = self.cameras[camera], self._cams[camera]
+        k = self._cams[camera]
+        view_case = self._segment_frames(pose, points, camera)
+        if view_case is None:
+            return None
         n_links = self.model.n_links
+        length = k["length"]
+        shown_links = min(length.tolist()[:n_links]) > 1.0  # a link seen end-on has no outline
+        if not shown_links:
+            shown_link = length > 1.0
+        np.maximum(length, 1e-9, out=length)
+        np.divide(k["axis"], k["length_column"], out=k["direction"])
+        np.matmul(k["direction"], _PERPENDICULAR, out=k["normal"])
+        np.multiply(k["radius_column"], k["link_frame"], out=k["radial"])
+        pts = np.matmul(self._weights, k["basis"], out=k["pts"])
+        np.multiply(k["edge_normal"], k["outwards"][view_case], out=k["edge_normal"])
+        np.matmul(self._normal_weights, k["frame_flat"], out=k["normals"])
+        coords = k["coords"]  # profile positions, then outside points
+        np.multiply(self._offset_column, k["normals"], out=coords)
+        coords += pts
+        self._draw_mask(k)
+        lookup = k["lookup_row"]
+        np.add(k["outside"], self._pad, out=lookup)
+        lookup *= 0.5
+        cv2.remap(k["mask"], k["lookup"], None, cv2.INTER_NEAREST, k["background_at"], cv2.BORDER_REPLICATE)
+        if not shown_links:
+            k["links_shown"] *= shown_link[self._sample_link]
+        k["palm_shown"] *= self._silhouette[view_case]
+        self._visible[...] = k["shown"]
+        return coords
+
+    def palm_outlines(self, pose: HandPose) -> list[tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
+        """The palm's part of `outline` alone, in every camera (the tracker's palm edges,
+        `TrackerConfig.palm_edge_weight`): of its samples (`palm_edge_samples` per box edge,
+        `BOX_EDGES` order), the outline point, the point a pixel outwards (n_palm, 2, float32)
+        and which the image can show (n_palm, bool), the same numbers as `outline`'s row
+        `reach`, row `reach` + 1 and visibility there; None for a camera that part of the hand
+        lies behind (`outline` shows none there). Buffers refilled by the next call. The links'
+        samples are not placed (their silhouette is still drawn: a finger beside the palm hides
+        its outline), which leaves a third of `outline`'s cost."""
+        points = self._world_points(pose)
+        return [self._palm_outline(pose, points, camera) for camera in range(len(self.cameras))]
+
+    def _palm_outline(self, pose: HandPose, points: np.ndarray, camera: int
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """`palm_outlines` in one camera, from the pose's world points (`_world_points`)."""
+        k = self._cams[camera]
+        view_case = self._segment_frames(pose, points, camera)
+        if view_case is None:
+            return None
+        # The box edges' frames only (`_outline` computes every segment's the same way).
+        edge_length, edge_direction = k["edge_length"], k["edge_direction"]
+        np.maximum(edge_length, 1e-9, out=edge_length)
+        np.divide(k["edge_axis"], k["edge_length_column"], out=edge_direction)
+        np.matmul(edge_direction, _PERPENDICULAR, out=k["edge_normal"])
+        np.multiply(k["edge_normal"], k["outwards"][view_case], out=k["edge_normal"])
+        # The palm rows of `_outline`'s products: each sample's normal is its edge's, and its
+        # point a combination of the corners' pixels (the same product of the same rows).
+        np.take(k["edge_normal"], self._edge_of_sample, axis=0, out=k["palm_normals"])
+        pts = np.matmul(self._palm_weights, k["corners_uv"], out=k["palm_pts"])
+        coords = k["palm_coords"]
+        np.multiply(self._palm_offset_column, k["palm_normals"], out=coords)
+        coords += pts
+        self._draw_mask(k)
+        lookup = k["palm_lookup_row"]
+        np.add(coords[2], self._pad, out=lookup)
+        lookup *= 0.5
+        cv2.remap(k["mask"], k["palm_lookup"], None, cv2.INTER_NEAREST, k["palm_background_at"],
+                  cv2.BORDER_REPLICATE)
+        shown = k["palm_shown_only"]
+        shown *= self._silhouette[view_case]
+        return coords[0], coords[1], shown.view(bool)
+
+    def _segment_frames(self, pose: HandPose, points: np.ndarray, camera: int) -> int | None:
+        """The first steps of `_outline` and `palm_outline`: the projected points, the links'
+        pixel radii, every segment's image axis and length (buffers of camera `camera`), and
+        which faces of the palm box are turned to the camera (the case of `_silhouette`);
+        None when part of the hand lies behind the camera."""
+        cam, k = self.cameras[camera], self._cams[camera]
         depth = k["depth"]
         np.matmul(points, k["project"], out=k["image"])
         if not min(depth.tolist()) > 1e-3:  # part of the hand behind the camera: not verified there
@@ -449,51 +542,35 @@ class Verifier:
         else:
             # Face k = s is turned to the camera when s (view direction)_k < 0 in the palm's frame.
             eye = (-(k["view"] @ rot)).tolist()
-        # Per segment (links, then box edges): unit normal; unit direction.
-        axis, length = k["axis"], k["length"]
-        np.matmul(self._segment_difference, uv, out=axis)
-        np.hypot(*k["axis_uv"], out=length)
-        shown_links = min(length.tolist()[:n_links]) > 1.0  # a link seen end-on has no outline
-        if not shown_links:
-            shown_link = length > 1.0
-        np.maximum(length, 1e-9, out=length)
-        np.divide(axis, k["length_column"], out=k["direction"])
-        np.matmul(k["direction"], _PERPENDICULAR, out=k["normal"])
-        np.multiply(k["radius_column"], k["link_frame"], out=k["radial"])
-        pts = np.matmul(self._weights, k["basis"], out=k["pts"])
-        # Palm: the box edges between a face turned to the camera and one turned away; normals
-        # point away from the face turned to the camera. Each axis of the box has one face
-        # turned to the camera (the + or - one) or none; the 27 cases' silhouettes are tabled.
+        # Per segment (links, then box edges): its axis and length, for its unit direction and
+        # normal. Palm: the box edges between a face turned to the camera and one turned away;
+        # normals point away from the face turned to the camera. Each axis of the box has one
+        # face turned to the camera (the + or - one) or none; the 27 cases' silhouettes are tabled.
+        np.matmul(self._segment_difference, uv, out=k["axis"])
+        np.hypot(*k["axis_uv"], out=k["length"])
         view_case = 0
         for e, centre, limit in zip(eye, k["palm_centre"], k["limit"], strict=True):  # 3 floats: Python's
             view_case = 3 * view_case + (1 if e - centre > limit else 2 if centre - e > limit else 0)
-        np.multiply(k["edge_normal"], k["outwards"][view_case], out=k["edge_normal"])
-        np.matmul(self._normal_weights, k["frame_flat"], out=k["normals"])
-        coords = k["coords"]  # profile positions, then outside points
-        np.multiply(self._offset_column, k["normals"], out=coords)
-        coords += pts
-        # Visible where the point just outside is predicted background and in the image: looked
-        # up in the predicted silhouette drawn at half resolution (cheap, and fine enough
-        # `outside_offset` pixels out), at its nearest pixel (`cv2.remap` rounds; the border
-        # replicated, clipped to the pad, which is not background).
-        mask, half, padded, pad = k["mask"], k["half"], k["padded"], self._pad
+        return view_case
+
+    def _draw_mask(self, k: dict) -> None:
+        """The predicted silhouette at half resolution into camera buffers `k`'s mask (0 on the
+        hand), from the points `_segment_frames` projected: each finger's links one polyline
+        as wide as the links' mean pixel radius, the palm box the convex hull of its corners.
+        Visible is where the point just outside is predicted background and in the image: looked
+        up in this mask (cheap, and fine enough `outside_offset` pixels out), at its nearest
+        pixel (`cv2.remap` rounds; the border replicated, clipped to the pad, which is not
+        background)."""
+        mask, half, padded = k["mask"], k["half"], k["padded"]
         k["inside"].fill(1)
-        np.add(k["projected"], pad, out=padded)  # the runs' points, the links' ends, the palm's corners
+        np.add(k["projected"], self._pad, out=padded)  # the runs' points, the links' ends, the palm's corners
         padded *= 4  # half scale, 3 fractional bits (cv2 `shift`)
         np.rint(padded, out=padded)
         half[...] = padded
-        cv2.polylines(mask, k["half_links"], False, 0, max(1, round(float(radius[n_links]))), cv2.LINE_8, 3)
+        width = max(1, round(float(k["pixel_radius"][self.model.n_links])))
+        cv2.polylines(mask, k["half_links"], False, 0, width, cv2.LINE_8, 3)
         # The box's silhouette: the convex hull of its projected corners (one convex fill).
         cv2.fillConvexPoly(mask, cv2.convexHull(k["half_palm"]), 0, cv2.LINE_8, 3)
-        lookup = k["lookup_row"]
-        np.add(k["outside"], pad, out=lookup)
-        lookup *= 0.5
-        cv2.remap(mask, k["lookup"], None, cv2.INTER_NEAREST, k["background_at"], cv2.BORDER_REPLICATE)
-        if not shown_links:
-            k["links_shown"] *= shown_link[self._sample_link]
-        k["palm_shown"] *= self._silhouette[view_case]
-        self._visible[...] = k["shown"]
-        return coords
 
     # ------------------------------------------------------------------ evidence
     def decisive_support(self, evidence: Verification) -> float:
