@@ -169,7 +169,6 @@ class HandModel:
         self._alpha = np.zeros((n_chains, depth))
         self._theta0 = np.zeros((n_chains, depth))
         self._state_of_joint = np.full((n_chains, depth), -1)
-        self._joint_state_onehot = np.zeros((n_chains, depth, self.n_states))
         self._palm_from_base = np.zeros((n_chains, 4, 4))
         link_chain, link_frame, link_radius, link_names, link_a, link_d = [], [], [], [], [], []
         for c, chain in enumerate(chains):
@@ -182,7 +181,6 @@ class HandModel:
                 if joint.actuated:
                     s = names.index(f"{chain.name}_{joint.name}")
                     self._state_of_joint[c, j] = s
-                    self._joint_state_onehot[c, j, s] = 1.0
                 if abs(joint.a) > 0 or abs(joint.d) > 0:
                     link_chain.append(c)
                     link_frame.append(j + 1)
@@ -197,6 +195,7 @@ class HandModel:
         self._step_template[..., 2, 1], self._step_template[..., 2, 2] = self._sin_alpha.T, self._cos_alpha.T
         self._step_template[..., 2, 3], self._step_template[..., 3, 3] = self._d.T, 1.0
         self._poses: dict[bytes, HandPose] = {}  # the last FORWARD_CACHE_SIZE results, by state bytes
+        self._joint_terms_cache: dict[bytes, tuple[np.ndarray, ...]] = {}  # `_joint_terms`, by its arrays
         self.link_chain = np.array(link_chain)
         """Chain index of each link, shape (n_links,)."""
         self.link_frame = np.array(link_frame)
@@ -381,12 +380,11 @@ class HandModel:
         Returns shape (n, 3, n_states).
         """
         points = np.asarray(points, dtype=float)
-        n_joints = self.max_joints
-        origins = pose.origins[chain, :n_joints]
-        axes = pose.axes[chain, :n_joints]
-        moved = np.arange(n_joints)[None, :] < frame[:, None]
-        contributions = _cross(axes, points[:, None, :] - origins) * moved[..., None]
-        jac = np.einsum("njd,njs->nds", contributions, self._joint_state_onehot[chain])
+        # Each actuated joint drives one state: point i's column of that state is the joint's
+        # axis × lever arm where the joint moves the point (a joint before its frame), else 0.
+        point, chain_of, joint, state = self._joint_terms(chain, frame)
+        jac = np.zeros((len(points), 3, self.n_states))
+        jac[point, :, state] = _cross(pose.axes[chain_of, joint], points[point] - pose.origins[chain_of, joint])
         palm_origin = pose.world_from_palm[:3, 3]
         if self.palm == "free":
             rotation = pose.world_from_palm[:3, :3]
@@ -400,6 +398,21 @@ class HandModel:
             jac[:, 0, 2] += lever[:, 2]
             jac[:, 2, 2] -= lever[:, 0]
         return jac
+
+    def _joint_terms(self, chain: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, ...]:
+        """For `point_jacobian`'s points carried by frames `frame` of chains `chain`: the
+        (point, chain, joint, state) of every actuated joint that moves a point, each (u,).
+        Cached by the arrays' contents (a tracker asks for the same points every step)."""
+        key = f"{chain.dtype}{frame.dtype}".encode() + chain.tobytes() + b"|" + frame.tobytes()
+        terms = self._joint_terms_cache.get(key)
+        if terms is None:
+            state = self._state_of_joint[chain]  # (n, max_joints); -1 where no state drives the joint
+            point, joint = np.nonzero((np.arange(self.max_joints)[None, :] < frame[:, None]) & (state >= 0))
+            terms = (point, chain[point], joint, state[point, joint])
+            if len(self._joint_terms_cache) >= 16:
+                self._joint_terms_cache.clear()
+            self._joint_terms_cache[key] = terms
+        return terms
 
     N_SHAPE_GLOBALS = 2
     """Shape parameters before the per-link ones in `shape_jacobian`: log length, log breadth factor."""

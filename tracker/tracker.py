@@ -295,6 +295,7 @@ class Tracker:
         self.report: FrameReport | None = None
         self.frame = 0
         self._stabiliser = self._make_stabiliser()
+        self._stabiliser_diagonal = self._stabiliser.diagonal().copy()
         self.verifier = Verifier(model, self.cameras, self.config.verify)
         # The widest search samples its longer profiles as densely as a normal one.
         feat = self.config.features
@@ -303,6 +304,12 @@ class Tracker:
         fractions = np.asarray(self.config.link_points)
         self._link_fractions = np.tile(fractions, model.n_links)
         self._link_of_point = np.repeat(np.arange(model.n_links), len(fractions))
+        # Each link point from its link's axis ends (`HandModel.link_segments`, the frames' origins
+        # as (chain, frame) index pairs), with the weights 1 - f and f.
+        self._link_point_weights = ((1 - self._link_fractions)[:, None], self._link_fractions[:, None])
+        chain_of_point, frame_of_point = model.link_chain[self._link_of_point], model.link_frame[self._link_of_point]
+        self._link_point_start = (chain_of_point, frame_of_point - 1)
+        self._link_point_end = (chain_of_point, frame_of_point)
         self._tip_radius = model.link_radius[model.tip_link]
         # Residual points: link-axis points, then the tips; the DH frame that carries each.
         self._point_chain = np.concatenate([model.link_chain[self._link_of_point], np.arange(len(model.chains))])
@@ -785,10 +792,9 @@ class Tracker:
         for calibration; not with palm edges, whose box's shape Jacobian is not modelled)."""
         model = self.model
         pose = model.forward(q)
-        segments = model.link_segments(pose)
-        frac = self._link_fractions
-        link_points = (1 - frac)[:, None] * segments[self._link_of_point, 0] + frac[:, None] * segments[
-            self._link_of_point, 1]
+        origins = pose.origins
+        before, after = self._link_point_weights
+        link_points = before * origins[self._link_point_start] + after * origins[self._link_point_end]
         parts = [link_points, model.tips(pose)]
         if self._palm_outline is not None:
             if with_shape:
@@ -799,7 +805,7 @@ class Tracker:
         points = np.concatenate(parts)
         dp = model.point_jacobian(q, pose, self._point_chain, self._point_frame, points) if with_jacobian else None
         if dp is not None and with_shape:
-            fractions = np.concatenate([frac, np.ones(len(model.chains))])
+            fractions = np.concatenate([self._link_fractions, np.ones(len(model.chains))])
             shape_dp = model.shape_jacobian(pose, self._point_chain, self._point_frame, fractions)
             dp = np.concatenate([dp, shape_dp], axis=2)
         n_per_link = len(self.config.link_points)
@@ -911,7 +917,7 @@ class Tracker:
             return None
         # Posterior variance against the stabiliser's alone: near 1, the features said
         # (almost) nothing about that state.
-        observed = np.diag(covariance) * np.diag(self._stabiliser) < self.config.observed_variance
+        observed = covariance.diagonal() * self._stabiliser_diagonal < self.config.observed_variance
         change = jacobian @ step
         return step, residual - change, observed, float(np.abs(change).max())
 
