@@ -387,10 +387,18 @@ def _line_within(first: np.ndarray, last: np.ndarray, q: int, edges: tuple[np.nd
     b = (last - first) @ normal.T
     b[b == 0] = -1e-300
     bound = -a / b
-    lo = np.where(b < 0, bound, -np.inf).max(axis=1)
-    hi = np.where(b > 0, bound, np.inf).min(axis=1)
-    u = np.arange(q) / max(q - 1, 1)
+    lo = np.max(bound, axis=1, where=b < 0, initial=-np.inf)
+    hi = np.min(bound, axis=1, where=b > 0, initial=np.inf)
+    u = _row_fractions(q)
     return (u >= lo[:, None]) & (u <= hi[:, None])
+
+
+@lru_cache(maxsize=8)
+def _row_fractions(q: int) -> np.ndarray:
+    """The parameters u (q,) of q evenly spaced samples along a row, 0 .. 1 (`_line_within`)."""
+    u = np.arange(q) / max(q - 1, 1)
+    u.flags.writeable = False  # cached: shared by every call
+    return u
 
 
 def _segment_distance_2d(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:

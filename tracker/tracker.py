@@ -595,7 +595,8 @@ class Tracker:
             q = self.q.copy()  # nothing seen: keep the estimate rather than extrapolate it
         # The residual after the last step, linearised (R - J step): the fit's quality
         # without another evaluation of the residuals.
-        rms = float(np.sqrt(np.mean(residual_after**2))) if found and steps else 0.0
+        # (The mean as np.mean takes it, the sum divided by the count, without its overhead.)
+        rms = float(np.sqrt(np.add.reduce(residual_after**2) / len(residual_after))) if found and steps else 0.0
         self.q = q
         self.frame += 1
         self.report = FrameReport(residual_rms=rms, links_found=links_found, tips_found=tips_found,
@@ -961,4 +962,5 @@ def _distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
-    return vectors / np.maximum(np.linalg.norm(vectors, axis=1, keepdims=True), 1e-9)
+    # The row norms as np.linalg.norm computes them (the root of the summed squares), without its overhead.
+    return vectors / np.maximum(np.sqrt(np.add.reduce(vectors * vectors, axis=1, keepdims=True)), 1e-9)
