@@ -17,6 +17,8 @@ the palm's edges.
 
 from __future__ import annotations
 
+import bisect
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -431,11 +433,12 @@ def detect_palm_edges(images: Sequence[np.ndarray], profiles_at: np.ndarray, sho
         all are measured in one vectorised pass).
     profiles_at : (n_edges, k, p, 2) pixel positions of p profile samples, 1 pixel apart and
         running outwards across the predicted silhouette edge (its middle sample on it), at k
-        points along each edge (`Verifier.outline`'s palm samples).
+        points along each edge (`Verifier.palm_outlines`' samples).
     shown : bool (n_edges, k): the image can show the edge there (it is on the predicted
         silhouette, with background predicted outside it: no finger in front of or behind it).
     polarity : +1 where the hand is brighter than what lies behind it.
-    image_of_edge : (n_edges,) which of `images` each edge is measured in (None: the one image).
+    image_of_edge : (n_edges,) which of `images` each edge is measured in, non-decreasing (the
+        edges grouped by image, as `np.nonzero` lists them); None: the one image.
     On each shown profile the outermost edge of the predicted polarity (the intensity falling
     outwards, for +1) above the detectors' noise threshold (each image's own) is the edge
     point, refined to a fraction of a pixel; a line is fitted to each edge's points as to a
@@ -452,19 +455,22 @@ def detect_palm_edges(images: Sequence[np.ndarray], profiles_at: np.ndarray, sho
         if len(images) != 1:
             raise ValueError(f"detect_palm_edges needs image_of_edge to measure in {len(images)} images")
         image_of_edge = np.zeros(n_edges, int)
-    image_of_row = np.repeat(image_of_edge, k)
+    # Each image's rows, a slice: sampled, and its noise threshold found, as if measured alone
+    # (a frame's handful of edges: Python's lists are cheaper than numpy calls here).
+    edge_images = image_of_edge.tolist()
+    if edge_images != sorted(edge_images):
+        raise ValueError("detect_palm_edges needs the edges grouped by image (image_of_edge non-decreasing)")
+    bounds = [bisect.bisect_left(edge_images, i) * k for i in range(len(images) + 1)]
+    parts = [(i, slice(lo, hi)) for i, (lo, hi) in enumerate(itertools.pairwise(bounds)) if hi > lo]
     values = np.empty(rows.shape[:2], np.float32)
-    used = sorted(set(image_of_edge.tolist()))
-    for i in used:
-        at = image_of_row == i
-        values[at] = sample(images[i], rows[at])
+    for i, part in parts:
+        values[part] = sample(images[i], rows[part])
     # Outward drop of intensity (polarity +1) at samples 1 .. p-2, in grey levels per pixel.
     strength = polarity * 0.5 * (values[:, :-2] - values[:, 2:])
     threshold = np.full(len(rows), np.inf, np.float32)  # each image's own, from its shown profiles
-    for i in used:
-        at = image_of_row == i
-        if (at & visible).any():
-            threshold[at] = _edge_threshold(strength[at & visible], config)
+    for _, part in parts:
+        if visible[part].any():
+            threshold[part] = _edge_threshold(strength[part][visible[part]], config)
     inner = strength[:, 1:-1]
     peak = (inner >= strength[:, :-2]) & (inner > strength[:, 2:]) & (inner > threshold[:, None])
     # The outermost such edge: where the box's face beside the silhouette edge is seen nearly
@@ -473,12 +479,16 @@ def detect_palm_edges(images: Sequence[np.ndarray], profiles_at: np.ndarray, sho
     # and its joints 10 degrees over a smooth motion).
     best = peak.shape[1] - 1 - np.argmax(peak[:, ::-1], axis=1)
     ok = peak.any(axis=1) & visible
-    at = np.arange(len(best))
-    left, centre, right = strength[at, best], strength[at, best + 1], strength[at, best + 2]
+    # The strengths before, at and after it (`inner` is `strength` one sample on).
+    left, centre, right = strength[np.arange(len(best))[:, None], best[:, None] + _THREE].T
     curvature = left - 2 * centre + right
-    shift = np.clip(0.5 * (left - right) / np.where(curvature < 0, curvature, -1.0), -0.5, 0.5)
+    # (np.clip as a minimum of a maximum: the same numbers, without np.clip's overhead.)
+    shift = np.minimum(np.maximum(0.5 * (left - right) / np.where(curvature < 0, curvature, -1.0), -0.5), 0.5)
     offset = best + 2 + shift - p // 2  # pixels outwards from the predicted edge
     outwards = rows[:, p // 2 + 1] - rows[:, p // 2]
     points = (rows[:, p // 2] + offset[:, None] * outwards).reshape(n_edges, k, 2)
     found, normal, rho, _ = _fit_lines(points, ok.reshape(n_edges, k), predicted_dir, config)
     return PalmEdges(found=found & (length >= config.min_link_pixels), normal=normal, rho=rho)
+
+
+_THREE = np.arange(3)

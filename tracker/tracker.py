@@ -331,8 +331,11 @@ class Tracker:
             # Per palm sample (k per edge), how close each box edge may project: `PALM_CREASE_GAP`
             # for those that share no corner with its own, any distance for the others.
             apart = np.array([[not set(e) & set(f) for f in BOX_EDGES.tolist()] for e in BOX_EDGES.tolist()])
-            self._palm_clearance = np.repeat(np.where(apart, PALM_CREASE_GAP, -np.inf),
-                                             self.config.palm_edge_samples, axis=0)
+            palm_clearance = np.repeat(np.where(apart, PALM_CREASE_GAP, -np.inf), self.config.palm_edge_samples, axis=0)
+            # `_measure_palm`'s distance limits per camera, palm sample and segment (links, box edges).
+            self._palm_limit = np.empty((len(self.cameras), len(palm_clearance), model.n_links + len(BOX_EDGES)))
+            self._palm_limit[:, :, model.n_links:] = palm_clearance
+            self._box_edge_start, self._box_edge_end = BOX_EDGES[:, 0].copy(), BOX_EDGES[:, 1].copy()
             self._palm_edge_points = np.concatenate([(1 - f) * box[BOX_EDGES[:, 0]] + f * box[BOX_EDGES[:, 1]]
                                                      for f in fractions], axis=1).reshape(-1, 3)
             self._point_chain = np.concatenate([self._point_chain, np.zeros(len(self._palm_edge_points), int)])
@@ -723,12 +726,15 @@ class Tracker:
         assert self._palm_outline is not None
         k, n_edges = self.config.palm_edge_samples, len(BOX_EDGES)
         n_cams, n_links = len(frames), self.model.n_links
-        on_edge = np.empty((n_cams, k * n_edges, 2))
-        outwards = np.empty((n_cams, k * n_edges, 2))
-        shown = np.empty((n_cams, k * n_edges), bool)
+        on_edge = np.empty((n_cams, n_edges * k, 2))
+        outwards = np.empty((n_cams, n_edges * k, 2))
+        shown = np.empty((n_cams, n_edges * k), bool)
         starts = np.empty((n_cams, n_links + n_edges, 2))
         ends = np.empty((n_cams, n_links + n_edges, 2))
-        half_width = np.empty((n_cams, n_links))
+        # Per camera, how far from each segment (the links, then the box edges) a palm sample
+        # must lie: a link's half width plus the profile's reach; `PALM_CREASE_GAP` from the box
+        # edges sharing no corner with its own (kept: only the links' part changes).
+        limit = self._palm_limit[:n_cams]
         outlines = self._palm_outline.palm_outlines(pose)
         for camera, ((start, end, link_hw), palm) in enumerate(zip(link_images, outlines, strict=True)):
             # The outline's palm samples, k per box edge in `BOX_EDGES` order: the outline point,
@@ -739,9 +745,9 @@ class Tracker:
             else:
                 on_edge[camera], outwards[camera], shown[camera] = palm
             corners = _project(self.cameras[camera], palm_corners, None)[0]
-            starts[camera, :n_links], starts[camera, n_links:] = start, corners[BOX_EDGES[:, 0]]
-            ends[camera, :n_links], ends[camera, n_links:] = end, corners[BOX_EDGES[:, 1]]
-            half_width[camera] = link_hw
+            starts[camera, :n_links], starts[camera, n_links:] = start, corners[self._box_edge_start]
+            ends[camera, :n_links], ends[camera, n_links:] = end, corners[self._box_edge_end]
+            np.add(link_hw, self.config.palm_edge_reach, out=limit[camera, :, :n_links])
         # Not where a finger's predicted image comes within the profile's reach (the outline's
         # visibility, background just outside, is a coarse mask, and a finger beside, over or
         # behind the edge has edges of its own), nor where another edge of the box sharing no
@@ -749,21 +755,20 @@ class Tracker:
         # `PALM_CREASE_GAP`, where the two steps merge: one distance test for both.
         cam_of, sample_of = np.nonzero(shown)  # tested on the shown samples only
         distance = _segment_distance(on_edge[cam_of, sample_of], starts[cam_of], ends[cam_of])
-        clear = ((distance[:, :n_links] > half_width[cam_of] + self.config.palm_edge_reach).all(axis=1)
-                 & (distance[:, n_links:] > self._palm_clearance[sample_of]).all(axis=1))
-        shown[cam_of[~clear], sample_of[~clear]] = False
-        # Measured: the edges with at least `min_edge_pairs` samples left.
-        cams, candidates = np.nonzero(shown.reshape(n_cams, n_edges, k).sum(axis=2) >= fcfg.min_edge_pairs)
+        crowded = ~(distance > limit[cam_of, sample_of]).all(axis=1)
+        shown[cam_of[crowded], sample_of[crowded]] = False
+        # Measured: the edges with at least `min_edge_pairs` samples left (per camera and edge).
+        shown = shown.reshape(n_cams, n_edges, k)
+        cams, candidates = np.nonzero(shown.sum(axis=2) >= fcfg.min_edge_pairs)
         empty = (np.zeros(0, int), np.zeros((0, 2)), np.zeros(0))
         if not len(cams):
             return [empty] * n_cams
-        sel = (candidates[:, None] * k + np.arange(k)).ravel()
-        cam_of = np.repeat(cams, k)
         # Profiles `palm_edge_reach` each way, a pixel apart.
-        edge_at = on_edge[cam_of, sel]
-        at = edge_at[:, None, :] + self._palm_offsets * (outwards[cam_of, sel] - edge_at)[:, None, :]
-        edges = detect_palm_edges(frames, at.reshape(len(cams), k, -1, 2), shown[cam_of, sel].reshape(-1, k),
-                                  self.config.verify.polarity, fcfg, image_of_edge=cams)
+        edge_at = on_edge.reshape(n_cams, n_edges, k, 2)[cams, candidates]
+        outward_at = outwards.reshape(n_cams, n_edges, k, 2)[cams, candidates]
+        at = edge_at[:, :, None, :] + self._palm_offsets * (outward_at - edge_at)[:, :, None, :]
+        edges = detect_palm_edges(frames, at, shown[cams, candidates], self.config.verify.polarity, fcfg,
+                                  image_of_edge=cams)
         out = []
         for camera in range(n_cams):
             idx = np.flatnonzero(edges.found & (cams == camera))
