@@ -195,7 +195,7 @@ class HandModel:
         self._step_template[..., 2, 1], self._step_template[..., 2, 2] = self._sin_alpha.T, self._cos_alpha.T
         self._step_template[..., 2, 3], self._step_template[..., 3, 3] = self._d.T, 1.0
         self._poses: dict[bytes, HandPose] = {}  # the last FORWARD_CACHE_SIZE results, by state bytes
-        self._joint_terms_cache: dict[bytes, tuple[np.ndarray, ...]] = {}  # `_joint_terms`, by its arrays
+        self._joint_terms_cache: dict[tuple, tuple[np.ndarray, ...]] = {}  # `_joint_terms`, by its arrays
         self.link_chain = np.array(link_chain)
         """Chain index of each link, shape (n_links,)."""
         self.link_frame = np.array(link_frame)
@@ -403,7 +403,7 @@ class HandModel:
         """For `point_jacobian`'s points carried by frames `frame` of chains `chain`: the
         (point, chain, joint, state) of every actuated joint that moves a point, each (u,).
         Cached by the arrays' contents (a tracker asks for the same points every step)."""
-        key = f"{chain.dtype}{frame.dtype}".encode() + chain.tobytes() + b"|" + frame.tobytes()
+        key = (chain.dtype.char, frame.dtype.char, chain.tobytes(), frame.tobytes())
         terms = self._joint_terms_cache.get(key)
         if terms is None:
             state = self._state_of_joint[chain]  # (n, max_joints); -1 where no state drives the joint

@@ -365,10 +365,14 @@ def _polygon_edges(polygon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     (c, 2) (its vertices in order): a point p lies normal · p - offset beyond each line."""
     after = np.concatenate((polygon[1:], polygon[:1]))
     edge = after - polygon
-    area2 = (polygon[:, 0] * after[:, 1] - after[:, 0] * polygon[:, 1]).sum()
-    normal = edge[:, ::-1] * (np.array([1.0, -1.0]) if area2 > 0 else np.array([-1.0, 1.0]))  # outward
-    normal /= np.maximum(np.sqrt((normal**2).sum(axis=1)), 1e-12)[:, None]
+    # (Sums by np.add.reduce, as ndarray.sum takes them, without its wrapper: a frame's maps.)
+    area2 = np.add.reduce(polygon[:, 0] * after[:, 1] - after[:, 0] * polygon[:, 1])
+    normal = edge[:, ::-1] * (_TURN_RIGHT if area2 > 0 else _TURN_LEFT)  # outward
+    normal /= np.maximum(np.sqrt(np.add.reduce(normal**2, axis=1)), 1e-12)[:, None]
     return normal, normal[:, 0] * polygon[:, 0] + normal[:, 1] * polygon[:, 1]
+
+
+_TURN_RIGHT, _TURN_LEFT = np.array([1.0, -1.0]), np.array([-1.0, 1.0])
 
 
 def _line_within(first: np.ndarray, last: np.ndarray, q: int, edges: tuple[np.ndarray, np.ndarray], band: float
