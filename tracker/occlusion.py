@@ -410,9 +410,12 @@ def _segment_distance_2d(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.
     four end-point distances and sides are computed in one stacked call each."""
     points = np.concatenate([a0, a1, b0, b1])
     seg0, seg1 = np.concatenate([b0, b0, a0, a0]), np.concatenate([b1, b1, a1, a1])
-    ends = _point_segment_distance(points, seg0, seg1).reshape(4, -1).min(axis=0)
     d, p = seg1 - seg0, points - seg0
-    side = (d[:, 0] * p[:, 1] - d[:, 1] * p[:, 0]).reshape(4, -1)  # which side of the other segment
+    dx, dy, px, py = d[:, 0], d[:, 1], p[:, 0], p[:, 1]
+    # `_point_segment_distance` of the points from the segments, on the differences made once.
+    t = _unit_clip((px * dx + py * dy) / np.maximum(dx * dx + dy * dy, 1e-12))
+    ends = np.minimum.reduce(np.hypot(px - t * dx, py - t * dy).reshape(4, -1), axis=0)
+    side = (dx * py - dy * px).reshape(4, -1)  # which side of the other segment
     crossing = (side[0] * side[1] < 0) & (side[2] * side[3] < 0)
     return np.where(crossing, 0.0, ends)
 
