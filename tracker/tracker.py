@@ -304,6 +304,7 @@ class Tracker:
         fractions = np.asarray(self.config.link_points)
         self._link_fractions = np.tile(fractions, model.n_links)
         self._link_of_point = np.repeat(np.arange(model.n_links), len(fractions))
+        self._point_of_link = np.arange(len(fractions))[None, :]  # a link's (or box edge's) points, in order
         # Each link point from its link's axis ends (`HandModel.link_segments`, the frames' origins
         # as (chain, frame) index pairs), with the weights 1 - f and f.
         self._link_point_weights = ((1 - self._link_fractions)[:, None], self._link_fractions[:, None])
@@ -819,17 +820,18 @@ class Tracker:
         first_palm = n_link_pts + len(model.chains)
         res_parts, jac_parts = [], []
         for cam, m in zip(self.cameras, measured, strict=True):
-            rows = (m.link_index[:, None] * n_per_link + np.arange(n_per_link)[None, :]).ravel()
+            rows = (m.link_index[:, None] * n_per_link + self._point_of_link).ravel()
             picked = [rows, n_link_pts + m.tip_chain]
             n_palm = 0 if m.palm_edge is None else len(m.palm_edge) * n_per_link
             if n_palm:  # the palm edges' points (eq. 3 below), projected with the rest
-                picked.append(first_palm + (m.palm_edge[:, None] * n_per_link + np.arange(n_per_link)[None, :]).ravel())
+                picked.append(first_palm + (m.palm_edge[:, None] * n_per_link + self._point_of_link).ravel())
             sel = np.concatenate(picked)
             uv, duv = _project(cam, points[sel], None if dp is None else dp[sel])
             n_feature = len(sel) - n_palm
             normal = np.repeat(m.normal, n_per_link, axis=0)
             n_rows = len(rows)
-            link_res = (normal * uv[:n_rows]).sum(axis=1) - np.repeat(m.rho, n_per_link)
+            # (Row sums by np.add.reduce, as ndarray.sum takes them, without its wrapper.)
+            link_res = np.add.reduce(normal * uv[:n_rows], axis=1) - np.repeat(m.rho, n_per_link)
             tip_res = (uv[n_rows:n_feature] - m.tip_point) * self.config.tip_weight
             tip_duv = None if duv is None else duv[n_rows:n_feature]
             if m.tip_projection is not None:
@@ -847,7 +849,7 @@ class Tracker:
             if n_palm:
                 # Eq. 3 for the palm's silhouette edges: measured line against points on the box edge.
                 palm_normal = np.repeat(m.palm_normal, n_per_link, axis=0) * self.config.palm_edge_weight
-                res_parts.append((palm_normal * uv[n_feature:]).sum(axis=1)
+                res_parts.append(np.add.reduce(palm_normal * uv[n_feature:], axis=1)
                                  - np.repeat(m.palm_rho, n_per_link) * self.config.palm_edge_weight)
                 if duv is not None:
                     jac_parts.append(np.einsum("na,nas->ns", palm_normal, duv[n_feature:]))
