@@ -832,15 +832,21 @@ class Tracker:
             n_rows = len(rows)
             # (Row sums by np.add.reduce, as ndarray.sum takes them, without its wrapper.)
             link_res = np.add.reduce(normal * uv[:n_rows], axis=1) - np.repeat(m.rho, n_per_link)
-            tip_res = (uv[n_rows:n_feature] - m.tip_point) * self.config.tip_weight
+            # A weight of 1 and identity projections (every tip on its last link's line, the usual
+            # frame) leave the tips' rows as they are: not multiplied.
+            tip_weight = self.config.tip_weight
+            tip_res = uv[n_rows:n_feature] - m.tip_point
+            if tip_weight != 1.0:
+                tip_res = tip_res * tip_weight
             tip_duv = None if duv is None else duv[n_rows:n_feature]
-            if m.tip_projection is not None:
+            if m.tip_projection is not None and (m.tip_projection != _IDENTITY2).any():
                 tip_res = np.einsum("nab,nb->na", m.tip_projection, tip_res)
                 tip_duv = None if tip_duv is None else np.einsum("nab,nbs->nas", m.tip_projection, tip_duv)
             res_parts += [link_res, tip_res.ravel()]
             if tip_duv is not None:  # eq. 8 for the links (normal · duv), eq. 7 for the tips
+                tip_jac = tip_duv.reshape(-1, duv.shape[2])
                 jac_parts += [np.einsum("na,nas->ns", normal, duv[:n_rows]),
-                              tip_duv.reshape(-1, duv.shape[2]) * self.config.tip_weight]
+                              tip_jac * tip_weight if tip_weight != 1.0 else tip_jac]
             if m.width_change is not None:
                 width_res, width_jac = self._width_residuals(cam, m, points, dp)
                 res_parts.append(width_res)
@@ -928,6 +934,9 @@ class Tracker:
         observed = covariance.diagonal() * self._stabiliser_diagonal < self.config.observed_variance
         change = jacobian @ step
         return step, residual - change, observed, float(np.abs(change).max())
+
+
+_IDENTITY2 = np.eye(2)
 
 
 def _project(cam: Camera, points: np.ndarray, dp_world: np.ndarray | None
