@@ -621,12 +621,12 @@ class Tracker:
             uv = in_cam[:, :2] * scale[:, None]
         else:
             scale = np.ones(len(points))
-            uv = in_cam[:, :2].copy()
-        uv[:, 0] = uv[:, 0] * cam.alpha_u + cam.u0
-        uv[:, 1] = uv[:, 1] * cam.alpha_v + cam.v0
+            uv = in_cam[:, :2]
+        # Both columns at once (one product, one sum; one test of each bound).
+        uv = uv * (cam.alpha_u, cam.alpha_v) + (cam.u0, cam.v0)
         margin = 2.0
-        inside = in_front & (uv[:, 0] >= margin) & (uv[:, 0] <= cam.width - 1 - margin) & (
-            uv[:, 1] >= margin) & (uv[:, 1] <= cam.height - 1 - margin)
+        inside = in_front & np.logical_and.reduce(
+            (uv >= margin) & (uv <= (cam.width - 1 - margin, cam.height - 1 - margin)), axis=1)
         n2 = 2 * model.n_links
         start, end = uv[0:n2:2], uv[1:n2:2]
         link_hw = model.link_radius * cam.alpha_u * 0.5 * (scale[0:n2:2] + scale[1:n2:2])
