@@ -107,7 +107,7 @@ class TrackerConfig:
     """Weight of the palm box's silhouette edges as line features, relative to the links'
     (0: none, the paper's tracker, which places the palm only through the fingers' bases).
     With no forearm the box's silhouette edges are occluding edges against the table: each
-    edge predicted on the silhouette with background beside it (`Verifier.outline`, no
+    edge predicted on the silhouette with background beside it (`Verifier.palm_outlines`, no
     finger over or behind it) is measured as a line (`features.detect_palm_edges`) and
     gives eq. 3's residual at `link_points` along the box edge. The full-hand rigs use it
     (README, "The palm's outline in the fit")."""

@@ -485,7 +485,7 @@ class Verifier:
         `reach`, row `reach` + 1 and visibility there; None for a camera that part of the hand
         lies behind (`outline` shows none there). Buffers refilled by the next call. The links'
         samples are not placed (their silhouette is still drawn: a finger beside the palm hides
-        its outline), which leaves a third of `outline`'s cost."""
+        its outline), so it costs ~85% of `outline` (most of that is the silhouette mask)."""
         points = self._world_points(pose)
         return [self._palm_outline(pose, points, camera) for camera in range(len(self.cameras))]
 
