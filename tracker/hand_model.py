@@ -191,12 +191,14 @@ class HandModel:
         self._cos_alpha, self._sin_alpha = np.cos(self._alpha), np.sin(self._alpha)
         self._actuated = self._state_of_joint >= 0
         self._actuated_state = self._state_of_joint[self._actuated]
-        # `forward`'s depth-major copies: the joint offsets, which are driven by which state,
-        # and the negated link twists.
+        # `forward`'s depth-major copies, each contiguous like its angles (mixed layouts slow the
+        # products): the joint offsets, which are driven by which state, and the DH constants
+        # cos alpha, sin alpha, a, -cos alpha, -sin alpha.
         self._theta0_by_depth = np.ascontiguousarray(self._theta0.T)
         self._actuated_by_depth = np.ascontiguousarray(self._actuated.T)
         self._actuated_state_by_depth = self._state_of_joint.T[self._actuated_by_depth]
-        self._neg_cos_alpha_by_depth, self._neg_sin_alpha_by_depth = -self._cos_alpha.T, -self._sin_alpha.T
+        self._twists_by_depth = tuple(np.ascontiguousarray(x.T) for x in (
+            self._cos_alpha, self._sin_alpha, self._a, -self._cos_alpha, -self._sin_alpha))
         self._step_template = np.zeros((depth, n_chains, 4, 4))
         self._step_template[..., 2, 1], self._step_template[..., 2, 2] = self._sin_alpha.T, self._cos_alpha.T
         self._step_template[..., 2, 3], self._step_template[..., 3, 3] = self._d.T, 1.0
@@ -333,9 +335,8 @@ class HandModel:
         theta[self._actuated_by_depth] += q[self._actuated_state_by_depth]
         ct, st = np.cos(theta), np.sin(theta)
         steps = self._step_template.copy()  # (depth, chain, 4, 4); rows 2 and 3 are constant
-        ca, sa, a = self._cos_alpha.T, self._sin_alpha.T, self._a.T
         # (-x) y is x (-y) to the bit: the negated constants are kept, one product each.
-        neg_ca, neg_sa = self._neg_cos_alpha_by_depth, self._neg_sin_alpha_by_depth
+        ca, sa, a, neg_ca, neg_sa = self._twists_by_depth
         steps[..., 0, 0], steps[..., 0, 1], steps[..., 0, 2], steps[..., 0, 3] = ct, st * neg_ca, st * sa, a * ct
         steps[..., 1, 0], steps[..., 1, 1], steps[..., 1, 2], steps[..., 1, 3] = st, ct * ca, ct * neg_sa, a * st
         # Depth-major storage keeps each depth's (n_chains, 4, 4) block contiguous, so the
