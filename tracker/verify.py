@@ -318,7 +318,7 @@ class Verifier:
         assert not self._weights[n_link:, :2 * L].any() and not self._weights[n_link:, 2 * L + 8:].any()
         self._palm_offset_column = self._offsets_out[[c.reach, c.reach + 1, -1]][:, None, None].copy()
         # Per sample: visible, supported, overflowed (`verify`).
-        self._evidence = np.empty((3, len(self._weights)))
+        self._evidence = np.zeros((3, len(self._weights)))
         self._visible, self._supported, self._overflowed = self._evidence
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
         # A grey at least as near the hand's as `level` (the midpoint of the hand's and the table's).
@@ -624,13 +624,13 @@ class Verifier:
             # the hand's grey than the table's, both judged by the supported samples' profile
             # ends (the hand's grey seen beyond where the model ends it: an object in front, or
             # a hand reaching further).
-            n_found = np.count_nonzero(found)
-            if c.covered_distal_excused and n_found >= c.min_finger_samples:
+            # (Without `covered_distal_excused` none is: the row stays as made, zeros.)
+            if c.covered_distal_excused and (n_found := np.count_nonzero(found)) >= c.min_finger_samples:
                 level = 0.5 * float(k["deep_inside"] @ supported + k["far_outside"] @ supported) / n_found
                 bright = self._as_bright_as(k["on_outline"], level, out=k["bright"])
                 np.subtract(visible, supported, out=overflowed)
                 overflowed *= bright
-            else:
+            elif c.covered_distal_excused:
                 overflowed.fill(0.0)
             tally = evidence @ self._tally_matrix
             counts = tally if counts is None else counts + tally
