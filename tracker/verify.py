@@ -565,8 +565,7 @@ class Verifier:
         k["inside"].fill(1)
         np.add(k["projected"], self._pad, out=padded)  # the runs' points, the links' ends, the palm's corners
         padded *= 4  # half scale, 3 fractional bits (cv2 `shift`)
-        np.rint(padded, out=padded)
-        half[...] = padded
+        np.rint(padded, out=half, casting="unsafe")  # rounded in float32, then whole numbers to int32
         width = max(1, round(float(k["pixel_radius"][self.model.n_links])))
         cv2.polylines(mask, k["half_links"], False, 0, width, cv2.LINE_8, 3)
         # The box's silhouette: the convex hull of its projected corners (one convex fill).
