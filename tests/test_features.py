@@ -326,3 +326,5 @@ def test_detect_palm_edges_in_several_images_at_once_measures_each_as_alone() ->
         assert np.array_equal(getattr(both, field), np.concatenate([getattr(a, field) for a in alone]))
     with pytest.raises(ValueError, match="image_of_edge"):
         detect_palm_edges([quiet, noisy], at, shown, 1.0, CFG)
+    with pytest.raises(ValueError, match="grouped by image"):  # each image's rows are one slice
+        detect_palm_edges([quiet, noisy], at, shown, 1.0, CFG, image_of_edge=np.array([1, 0, 0]))
