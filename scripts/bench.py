@@ -268,6 +268,9 @@ def bench_tracker(seconds: float, seed: int) -> dict:
             "cost_vs_1994_clean": float(times["default"][clean].sum() / times["1994"][clean].sum())
             if clean.any() else None,
             "cost_vs_1994_all": float(times["default"].sum() / times["1994"].sum()),
+            # The baseline's own speed: a change to code both run (the fit, the verification) moves
+            # it too, and so the cost against it by less than the tracker's own frames/s.
+            "tracker_1994_frames_per_s": float(repeats * len(images) / times["1994"].sum()),
             "occlusion_share_all": float(1 - times["no_occlusion"].sum() / times["default"].sum()),
             "occlusion_share_clean": float(1 - times["no_occlusion"][clean].sum() / times["default"][clean].sum())
             if clean.any() else None,
@@ -348,7 +351,8 @@ def print_tracker(results: dict) -> None:
         print(f"  {name:12s} clean frames {r['clean_frames']:4d}: {clean} "
               f"{_verdict(r['cost_vs_1994_clean'] is not None and r['cost_vs_1994_clean'] <= TARGET_COST_VS_1994)}"
               f", occlusion {share}{palm}; all frames: {r['cost_vs_1994_all']:.2f}x, occlusion "
-              f"{100 * r['occlusion_share_all']:.0f}%{palm_all}")
+              f"{100 * r['occlusion_share_all']:.0f}%{palm_all}; the 1994 tracker "
+              f"{r['tracker_1994_frames_per_s']:.0f} frames/s")
 
 
 ENV_ID = "DigitEyes/Pointing-v0"
