@@ -33,7 +33,7 @@ from digiteyes_env.hand_sim import HandSimulation
 from digiteyes_env.motion import respect_table, smooth_sequence
 from digiteyes_env.render import HandRenderer
 from digiteyes_env.rigs import Rig
-from tracker import HandModel
+from tracker import HandModel, HandShape
 
 GOOD_MM = 2.0
 """An estimate within this (index tip height and palm position) is good."""
@@ -167,21 +167,23 @@ ACQUISITION_FIELDS = ("rig", "seed", "pose", "start", "frames", "tip_mm", "palm_
 first_good the first frame (0-based) within `GOOD_MM`, -1 if none."""
 
 
-def run_acquisition(rig: Rig, poses: np.ndarray, start: str = "none", frames: int = 5, seed: int = 0
-                    ) -> list[dict]:
+def run_acquisition(rig: Rig, poses: np.ndarray, start: str = "none", frames: int = 5, seed: int = 0,
+                    model: HandModel | None = None) -> list[dict]:
     """`acquire_pose` on each of `poses` (each rendered once, in order): one row of
     `ACQUISITION_FIELDS` per pose."""
-    return [acquire_pose(rig, q, start, frames, pose=k, seed=seed) for k, q in enumerate(poses)]
+    return [acquire_pose(rig, q, start, frames, pose=k, seed=seed, model=model) for k, q in enumerate(poses)]
 
 
 def acquire_pose(rig: Rig, q: np.ndarray, start: str = "none", frames: int = 5, pose: int = 0, seed: int = 0,
-                 images: list[np.ndarray] | None = None) -> dict:
+                 images: list[np.ndarray] | None = None, model: HandModel | None = None) -> dict:
     """The static pose q held for `frames` frames, tracked with the rig's settings by a new
     `Tracker` started with no state (`start="none"`: ``q0=None``, the search of the images
     alone) or at the truth (`start="truth"`: what the per-frame fit holds, the search's
     ceiling). `images`: q's rendered images (default: rendered here; pass the same ones to
-    compare the two starts on one noise draw). A row of `ACQUISITION_FIELDS`; `pose` and
-    `seed` label it."""
+    compare the two starts on one noise draw). `model`: the tracker's hand (default the
+    rig's, the hand rendered; e.g. the nominal hand calibrated to a hand of another size,
+    `calibrated_model`); the errors are against the rendered hand. A row of
+    `ACQUISITION_FIELDS`; `pose` and `seed` label it."""
     import time
 
     from tracker import Tracker
@@ -190,15 +192,16 @@ def acquire_pose(rig: Rig, q: np.ndarray, start: str = "none", frames: int = 5, 
         raise ValueError(f"start must be 'none' or 'truth', got {start!r}")
     if frames < 1:
         raise ValueError(f"frames must be >= 1, got {frames}")
+    model = rig.model if model is None else model
     images = rig.render(q) if images is None else images
-    trk = Tracker(rig.model, rig.cameras, None if start == "none" else q, rig.tracker_config)
+    trk = Tracker(model, rig.cameras, None if start == "none" else q, rig.tracker_config)
     clock = time.process_time()
     good = []
     for _ in range(frames):
         est = trk.update(images)
-        good.append(max(errors(rig.model, rig.model, est, q)) <= GOOD_MM)
+        good.append(max(errors(model, rig.model, est, q)) <= GOOD_MM)
     seconds = time.process_time() - clock
-    tip, palm = errors(rig.model, rig.model, est, q)
+    tip, palm = errors(model, rig.model, est, q)
     return {"rig": rig.name, "seed": seed, "pose": pose, "start": start, "frames": frames, "tip_mm": tip,
             "palm_mm": palm, "good": good[-1], "first_good": good.index(True) if any(good) else -1,
             "confidence": trk.report.confidence, "lost": trk.report.lost, "reacquired": trk.report.reacquired,
@@ -295,7 +298,9 @@ def confidence_cases(rig: Rig, seed: int, other_model: Callable[[float], HandMod
 def recovery_frames(model: HandModel, case: Case, estimates: np.ndarray, hold: int = 3) -> int | None:
     """Frames from the hand's return into view (the last out-of-view stretch's end) until the
     estimate is within `GOOD_MM` (index tip height and palm) and stays so for `hold` frames
-    (or to the case's end); 0 means good on the first frame back. None: never recovered."""
+    (or to the case's end); 0 means good on the first frame back. None: never recovered.
+    `estimates` are states of `model` (the tracker's hand), compared with `case`'s truth of
+    its own hand."""
     away = np.flatnonzero(~case.in_view)
     back = int(away[-1]) + 1 if len(away) else 0
     good = np.array([max(errors(model, case.truth_model, q, t)) <= GOOD_MM
@@ -313,11 +318,23 @@ RECOVERY_FIELDS = ("rig", "kind", "seed", "frames_away", "recovery_frames", "rec
 """Columns of a `run_recovery` row."""
 
 
-def run_recovery(rig_name: str, kind: str, seed: int, frames_away: int = 20, frames_back: int = 12) -> dict:
+def calibrated_model(rig: Rig) -> HandModel:
+    """The nominal hand calibrated (`tracker.calibrate`) from the rig's images of its hand
+    performing the calibration gesture from the start state: the tracker's model of a user
+    whose hand is of another size (what the envs' ``hand_shape="population"`` reset does)."""
+    from digiteyes_env.hand_shapes import calibrate_on_rig
+
+    return calibrate_on_rig(rig, rig.model.start_state())
+
+
+def run_recovery(rig_name: str, kind: str, seed: int, frames_away: int = 20, frames_back: int = 12,
+                 shape: HandShape | None = None) -> dict:
     """One recovery: the hand leaves the view (`out_of_view`) or bad frames
     of `kind` replace it for `frames_away` frames, then `frames_back` clean frames; tracked
-    with the rig's settings from the true start. A row of `RECOVERY_FIELDS`
-    (recovery_frames: `recovery_frames`, -1 when never within 2 mm)."""
+    with the rig's settings from the true start. `shape`: the rendered hand is of that shape
+    and the tracker's model is the nominal hand calibrated to it (`calibrated_model`, after
+    the case is rendered); default the nominal hand, tracked with itself. A row of
+    `RECOVERY_FIELDS` (recovery_frames: `recovery_frames`, -1 when never within 2 mm)."""
     import time
 
     from digiteyes_env.accuracy import NOISE_SIGMA
@@ -326,13 +343,17 @@ def run_recovery(rig_name: str, kind: str, seed: int, frames_away: int = 20, fra
 
     if kind not in RECOVERY_KINDS:
         raise ValueError(f"recovery kind must be one of {RECOVERY_KINDS}, got {kind!r}")
-    rig = make_rig(rig_name, noise_sigma=NOISE_SIGMA, seed=seed + 20_000)
+    hand = None
+    if shape is not None:
+        hand = (HandModel.mouse if rig_name == "mouse" else HandModel.full)(shape=shape)
+    rig = make_rig(rig_name, noise_sigma=NOISE_SIGMA, seed=seed + 20_000, model=hand)
     try:
         case = (out_of_view(rig, frames_away, frames_back, seed) if kind == "out_of_view"
                 else bad_frames(rig, kind, frames_away, frames_back, seed))
+        model = rig.model if shape is None else calibrated_model(rig)
     finally:
         rig.close()
-    trk = Tracker(rig.model, rig.cameras, case.truth[0], rig.tracker_config)
+    trk = Tracker(model, rig.cameras, case.truth[0], rig.tracker_config)
     estimates, lost, reacquired = [], [], 0
     start = time.process_time()
     for images in case.images:
@@ -340,7 +361,7 @@ def run_recovery(rig_name: str, kind: str, seed: int, frames_away: int = 20, fra
         lost.append(trk.report.lost)
         reacquired += trk.report.reacquired
     seconds = time.process_time() - start
-    k = recovery_frames(rig.model, case, np.array(estimates))
+    k = recovery_frames(model, case, np.array(estimates))
     back = int(np.flatnonzero(~case.in_view)[-1]) + 1
     return {"rig": rig_name, "kind": kind, "seed": seed, "frames_away": int((~case.in_view).sum()),
             "recovery_frames": -1 if k is None else k, "recovered": k is not None,

@@ -27,17 +27,21 @@ def lost_stretches(lost: np.ndarray) -> list[tuple[int, int]]:
 
 
 def random_episode(seed: int, steps: int, **env_kwargs) -> tuple[np.ndarray, np.ndarray]:
-    """Lost flags and within-2-mm flags of each step of a uniformly random-action episode."""
+    """Lost flags and within-2-mm flags of each step of a uniformly random-action episode (at
+    most `steps`: a pointing episode ends when its trials are done). The estimate is a state
+    of the tracker's hand (`tracker_model`: calibrated at reset for ``hand_shape="population"``),
+    the truth of the user's (`model`)."""
     env = gym.make("DigitEyes/Pointing-v0", **env_kwargs)
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
-    model = env.unwrapped.model
+    user, tracked = env.unwrapped.model, env.unwrapped.tracker_model
     lost, good = [], []
     for _ in range(steps):
         _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 8).astype(np.float32))
         assert np.isfinite(info["hand_est"]).all() and np.isfinite(info["tracker"]["confidence"])
         lost.append(info["lost"])
-        good.append(max(hard_cases.errors(model, model, info["hand_est"], info["hand_true"])) <= hard_cases.GOOD_MM)
+        errors = hard_cases.errors(tracked, user, info["hand_est"], info["hand_true"])
+        good.append(max(errors) <= hard_cases.GOOD_MM)
         if terminated or truncated:
             break
     env.close()
