@@ -177,10 +177,9 @@ def test_no_start_state_on_fresh_pose_seeds() -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("hand_shape", ["nominal", "population"])
-def test_pointing_random_actions_on_fresh_env_seeds(hand_shape: str) -> None:
-    """(d) on env seeds 10-13: at 30 Hz measured 6.6% of steps lost and 89.7% within 2 mm
-    (nominal hand), 8.0% and 88.3% (a new ANSUR II hand each reset, calibrated); at 10 Hz every
-    lost stretch ends in a good estimate (35 and 44 stretches)."""
+def test_pointing_random_actions_at_30hz_on_fresh_env_seeds(hand_shape: str) -> None:
+    """(d) at camera_hz=30 on env seeds 10-13: measured 6.6% of steps lost and 89.7% within
+    2 mm (nominal hand), 8.0% and 88.3% (a new ANSUR II hand each reset, calibrated)."""
     lost_all, good_all = [], []
     for seed in range(10, 14):
         lost, good = random_episode(seed, 250, camera_hz=30, control_hz=10.0, processing_delay=0.0,
@@ -189,12 +188,19 @@ def test_pointing_random_actions_on_fresh_env_seeds(hand_shape: str) -> None:
         good_all.append(good)
     lost, good = np.concatenate(lost_all), np.concatenate(good_all)
     assert lost.mean() <= LOST_AT_MOST_30HZ and good.mean() >= WITHIN_2MM_AT_LEAST_30HZ, (lost.mean(), good.mean())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("hand_shape", ["nominal", "population"])
+def test_pointing_random_actions_at_10hz_on_fresh_env_seeds(hand_shape: str) -> None:
+    """(d) at the default 10 Hz on env seeds 10-13: every lost stretch ends in a good estimate
+    (measured 35 stretches judged, nominal; 44, population)."""
     judged = 0
     for seed in range(10, 14):
         lost, good = random_episode(seed, 400, control_hz=10.0, processing_delay=0.0, hand_shape=hand_shape)
         for first, last in lost_stretches(lost):
             if first + GOOD_WITHIN_STEPS >= len(lost):
-                continue
+                continue  # no room to recover before the episode ends (as in test_env_reacquisition)
             window = slice(last + 1, last + 1 + GOOD_WITHIN_STEPS)
             assert (good[window] & ~lost[window]).any(), (seed, first, last)
             judged += 1
