@@ -111,7 +111,7 @@ class LearnedUserConfig:
     error on the target's own scale, as a person judges "how far off" against the target's
     size). Without it the last millimetres to a 1 cm target are a few hundredths of the
     normalised offset's spread, and the measured user without it missed 40-70% of the 1 cm
-    targets (README: the learned user's runs with and without it)."""
+    targets (RESULTS.md: the learned user's runs with and without it)."""
     max_speed: tuple[tuple[str, float], ...] = (("palm_x", 1.0), ("palm_z", 1.0), ("index_mcp", 10.0),
                                                 ("palm_ry", 0.0), ("index_pip", 0.0), ("index_dip", 0.0),
                                                 ("little_abd", 0.0))

@@ -4,7 +4,7 @@ the nominal one, tracked with the nominal model (uncalibrated) or with the model
 
 One table, shared by ``tests/test_calibration.py`` and ``scripts/hand_sensitivity.py``:
 
-- `SENSITIVITY_HANDS`: the rendered hands of the README's sensitivity table;
+- `SENSITIVITY_HANDS`: the rendered hands of the sensitivity table of RESULTS.md;
 - `BAR_HANDS`: the hidden hands of the calibration bars (5th to 95th percentile of ANSUR II
   women and men, and hands with one link 10% off);
 - `LINK_RMS_BAR`, `CPU_BAR_S`: the calibration bars; the tracking bars are `accuracy.BARS`.
@@ -50,7 +50,7 @@ SENSITIVITY_HANDS = {
     "hand breadth x0.8": HandShape(hand_breadth=0.8 * NOMINAL_HAND_BREADTH),
     "whole hand x1.1": HandShape(hand_length=1.1 * NOMINAL_HAND_LENGTH, hand_breadth=1.1 * NOMINAL_HAND_BREADTH),
 }
-"""The README's sensitivity table: every link (not the palm) scaled; the breadth (link radii,
+"""The sensitivity table of RESULTS.md: every link (not the palm) scaled; the breadth (link radii,
 finger spacing, palm width) scaled; the whole hand scaled."""
 
 BAR_HANDS = {
@@ -129,7 +129,7 @@ def measure_hand(rig_name: str, label: str, shape: HandShape, calibrated: bool, 
 
 
 def sensitivity_table(rows: list[dict]) -> str:
-    """The README's markdown table: per rendered hand, each rig's headline errors,
+    """The markdown table of RESULTS.md's sensitivity section: per rendered hand, each rig's headline errors,
     uncalibrated beside calibrated."""
     rigs = list(dict.fromkeys(r["rig"] for r in rows))
     metrics = {"mouse": (("index_tip_height_rms_mm", "tip height RMS", "mm"), ("palm_rms_mm", "palm RMS", "mm")),

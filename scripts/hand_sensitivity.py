@@ -1,7 +1,7 @@
 """Hands of real sizes: the tracker's accuracy on hidden hands that differ from the nominal one,
 tracked with the nominal model (uncalibrated) and with the calibrated one.
 
-    python scripts/hand_sensitivity.py --out out/hands                     # the README's table
+    python scripts/hand_sensitivity.py --out out/hands                     # RESULTS.md's table
     python scripts/hand_sensitivity.py --out out/bars --hands bars         # the calibration bars
     python scripts/hand_sensitivity.py --out /tmp/h --rigs mouse --hands sensitivity
 
@@ -10,7 +10,7 @@ twice: the rig's test motion rendered with the hidden hand and tracked with the 
 then the hidden hand performs the calibration gesture, `tracker.calibrate` fits the nominal
 model to its images, and the same motion is tracked with the calibrated model. Sensor noise
 sigma = 2. Results: OUT/hands.csv (one row per rig, hand and model, written as each
-finishes), OUT/hands.json and OUT/sensitivity.md (the README's table).
+finishes), OUT/hands.json and OUT/sensitivity.md (RESULTS.md's table).
 """
 
 from __future__ import annotations

@@ -113,7 +113,7 @@ def test_full_mono_flags_frames_more_than_5mm_off_but_another_hand_size() -> Non
     """The bar on the full hand seen by one camera, the other-size hands left out of the frames
     that must be flagged: scaling the hand about the camera's centre leaves a perspective image
     unchanged, so one view cannot tell a 10% larger hand further away from the model's hand
-    nearer (only calibration can, README); their frames still count among the good ones."""
+    nearer (only calibration can, RESULTS.md); their frames still count among the good ones."""
     rig = digiteyes_env.rig("full-mono", noise_sigma=2.0, seed=5)
     try:
         rows = pooled_rows(rig, scaled_full)

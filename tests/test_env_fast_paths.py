@@ -1,4 +1,4 @@
-"""The ideal-sensor env's fast paths (README, "Benchmarks": env steps/s) give what the plain
+"""The ideal-sensor env's fast paths (RESULTS.md, "Benchmarks": env steps/s) give what the plain
 formulas they replace give, exactly, and a seeded trajectory stays what it was before them."""
 
 from __future__ import annotations
