@@ -365,10 +365,14 @@ def _polygon_edges(polygon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     (c, 2) (its vertices in order): a point p lies normal · p - offset beyond each line."""
     after = np.concatenate((polygon[1:], polygon[:1]))
     edge = after - polygon
-    area2 = (polygon[:, 0] * after[:, 1] - after[:, 0] * polygon[:, 1]).sum()
-    normal = edge[:, ::-1] * (np.array([1.0, -1.0]) if area2 > 0 else np.array([-1.0, 1.0]))  # outward
-    normal /= np.maximum(np.sqrt((normal**2).sum(axis=1)), 1e-12)[:, None]
+    # (Sums by np.add.reduce, as ndarray.sum takes them, without its wrapper: a frame's maps.)
+    area2 = np.add.reduce(polygon[:, 0] * after[:, 1] - after[:, 0] * polygon[:, 1])
+    normal = edge[:, ::-1] * (_TURN_RIGHT if area2 > 0 else _TURN_LEFT)  # outward
+    normal /= np.maximum(np.sqrt(np.add.reduce(normal**2, axis=1)), 1e-12)[:, None]
     return normal, normal[:, 0] * polygon[:, 0] + normal[:, 1] * polygon[:, 1]
+
+
+_TURN_RIGHT, _TURN_LEFT = np.array([1.0, -1.0]), np.array([-1.0, 1.0])
 
 
 def _line_within(first: np.ndarray, last: np.ndarray, q: int, edges: tuple[np.ndarray, np.ndarray], band: float
@@ -387,10 +391,18 @@ def _line_within(first: np.ndarray, last: np.ndarray, q: int, edges: tuple[np.nd
     b = (last - first) @ normal.T
     b[b == 0] = -1e-300
     bound = -a / b
-    lo = np.where(b < 0, bound, -np.inf).max(axis=1)
-    hi = np.where(b > 0, bound, np.inf).min(axis=1)
-    u = np.arange(q) / max(q - 1, 1)
+    lo = np.max(bound, axis=1, where=b < 0, initial=-np.inf)
+    hi = np.min(bound, axis=1, where=b > 0, initial=np.inf)
+    u = _row_fractions(q)
     return (u >= lo[:, None]) & (u <= hi[:, None])
+
+
+@lru_cache(maxsize=8)
+def _row_fractions(q: int) -> np.ndarray:
+    """The parameters u (q,) of q evenly spaced samples along a row, 0 .. 1 (`_line_within`)."""
+    u = np.arange(q) / max(q - 1, 1)
+    u.flags.writeable = False  # cached: shared by every call
+    return u
 
 
 def _segment_distance_2d(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
@@ -398,9 +410,12 @@ def _segment_distance_2d(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.
     four end-point distances and sides are computed in one stacked call each."""
     points = np.concatenate([a0, a1, b0, b1])
     seg0, seg1 = np.concatenate([b0, b0, a0, a0]), np.concatenate([b1, b1, a1, a1])
-    ends = _point_segment_distance(points, seg0, seg1).reshape(4, -1).min(axis=0)
     d, p = seg1 - seg0, points - seg0
-    side = (d[:, 0] * p[:, 1] - d[:, 1] * p[:, 0]).reshape(4, -1)  # which side of the other segment
+    dx, dy, px, py = d[:, 0], d[:, 1], p[:, 0], p[:, 1]
+    # `_point_segment_distance` of the points from the segments, on the differences made once.
+    t = _unit_clip((px * dx + py * dy) / np.maximum(dx * dx + dy * dy, 1e-12))
+    ends = np.minimum.reduce(np.hypot(px - t * dx, py - t * dy).reshape(4, -1), axis=0)
+    side = (dx * py - dy * px).reshape(4, -1)  # which side of the other segment
     crossing = (side[0] * side[1] < 0) & (side[2] * side[3] < 0)
     return np.where(crossing, 0.0, ends)
 
