@@ -233,14 +233,21 @@ def test_the_free_palm_is_placed_on_the_blobs_and_the_contour_fit_pulls_it_in(st
     assert min(turned) > 14 and max(aligned) < 10 and np.median(aligned) < 5, aligned
 
 
-def test_no_start_state_keeps_its_best_search_result_while_lost(stereo_rig) -> None:
+def test_no_start_state_keeps_its_best_search_result_while_lost() -> None:
     # A full-hand pose whose search result is not accepted (confidence below `accept_above`):
     # the frame stays lost, but the estimate is the search's best, much nearer the truth than
-    # the start state, and the next frame's search starts from it.
-    model = stereo_rig.model
-    truth = hard_cases.static_poses(stereo_rig, 1, seed=2024)[0]
-    images = stereo_rig.render(truth)
-    trk = Tracker(model, stereo_rig.cameras, None, stereo_rig.tracker_config)
+    # the start state, and the next frame's search starts from it. (Pose seed 7's first pose:
+    # 2024's, which this took before, is accepted by the second search since its index is
+    # nudged, `Acquirer.nudge`.) A rig of its own: its noise draws do not depend on the tests
+    # before it.
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
+    try:
+        truth = hard_cases.static_poses(rig, 1, seed=7)[0]
+        images = rig.render(truth)
+    finally:
+        rig.close()  # rendered once: the tracker needs its model and cameras alone
+    model = rig.model
+    trk = Tracker(model, rig.cameras, None, rig.tracker_config)
     starts = []
     search = trk.acquirer.search
     trk.acquirer.search = lambda *args, **kw: starts.append(kw["start"]) or search(*args, **kw)
