@@ -68,6 +68,13 @@ class OcclusionConfig:
     """The palm's mask covers, besides each finger's proximal link, every link the palm
     hides from the camera in part (`_links_behind_palm`): a finger curled under the palm or
     behind it. Random 3-D palm rotations put fingers behind the palm in most views."""
+    neighbours: bool = True
+    """Mask the samples of each link that lie within `edge_band` of a neighbouring link's
+    image (same finger, sharing a joint) beyond their joint (`_beyond_joint`): where a
+    finger bends, the next link's image covers or lies beside the ends of this link's
+    profiles (on the inner side of the bend), whose edges there are the neighbour's, not this
+    link's. Points before the joint are the shared joint's disc, which this link's own end
+    covers too, so a straight finger masks nothing."""
     crowd_band: float = 2.0
     """Pixels by which other links' regions are dilated when a tip search line is tested
     for crowding (`OcclusionMap.crowded`)."""
@@ -105,6 +112,10 @@ class OcclusionMap:
     """(c, 2) the palm box's image, a convex polygon (pixels, in order); None: not masked."""
     palm_links: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     """Links whose samples near the palm's image are masked (each finger's proximal link)."""
+    joined: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=int))
+    """(p, 2) neighbouring links of one finger, the first's end joined to the second's start,
+    whose samples beyond the joint in each other's image are masked (`OcclusionConfig.neighbours`;
+    none: not masked)."""
 
     @cached_property
     def _palm_edges(self) -> tuple[np.ndarray, np.ndarray]:
@@ -122,15 +133,16 @@ class OcclusionMap:
     @property
     def masks(self) -> bool:
         """Some samples may be masked: links overlap, or the palm masks the proximal links."""
-        return len(self.hidden) > 0 or (self.palm is not None and len(self.palm_links) > 0)
+        return len(self.hidden) > 0 or len(self.joined) > 0 or (self.palm is not None and len(self.palm_links) > 0)
 
     def masked(self, points: np.ndarray, owner: np.ndarray) -> np.ndarray:
         """Bool (r, q): which sample points (r, q, 2) of the rows of links `owner` (r,) hold
         no edge of their own link: those inside a nearer link's region dilated by
         `edge_band` (hidden, or on the nearer link's boundary), those outside the own
         link's dilated region within `edge_band` of a farther link's outline (the farther
-        link's boundary, seen beside this one), and those of proximal links within
-        `edge_band` of the palm's image."""
+        link's boundary, seen beside this one), those within `edge_band` of a neighbouring
+        link's image beyond their shared joint (`OcclusionConfig.neighbours`), and those of
+        proximal links within `edge_band` of the palm's image."""
         return self.row_masks(points, owner, crowding=False)[0]
 
     def crowded(self, points: np.ndarray, owner: np.ndarray) -> np.ndarray:
@@ -161,6 +173,8 @@ class OcclusionMap:
             if len(near_palm):
                 out[near_palm] = _line_within(points[near_palm, 0], points[near_palm, -1], points.shape[1],
                                               self._palm_edges, band)
+        if len(self.joined):
+            self._beyond_joint(points, owner, band, out)
         n_pairs = len(self.hidden)
         if n_pairs == 0:  # the usual frame: no link overlaps another
             return out, crowded
@@ -208,6 +222,52 @@ class OcclusionMap:
         hit_pair, column = np.nonzero(hit)
         out[rows[hit_pair], column] = True
         return out, crowded
+
+
+    def _beyond_joint(self, points: np.ndarray, owner: np.ndarray, band: float, out: np.ndarray) -> None:
+        """Set in `out` (r, q) the samples of rows `points` (r, q, 2) of links `owner` (r,)
+        that lie within `band` of a neighbouring link's image beyond their shared joint J:
+        within the neighbour's radius plus `band` of its axis segment, on the far side of the
+        line through J perpendicular to that axis (the near side is the joint's disc, the
+        same for both links). A row is a straight line, so a row whose two ends lie on the
+        near side has every sample there and is skipped before any distance."""
+        first, second = self.joined[:, 0], self.joined[:, 1]
+        own = np.concatenate([first, second])
+        other = np.concatenate([second, first])
+        # The joint and the neighbour's far end: the second's start and end, or the first's end and start.
+        joint = np.concatenate([self.start[second], self.end[first]])
+        far = np.concatenate([self.end[second], self.start[first]])
+        pair, rows = np.nonzero(own[:, None] == owner[None, :])
+        if len(rows) == 0:
+            return
+        axis = far[pair] - joint[pair]
+        length2 = np.maximum((axis**2).sum(axis=1), 1e-12)
+        ends = points[rows[:, None], [0, points.shape[1] - 1]]  # (r, 2, 2)
+        t_ends = ((ends - joint[pair][:, None]) * axis[:, None]).sum(axis=2)
+        beyond = (t_ends > 0).any(axis=1)  # NaN (behind the camera) compares False
+        if not beyond.any():
+            return
+        pair, rows, axis = pair[beyond], rows[beyond], axis[beyond]
+        pts = points[rows]
+        rel = pts - joint[pair][:, None]
+        t = (rel * axis[:, None]).sum(axis=2) / length2[beyond][:, None]
+        d = _point_segment_distance(pts, joint[pair][:, None], far[pair][:, None])
+        hit = (t > 0) & (d <= self.radius[other[pair]][:, None] + band)
+        hit_pair, column = np.nonzero(hit)
+        out[rows[hit_pair], column] = True
+
+
+@lru_cache(maxsize=8)
+def _joined(model: HandModel) -> np.ndarray:
+    """(p, 2) neighbouring links of one finger, the first's end joined to the second's start
+    (consecutive in their chain's links: the thumb's metacarpal and proximal links are two
+    DH frames apart)."""
+    chain = model.link_chain
+    order = np.lexsort((model.link_frame, chain))  # links by chain, then along the chain
+    same = chain[order[:-1]] == chain[order[1:]]
+    joined = np.column_stack([order[:-1][same], order[1:][same]])
+    joined.flags.writeable = False  # cached: shared by every call
+    return joined
 
 
 @lru_cache(maxsize=8)
@@ -296,6 +356,7 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     reach = radius + 0.5 * config.edge_band
     lo, hi = np.minimum(start, end) - reach[:, None], np.maximum(start, end) + reach[:, None]
     palm, palm_links = None, _proximal_links(model)
+    joined = _joined(model) if config.neighbours else np.zeros((0, 2), dtype=int)
     if config.palm and palm_corners is not None:
         in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
         if not cam.is_perspective or in_cam[:, 2].min() > 1e-3:
@@ -319,13 +380,13 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     i, j = np.nonzero(_pairs(model) & below & below.T)  # NaN (behind the camera) compares False
     if len(i) == 0:
         empty = np.zeros(0, dtype=int)
-        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config, palm, palm_links)
+        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config, palm, palm_links, joined)
     gap = _segment_distance_2d(start[i], end[i], start[j], end[j]) - radius[i] - radius[j] - config.edge_band
     overlap = gap < 0  # NaN (a point behind the camera) compares False
     i, j = i[overlap], j[overlap]
     if len(i) == 0:
         empty = np.zeros(0, dtype=int)
-        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config, palm, palm_links)
+        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config, palm, palm_links, joined)
     ci, cj = _closest_points_3d(segments[i, 0], segments[i, 1], segments[j, 0], segments[j, 1])
     link_radius = model.link_radius
     between = cj - ci
@@ -349,7 +410,7 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
         j_nearer[meet] = depth_j < depth_i
     hidden = np.where(j_nearer, i, j)
     occluder = np.where(j_nearer, j, i)
-    return OcclusionMap(start, end, radius, hidden, occluder, model.tip_link, config, palm, palm_links)
+    return OcclusionMap(start, end, radius, hidden, occluder, model.tip_link, config, palm, palm_links, joined)
 
 
 def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
