@@ -1,0 +1,54 @@
+"""The full hand's finger lines measured at the truth on noise-free images: where a bent
+finger's next link, or a finger behind, lies beside a link's boundary, the occlusion masks
+(`OcclusionConfig.neighbours`, `outline_boundary`) leave that link's line unbiased or
+unmeasured, never tilted (the fit's own bias from the truth; README, "Self-occlusion
+predicted by the model")."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from tracker import Tracker
+
+
+def _line_errors(rig, q: np.ndarray, images: list[np.ndarray], **occlusion) -> dict[tuple[int, str], float]:
+    """Per (camera, link) with a measured line: the largest distance (pixels) of the true
+    link's residual points (`TrackerConfig.link_points`) from it, measured at the truth q
+    with the rig's settings and these `OcclusionConfig` changes."""
+    model, config = rig.model, rig.tracker_config
+    config = dataclasses.replace(config, occlusion=dataclasses.replace(config.occlusion, **occlusion))
+    trk = Tracker(model, rig.cameras, q, config)
+    measured, _ = trk.measure(trk.check_images(images), q, remember=False)
+    segments = model.link_segments(model.forward(q))
+    out = {}
+    for c, (cam, m) in enumerate(zip(rig.cameras, measured, strict=True)):
+        for link, normal, rho in zip(m.link_index, m.normal, m.rho, strict=True):
+            points = np.array([(1 - f) * segments[link, 0] + f * segments[link, 1] for f in config.link_points])
+            out[c, model.link_names[link]] = float(np.abs(cam.project(points) @ normal - rho).max())
+    return out
+
+
+@pytest.mark.parametrize(("seed", "pose", "camera", "off"), [
+    # The index's distal link bends towards the side camera and covers its middle link's last
+    # normals (neighbours off: that line tilted 3.8 px at its end).
+    (7, 6, 1, {"neighbours": False}),
+    # The index's middle link over the middle finger behind it, whose outline runs a pixel
+    # outside the index's boundary (outline_boundary off: measured 1.2 px too wide, 3.7 px).
+    (202, 4, 0, {"outline_boundary": False}),
+])
+def test_bent_and_overlapping_fingers_leave_no_tilted_line(rigs, seed: int, pose: int, camera: int,
+                                                           off: dict) -> None:
+    from digiteyes_env import hard_cases
+
+    rig = rigs["full-stereo"]
+    q = hard_cases.static_poses(rig, 20, seed=seed)[pose]
+    images = rig.render(q)
+    before = _line_errors(rig, q, images, **off)
+    assert before[camera, "index_middle"] > 3.0, before
+    after = _line_errors(rig, q, images)
+    assert rig.tracker_config.occlusion.neighbours and rig.tracker_config.occlusion.outline_boundary
+    assert max(after.values()) <= 1.0, after  # index_middle masked or measured true, every other line too
+    assert len(after) >= 8, after  # the masks leave most lines measured
