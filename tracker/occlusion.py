@@ -95,6 +95,12 @@ class OcclusionConfig:
     profiles (on the inner side of the bend), whose edges there are the neighbour's, not this
     link's. Points before the joint are the shared joint's disc, which this link's own end
     covers too, so a straight finger masks nothing."""
+    interpenetrating: bool = True
+    """Two links whose capsules pass through each other (their axes closer than the sum of
+    their radii: the model's joint limits let neighbouring fingers cross, and the renderer
+    draws whichever surface is nearer at each pixel) have no separating plane, and either
+    may be in front where their images overlap: each is taken as hidden by the other there.
+    False: they are ordered at their axes' closest points like disjoint links."""
     crowd_band: float = 2.0
     """Pixels by which other links' regions are dilated when a tip search line is tested
     for crowding (`OcclusionMap.crowded`)."""
@@ -432,6 +438,11 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
         j_nearer[meet] = depth_j < depth_i
     hidden = np.where(j_nearer, i, j)
     occluder = np.where(j_nearer, j, i)
+    if config.interpenetrating:
+        # Capsules that pass through each other have no separating plane, and either may be in
+        # front where their images overlap: each is hidden by the other there (the pair twice).
+        both = dist < link_radius[i] + link_radius[j]
+        hidden, occluder = np.concatenate([hidden, occluder[both]]), np.concatenate([occluder, hidden[both]])
     return OcclusionMap(start, end, radius, hidden, occluder, model.tip_link, config, palm, palm_links, joined)
 
 
