@@ -1,8 +1,8 @@
 """The full hand's finger lines measured at the truth on noise-free images: where a bent
-finger's next link, or a finger behind, lies beside a link's boundary, the occlusion masks
-(`OcclusionConfig.neighbours`, `outline_boundary`) leave that link's line unbiased or
-unmeasured, never tilted (the fit's own bias from the truth; README, "Self-occlusion
-predicted by the model")."""
+finger's next link, or a finger behind, lies beside a link's boundary, or two fingers pass
+through each other, the occlusion masks (`OcclusionConfig.neighbours`, `outline_boundary`,
+`interpenetrating`) leave that link's line unbiased or unmeasured, never tilted (the fit's
+own bias from the truth; README, "Self-occlusion predicted by the model")."""
 
 from __future__ import annotations
 
@@ -31,15 +31,19 @@ def _line_errors(rig, q: np.ndarray, images: list[np.ndarray], **occlusion) -> d
     return out
 
 
-@pytest.mark.parametrize(("seed", "pose", "camera", "off"), [
+@pytest.mark.parametrize(("seed", "pose", "camera", "link", "off"), [
     # The index's distal link bends towards the side camera and covers its middle link's last
     # normals (neighbours off: that line tilted 3.8 px at its end).
-    (7, 6, 1, {"neighbours": False}),
+    (7, 6, 1, "index_middle", {"neighbours": False}),
     # The index's middle link over the middle finger behind it, whose outline runs a pixel
     # outside the index's boundary (outline_boundary off: measured 1.2 px too wide, 3.7 px).
-    (202, 4, 0, {"outline_boundary": False}),
+    (202, 4, 0, "index_middle", {"outline_boundary": False}),
+    # The index and middle fingers' proximal links pass through each other: the middle finger
+    # is in front along most of the index's lower boundary, the index at their closest points
+    # (interpenetrating off: the index measured 4-8 px too narrow, its line tilted 4.6 px).
+    (2024, 10, 0, "index_proximal", {"interpenetrating": False}),
 ])
-def test_bent_and_overlapping_fingers_leave_no_tilted_line(rigs, seed: int, pose: int, camera: int,
+def test_bent_and_overlapping_fingers_leave_no_tilted_line(rigs, seed: int, pose: int, camera: int, link: str,
                                                            off: dict) -> None:
     from digiteyes_env import hard_cases
 
@@ -47,8 +51,9 @@ def test_bent_and_overlapping_fingers_leave_no_tilted_line(rigs, seed: int, pose
     q = hard_cases.static_poses(rig, 20, seed=seed)[pose]
     images = rig.render(q)
     before = _line_errors(rig, q, images, **off)
-    assert before[camera, "index_middle"] > 3.0, before
+    assert before[camera, link] > 3.0, before
     after = _line_errors(rig, q, images)
-    assert rig.tracker_config.occlusion.neighbours and rig.tracker_config.occlusion.outline_boundary
-    assert max(after.values()) <= 1.0, after  # index_middle masked or measured true, every other line too
+    occlusion = rig.tracker_config.occlusion
+    assert occlusion.neighbours and occlusion.outline_boundary and occlusion.interpenetrating
+    assert max(after.values()) <= 1.0, after  # the link masked or measured true, every other line too
     assert len(after) >= 8, after  # the masks leave most lines measured
