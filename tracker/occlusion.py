@@ -11,7 +11,11 @@ analytically, without rendering:
 - order: two disjoint convex bodies are separated by a plane, and the one on the camera's
   side of it is in front wherever their images overlap. For two capsules the plane is
   perpendicular to the segment joining their axes' closest points, so one pair needs one
-  closest-point computation per frame, whatever the number of pixels.
+  closest-point computation per frame, whatever the number of pixels. The model's joint
+  limits let neighbouring fingers pass through each other: two such capsules are not
+  disjoint, either may be in front at a pixel, and each is taken as hidden by the other
+  (`OcclusionConfig.interpenetrating`; measured: a finger in front along most of another's
+  boundary but ordered behind it measured that link 4-8 px too narrow).
 
 The rule (`OcclusionConfig`): a profile sample of link i that lies inside the region of a
 nearer link j, dilated by `edge_band` pixels, is masked: no edge is searched for there, so
