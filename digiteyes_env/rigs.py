@@ -79,18 +79,13 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 # Its palm lies on the table and the camera looks at it from the fingers' side, so the palm
 # hides no finger (none but the proximal links in 3,000 random mouse states): the full hand's
 # test for links behind the palm (`OcclusionConfig.behind_palm`) is off, it cost 5% of a frame.
-# Where its links overlap they take the edge-pair test, which picks a link's own edges from
-# beside a farther link's outline by their width, so that outline does not mask the link's
-# boundary (`OcclusionConfig.outline_boundary` off: on, the pair lost its edge and a smooth
-# motion's index tip RMS went 0.73 -> 1.57 mm, with 1% of frames lost). The masks of bent and
-# interpenetrating fingers (`OcclusionConfig.neighbours`, `interpenetrating`) changed none of
+# The masks of bent and interpenetrating fingers (`OcclusionConfig.neighbours`, `interpenetrating`) changed none of
 # six smooth motions' errors by more than 0.01 mm or 0.04 deg and cost 9-12% of its fit: off
 # (its real-time loop misses its frame rate target already).
 MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31, motion_margin=2.5,
                                                      pairs_where_overlapping=True),
                               verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7), polish_below=0.95,
-                              occlusion=OcclusionConfig(behind_palm=False, outline_boundary=False, neighbours=False,
-                                                        interpenetrating=False))
+                              occlusion=OcclusionConfig(behind_palm=False, neighbours=False, interpenetrating=False))
 
 # The full hand's free palm may be turned any way: its search tries orientations over all 3-D
 # rotations, the fingers' curls on a grid, fits the predicted contour to the blob's outline and

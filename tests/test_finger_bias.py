@@ -1,8 +1,8 @@
 """The full hand's finger lines measured at the truth on noise-free images: where a bent
-finger's next link, or a finger behind, lies beside a link's boundary, or two fingers pass
-through each other, the occlusion masks (`OcclusionConfig.neighbours`, `outline_boundary`,
-`interpenetrating`) leave that link's line unbiased or unmeasured, never tilted (the fit's
-own bias from the truth; README, "Self-occlusion predicted by the model")."""
+finger's next link lies beside a link's boundary, or two fingers pass through each other,
+the occlusion masks (`OcclusionConfig.neighbours`, `interpenetrating`) leave that link's
+line unbiased or unmeasured, never tilted (the fit's own bias from the truth; README,
+"Self-occlusion predicted by the model")."""
 
 from __future__ import annotations
 
@@ -35,9 +35,6 @@ def _line_errors(rig, q: np.ndarray, images: list[np.ndarray], **occlusion) -> d
     # The index's distal link bends towards the side camera and covers its middle link's last
     # normals (neighbours off: that line tilted 3.8 px at its end).
     (7, 6, 1, "index_middle", {"neighbours": False}),
-    # The index's middle link over the middle finger behind it, whose outline runs a pixel
-    # outside the index's boundary (outline_boundary off: measured 1.2 px too wide, 3.7 px).
-    (202, 4, 0, "index_middle", {"outline_boundary": False}),
     # The index and middle fingers' proximal links pass through each other: the middle finger
     # is in front along most of the index's lower boundary, the index at their closest points
     # (interpenetrating off: the index measured 4-8 px too narrow, its line tilted 4.6 px).
@@ -54,6 +51,6 @@ def test_bent_and_overlapping_fingers_leave_no_tilted_line(rigs, seed: int, pose
     assert before[camera, link] > 3.0, before
     after = _line_errors(rig, q, images)
     occlusion = rig.tracker_config.occlusion
-    assert occlusion.neighbours and occlusion.outline_boundary and occlusion.interpenetrating
+    assert occlusion.neighbours and occlusion.interpenetrating
     assert max(after.values()) <= 1.0, after  # the link masked or measured true, every other line too
     assert len(after) >= 8, after  # the masks leave most lines measured

@@ -314,11 +314,10 @@ def test_links_the_palm_hides_take_its_mask() -> None:
     expected = {}
     for behind in (False, True):
         # Without the palm's own silhouette edges in the fit, which hold the palm here even
-        # without the mask (checked last), nor the neighbouring links' and the boundary's
-        # outline masks, each of which holds it within 1.5 mm without the palm's mask: the
-        # mask's effect alone.
+        # without the mask (checked last), nor the masks of bent and interpenetrating fingers:
+        # the mask's effect alone.
         cfg = dataclasses.replace(config, palm_edge_weight=0.0, occlusion=dataclasses.replace(
-            config.occlusion, behind_palm=behind, neighbours=False, outline_boundary=False))
+            config.occlusion, behind_palm=behind, neighbours=False, interpenetrating=False))
         trk = Tracker(model, rig.cameras, q, cfg)
         expected[behind] = trk.measure(trk.check_images(images), q, remember=False)[1]
         trk.fit(images)

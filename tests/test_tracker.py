@@ -401,8 +401,8 @@ def test_palm_edges_pin_the_full_stereo_palm(rigs) -> None:
     """With the palm box's silhouette edges in the fit (the rig's `palm_edge_weight`), the
     least-squares minimum of noise-free features measured at the truth keeps the palm within
     0.5 mm on 10 random static poses (0.08-0.39 mm measured); placed through the fingers'
-    bases alone, with the fingers' features masked as before the neighbouring links' and the
-    boundary's outline masks (`OcclusionConfig.neighbours`, `outline_boundary`, which mend
+    bases alone, with the fingers' features masked as before the masks of bent and
+    interpenetrating fingers (`OcclusionConfig.neighbours`, `interpenetrating`, which mend
     some of the bases' bias), it lies
     2.8-6.2 mm off on 4 of them (README, "The palm's outline in the fit")."""
     from digiteyes_env import hard_cases
@@ -410,7 +410,7 @@ def test_palm_edges_pin_the_full_stereo_palm(rigs) -> None:
     rig = rigs["full-stereo"]
     assert rig.tracker_config.palm_edge_weight > 0
     without = dataclasses.replace(rig.tracker_config, palm_edge_weight=0.0, occlusion=dataclasses.replace(
-        rig.tracker_config.occlusion, neighbours=False, outline_boundary=False))
+        rig.tracker_config.occlusion, neighbours=False, interpenetrating=False))
     poses = hard_cases.static_poses(rig, 10, seed=2024)
     fitted = [_least_squares_palm_mm(rig, rig.tracker_config, q) for q in poses]
     fingers_only = [_least_squares_palm_mm(rig, without, q) for q in poses]

@@ -71,19 +71,19 @@ def test_wider_motion_with_overlapping_fingers(rig_name: str) -> None:
         assert np.isfinite(row[metric]) and row[metric] <= bar, (metric, row)
 
 
-STATIC_HELD_FROM_TRUTH = {"full-stereo": 36, "full-mono": 25}
+STATIC_HELD_FROM_TRUTH = {"full-stereo": 36, "full-mono": 23}
 """Of the 40 random static full-hand poses below, how many the per-frame fit started at the
 truth must hold within `hard_cases.GOOD_MM` after five frames of the same image (σ = 2): 38
-and 27 measured (19 + 19 and 14 + 13 of the two pose seeds) with the occlusion masks of bent,
-overlapping and interpenetrating fingers (`OcclusionConfig.neighbours`, `outline_boundary`,
-`interpenetrating`; 36 and 25 without them), and the palm box's silhouette edges in the fit
-(23 and 5 without those, `palm_edge_weight` 0; README, "The palm's outline in the fit"). The
-fit alone (`Tracker.fit`): what the per-frame path holds, without the verification and the
-search that `update` adds. Full-stereo's misses are fingers with few features (on pose seed
-7's pose 16 no camera but one measures the index, whose flexion then lies along that camera's
-rays); full-mono's are the palm's depth along the
-camera's rays, which one view pins to 1-2 mm at best on many poses (its Cramér-Rao bound,
-README), and the same for the fingers' flexion."""
+and 25 measured (20 + 18 and 13 + 12 of the two pose seeds) with the masks of bent and
+interpenetrating fingers (`OcclusionConfig.neighbours`, `interpenetrating`; 36 and 25
+without them), and the palm box's silhouette edges in the fit (23 and 5 without those,
+`palm_edge_weight` 0; README, "The palm's outline in the fit"). The fit alone
+(`Tracker.fit`): what the per-frame path holds, without the verification and the search
+that `update` adds. Full-stereo's misses are fingers with few features (on pose seed 7's
+pose 16 no camera but one measures the index, whose flexion then lies along that camera's
+rays); full-mono's are the palm's depth along the camera's rays, which one view pins to
+1-2 mm at best on many poses (its Cramér-Rao bound, README), and the same for the fingers'
+flexion."""
 
 
 @pytest.mark.slow

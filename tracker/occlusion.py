@@ -21,9 +21,8 @@ The rule (`OcclusionConfig`): a profile sample of link i that lies inside the re
 nearer link j, dilated by `edge_band` pixels, is masked: no edge is searched for there, so
 the boundary of the nearer link, which is a strong edge right beside the hidden link's
 edges, is never taken for one of the hidden link's edges. Where a farther link's outline
-runs beside link i, or along its boundary, the samples within `edge_band` of it are masked
-too (`OcclusionConfig.outline`, `outline_boundary`): link i's boundary over a finger of the
-same grey is a weak step beside that finger's strong silhouette.
+runs beside link i, outside i's region dilated by `edge_band`, the samples within
+`edge_band` of it are masked too (`OcclusionConfig.outline`).
 
 Neighbouring links of one finger share their joint and are never ordered (their regions
 always overlap at the joint). The link detector's profiles stay clear of a straight
@@ -77,14 +76,6 @@ class OcclusionConfig:
     outline: bool = True
     """Mask the samples of a link, outside its own region dilated by `edge_band`, within
     `edge_band` of a farther link's outline (the farther link's boundary, seen beside this one)."""
-    outline_boundary: bool = True
-    """The outline's mask reaches `edge_band` inside the link's own boundary too: where a
-    farther link's outline runs within `edge_band` of the link's predicted boundary, the
-    link's own boundary there lies over the farther link (skin on skin, a weak step) beside
-    the farther link's silhouette (a strong one a pixel or two out), so the normal measures
-    nothing rather than a midpoint half that gap off (a link measured 1.2 px too wide over a
-    finger behind it tilted its line 3.7 px at its end). False: the outline's mask stops
-    `edge_band` outside the link's boundary."""
     palm: bool = True
     """Mask the samples of each finger's proximal link within `edge_band` of the palm's
     image (module docstring)."""
@@ -169,9 +160,8 @@ class OcclusionMap:
         """Bool (r, q): which sample points (r, q, 2) of the rows of links `owner` (r,) hold
         no edge of their own link: those inside a nearer link's region dilated by
         `edge_band` (hidden, or on the nearer link's boundary), those outside the own
-        link's dilated region (`OcclusionConfig.outline_boundary`: outside its region shrunk
-        by `edge_band`) within `edge_band` of a farther link's outline (the farther link's
-        boundary, seen beside this one), those within `edge_band` of a neighbouring
+        link's dilated region within `edge_band` of a farther link's outline (the farther
+        link's boundary, seen beside this one), those within `edge_band` of a neighbouring
         link's image beyond their shared joint (`OcclusionConfig.neighbours`), and those of
         proximal links within `edge_band` of the palm's image."""
         return self.row_masks(points, owner, crowding=False)[0]
@@ -244,9 +234,8 @@ class OcclusionMap:
                     d_own[unknown] = _point_segment_distance(pts[unknown], self.start[own[unknown]][:, None],
                                                              self.end[own[unknown]][:, None])
             r_own = self.radius[own][:, None]
-            if self.config.outline:  # a farther link's outline beside this one (or on its boundary)
-                inner = r_own - band if self.config.outline_boundary else r_own + band
-                hit |= ~nearer[:, None] & (np.abs(d - r_other) <= band) & (d_own >= inner)
+            if self.config.outline:  # a farther link's outline beside this one, outside its own region
+                hit |= ~nearer[:, None] & (np.abs(d - r_other) <= band) & (d_own >= r_own + band)
             if crowding:
                 entered = (d_own > r_own) & (d <= r_other + self.config.crowd_band)
                 crowded[rows[entered.any(axis=1)]] = True
