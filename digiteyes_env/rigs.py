@@ -124,8 +124,16 @@ STEREO_TRACKER = TrackerConfig(acquire=FULL_ACQUIRE, verify=VerifyConfig(covered
 # 0, at 15x (40x) the CPU of a searched frame. Its one silhouette of a hand with flat fingers
 # does not tell the palm's rotation (the true one ranks 4th-84th of 301 orientations by overlap,
 # README), so it keeps the original search.
+# The masks of bent and interpenetrating fingers (`OcclusionConfig.neighbours`,
+# `interpenetrating`) are off in the one view: its fit is limited by what one view cannot see
+# (depth, flexion as foreshortening), not by those lines. Measured on: 62 rather than 59 of
+# 100 random static poses held from the truth (pose seeds 2024, 7, 101, 202, 303), within the
+# noise of the draws; smooth and wider motions unchanged (joints within 0.01 deg); 4% more
+# CPU per fit; and after 20 blank frames (bad-frame seed 0) the search took 9 frames rather
+# than 6 to find the hand.
 MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=AcquireConfig(keep_verified_start=True),
-                             palm_edge_weight=MONO_PALM_EDGES)
+                             palm_edge_weight=MONO_PALM_EDGES,
+                             occlusion=OcclusionConfig(neighbours=False, interpenetrating=False))
 
 # Native image sizes: the mouse rig's real-time loop renders 320x240; the full hand's
 # fingers are only ~12 px wide there, and at 640x480 both full-hand rigs track more
