@@ -169,7 +169,6 @@ class HandModel:
         self._alpha = np.zeros((n_chains, depth))
         self._theta0 = np.zeros((n_chains, depth))
         self._state_of_joint = np.full((n_chains, depth), -1)
-        self._joint_state_onehot = np.zeros((n_chains, depth, self.n_states))
         self._palm_from_base = np.zeros((n_chains, 4, 4))
         link_chain, link_frame, link_radius, link_names, link_a, link_d = [], [], [], [], [], []
         for c, chain in enumerate(chains):
@@ -182,7 +181,6 @@ class HandModel:
                 if joint.actuated:
                     s = names.index(f"{chain.name}_{joint.name}")
                     self._state_of_joint[c, j] = s
-                    self._joint_state_onehot[c, j, s] = 1.0
                 if abs(joint.a) > 0 or abs(joint.d) > 0:
                     link_chain.append(c)
                     link_frame.append(j + 1)
@@ -193,10 +191,19 @@ class HandModel:
         self._cos_alpha, self._sin_alpha = np.cos(self._alpha), np.sin(self._alpha)
         self._actuated = self._state_of_joint >= 0
         self._actuated_state = self._state_of_joint[self._actuated]
+        # `forward`'s depth-major copies, each contiguous like its angles (mixed layouts slow the
+        # products): the joint offsets, which are driven by which state, and the DH constants
+        # cos alpha, sin alpha, a, -cos alpha, -sin alpha.
+        self._theta0_by_depth = np.ascontiguousarray(self._theta0.T)
+        self._actuated_by_depth = np.ascontiguousarray(self._actuated.T)
+        self._actuated_state_by_depth = self._state_of_joint.T[self._actuated_by_depth]
+        self._twists_by_depth = tuple(np.ascontiguousarray(x.T) for x in (
+            self._cos_alpha, self._sin_alpha, self._a, -self._cos_alpha, -self._sin_alpha))
         self._step_template = np.zeros((depth, n_chains, 4, 4))
         self._step_template[..., 2, 1], self._step_template[..., 2, 2] = self._sin_alpha.T, self._cos_alpha.T
         self._step_template[..., 2, 3], self._step_template[..., 3, 3] = self._d.T, 1.0
         self._poses: dict[bytes, HandPose] = {}  # the last FORWARD_CACHE_SIZE results, by state bytes
+        self._joint_terms_cache: dict[tuple, tuple[np.ndarray, ...]] = {}  # `_joint_terms`, by its arrays
         self.link_chain = np.array(link_chain)
         """Chain index of each link, shape (n_links,)."""
         self.link_frame = np.array(link_frame)
@@ -324,14 +331,14 @@ class HandModel:
         if pose is not None:
             return pose
         world_from_palm = self.world_from_palm(q)
-        theta = self._theta0.copy()
-        theta[self._actuated] += q[self._actuated_state]
-        theta = theta.T  # depth-major, like `steps`
+        theta = self._theta0_by_depth.copy()  # depth-major, like `steps`
+        theta[self._actuated_by_depth] += q[self._actuated_state_by_depth]
         ct, st = np.cos(theta), np.sin(theta)
         steps = self._step_template.copy()  # (depth, chain, 4, 4); rows 2 and 3 are constant
-        ca, sa, a = self._cos_alpha.T, self._sin_alpha.T, self._a.T
-        steps[..., 0, 0], steps[..., 0, 1], steps[..., 0, 2], steps[..., 0, 3] = ct, -st * ca, st * sa, a * ct
-        steps[..., 1, 0], steps[..., 1, 1], steps[..., 1, 2], steps[..., 1, 3] = st, ct * ca, -ct * sa, a * st
+        # (-x) y is x (-y) to the bit: the negated constants are kept, one product each.
+        ca, sa, a, neg_ca, neg_sa = self._twists_by_depth
+        steps[..., 0, 0], steps[..., 0, 1], steps[..., 0, 2], steps[..., 0, 3] = ct, st * neg_ca, st * sa, a * ct
+        steps[..., 1, 0], steps[..., 1, 1], steps[..., 1, 2], steps[..., 1, 3] = st, ct * ca, ct * neg_sa, a * st
         # Depth-major storage keeps each depth's (n_chains, 4, 4) block contiguous, so the
         # batched products run twice as fast; `frames` is a chain-major view of it.
         by_depth = np.empty((self.max_joints + 1, len(self.chains), 4, 4))
@@ -381,12 +388,11 @@ class HandModel:
         Returns shape (n, 3, n_states).
         """
         points = np.asarray(points, dtype=float)
-        n_joints = self.max_joints
-        origins = pose.origins[chain, :n_joints]
-        axes = pose.axes[chain, :n_joints]
-        moved = np.arange(n_joints)[None, :] < frame[:, None]
-        contributions = _cross(axes, points[:, None, :] - origins) * moved[..., None]
-        jac = np.einsum("njd,njs->nds", contributions, self._joint_state_onehot[chain])
+        # Each actuated joint drives one state: point i's column of that state is the joint's
+        # axis × lever arm where the joint moves the point (a joint before its frame), else 0.
+        point, chain_of, joint, state = self._joint_terms(chain, frame)
+        jac = np.zeros((len(points), 3, self.n_states))
+        jac[point, :, state] = _cross(pose.axes[chain_of, joint], points[point] - pose.origins[chain_of, joint])
         palm_origin = pose.world_from_palm[:3, 3]
         if self.palm == "free":
             rotation = pose.world_from_palm[:3, :3]
@@ -400,6 +406,21 @@ class HandModel:
             jac[:, 0, 2] += lever[:, 2]
             jac[:, 2, 2] -= lever[:, 0]
         return jac
+
+    def _joint_terms(self, chain: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, ...]:
+        """For `point_jacobian`'s points carried by frames `frame` of chains `chain`: the
+        (point, chain, joint, state) of every actuated joint that moves a point, each (u,).
+        Cached by the arrays' contents (a tracker asks for the same points every step)."""
+        key = (chain.dtype.char, frame.dtype.char, chain.tobytes(), frame.tobytes())
+        terms = self._joint_terms_cache.get(key)
+        if terms is None:
+            state = self._state_of_joint[chain]  # (n, max_joints); -1 where no state drives the joint
+            point, joint = np.nonzero((np.arange(self.max_joints)[None, :] < frame[:, None]) & (state >= 0))
+            terms = (point, chain[point], joint, state[point, joint])
+            if len(self._joint_terms_cache) >= 16:
+                self._joint_terms_cache.clear()
+            self._joint_terms_cache[key] = terms
+        return terms
 
     N_SHAPE_GLOBALS = 2
     """Shape parameters before the per-link ones in `shape_jacobian`: log length, log breadth factor."""

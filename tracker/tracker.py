@@ -107,7 +107,7 @@ class TrackerConfig:
     """Weight of the palm box's silhouette edges as line features, relative to the links'
     (0: none, the paper's tracker, which places the palm only through the fingers' bases).
     With no forearm the box's silhouette edges are occluding edges against the table: each
-    edge predicted on the silhouette with background beside it (`Verifier.outline`, no
+    edge predicted on the silhouette with background beside it (`Verifier.palm_outlines`, no
     finger over or behind it) is measured as a line (`features.detect_palm_edges`) and
     gives eq. 3's residual at `link_points` along the box edge. The full-hand rigs use it
     (README, "The palm's outline in the fit")."""
@@ -295,6 +295,7 @@ class Tracker:
         self.report: FrameReport | None = None
         self.frame = 0
         self._stabiliser = self._make_stabiliser()
+        self._stabiliser_diagonal = self._stabiliser.diagonal().copy()
         self.verifier = Verifier(model, self.cameras, self.config.verify)
         # The widest search samples its longer profiles as densely as a normal one.
         feat = self.config.features
@@ -303,6 +304,13 @@ class Tracker:
         fractions = np.asarray(self.config.link_points)
         self._link_fractions = np.tile(fractions, model.n_links)
         self._link_of_point = np.repeat(np.arange(model.n_links), len(fractions))
+        self._point_of_link = np.arange(len(fractions))[None, :]  # a link's (or box edge's) points, in order
+        # Each link point from its link's axis ends (`HandModel.link_segments`, the frames' origins
+        # as (chain, frame) index pairs), with the weights 1 - f and f.
+        self._link_point_weights = ((1 - self._link_fractions)[:, None], self._link_fractions[:, None])
+        chain_of_point, frame_of_point = model.link_chain[self._link_of_point], model.link_frame[self._link_of_point]
+        self._link_point_start = (chain_of_point, frame_of_point - 1)
+        self._link_point_end = (chain_of_point, frame_of_point)
         self._tip_radius = model.link_radius[model.tip_link]
         # Residual points: link-axis points, then the tips; the DH frame that carries each.
         self._point_chain = np.concatenate([model.link_chain[self._link_of_point], np.arange(len(model.chains))])
@@ -319,14 +327,16 @@ class Tracker:
                 self.config.verify, palm_edge_samples=self.config.palm_edge_samples, side_samples=1,
                 tip_angles=(0.0,)))
             reach = self.config.palm_edge_reach
-            self._palm_outline_reach = self._palm_outline.config.reach
             self._palm_offsets = np.arange(-reach, reach + 1, dtype=float)[None, :, None]
             box = model.palm_box
             # Per palm sample (k per edge), how close each box edge may project: `PALM_CREASE_GAP`
             # for those that share no corner with its own, any distance for the others.
             apart = np.array([[not set(e) & set(f) for f in BOX_EDGES.tolist()] for e in BOX_EDGES.tolist()])
-            self._palm_clearance = np.repeat(np.where(apart, PALM_CREASE_GAP, -np.inf),
-                                             self.config.palm_edge_samples, axis=0)
+            palm_clearance = np.repeat(np.where(apart, PALM_CREASE_GAP, -np.inf), self.config.palm_edge_samples, axis=0)
+            # `_measure_palm`'s distance limits per camera, palm sample and segment (links, box edges).
+            self._palm_limit = np.empty((len(self.cameras), len(palm_clearance), model.n_links + len(BOX_EDGES)))
+            self._palm_limit[:, :, model.n_links:] = palm_clearance
+            self._box_edge_start, self._box_edge_end = BOX_EDGES[:, 0].copy(), BOX_EDGES[:, 1].copy()
             self._palm_edge_points = np.concatenate([(1 - f) * box[BOX_EDGES[:, 0]] + f * box[BOX_EDGES[:, 1]]
                                                      for f in fractions], axis=1).reshape(-1, 3)
             self._point_chain = np.concatenate([self._point_chain, np.zeros(len(self._palm_edge_points), int)])
@@ -589,7 +599,8 @@ class Tracker:
             q = self.q.copy()  # nothing seen: keep the estimate rather than extrapolate it
         # The residual after the last step, linearised (R - J step): the fit's quality
         # without another evaluation of the residuals.
-        rms = float(np.sqrt(np.mean(residual_after**2))) if found and steps else 0.0
+        # (The mean as np.mean takes it, the sum divided by the count, without its overhead.)
+        rms = float(np.sqrt(np.add.reduce(residual_after**2) / len(residual_after))) if found and steps else 0.0
         self.q = q
         self.frame += 1
         self.report = FrameReport(residual_rms=rms, links_found=links_found, tips_found=tips_found,
@@ -610,12 +621,12 @@ class Tracker:
             uv = in_cam[:, :2] * scale[:, None]
         else:
             scale = np.ones(len(points))
-            uv = in_cam[:, :2].copy()
-        uv[:, 0] = uv[:, 0] * cam.alpha_u + cam.u0
-        uv[:, 1] = uv[:, 1] * cam.alpha_v + cam.v0
+            uv = in_cam[:, :2]
+        # Both columns at once (one product, one sum; one test of each bound).
+        uv = uv * (cam.alpha_u, cam.alpha_v) + (cam.u0, cam.v0)
         margin = 2.0
-        inside = in_front & (uv[:, 0] >= margin) & (uv[:, 0] <= cam.width - 1 - margin) & (
-            uv[:, 1] >= margin) & (uv[:, 1] <= cam.height - 1 - margin)
+        inside = in_front & np.logical_and.reduce(
+            (uv >= margin) & (uv <= (cam.width - 1 - margin, cam.height - 1 - margin)), axis=1)
         n2 = 2 * model.n_links
         start, end = uv[0:n2:2], uv[1:n2:2]
         link_hw = model.link_radius * cam.alpha_u * 0.5 * (scale[0:n2:2] + scale[1:n2:2])
@@ -714,24 +725,30 @@ class Tracker:
         (edges, normals, offsets). The cameras are measured together, in one set of array
         operations (a frame's few hundred samples cost numpy calls, not arithmetic)."""
         assert self._palm_outline is not None
-        k, n_edges, reach = self.config.palm_edge_samples, len(BOX_EDGES), self._palm_outline_reach
+        k, n_edges = self.config.palm_edge_samples, len(BOX_EDGES)
         n_cams, n_links = len(frames), self.model.n_links
-        on_edge = np.empty((n_cams, k * n_edges, 2))
-        outwards = np.empty((n_cams, k * n_edges, 2))
-        shown = np.empty((n_cams, k * n_edges), bool)
+        on_edge = np.empty((n_cams, n_edges * k, 2))
+        outwards = np.empty((n_cams, n_edges * k, 2))
+        shown = np.empty((n_cams, n_edges * k), bool)
         starts = np.empty((n_cams, n_links + n_edges, 2))
         ends = np.empty((n_cams, n_links + n_edges, 2))
-        half_width = np.empty((n_cams, n_links))
-        for camera, (start, end, link_hw) in enumerate(link_images):
-            coords, seen = self._palm_outline.outline(pose, camera)
-            # The outline's last samples are the palm's, k per box edge in `BOX_EDGES` order, its
-            # row `reach` the outline point, the next one a pixel outwards.
-            on_edge[camera], outwards[camera] = coords[reach, -k * n_edges:], coords[reach + 1, -k * n_edges:]
-            shown[camera] = seen[-k * n_edges:]
+        # Per camera, how far from each segment (the links, then the box edges) a palm sample
+        # must lie: a link's half width plus the profile's reach; `PALM_CREASE_GAP` from the box
+        # edges sharing no corner with its own (kept: only the links' part changes).
+        limit = self._palm_limit[:n_cams]
+        outlines = self._palm_outline.palm_outlines(pose)
+        for camera, ((start, end, link_hw), palm) in enumerate(zip(link_images, outlines, strict=True)):
+            # The outline's palm samples, k per box edge in `BOX_EDGES` order: the outline point,
+            # the point a pixel outwards, which the image can show (none: part of the hand
+            # behind the camera).
+            if palm is None:
+                shown[camera] = False
+            else:
+                on_edge[camera], outwards[camera], shown[camera] = palm
             corners = _project(self.cameras[camera], palm_corners, None)[0]
-            starts[camera, :n_links], starts[camera, n_links:] = start, corners[BOX_EDGES[:, 0]]
-            ends[camera, :n_links], ends[camera, n_links:] = end, corners[BOX_EDGES[:, 1]]
-            half_width[camera] = link_hw
+            starts[camera, :n_links], starts[camera, n_links:] = start, corners[self._box_edge_start]
+            ends[camera, :n_links], ends[camera, n_links:] = end, corners[self._box_edge_end]
+            np.add(link_hw, self.config.palm_edge_reach, out=limit[camera, :, :n_links])
         # Not where a finger's predicted image comes within the profile's reach (the outline's
         # visibility, background just outside, is a coarse mask, and a finger beside, over or
         # behind the edge has edges of its own), nor where another edge of the box sharing no
@@ -739,21 +756,20 @@ class Tracker:
         # `PALM_CREASE_GAP`, where the two steps merge: one distance test for both.
         cam_of, sample_of = np.nonzero(shown)  # tested on the shown samples only
         distance = _segment_distance(on_edge[cam_of, sample_of], starts[cam_of], ends[cam_of])
-        clear = ((distance[:, :n_links] > half_width[cam_of] + self.config.palm_edge_reach).all(axis=1)
-                 & (distance[:, n_links:] > self._palm_clearance[sample_of]).all(axis=1))
-        shown[cam_of[~clear], sample_of[~clear]] = False
-        # Measured: the edges with at least `min_edge_pairs` samples left.
-        cams, candidates = np.nonzero(shown.reshape(n_cams, n_edges, k).sum(axis=2) >= fcfg.min_edge_pairs)
+        crowded = ~(distance > limit[cam_of, sample_of]).all(axis=1)
+        shown[cam_of[crowded], sample_of[crowded]] = False
+        # Measured: the edges with at least `min_edge_pairs` samples left (per camera and edge).
+        shown = shown.reshape(n_cams, n_edges, k)
+        cams, candidates = np.nonzero(shown.sum(axis=2) >= fcfg.min_edge_pairs)
         empty = (np.zeros(0, int), np.zeros((0, 2)), np.zeros(0))
         if not len(cams):
             return [empty] * n_cams
-        sel = (candidates[:, None] * k + np.arange(k)).ravel()
-        cam_of = np.repeat(cams, k)
         # Profiles `palm_edge_reach` each way, a pixel apart.
-        edge_at = on_edge[cam_of, sel]
-        at = edge_at[:, None, :] + self._palm_offsets * (outwards[cam_of, sel] - edge_at)[:, None, :]
-        edges = detect_palm_edges(frames, at.reshape(len(cams), k, -1, 2), shown[cam_of, sel].reshape(-1, k),
-                                  self.config.verify.polarity, fcfg, image_of_edge=cams)
+        edge_at = on_edge.reshape(n_cams, n_edges, k, 2)[cams, candidates]
+        outward_at = outwards.reshape(n_cams, n_edges, k, 2)[cams, candidates]
+        at = edge_at[:, :, None, :] + self._palm_offsets * (outward_at - edge_at)[:, :, None, :]
+        edges = detect_palm_edges(frames, at, shown[cams, candidates], self.config.verify.polarity, fcfg,
+                                  image_of_edge=cams)
         out = []
         for camera in range(n_cams):
             idx = np.flatnonzero(edges.found & (cams == camera))
@@ -783,10 +799,9 @@ class Tracker:
         for calibration; not with palm edges, whose box's shape Jacobian is not modelled)."""
         model = self.model
         pose = model.forward(q)
-        segments = model.link_segments(pose)
-        frac = self._link_fractions
-        link_points = (1 - frac)[:, None] * segments[self._link_of_point, 0] + frac[:, None] * segments[
-            self._link_of_point, 1]
+        origins = pose.origins
+        before, after = self._link_point_weights
+        link_points = before * origins[self._link_point_start] + after * origins[self._link_point_end]
         parts = [link_points, model.tips(pose)]
         if self._palm_outline is not None:
             if with_shape:
@@ -797,7 +812,7 @@ class Tracker:
         points = np.concatenate(parts)
         dp = model.point_jacobian(q, pose, self._point_chain, self._point_frame, points) if with_jacobian else None
         if dp is not None and with_shape:
-            fractions = np.concatenate([frac, np.ones(len(model.chains))])
+            fractions = np.concatenate([self._link_fractions, np.ones(len(model.chains))])
             shape_dp = model.shape_jacobian(pose, self._point_chain, self._point_frame, fractions)
             dp = np.concatenate([dp, shape_dp], axis=2)
         n_per_link = len(self.config.link_points)
@@ -805,26 +820,33 @@ class Tracker:
         first_palm = n_link_pts + len(model.chains)
         res_parts, jac_parts = [], []
         for cam, m in zip(self.cameras, measured, strict=True):
-            rows = (m.link_index[:, None] * n_per_link + np.arange(n_per_link)[None, :]).ravel()
+            rows = (m.link_index[:, None] * n_per_link + self._point_of_link).ravel()
             picked = [rows, n_link_pts + m.tip_chain]
             n_palm = 0 if m.palm_edge is None else len(m.palm_edge) * n_per_link
             if n_palm:  # the palm edges' points (eq. 3 below), projected with the rest
-                picked.append(first_palm + (m.palm_edge[:, None] * n_per_link + np.arange(n_per_link)[None, :]).ravel())
+                picked.append(first_palm + (m.palm_edge[:, None] * n_per_link + self._point_of_link).ravel())
             sel = np.concatenate(picked)
             uv, duv = _project(cam, points[sel], None if dp is None else dp[sel])
             n_feature = len(sel) - n_palm
             normal = np.repeat(m.normal, n_per_link, axis=0)
             n_rows = len(rows)
-            link_res = (normal * uv[:n_rows]).sum(axis=1) - np.repeat(m.rho, n_per_link)
-            tip_res = (uv[n_rows:n_feature] - m.tip_point) * self.config.tip_weight
+            # (Row sums by np.add.reduce, as ndarray.sum takes them, without its wrapper.)
+            link_res = np.add.reduce(normal * uv[:n_rows], axis=1) - np.repeat(m.rho, n_per_link)
+            # A weight of 1 and identity projections (every tip on its last link's line, the usual
+            # frame) leave the tips' rows as they are: not multiplied.
+            tip_weight = self.config.tip_weight
+            tip_res = uv[n_rows:n_feature] - m.tip_point
+            if tip_weight != 1.0:
+                tip_res = tip_res * tip_weight
             tip_duv = None if duv is None else duv[n_rows:n_feature]
-            if m.tip_projection is not None:
+            if m.tip_projection is not None and (m.tip_projection != _IDENTITY2).any():
                 tip_res = np.einsum("nab,nb->na", m.tip_projection, tip_res)
                 tip_duv = None if tip_duv is None else np.einsum("nab,nbs->nas", m.tip_projection, tip_duv)
             res_parts += [link_res, tip_res.ravel()]
             if tip_duv is not None:  # eq. 8 for the links (normal · duv), eq. 7 for the tips
+                tip_jac = tip_duv.reshape(-1, duv.shape[2])
                 jac_parts += [np.einsum("na,nas->ns", normal, duv[:n_rows]),
-                              tip_duv.reshape(-1, duv.shape[2]) * self.config.tip_weight]
+                              tip_jac * tip_weight if tip_weight != 1.0 else tip_jac]
             if m.width_change is not None:
                 width_res, width_jac = self._width_residuals(cam, m, points, dp)
                 res_parts.append(width_res)
@@ -833,7 +855,7 @@ class Tracker:
             if n_palm:
                 # Eq. 3 for the palm's silhouette edges: measured line against points on the box edge.
                 palm_normal = np.repeat(m.palm_normal, n_per_link, axis=0) * self.config.palm_edge_weight
-                res_parts.append((palm_normal * uv[n_feature:]).sum(axis=1)
+                res_parts.append(np.add.reduce(palm_normal * uv[n_feature:], axis=1)
                                  - np.repeat(m.palm_rho, n_per_link) * self.config.palm_edge_weight)
                 if duv is not None:
                     jac_parts.append(np.einsum("na,nas->ns", palm_normal, duv[n_feature:]))
@@ -909,9 +931,12 @@ class Tracker:
             return None
         # Posterior variance against the stabiliser's alone: near 1, the features said
         # (almost) nothing about that state.
-        observed = np.diag(covariance) * np.diag(self._stabiliser) < self.config.observed_variance
+        observed = covariance.diagonal() * self._stabiliser_diagonal < self.config.observed_variance
         change = jacobian @ step
         return step, residual - change, observed, float(np.abs(change).max())
+
+
+_IDENTITY2 = np.eye(2)
 
 
 def _project(cam: Camera, points: np.ndarray, dp_world: np.ndarray | None
@@ -953,4 +978,5 @@ def _distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
-    return vectors / np.maximum(np.linalg.norm(vectors, axis=1, keepdims=True), 1e-9)
+    # The row norms as np.linalg.norm computes them (the root of the summed squares), without its overhead.
+    return vectors / np.maximum(np.sqrt(np.add.reduce(vectors * vectors, axis=1, keepdims=True)), 1e-9)
