@@ -79,13 +79,14 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 # Its palm lies on the table and the camera looks at it from the fingers' side, so the palm
 # hides no finger (none but the proximal links in 3,000 random mouse states): the full hand's
 # test for links behind the palm (`OcclusionConfig.behind_palm`) is off, it cost 5% of a frame.
-# The masks of bent and interpenetrating fingers (`OcclusionConfig.neighbours`, `interpenetrating`) changed none of
-# six smooth motions' errors by more than 0.01 mm or 0.04 deg and cost 9-12% of its fit: off
-# (its real-time loop misses its frame rate target already).
+# The mask of interpenetrating fingers (`OcclusionConfig.interpenetrating`), with that of bent
+# fingers (`neighbours`, off on every rig) changed none of six smooth motions' errors by more
+# than 0.01 mm or 0.04 deg and cost 9-12% of its fit: off (its real-time loop misses its frame
+# rate target already).
 MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31, motion_margin=2.5,
                                                      pairs_where_overlapping=True),
                               verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7), polish_below=0.95,
-                              occlusion=OcclusionConfig(behind_palm=False, neighbours=False, interpenetrating=False))
+                              occlusion=OcclusionConfig(behind_palm=False, interpenetrating=False))
 
 # The full hand's free palm may be turned any way: its search tries orientations over all 3-D
 # rotations, the fingers' curls on a grid, fits the predicted contour to the blob's outline and
@@ -124,16 +125,16 @@ STEREO_TRACKER = TrackerConfig(acquire=FULL_ACQUIRE, verify=VerifyConfig(covered
 # 0, at 15x (40x) the CPU of a searched frame. Its one silhouette of a hand with flat fingers
 # does not tell the palm's rotation (the true one ranks 4th-84th of 301 orientations by overlap,
 # README), so it keeps the original search.
-# The masks of bent and interpenetrating fingers (`OcclusionConfig.neighbours`,
-# `interpenetrating`) are off in the one view: its fit is limited by what one view cannot see
-# (depth, flexion as foreshortening), not by those lines. Measured on: 62 rather than 59 of
+# The mask of interpenetrating fingers (`OcclusionConfig.interpenetrating`) is off in the one
+# view: its fit is limited by what one view cannot see (depth, flexion as foreshortening), not
+# by those lines. Measured with it and the mask of bent fingers (`neighbours`): 62 rather than 59 of
 # 100 random static poses held from the truth (pose seeds 2024, 7, 101, 202, 303), within the
 # noise of the draws; smooth and wider motions unchanged (joints within 0.01 deg); 4% more
 # CPU per fit; and after 20 blank frames (bad-frame seed 0) the search took 9 frames rather
 # than 6 to find the hand.
 MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=AcquireConfig(keep_verified_start=True),
                              palm_edge_weight=MONO_PALM_EDGES,
-                             occlusion=OcclusionConfig(neighbours=False, interpenetrating=False))
+                             occlusion=OcclusionConfig(interpenetrating=False))
 
 # Native image sizes: the mouse rig's real-time loop renders 320x240; the full hand's
 # fingers are only ~12 px wide there, and at 640x480 both full-hand rigs track more

@@ -71,20 +71,17 @@ def test_wider_motion_with_overlapping_fingers(rig_name: str) -> None:
         assert np.isfinite(row[metric]) and row[metric] <= bar, (metric, row)
 
 
-STATIC_HELD_FROM_TRUTH = {"full-stereo": 36, "full-mono": 23}
+STATIC_HELD_FROM_TRUTH = {"full-stereo": 34, "full-mono": 23}
 """Of the 40 random static full-hand poses below, how many the per-frame fit started at the
-truth must hold within `hard_cases.GOOD_MM` after five frames of the same image (σ = 2): 38
-and 25 measured (20 + 18 and 14 + 11 of the two pose seeds), full-stereo with the masks of
-bent and interpenetrating fingers (`OcclusionConfig.neighbours`, `interpenetrating`; 36
-without them, full-mono 25 with them too: `rigs.MONO_TRACKER` leaves them off), and the palm
-box's silhouette edges in the fit (23 and 5 without those,
-`palm_edge_weight` 0; README, "The palm's outline in the fit"). The fit alone
-(`Tracker.fit`): what the per-frame path holds, without the verification and the search
-that `update` adds. Full-stereo's misses are fingers with few features (on pose seed 7's
-pose 16 no camera but one measures the index, whose flexion then lies along that camera's
-rays); full-mono's are the palm's depth along the camera's rays, which one view pins to
-1-2 mm at best on many poses (its Cramér-Rao bound, README), and the same for the fingers'
-flexion."""
+truth must hold within `hard_cases.GOOD_MM` after five frames of the same image (σ = 2): 36
+and 25 measured (19 + 17 and 14 + 11 of the two pose seeds) with the palm box's silhouette
+edges in the fit, 23 and 5 without them (`palm_edge_weight` 0; README, "The palm's outline in
+the fit"); full-stereo with the mask of interpenetrating fingers too
+(`OcclusionConfig.interpenetrating`: the same 36; with the mask of bent fingers,
+`neighbours`, off on every rig, 38). The fit alone (`Tracker.fit`): what the per-frame path
+holds, without the verification and the search that `update` adds. Full-mono's misses are the
+palm's depth along the camera's rays, which one view pins to 1-2 mm at best on many poses (its
+Cramér-Rao bound, README), and fingers whose overlapping links bias their lines."""
 
 
 @pytest.mark.slow

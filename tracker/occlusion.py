@@ -29,9 +29,10 @@ always overlap at the joint). The link detector's profiles stay clear of a strai
 finger's joints, but not of a bent one's: on the inner side of the bend the next link's
 image covers the ends of this link's profiles, or runs a pixel beside them (measured: a
 finger's middle link tilted 2-4 px at its end where its distal link bends towards the
-camera). So (`OcclusionConfig.neighbours`) the samples within `edge_band` of a neighbour's
-image beyond the shared joint are masked (before the joint lies the joint's disc, which
-both links' images share: a straight finger masks nothing).
+camera). `OcclusionConfig.neighbours` masks the samples within `edge_band` of a neighbour's
+image beyond the shared joint (before the joint lies the joint's disc, which both links'
+images share: a straight finger masks nothing); it is off on every rig (its docstring says
+why).
 
 The palm joins each finger at its proximal link's base, as neighbouring links join at a
 joint, but there the link detector's profiles do not stay clear of it: the first normals
@@ -83,13 +84,16 @@ class OcclusionConfig:
     """The palm's mask covers, besides each finger's proximal link, every link the palm
     hides from the camera in part (`_links_behind_palm`): a finger curled under the palm or
     behind it. Random 3-D palm rotations put fingers behind the palm in most views."""
-    neighbours: bool = True
+    neighbours: bool = False
     """Mask the samples of each link that lie within `edge_band` of a neighbouring link's
     image (same finger, sharing a joint) beyond their joint (`_beyond_joint`): where a
     finger bends, the next link's image covers or lies beside the ends of this link's
     profiles (on the inner side of the bend), whose edges there are the neighbour's, not this
     link's. Points before the joint are the shared joint's disc, which this link's own end
-    covers too, so a straight finger masks nothing."""
+    covers too, so a straight finger masks nothing. Off on every rig: on full-stereo it held
+    95 rather than 92 of 100 random static poses from the truth (pose seeds 2024, 7, 101, 202,
+    303) but flagged 5.5% of the confidence pool's good frames, over the 5% bar (4.8% off;
+    README, "Confidence and re-acquisition")."""
     interpenetrating: bool = True
     """Two links whose capsules pass through each other (their axes closer than the sum of
     their radii: the model's joint limits let neighbouring fingers cross, and the renderer
