@@ -11,14 +11,28 @@ analytically, without rendering:
 - order: two disjoint convex bodies are separated by a plane, and the one on the camera's
   side of it is in front wherever their images overlap. For two capsules the plane is
   perpendicular to the segment joining their axes' closest points, so one pair needs one
-  closest-point computation per frame, whatever the number of pixels.
+  closest-point computation per frame, whatever the number of pixels. The model's joint
+  limits let neighbouring fingers pass through each other: two such capsules are not
+  disjoint, either may be in front at a pixel, and each is taken as hidden by the other
+  (`OcclusionConfig.interpenetrating`; measured: a finger in front along most of another's
+  boundary but ordered behind it measured that link 4-8 px too narrow).
 
 The rule (`OcclusionConfig`): a profile sample of link i that lies inside the region of a
 nearer link j, dilated by `edge_band` pixels, is masked: no edge is searched for there, so
 the boundary of the nearer link, which is a strong edge right beside the hidden link's
-edges, is never taken for one of the hidden link's edges. Neighbouring links of one finger
-share their joint and are never ordered (their regions always overlap at the joint, and
-the link detector's profiles stay clear of the joints).
+edges, is never taken for one of the hidden link's edges. Where a farther link's outline
+runs beside link i, outside i's region dilated by `edge_band`, the samples within
+`edge_band` of it are masked too (`OcclusionConfig.outline`).
+
+Neighbouring links of one finger share their joint and are never ordered (their regions
+always overlap at the joint). The link detector's profiles stay clear of a straight
+finger's joints, but not of a bent one's: on the inner side of the bend the next link's
+image covers the ends of this link's profiles, or runs a pixel beside them (measured: a
+finger's middle link tilted 2-4 px at its end where its distal link bends towards the
+camera). `OcclusionConfig.neighbours` masks the samples within `edge_band` of a neighbour's
+image beyond the shared joint (before the joint lies the joint's disc, which both links'
+images share: a straight finger masks nothing); it is off on every rig (its docstring says
+why).
 
 The palm joins each finger at its proximal link's base, as neighbouring links join at a
 joint, but there the link detector's profiles do not stay clear of it: the first normals
@@ -61,6 +75,8 @@ class OcclusionConfig:
     boundary edge (blurred over ~1 px by rendering or optics) plus the prediction's error
     at a normal frame-to-frame motion."""
     outline: bool = True
+    """Mask the samples of a link, outside its own region dilated by `edge_band`, within
+    `edge_band` of a farther link's outline (the farther link's boundary, seen beside this one)."""
     palm: bool = True
     """Mask the samples of each finger's proximal link within `edge_band` of the palm's
     image (module docstring)."""
@@ -68,6 +84,22 @@ class OcclusionConfig:
     """The palm's mask covers, besides each finger's proximal link, every link the palm
     hides from the camera in part (`_links_behind_palm`): a finger curled under the palm or
     behind it. Random 3-D palm rotations put fingers behind the palm in most views."""
+    neighbours: bool = False
+    """Mask the samples of each link that lie within `edge_band` of a neighbouring link's
+    image (same finger, sharing a joint) beyond their joint (`_beyond_joint`): where a
+    finger bends, the next link's image covers or lies beside the ends of this link's
+    profiles (on the inner side of the bend), whose edges there are the neighbour's, not this
+    link's. Points before the joint are the shared joint's disc, which this link's own end
+    covers too, so a straight finger masks nothing. Off on every rig: on full-stereo it held
+    95 rather than 92 of 100 random static poses from the truth (pose seeds 2024, 7, 101, 202,
+    303) but flagged 5.5% of the confidence pool's good frames, over the 5% bar (4.8% off;
+    README, "Confidence and re-acquisition")."""
+    interpenetrating: bool = True
+    """Two links whose capsules pass through each other (their axes closer than the sum of
+    their radii: the model's joint limits let neighbouring fingers cross, and the renderer
+    draws whichever surface is nearer at each pixel) have no separating plane, and either
+    may be in front where their images overlap: each is taken as hidden by the other there.
+    False: they are ordered at their axes' closest points like disjoint links."""
     crowd_band: float = 2.0
     """Pixels by which other links' regions are dilated when a tip search line is tested
     for crowding (`OcclusionMap.crowded`)."""
@@ -105,6 +137,10 @@ class OcclusionMap:
     """(c, 2) the palm box's image, a convex polygon (pixels, in order); None: not masked."""
     palm_links: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     """Links whose samples near the palm's image are masked (each finger's proximal link)."""
+    joined: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=int))
+    """(p, 2) neighbouring links of one finger, the first's end joined to the second's start,
+    whose samples beyond the joint in each other's image are masked (`OcclusionConfig.neighbours`;
+    none: not masked)."""
 
     @cached_property
     def _palm_edges(self) -> tuple[np.ndarray, np.ndarray]:
@@ -122,15 +158,16 @@ class OcclusionMap:
     @property
     def masks(self) -> bool:
         """Some samples may be masked: links overlap, or the palm masks the proximal links."""
-        return len(self.hidden) > 0 or (self.palm is not None and len(self.palm_links) > 0)
+        return len(self.hidden) > 0 or len(self.joined) > 0 or (self.palm is not None and len(self.palm_links) > 0)
 
     def masked(self, points: np.ndarray, owner: np.ndarray) -> np.ndarray:
         """Bool (r, q): which sample points (r, q, 2) of the rows of links `owner` (r,) hold
         no edge of their own link: those inside a nearer link's region dilated by
         `edge_band` (hidden, or on the nearer link's boundary), those outside the own
         link's dilated region within `edge_band` of a farther link's outline (the farther
-        link's boundary, seen beside this one), and those of proximal links within
-        `edge_band` of the palm's image."""
+        link's boundary, seen beside this one), those within `edge_band` of a neighbouring
+        link's image beyond their shared joint (`OcclusionConfig.neighbours`), and those of
+        proximal links within `edge_band` of the palm's image."""
         return self.row_masks(points, owner, crowding=False)[0]
 
     def crowded(self, points: np.ndarray, owner: np.ndarray) -> np.ndarray:
@@ -161,6 +198,8 @@ class OcclusionMap:
             if len(near_palm):
                 out[near_palm] = _line_within(points[near_palm, 0], points[near_palm, -1], points.shape[1],
                                               self._palm_edges, band)
+        if len(self.joined):
+            self._beyond_joint(points, owner, band, out)
         n_pairs = len(self.hidden)
         if n_pairs == 0:  # the usual frame: no link overlaps another
             return out, crowded
@@ -208,6 +247,52 @@ class OcclusionMap:
         hit_pair, column = np.nonzero(hit)
         out[rows[hit_pair], column] = True
         return out, crowded
+
+
+    def _beyond_joint(self, points: np.ndarray, owner: np.ndarray, band: float, out: np.ndarray) -> None:
+        """Set in `out` (r, q) the samples of rows `points` (r, q, 2) of links `owner` (r,)
+        that lie within `band` of a neighbouring link's image beyond their shared joint J:
+        within the neighbour's radius plus `band` of its axis segment, on the far side of the
+        line through J perpendicular to that axis (the near side is the joint's disc, the
+        same for both links). A row is a straight line, so a row whose two ends lie on the
+        near side has every sample there and is skipped before any distance."""
+        first, second = self.joined[:, 0], self.joined[:, 1]
+        own = np.concatenate([first, second])
+        other = np.concatenate([second, first])
+        # The joint and the neighbour's far end: the second's start and end, or the first's end and start.
+        joint = np.concatenate([self.start[second], self.end[first]])
+        far = np.concatenate([self.end[second], self.start[first]])
+        pair, rows = np.nonzero(own[:, None] == owner[None, :])
+        if len(rows) == 0:
+            return
+        axis = far[pair] - joint[pair]
+        length2 = np.maximum((axis**2).sum(axis=1), 1e-12)
+        ends = points[rows[:, None], [0, points.shape[1] - 1]]  # (r, 2, 2)
+        t_ends = ((ends - joint[pair][:, None]) * axis[:, None]).sum(axis=2)
+        beyond = (t_ends > 0).any(axis=1)  # NaN (behind the camera) compares False
+        if not beyond.any():
+            return
+        pair, rows, axis = pair[beyond], rows[beyond], axis[beyond]
+        pts = points[rows]
+        rel = pts - joint[pair][:, None]
+        t = (rel * axis[:, None]).sum(axis=2) / length2[beyond][:, None]
+        d = _point_segment_distance(pts, joint[pair][:, None], far[pair][:, None])
+        hit = (t > 0) & (d <= self.radius[other[pair]][:, None] + band)
+        hit_pair, column = np.nonzero(hit)
+        out[rows[hit_pair], column] = True
+
+
+@lru_cache(maxsize=8)
+def _joined(model: HandModel) -> np.ndarray:
+    """(p, 2) neighbouring links of one finger, the first's end joined to the second's start
+    (consecutive in their chain's links: the thumb's metacarpal and proximal links are two
+    DH frames apart)."""
+    chain = model.link_chain
+    order = np.lexsort((model.link_frame, chain))  # links by chain, then along the chain
+    same = chain[order[:-1]] == chain[order[1:]]
+    joined = np.column_stack([order[:-1][same], order[1:][same]])
+    joined.flags.writeable = False  # cached: shared by every call
+    return joined
 
 
 @lru_cache(maxsize=8)
@@ -296,6 +381,7 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     reach = radius + 0.5 * config.edge_band
     lo, hi = np.minimum(start, end) - reach[:, None], np.maximum(start, end) + reach[:, None]
     palm, palm_links = None, _proximal_links(model)
+    joined = _joined(model) if config.neighbours else np.zeros((0, 2), dtype=int)
     if config.palm and palm_corners is not None:
         in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
         if not cam.is_perspective or in_cam[:, 2].min() > 1e-3:
@@ -319,13 +405,13 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     i, j = np.nonzero(_pairs(model) & below & below.T)  # NaN (behind the camera) compares False
     if len(i) == 0:
         empty = np.zeros(0, dtype=int)
-        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config, palm, palm_links)
+        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config, palm, palm_links, joined)
     gap = _segment_distance_2d(start[i], end[i], start[j], end[j]) - radius[i] - radius[j] - config.edge_band
     overlap = gap < 0  # NaN (a point behind the camera) compares False
     i, j = i[overlap], j[overlap]
     if len(i) == 0:
         empty = np.zeros(0, dtype=int)
-        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config, palm, palm_links)
+        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config, palm, palm_links, joined)
     ci, cj = _closest_points_3d(segments[i, 0], segments[i, 1], segments[j, 0], segments[j, 1])
     link_radius = model.link_radius
     between = cj - ci
@@ -349,7 +435,12 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
         j_nearer[meet] = depth_j < depth_i
     hidden = np.where(j_nearer, i, j)
     occluder = np.where(j_nearer, j, i)
-    return OcclusionMap(start, end, radius, hidden, occluder, model.tip_link, config, palm, palm_links)
+    if config.interpenetrating:
+        # Capsules that pass through each other have no separating plane, and either may be in
+        # front where their images overlap: each is hidden by the other there (the pair twice).
+        both = dist < link_radius[i] + link_radius[j]
+        hidden, occluder = np.concatenate([hidden, occluder[both]]), np.concatenate([occluder, hidden[both]])
+    return OcclusionMap(start, end, radius, hidden, occluder, model.tip_link, config, palm, palm_links, joined)
 
 
 def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
