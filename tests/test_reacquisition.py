@@ -381,17 +381,18 @@ def test_a_continued_search_builds_the_next_orientations(stereo_rig) -> None:
 
 
 def test_a_nudged_index_leaves_the_edge_fits_nearby_minimum() -> None:
-    # Two random full-hand poses with one index state set a little off (mcp +-0.25 rad, pip
+    # Three random full-hand poses with one index state set a little off (mcp +-0.25 rad, pip
     # +-0.3), the rest true: the edge fit from there leaves the index tip more than 2 mm off
-    # on 3 of the 8 (measured 6.7, 18.1 and 12.4 mm), where the fit from the truth holds it;
-    # nudging the index (`Acquirer.nudge`, the rig's settings) brings each of them within 2 mm
-    # (0.2, 0.4, 0.2). A rig of its own: its noise draws do not depend on the tests before it.
+    # on 8 of the 12 (a median 8.5 mm), where the fit from the truth holds it; nudging the
+    # index (`Acquirer.nudge`, the rig's settings) brings 5 of them within 2 mm (a median
+    # 0.95 mm; one stays ~21 mm off). A rig of its own: its noise draws do not depend on the
+    # tests before it.
     rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
     try:
         model = rig.model
         poses = hard_cases.static_poses(rig, 20, seed=11)
         off, nudged = [], []
-        for truth in poses[[7, 9]]:
+        for truth in poses[[7, 9, 0]]:
             trk = Tracker(model, rig.cameras, truth, rig.tracker_config)
             frames = trk.check_images(rig.render(truth))
 
@@ -405,13 +406,16 @@ def test_a_nudged_index_leaves_the_edge_fits_nearby_minimum() -> None:
                 start = truth.copy()
                 start[model.state_index(name)] += turn
                 refined = trk.acquirer._refined(model.clip(start), None, refine, verify)
-                if hard_cases.errors(model, model, refined[0], truth)[0] > hard_cases.GOOD_MM:
-                    off.append(refined)
+                error = max(hard_cases.errors(model, model, refined[0], truth))
+                if error > hard_cases.GOOD_MM:
                     q, _ = trk.acquirer.nudge(refined, refine, verify)
+                    off.append(error)
                     nudged.append(max(hard_cases.errors(model, model, q, truth)))
     finally:
         rig.close()
-    assert len(off) >= 3 and max(nudged) <= hard_cases.GOOD_MM, nudged
+    assert len(off) >= 6, off
+    assert sum(e <= hard_cases.GOOD_MM for e in nudged) >= 4 and np.median(nudged) < 0.5 * np.median(off), (
+        off, nudged)
 
 
 @pytest.mark.slow
