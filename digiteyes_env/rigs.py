@@ -31,7 +31,7 @@ def _mouse_cameras(width: int, height: int) -> list[Camera]:
     # side. From there a lifted index finger turns across the view, the palm hides no finger
     # base, and thumb, index and little finger stay apart. The camera is framed on the
     # whole workspace: every state within the limits stays in view. Chosen by tracking
-    # accuracy over several motions (README, "Choosing the mouse camera").
+    # accuracy over several motions (RESULTS.md, "Choosing the mouse camera").
     target = np.array([0.05, 0.02, -0.05])
     eye = orbit_eye(target, 0.33, np.radians(60), np.radians(70))
     return [Camera.look_at("mouse_cam", eye, target, width=width, height=height, fovy=np.radians(42))]
@@ -43,7 +43,7 @@ def _full_mono_cameras(width: int, height: int) -> list[Camera]:
     # fingers overlap, so flexion shows here as foreshortening and depth; from above the
     # fingers stay apart, the palm hides no finger base and the perspective is strong. The
     # target and distance frame the hand over its test motions with a 30 px border at
-    # 640x480. Chosen from 60+ poses, tracking up to 24 motions from each (README,
+    # 640x480. Chosen from 60+ poses, tracking up to 24 motions from each (RESULTS.md,
     # "Choosing the full-hand cameras").
     target = np.array([0.055, 0.10, -0.035])
     eye = orbit_eye(target, 0.375, np.radians(80), np.radians(10))
@@ -71,9 +71,9 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 # need the finer defaults (README, "Tracker settings per rig"). The 3D mouse reads its cursor
 # from the palm and the index finger: those decide `lost` (below confidence 0.7); the thumb's and little finger's
 # confidence is reported per finger (the buttons read it). A frame whose index verifies below 0.95 is polished by
-# more passes (random actions at 30 Hz: 83% -> 87% of steps within 2 mm, README). Its users move fast (people's
+# more passes (random actions at 30 Hz: 82.4% -> 87.0% of steps within 2 mm, RESULTS.md). Its users move fast (people's
 # pointing peaks at 0.5-1.5 m/s), so its search widens with the predicted image motion and
-# takes the edge-pair test there and where links overlap (README, "Fast motion"); the full
+# takes the edge-pair test there and where links overlap (RESULTS.md, "Fast motion"); the full
 # hand's fingers lie side by side about a finger's width apart, where a widened search takes
 # the neighbour's edges, so the full-hand rigs keep the default fixed search.
 # Its palm lies on the table and the camera looks at it from the fingers' side, so the palm
@@ -95,7 +95,7 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
 # each finger grafted from the verified state of its palm that supports it best, then its
 # index (the finger the interface reads) nudged by 0.2 rad in each state; and the next
 # two searches of a run that never found the hand build the next 4 orientations each, ranked
-# with the fingers curled to 0.4 and then 0.8 of their range (`tracker.acquire`; README,
+# with the fingers curled to 0.4 and then 0.8 of their range (`tracker.acquire`; RESULTS.md,
 # "Confidence and re-acquisition").
 FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation_candidates=4, hypotheses=2,
                              curl_grid=4, fine_grid=5, contour_steps=30, rank_by_overlap=True, finger_choices=3,
@@ -106,7 +106,7 @@ FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation
 # occluding edges, fitted as line features beside the links' (`TrackerConfig.palm_edge_weight`;
 # the fingers' bases alone left a pixel of feature error moving the palm 0.5-3.7 mm). The weights
 # (1 for the two views, 2 for the one) held the most random static poses from the truth and
-# tracked the smooth motions best (README, "The palm's outline in the fit"). The mouse's palm
+# tracked the smooth motions best (RESULTS.md, "The palm's outline in the fit"). The mouse's palm
 # lies on the table under its fingers, which pin it already (palm RMS <= 0.56 mm): it keeps the
 # paper's features.
 STEREO_PALM_EDGES = 1.0
@@ -121,7 +121,7 @@ STEREO_TRACKER = TrackerConfig(acquire=FULL_ACQUIRE, verify=VerifyConfig(covered
 
 # The one full-hand view sees flexion mostly as foreshortening and depth: the change of each
 # link's image width along it (its slope in depth, under perspective) is measured too
-# (`TrackerConfig.width_weight`; README, "Tracker accuracy"). Its fit falls under the lost
+# (`TrackerConfig.width_weight`; RESULTS.md, "Tracker accuracy"). Its fit falls under the lost
 # threshold on some clean frames by a pixel or two, which more passes of the same fit mend:
 # the search keeps the continued fit once it verifies (`AcquireConfig.keep_verified_start`).
 # The whole-rotation search does not help the one view: with the palm's outline in the fit,
@@ -129,7 +129,7 @@ STEREO_TRACKER = TrackerConfig(acquire=FULL_ACQUIRE, verify=VerifyConfig(covered
 # and 1 of them from no start state (30 orientations' fingers searched: 1 and 2), against 0 and
 # 0, at 15x (40x) the CPU of a searched frame. Its one silhouette of a hand with flat fingers
 # does not tell the palm's rotation (the true one ranks 4th-84th of 301 orientations by overlap,
-# README), so it keeps the original search.
+# RESULTS.md), so it keeps the original search.
 # The mask of interpenetrating fingers (`OcclusionConfig.interpenetrating`) is off in the one
 # view: its fit is limited by what one view cannot see (depth, flexion as foreshortening), not
 # by those lines. Measured with it and the mask of bent fingers (`neighbours`): 62 rather than 59 of
@@ -143,12 +143,12 @@ MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=AcquireConfig(keep_verifi
 
 # Native image sizes: the mouse rig's real-time loop renders 320x240; the full hand's
 # fingers are only ~12 px wide there, and at 640x480 both full-hand rigs track more
-# accurately (stereo 1.5x; README, "Choosing the full-hand cameras").
+# accurately (stereo 1.5x; RESULTS.md, "Choosing the full-hand cameras").
 RigSpec = tuple[Callable[[], HandModel], Callable[[int, int], list[Camera]], TrackerConfig, tuple[int, int],
                 CalibrationConfig]
 # Calibration per rig: the mouse camera sees the index finger's bends, so each of its links
 # is fitted (the little finger and thumb never bend: each is one rigid group). The full-hand
-# cameras see the fingers' flexion planes nearly edge-on (README, "Choosing the full-hand
+# cameras see the fingers' flexion planes nearly edge-on (RESULTS.md, "Choosing the full-hand
 # cameras"): a finger's links look collinear, where one ends and the next begins is hardly
 # measured and the sub-pixel biases of the features decide it (per-link fits of the nominal
 # hand came out 2-8% RMS off), so each finger's length is fitted as one, split in the

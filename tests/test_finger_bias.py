@@ -1,7 +1,7 @@
 """The full hand's finger lines measured at the truth on noise-free images: where a bent
 finger's next link lies beside a link's boundary, or two fingers pass through each other,
 the occlusion masks (`OcclusionConfig.neighbours`, `interpenetrating`) leave that link's
-line unbiased or unmeasured, never tilted (the fit's own bias from the truth; README,
+line unbiased or unmeasured, never tilted (the fit's own bias from the truth; RESULTS.md,
 "Self-occlusion predicted by the model")."""
 
 from __future__ import annotations

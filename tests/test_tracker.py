@@ -404,7 +404,7 @@ def test_palm_edges_pin_the_full_stereo_palm(rigs) -> None:
     bases alone, with the fingers' features masked as before the masks of bent and
     interpenetrating fingers (`OcclusionConfig.neighbours`, `interpenetrating`, which mend
     some of the bases' bias), it lies
-    2.8-6.2 mm off on 4 of them (README, "The palm's outline in the fit")."""
+    2.8-6.2 mm off on 4 of them (RESULTS.md, "The palm's outline in the fit")."""
     from digiteyes_env import hard_cases
 
     rig = rigs["full-stereo"]

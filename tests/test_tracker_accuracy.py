@@ -114,7 +114,7 @@ def test_full_mono_recovers_from_bad_frames_as_soon_as_undisturbed_tracking_is_g
     hand throughout (the same motion, every frame rendered) does from the same frame: the
     bad frames cost no frames of their own. Seed 0 misses the recovery's 5-frame bar (6
     frames) because the undisturbed fit is 2.8-4.8 mm off on that stretch of the motion too
-    (7 frames; README, "The palm's outline in the fit"). Seeds 0-3 measured: 6, 4, 3, 0 frames after the
+    (7 frames; RESULTS.md, "The palm's outline in the fit"). Seeds 0-3 measured: 6, 4, 3, 0 frames after the
     bad ones; 7, 4, 9, 0 undisturbed."""
     from digiteyes_env import hard_cases
     from digiteyes_env.accuracy import NOISE_SIGMA

@@ -136,7 +136,7 @@ class AcquireConfig:
     hypotheses are never built once it is no longer lost (`VerifyConfig.lost_below`); the
     global search runs only if it stays lost. On for the full-mono
     rig, where the blob's hypotheses (no finger grid on the full hand) rarely beat a fit
-    that overlaps the blob, and which mostly loses such frames by a pixel or two (README,
+    that overlaps the blob, and which mostly loses such frames by a pixel or two (RESULTS.md,
     "Confidence and re-acquisition"); off for the mouse, whose finger grid finds better
     states after fast motion (random actions at 30 Hz: 8 more frames > 5 mm off unflagged
     with it on)."""
@@ -646,7 +646,7 @@ class Acquirer:
         step; two cameras triangulate the blob) but where the image's border or the limits
         cut the silhouette, two steps under perspective. Two silhouettes a step, where
         `match_palm` measures a Jacobian. (Two steps in orthographic views too placed more
-        exactly but found fewer poses: 6 and 3 of 20 on the two pose seeds, README.)"""
+        exactly but found fewer poses: 6 and 3 of 20 on the two pose seeds, RESULTS.md.)"""
         perspective = any(cam.is_perspective for cam in self.cameras)
         for _ in range(2 if perspective else 1):
             rows, offsets = [], []
@@ -800,7 +800,7 @@ class Acquirer:
         """The blob outline's signed distance (half-resolution pixels, negative inside), its
         gradient along u and v, and its outline's points (`Blob.outline`), computed once per
         blob. (At full resolution, the image thresholded near the blob, it found fewer poses:
-        6 of 20 where this finds 9, README.)"""
+        6 of 20 where this finds 9, RESULTS.md.)"""
         if blob.distance is None:
             contours, _ = cv2.findContours(blob.mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
             blob.outline = np.concatenate([c.reshape(-1, 2) for c in contours])[::OUTLINE_STEP] * 2.0 + 0.5

@@ -57,7 +57,7 @@ class TrackerConfig:
     detection_passes: int = 1
     """Times features are measured per frame; each pass re-predicts them from the latest
     estimate and runs `iterations` steps. The paper measures once and takes one step per
-    frame; with `velocity_prediction` that is as accurate here as measuring twice (README)."""
+    frame; with `velocity_prediction` that is as accurate here as measuring twice (RESULTS.md)."""
     stabiliser_angle: float = 60.0
     """Diagonal of S for joint angles and palm rotation about y (pixels² per rad²)."""
     stabiliser_translation: float = 2000.0
@@ -99,7 +99,7 @@ class TrackerConfig:
     0.1-0.3 px inside the silhouette) that is nearly the same along one link and cancels.
     Off in the paper's tracker (`without_extensions`) and for orthographic cameras (whose
     widths do not change with depth); the full-mono rig uses 1, chosen by tracking accuracy
-    (README, "Tracker accuracy"; at 2 the steps overshoot)."""
+    (RESULTS.md, "Tracker accuracy"; at 2 the steps overshoot)."""
     width_gate: float = 2.0
     """Measured width changes farther than this (pixels; ~3 times their noise) from the
     prediction's are dropped: a width measured on a wrong edge."""
@@ -110,7 +110,7 @@ class TrackerConfig:
     edge predicted on the silhouette with background beside it (`Verifier.palm_outlines`, no
     finger over or behind it) is measured as a line (`features.detect_palm_edges`) and
     gives eq. 3's residual at `link_points` along the box edge. The full-hand rigs use it
-    (README, "The palm's outline in the fit")."""
+    (RESULTS.md, "The palm's outline in the fit")."""
     palm_edge_samples: int = 8
     """Profiles across each palm silhouette edge (at least `FeatureConfig.min_edge_pairs`: a
     line is fitted to the edges they find)."""
@@ -128,7 +128,7 @@ class TrackerConfig:
     motion catches up within the frame. The palm's support does not ask for it: the mouse's
     fit places the palm only through the fingers' bases, so a palm outline a pixel off with
     every finger in place is no lag, and more passes would find the same features. 0: never
-    (the full-hand rigs); the mouse rig polishes below 0.95 (README, "Confidence and
+    (the full-hand rigs); the mouse rig polishes below 0.95 (RESULTS.md, "Confidence and
     re-acquisition")."""
     polish_passes: int = 4
     """Detection passes (one Gauss-Newton step each) of that polish."""

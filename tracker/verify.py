@@ -7,7 +7,7 @@ state is checked against the image directly, in every camera: the model's predic
 occluding outline (both sides of every link capsule, its rounded fingertip, and the
 silhouette edges of the palm box, which the paper's fit does not use at all; the full-hand
 rigs' fit measures them as lines too, `TrackerConfig.palm_edge_weight`, so there the palm's
-support is partly the fit's own evidence: README, "The palm's outline in the fit", for the
+support is partly the fit's own evidence: RESULTS.md, "The palm's outline in the fit", for the
 confidence bars measured with it) is sampled every few pixels, and a sample is *supported*
 when the strongest edge across the outline there, within `VerifyConfig.reach` pixels, has
 the predicted polarity (the hand brighter than what lies behind it) and lies within
@@ -117,14 +117,14 @@ class VerifyConfig:
     cannot be told from the hand reaching further than the model there (a fingertip fitted
     short of the true one), so this is for rigs whose fit holds the tip under it: two views do
     (full-stereo), while one view's fit follows the cover's edge and would leave the tip off
-    unflagged (full-mono: 15 of its occluder case's 19 frames more than 5 mm off; README)."""
+    unflagged (full-mono: 15 of its occluder case's 19 frames more than 5 mm off; RESULTS.md)."""
     decisive_fingers: tuple[str, ...] | None = None
     """Fingers whose support enters the confidence (None: all). The 3D mouse reads its cursor
     from the palm and the index finger; its other fingers are reported per finger."""
     lost_below: float = 0.6
     """The frame is lost when the confidence is below this. The mouse rig uses 0.7, chosen on
     its pooled hard cases so that frames > 5 mm off are flagged and frames within 2 mm are
-    not (README); the full-hand rigs keep 0.6, which their accuracy motions pass unflagged."""
+    not (RESULTS.md); the full-hand rigs keep 0.6, which their accuracy motions pass unflagged."""
 
     def __post_init__(self) -> None:
         if self.side_samples < 1 or self.palm_edge_samples < 1:
