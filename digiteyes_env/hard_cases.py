@@ -107,11 +107,12 @@ def occluder(rig: Rig, n: int, seed: int, radius_px: float = 14.0, grey: int = 2
 
 
 def out_of_view(rig: Rig, n_away: int, n_back: int, seed: int, away: float = 0.3) -> Case:
-    """The hand slides `away` metres along a random direction parallel to the table (out of
-    view), in 5 frames, stays there for `n_away` frames, and reappears at a random state within
-    the limits for `n_back` frames (holding still). A table hand reappears anywhere on the
-    table; a free (full) hand at a random state with the hand in view (`static_poses`' rule),
-    its palm turned uniformly over all 3-D rotations."""
+    """The hand slides `away` metres along a random direction parallel to the table, out of
+    view (wholly, or in the full rigs' wider views mostly: part of it may stay in some
+    image), in 5 frames, stays there for `n_away` frames, and reappears at a random state
+    within the limits for `n_back` frames (holding still). A table hand reappears anywhere
+    on the table; a free (full) hand at a random state with the hand in view
+    (`static_poses`' rule), its palm turned uniformly over all 3-D rotations."""
     model = rig.model
     rng = np.random.default_rng(seed)
     start = model.start_state()

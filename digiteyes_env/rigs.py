@@ -114,7 +114,7 @@ MONO_PALM_EDGES = 2.0
 
 # Two views hold the fit's fingertip under an object of the hand's grey over it, so there the
 # fingertip's outline that the object covers is not asked for (`VerifyConfig.covered_distal_excused`;
-# README, "Confidence and re-acquisition"); one view's fit can follow the object's edge, and
+# RESULTS.md, "Confidence and re-acquisition"); one view's fit can follow the object's edge, and
 # the one-camera rigs keep asking for it.
 STEREO_TRACKER = TrackerConfig(acquire=FULL_ACQUIRE, verify=VerifyConfig(covered_distal_excused=True),
                                palm_edge_weight=STEREO_PALM_EDGES)

@@ -24,7 +24,7 @@ These are curves, not pass/fail thresholds. Results: OUT/degradation.csv (one ro
 and condition, written as each finishes), OUT/degradation.json, OUT/noise.png, OUT/motion.png.
 
 Then the recovery times (``--recovery N`` runs per kind and rig, 0 to skip): the hand leaves
-the view and comes back elsewhere (the mouse rig), or 20 blank, white or noise frames replace
+the view and comes back elsewhere (every rig), or 20 blank, white or noise frames replace
 it; the frames from its return until the estimate is within 2 mm (index tip height and palm)
 and stays so for 3 frames: OUT/recovery.csv, OUT/recovery.json (the distribution per kind),
 OUT/recovery.png.

@@ -151,7 +151,7 @@ def test_fit_alone_is_the_unverified_per_frame_path(mouse_rig) -> None:
 
 
 def test_a_full_hand_out_of_view_is_flagged_until_found_again() -> None:
-    """The free hand slides out of both views and comes back at a random pose: every frame
+    """The free hand slides (mostly) out of both views and comes back at a random pose: every frame
     whose estimate is more than 5 mm off is flagged lost, whether the hand is leaving, away,
     or back in view and not yet found (while it is still partly in view the fit may follow
     it, and that is not flagged)."""

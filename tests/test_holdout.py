@@ -110,24 +110,40 @@ def test_recovery_of_other_hand_sizes_within_5_frames(hand: str) -> None:
     assert not late, late
 
 
+POOL_SEEDS = (31, 32, 33)
+"""Seeds of the fresh confidence pools (`test_confidence` uses 11-13)."""
+
+
+def pooled_errors(rig, tracker_model, other_model=None) -> list[tuple[float, bool]]:
+    """(larger error mm, lost) per frame of the rig's confidence pools at `POOL_SEEDS`, tracked
+    with `tracker_model` (the rig's own, or a calibrated one)."""
+    rows = []
+    for seed in POOL_SEEDS:
+        for case in hard_cases.confidence_cases(rig, seed, other_model=other_model):
+            estimates, lost = track(rig, tracker_model, case)
+            rows += [(max(hard_cases.errors(tracker_model, case.truth_model, q, t)), flag)
+                     for q, t, flag in zip(estimates, case.truth, lost, strict=True)]
+    return rows
+
+
+def assert_confidence_bar(rows: list[tuple[float, bool]]) -> None:
+    """Enough bad and good frames, and the issue's flag rates on them."""
+    flagged_bad, n_bad, flagged_good, n_good = flag_rates(rows)
+    assert n_bad >= 200 and n_good >= 200, (n_bad, n_good)
+    assert flagged_bad >= FLAG_BAD_AT_LEAST and flagged_good <= FLAG_GOOD_AT_MOST, (flagged_bad, flagged_good)
+
+
 @pytest.mark.slow
 def test_confidence_on_fresh_pools() -> None:
     """The confidence bar on the pools at seeds 31-33 (hands 10% larger and smaller with the
     nominal model among them, as in `test_confidence`): measured 98.5% of 391 frames > 5 mm
     off flagged, 3.3% of 782 frames within 2 mm flagged."""
     rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=5)
-    rows = []
     try:
-        for seed in (31, 32, 33):
-            for case in hard_cases.confidence_cases(rig, seed, other_model=scaled_mouse):
-                estimates, lost = track(rig, rig.model, case)
-                rows += [(max(hard_cases.errors(rig.model, case.truth_model, q, t)), flag)
-                         for q, t, flag in zip(estimates, case.truth, lost, strict=True)]
+        rows = pooled_errors(rig, rig.model, other_model=scaled_mouse)
     finally:
         rig.close()
-    flagged_bad, n_bad, flagged_good, n_good = flag_rates(rows)
-    assert n_bad >= 200 and n_good >= 200, (n_bad, n_good)
-    assert flagged_bad >= FLAG_BAD_AT_LEAST and flagged_good <= FLAG_GOOD_AT_MOST, (flagged_bad, flagged_good)
+    assert_confidence_bar(rows)
 
 
 @pytest.mark.slow
@@ -140,17 +156,10 @@ def test_confidence_on_other_hand_sizes_with_their_calibrated_models() -> None:
     for shape in OTHER_HANDS.values():
         rig = user_rig(shape)
         try:
-            calibrated = hard_cases.calibrated_model(rig)
-            for seed in (31, 32, 33):
-                for case in hard_cases.confidence_cases(rig, seed):
-                    estimates, lost = track(rig, calibrated, case)
-                    rows += [(max(hard_cases.errors(calibrated, rig.model, q, t)), flag)
-                             for q, t, flag in zip(estimates, case.truth, lost, strict=True)]
+            rows += pooled_errors(rig, hard_cases.calibrated_model(rig))
         finally:
             rig.close()
-    flagged_bad, n_bad, flagged_good, n_good = flag_rates(rows)
-    assert n_bad >= 200 and n_good >= 200, (n_bad, n_good)
-    assert flagged_bad >= FLAG_BAD_AT_LEAST and flagged_good <= FLAG_GOOD_AT_MOST, (flagged_bad, flagged_good)
+    assert_confidence_bar(rows)
 
 
 @pytest.mark.slow

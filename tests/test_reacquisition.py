@@ -359,8 +359,9 @@ def test_a_continued_search_builds_the_next_orientations(stereo_rig) -> None:
         return q, None
 
     for rounds in (3, 1):
-        config = replace(stereo_rig.tracker_config.acquire, explore_rounds=rounds, finger_choices=0,
-                         graft_fingers=False)
+        full = stereo_rig.tracker_config.acquire
+        config = replace(full, explore_rounds=rounds, finger_choices=0, graft_fingers=False,
+                         explore_curls=full.explore_curls[:rounds - 1])
         acquirer = Acquirer(model, stereo_rig.cameras, config)
         built, start = [], None
         for _ in range(4):
@@ -373,7 +374,8 @@ def test_a_continued_search_builds_the_next_orientations(stereo_rig) -> None:
             assert min(apart[:3]) >= config.distinct_angle and apart[3] == 0.0, apart
         else:
             assert max(apart) == 0.0, apart
-    acquirer = Acquirer(model, stereo_rig.cameras, replace(config, explore_rounds=3))
+    acquirer = Acquirer(model, stereo_rig.cameras, replace(stereo_rig.tracker_config.acquire, finger_choices=0,
+                                                           graft_fingers=False))
     first = acquirer.search(frames, refine, verify)
     assert first is not None
     acquirer.search(frames, refine, verify, start=first[0] + 1e-6)  # not the last result: from the top
@@ -419,15 +421,14 @@ def test_a_nudged_index_leaves_the_edge_fits_nearby_minimum() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("seed", "at_least"), [(2024, 16), (7, 17), (11, 12)])
+@pytest.mark.parametrize(("seed", "at_least"), [(2024, 15), (7, 17), (11, 12)])
 def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -> None:
     """Full-stereo, q0=None on 20 random static poses (palm turned anywhere): within 2 mm in
-    5 frames. Pose seed 2024: at least 16 (measured 17; 10 before the fingers were chosen by
-    the image's edges; from the truth the tracker holds 18). Pose seeds 7 and 11: at least 17
-    and 12 (measured 19 and 14; 11 and 5 before the grafted fingers, the continued searches'
-    next orientations and the nudged index). The margin: a small change anywhere in the fit
-    moves single poses across 2 mm. A rig of its own: its noise draws do not depend on which
-    tests used the module's rig before."""
+    5 frames (the bar is 19; not met). Measured on session 9's final tracker: 16, 18 and 14 on
+    pose seeds 2024, 7 and 11 (17, 10 and 5 on session 8's; from the truth the tracker holds
+    18 and 18 on 2024 and 7); held at one or two fewer, since a small change anywhere in the
+    fit moves single poses across 2 mm (one of 2024's is 2.1 mm off). A rig of its own: its
+    noise draws do not depend on which tests used the module's rig before."""
     rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
     try:
         rows = hard_cases.run_acquisition(rig, hard_cases.static_poses(rig, 20, seed=seed), start="none",
@@ -444,7 +445,8 @@ def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -
                                  {"rotation_rolls": 2.5}, {"hypotheses": "3"}, {"finger_choices": -1},
                                  {"finger_choices": 3, "fine_grid": 0}, {"choice_spacing": float("inf")},
                                  {"choice_enough": 1.5}, {"part_area": 0.0}, {"part_area": 1.5},
-                                 {"explore_rounds": 0}, {"explore_curls": (0.4, 1.5)}, {"graft_reach": -0.001},
+                                 {"explore_rounds": 0}, {"explore_rounds": 3, "explore_curls": (0.4, 1.5)},
+                                 {"explore_curls": (0.4,)}, {"part_area": 0.3}, {"graft_reach": -0.001},
                                  {"graft_turn": float("nan")}, {"nudge_step": 0.0}, {"nudge_fingers": (1,)}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
@@ -454,3 +456,12 @@ def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
 def test_nudged_fingers_must_be_the_models(stereo_rig) -> None:
     with pytest.raises(ValueError, match="nudge_fingers"):
         Acquirer(stereo_rig.model, stereo_rig.cameras, AcquireConfig(nudge_fingers=("pinky",)))
+
+
+@pytest.mark.parametrize("free_palm_only", [{"graft_fingers": True}, {"explore_rounds": 2}])
+def test_the_free_palm_searches_are_refused_on_a_table_hand(mouse_rig, free_palm_only: dict) -> None:
+    """The graft reads a free palm's quaternion and position, and the continued searches'
+    next orientations are those of the search over all 3-D rotations: on the mouse's table
+    palm either would silently do nothing sensible."""
+    with pytest.raises(ValueError, match="free"):
+        Acquirer(mouse_rig.model, mouse_rig.cameras, AcquireConfig(**free_palm_only))

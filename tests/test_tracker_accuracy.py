@@ -75,13 +75,13 @@ STATIC_HELD_FROM_TRUTH = {"full-stereo": 34, "full-mono": 23}
 """Of the 40 random static full-hand poses below, how many the per-frame fit started at the
 truth must hold within `hard_cases.GOOD_MM` after five frames of the same image (σ = 2): 36
 and 25 measured (19 + 17 and 14 + 11 of the two pose seeds) with the palm box's silhouette
-edges in the fit, 23 and 5 without them (`palm_edge_weight` 0; README, "The palm's outline in
+edges in the fit, 23 and 5 without them (`palm_edge_weight` 0; RESULTS.md, "The palm's outline in
 the fit"); full-stereo with the mask of interpenetrating fingers too
 (`OcclusionConfig.interpenetrating`: the same 36; with the mask of bent fingers,
 `neighbours`, off on every rig, 38). The fit alone (`Tracker.fit`): what the per-frame path
 holds, without the verification and the search that `update` adds. Full-mono's misses are the
 palm's depth along the camera's rays, which one view pins to 1-2 mm at best on many poses (its
-Cramér-Rao bound, README), and fingers whose overlapping links bias their lines."""
+Cramér-Rao bound, RESULTS.md), and fingers whose overlapping links bias their lines."""
 
 
 @pytest.mark.slow

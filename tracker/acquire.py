@@ -244,6 +244,12 @@ class AcquireConfig:
                              f"got {self}")
         if not all(isinstance(c, (int, float)) and 0.0 <= c <= 1.0 for c in self.explore_curls):
             raise ValueError(f"AcquireConfig.explore_curls must be fractions in [0, 1], got {self}")
+        if len(self.explore_curls) > self.explore_rounds - 1:
+            raise ValueError("AcquireConfig.explore_curls ranks the continued searches (rounds 2 .. explore_rounds): "
+                             f"at most explore_rounds - 1 = {self.explore_rounds - 1} values, got {self.explore_curls}")
+        if self.part_area > self.area_range[0]:
+            raise ValueError(f"AcquireConfig.part_area ({self.part_area}) above area_range's lower bound "
+                             f"({self.area_range[0]}) keeps no part of a hand the largest component misses")
         if not (self.nudge_step > 0 and np.isfinite(self.nudge_step)) or not all(
                 isinstance(n, str) for n in self.nudge_fingers):
             raise ValueError(f"AcquireConfig needs nudge_step > 0 and finite, nudge_fingers names, got {self}")
@@ -322,6 +328,10 @@ class Acquirer:
         if not set(self.config.nudge_fingers) <= set(model.chain_names):
             raise ValueError(f"AcquireConfig.nudge_fingers {self.config.nudge_fingers} must be fingers of the model: "
                              f"{model.chain_names}")
+        if model.palm != "free" and (self.config.graft_fingers or self.config.explore_rounds > 1):
+            # Both read a free palm's quaternion and position, and its search over 3-D rotations.
+            raise ValueError("AcquireConfig.graft_fingers and explore_rounds > 1 need a free (full-hand) palm; "
+                             f"the model's palm is {model.palm!r}")
         self._pool: list[tuple[np.ndarray, Verification]] = []
         self._last: np.ndarray | None = None
         self._explored: list[list[np.ndarray]] = []
@@ -1012,9 +1022,17 @@ class Acquirer:
                 best = grafted
             if cfg.nudge_fingers:
                 best = self.nudge(best, refine, verified)
-        self._pool = pool[-POOL_KEPT:]
-        self._last = None if best is None else best[0].copy()
+        # Remembered only for a run that has not found the hand: an accepted result, or a lost
+        # per-frame estimate's search, starts no continued run (the next search compares with it).
+        never_found = (start is None or continued) and best is not None and best[1].confidence < cfg.accept_above
+        self._pool = pool[-POOL_KEPT:] if never_found else []
+        self._last = best[0].copy() if never_found and best is not None else None
         return best
+
+    def forget(self) -> None:
+        """Drop what a run of searches carries between frames (the verified pool, the last
+        result, the orientations explored): the tracker was reset or found the hand."""
+        self._pool, self._last, self._explored = [], None, []
 
     def nudge(self, found: tuple[np.ndarray, Verification], refine: Refine,
               verify: Callable[[np.ndarray], Verification]) -> tuple[np.ndarray, Verification]:
@@ -1022,9 +1040,9 @@ class Acquirer:
         nudged: each of its states moved by +-`nudge_step` in turn, refined and verified, the
         state that supports that finger best kept (its whole outline breaking ties). The edge
         fit from a finger a little off settles a few millimetres off at its tip, where the
-        fit from the truth holds it: a nearby start finds the basin. The palm stays put, so
-        the finger's own support judges it (not so `choose_fingers`, whose choices move the
-        palm)."""
+        fit from the truth holds it: a nearby start finds the basin. The refinement is the
+        whole edge fit, so the palm and the other fingers move too; the trial is kept by the
+        nudged finger's support alone (not its confidence or overlap)."""
         cfg, model = self.config, self.model
 
         def score(state: tuple[np.ndarray, Verification], name: str) -> tuple[float, float]:

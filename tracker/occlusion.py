@@ -93,7 +93,7 @@ class OcclusionConfig:
     covers too, so a straight finger masks nothing. Off on every rig: on full-stereo it held
     95 rather than 92 of 100 random static poses from the truth (pose seeds 2024, 7, 101, 202,
     303) but flagged 5.5% of the confidence pool's good frames, over the 5% bar (4.8% off;
-    README, "Confidence and re-acquisition")."""
+    RESULTS.md, "Fingers that pass through each other, and a bent finger's next link")."""
     interpenetrating: bool = True
     """Two links whose capsules pass through each other (their axes closer than the sum of
     their radii: the model's joint limits let neighbouring fingers cross, and the renderer
@@ -126,9 +126,10 @@ class OcclusionMap:
     radius: np.ndarray
     """(n_links,) predicted image radius of each link (pixels)."""
     hidden: np.ndarray
-    """(p,) link index of each overlapping pair's farther link."""
+    """(p,) link index of each overlapping pair's farther link (a pair whose capsules pass
+    through each other, `OcclusionConfig.interpenetrating`, is listed both ways round)."""
     occluder: np.ndarray
-    """(p,) link index of each overlapping pair's nearer link."""
+    """(p,) link index of each overlapping pair's nearer link (the other of such a pair)."""
     tip_link: np.ndarray
     """(n_chains,) the link that carries each fingertip (`HandModel.tip_link`)."""
     config: OcclusionConfig

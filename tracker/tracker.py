@@ -381,6 +381,8 @@ class Tracker:
         self.acquired = q0 is not None
         self._failed_searches = 0
         self._carried = False
+        if self.acquirer is not None:
+            self.acquirer.forget()
         self.q = self.model.start_state() if q0 is None else self.model.clip(q0)
         self._q_previous = None
         self._observed = np.ones(self.model.n_states, dtype=bool)
