@@ -210,6 +210,18 @@ class AcquireConfig:
     the interface reads (each costs 2 refinements per state, 8 for a finger). Empty: none."""
     nudge_step: float = 0.2
     """Radians a nudged finger's state is moved each way (`nudge_fingers`)."""
+    limit_fingers: tuple[str, ...] = ()
+    """A search for a hand never found whose best result verifies below `limit_below` then
+    tries these fingers' flexions at their limits (`Acquirer.limits`): each flexion state set
+    to its lower and to its upper limit in turn, refined and verified, the most confident
+    kept. A finger's distal link is short: its flexion changes the silhouette's overlap by a
+    fraction of a percent over its whole range, so the finger search's grid value is kept and
+    the edge fit from 0.4 rad off does not move it, while refined from its limit it settles
+    where the image verifies it. Empty: none."""
+    limit_below: float = 1.0
+    """The limits (`limit_fingers`) are tried where the best result verifies below this, also
+    when it is accepted (`accept_above`): the per-frame fit from an accepted state with a
+    flexion off keeps it, a few millimetres off at the tip."""
     graft_reach: float = 0.004
     """Palm positions (m) within this of the best result's count as its palm for the graft."""
     graft_turn: float = 0.1
@@ -325,9 +337,10 @@ class Acquirer:
         self._finger_states = [(chain.name, np.array([model.state_index(f"{chain.name}_{j.name}")
                                                       for j in chain.joints if j.actuated], int))
                                for chain in model.chains]
-        if not set(self.config.nudge_fingers) <= set(model.chain_names):
-            raise ValueError(f"AcquireConfig.nudge_fingers {self.config.nudge_fingers} must be fingers of the model: "
-                             f"{model.chain_names}")
+        for field_name in ("nudge_fingers", "limit_fingers"):
+            if not set(getattr(self.config, field_name)) <= set(model.chain_names):
+                raise ValueError(f"AcquireConfig.{field_name} {getattr(self.config, field_name)} must be fingers of "
+                                 f"the model: {model.chain_names}")
         if model.palm != "free" and (self.config.graft_fingers or self.config.explore_rounds > 1):
             # Both read a free palm's quaternion and position, and its search over 3-D rotations.
             raise ValueError("AcquireConfig.graft_fingers and explore_rounds > 1 need a free (full-hand) palm; "
@@ -1022,6 +1035,8 @@ class Acquirer:
                 best = grafted
             if cfg.nudge_fingers:
                 best = self.nudge(best, refine, verified)
+        if (start is None or continued) and best is not None and best[1].confidence < cfg.limit_below:
+            best = self.limits(best, refine, verified)
         # Remembered only for a run that has not found the hand: an accepted result, or a lost
         # per-frame estimate's search, starts no continued run (the next search compares with it).
         never_found = (start is None or continued) and best is not None and best[1].confidence < cfg.accept_above
@@ -1059,6 +1074,37 @@ class Acquirer:
                     trial[state] += sign * cfg.nudge_step
                     tried = self._refined(model.clip(trial), None, refine, verify)
                     if score(tried, name) > score(best, name):
+                        best = tried
+        return best
+
+    def limits(self, found: tuple[np.ndarray, Verification], refine: Refine,
+               verify: Callable[[np.ndarray], Verification]) -> tuple[np.ndarray, Verification]:
+        """`found` with the flexions of each finger of `limit_fingers` set in turn to their
+        limits, each trial refined and verified; the most confident state kept (the whole
+        outline's support breaking ties). The silhouette barely tells a short link's flexion,
+        so the search's value of it may be anywhere in its range; the edge fit's basin is
+        narrower than that range, and the limits are where such a joint's grid value is
+        furthest off (the grid spans 0.1-0.9 of each range, `finger_grid`)."""
+        model = self.model
+
+        def score(state: tuple[np.ndarray, Verification]) -> tuple[float, float]:
+            return state[1].confidence, state[1].support
+
+        best = found
+        for name, states in self._finger_states:
+            if name not in self.config.limit_fingers:
+                continue
+            base = best[0]
+            for state in states:
+                if state not in self._flexions:
+                    continue
+                for bound in (model.lower[state], model.upper[state]):
+                    if base[state] == bound:
+                        continue
+                    trial = base.copy()
+                    trial[state] = bound
+                    tried = self._refined(trial, None, refine, verify)
+                    if score(tried) > score(best):
                         best = tried
         return best
 
