@@ -211,17 +211,15 @@ class AcquireConfig:
     nudge_step: float = 0.2
     """Radians a nudged finger's state is moved each way (`nudge_fingers`)."""
     limit_fingers: tuple[str, ...] = ()
-    """A search for a hand never found whose best result verifies below `limit_below` then
-    tries these fingers' flexions at their limits (`Acquirer.limits`): each flexion state set
-    to its lower and to its upper limit in turn, refined and verified, the most confident
-    kept. A finger's distal link is short: its flexion changes the silhouette's overlap by a
-    fraction of a percent over its whole range, so the finger search's grid value is kept and
-    the edge fit from 0.4 rad off does not move it, while refined from its limit it settles
-    where the image verifies it. Empty: none."""
-    limit_below: float = 1.0
-    """The limits (`limit_fingers`) are tried where the best result verifies below this, also
-    when it is accepted (`accept_above`): the per-frame fit from an accepted state with a
-    flexion off keeps it, a few millimetres off at the tip."""
+    """A search for a hand never found whose best result is not fully verified (confidence
+    below 1, accepted or not) then tries these fingers' flexions at their limits
+    (`Acquirer.limits`): each flexion state set to its lower and to its upper limit in turn,
+    refined and verified, the most confident state kept; before the nudge (`nudge_fingers`).
+    A finger's distal link is short: its flexion changes the silhouette's overlap by a
+    fraction of a percent over its whole range, so the finger search keeps whichever grid
+    value, and the edge fit from 0.4 rad off does not move it, while refined from the limit
+    near it the state verifies. On the mouse the index, the finger the cursor reads (2
+    refinements per flexion, 6 in all). Empty: none."""
     graft_reach: float = 0.004
     """Palm positions (m) within this of the best result's count as its palm for the graft."""
     graft_turn: float = 0.1
@@ -263,8 +261,9 @@ class AcquireConfig:
             raise ValueError(f"AcquireConfig.part_area ({self.part_area}) above area_range's lower bound "
                              f"({self.area_range[0]}) keeps no part of a hand the largest component misses")
         if not (self.nudge_step > 0 and np.isfinite(self.nudge_step)) or not all(
-                isinstance(n, str) for n in self.nudge_fingers):
-            raise ValueError(f"AcquireConfig needs nudge_step > 0 and finite, nudge_fingers names, got {self}")
+                isinstance(n, str) for n in self.nudge_fingers + self.limit_fingers):
+            raise ValueError(f"AcquireConfig needs nudge_step > 0 and finite, nudge_fingers and limit_fingers names, "
+                             f"got {self}")
         if not (self.graft_reach >= 0 and self.graft_turn >= 0
                 and np.isfinite([self.graft_reach, self.graft_turn]).all()):
             raise ValueError(f"AcquireConfig needs graft_reach and graft_turn >= 0 and finite, got {self}")
@@ -1029,14 +1028,16 @@ class Acquirer:
                 break
         # Only while the hand was never found (no start, or the last search's result): a lost
         # per-frame estimate's search keeps its own rule.
-        if (start is None or continued) and best is not None and best[1].confidence < cfg.accept_above:
-            grafted = self.graft(best, pool, refine, verified) if cfg.graft_fingers else None
-            if grafted is not None and (rank(grafted) > rank(best) or grafted[1].support > best[1].support):
-                best = grafted
-            if cfg.nudge_fingers:
+        if (start is None or continued) and best is not None:
+            unaccepted = best[1].confidence < cfg.accept_above
+            if cfg.graft_fingers and unaccepted:
+                grafted = self.graft(best, pool, refine, verified)
+                if grafted is not None and (rank(grafted) > rank(best) or grafted[1].support > best[1].support):
+                    best = grafted
+            if cfg.limit_fingers and best[1].confidence < 1.0:
+                best = self.limits(best, refine, verified)
+            if cfg.nudge_fingers and unaccepted:
                 best = self.nudge(best, refine, verified)
-        if (start is None or continued) and best is not None and best[1].confidence < cfg.limit_below:
-            best = self.limits(best, refine, verified)
         # Remembered only for a run that has not found the hand: an accepted result, or a lost
         # per-frame estimate's search, starts no continued run (the next search compares with it).
         never_found = (start is None or continued) and best is not None and best[1].confidence < cfg.accept_above
