@@ -70,6 +70,30 @@ def test_no_start_state_finds_random_static_poses(mouse_rig) -> None:
     assert sum(r["good"] for r in rows) >= 19, [(round(r["tip_mm"], 1), round(r["palm_mm"], 1)) for r in rows]
 
 
+def test_an_index_bent_at_its_distal_limit_is_found_from_its_limits() -> None:
+    """Pose seed 1313's poses 9 and 15 (found in a diagnosis, RESULTS.md "The mouse rig's
+    bars"): the index's distal joint near its limit (0.86-0.88 rad), the middle one straight.
+    The silhouette hardly changes with that joint and the edge fit does not move it: the search
+    without the limits (`AcquireConfig.limit_fingers`) and the nudge leaves both 9-13 mm off
+    and lost. With the rig's settings both are within 2 mm within 5 frames."""
+    rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=9)  # its own: the noise draws as in the diagnosis
+    try:
+        poses = hard_cases.static_poses(rig, 16, seed=1313)
+        images = [rig.render(q) for q in poses]  # in order, as `run_acquisition` draws the noise
+        rows = {}
+        for name, acquire in (("rig", rig.tracker_config.acquire),
+                              ("before", replace(rig.tracker_config.acquire, limit_fingers=(), nudge_fingers=()))):
+            rig.tracker_config = replace(rig.tracker_config, acquire=acquire)
+            rows[name] = [hard_cases.acquire_pose(rig, poses[k], "none", WITHIN_FRAMES, pose=k, images=images[k])
+                          for k in (9, 15)]
+    finally:
+        rig.close()
+    assert all(poses[k][rig.model.state_index("index_dip")] > 0.85 for k in (9, 15))
+    mm = {name: [(round(r["tip_mm"], 1), round(r["palm_mm"], 1)) for r in found] for name, found in rows.items()}
+    assert all(r["tip_mm"] > 5.0 and r["lost"] for r in rows["before"]), mm
+    assert all(r["good"] for r in rows["rig"]), mm
+
+
 def _verification(model, confidence: float) -> Verification:
     names = model.chain_names
     return Verification(confidence=confidence, support=confidence, palm_support=confidence,
@@ -447,15 +471,17 @@ def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -
                                  {"choice_enough": 1.5}, {"part_area": 0.0}, {"part_area": 1.5},
                                  {"explore_rounds": 0}, {"explore_rounds": 3, "explore_curls": (0.4, 1.5)},
                                  {"explore_curls": (0.4,)}, {"part_area": 0.3}, {"graft_reach": -0.001},
-                                 {"graft_turn": float("nan")}, {"nudge_step": 0.0}, {"nudge_fingers": (1,)}])
+                                 {"graft_turn": float("nan")}, {"nudge_step": 0.0}, {"nudge_fingers": (1,)},
+                                 {"limit_fingers": ("index", 2)}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
         AcquireConfig(**bad)
 
 
-def test_nudged_fingers_must_be_the_models(stereo_rig) -> None:
-    with pytest.raises(ValueError, match="nudge_fingers"):
-        Acquirer(stereo_rig.model, stereo_rig.cameras, AcquireConfig(nudge_fingers=("pinky",)))
+@pytest.mark.parametrize("field", ["nudge_fingers", "limit_fingers"])
+def test_nudged_and_limited_fingers_must_be_the_models(stereo_rig, field: str) -> None:
+    with pytest.raises(ValueError, match=field):
+        Acquirer(stereo_rig.model, stereo_rig.cameras, AcquireConfig(**{field: ("pinky",)}))
 
 
 @pytest.mark.parametrize("free_palm_only", [{"graft_fingers": True}, {"explore_rounds": 2}])

@@ -51,10 +51,14 @@ confidence, a minimum, near 0 for nearly every hypothesis, and the edge fit from
 fingers often pulls a well placed palm off. The states the search verified often each hold a
 different finger right: an unaccepted best result has each finger grafted from the verified
 state of its palm that supports that finger best (`graft`, `AcquireConfig.graft_fingers`),
-refined, and then the fingers of `AcquireConfig.nudge_fingers` (full-stereo: the index) that
-its image supports poorly are nudged (`nudge`: each state moved a little each way, refined and
-verified), since the edge fit from a finger a little off settles a few millimetres off at
-its tip, where the fit from the truth holds it. (Both only while the hand was never found.)
+refined, and then the fingers of `AcquireConfig.nudge_fingers` (full-stereo and the mouse:
+the index) that its image supports poorly are nudged (`nudge`: each state moved a little
+each way, refined and verified), since the edge fit from a finger a little off settles a few millimetres off at
+its tip, where the fit from the truth holds it. Before the nudge, a best result not fully
+verified has the flexions of `AcquireConfig.limit_fingers` (the mouse: the index) tried at
+their limits (`limits`): a short distal link barely changes the silhouette, so its grid
+value may be anywhere in its range, and the edge fit does not move it far. (All three only
+while the hand was never found.)
 And the searches of a run that never found the hand, each continuing from the last one's
 result, build the next orientations of the ranking, not the same ones again, ranked with
 the fingers curled (`AcquireConfig.explore_rounds`, `explore_curls`): a flat hand's
@@ -206,8 +210,9 @@ class AcquireConfig:
     nudge_fingers: tuple[str, ...] = ()
     """A search for a hand never found whose best result is not accepted then nudges these
     fingers where their support is below `choice_enough` (`Acquirer.nudge`): each state
-    moved by `nudge_step`, refined and verified. On full-stereo the index alone, the finger
-    the interface reads (each costs 2 refinements per state, 8 for a finger). Empty: none."""
+    moved by `nudge_step`, refined and verified. On full-stereo and the mouse the index alone,
+    the finger the interface reads (each costs 2 refinements per state: 8 for the full hand's
+    index, 6 for the mouse's). Empty: none."""
     nudge_step: float = 0.2
     """Radians a nudged finger's state is moved each way (`nudge_fingers`)."""
     limit_fingers: tuple[str, ...] = ()
