@@ -53,8 +53,8 @@ different finger right: an unaccepted best result has each finger grafted from t
 state of its palm that supports that finger best (`graft`, `AcquireConfig.graft_fingers`),
 refined, and then the fingers of `AcquireConfig.nudge_fingers` (full-stereo and the mouse:
 the index) that its image supports poorly are nudged (`nudge`: each state moved a little
-each way, refined and verified), since the edge fit from a finger a little off settles a few millimetres off at
-its tip, where the fit from the truth holds it. Before the nudge, a best result not fully
+each way, refined and verified), since the edge fit from a finger a little off settles a
+few millimetres off at its tip, where the fit from the truth holds it. Before the nudge, a best result not fully
 verified has the flexions of `AcquireConfig.limit_fingers` (the mouse: the index) tried at
 their limits (`limits`): a short distal link barely changes the silhouette, so its grid
 value may be anywhere in its range, and the edge fit does not move it far. (All three only
@@ -222,7 +222,7 @@ class AcquireConfig:
     refined and verified, the most confident state kept; before the nudge (`nudge_fingers`).
     A finger's distal link is short: its flexion changes the silhouette's overlap by a
     fraction of a percent over its whole range, so the finger search keeps whichever grid
-    value, and the edge fit from 0.4 rad off does not move it, while refined from the limit
+    value, and the edge fit from 0.6 rad off hardly moves it, while refined from the limit
     near it the state verifies. On the mouse the index, the finger the cursor reads (2
     refinements per flexion, 6 in all). Empty: none."""
     graft_reach: float = 0.004
