@@ -5,9 +5,12 @@ hard cases, and hands of other sizes tracked with the nominal model calibrated t
 The seeds here were first used to measure, never to choose a setting: pose seeds 101, 202,
 303 and 404 for bar (c) (the search was tuned on 2024), recovery seeds 10-19 for (a) and (b)
 (the tests use 100-103 and 7), confidence pools at seeds 31-33 (the test's are 11-13), env
-seeds 10-13 for (d) (the test's are 0-1). The bars that hold here with margin are asserted;
-what does not hold on fresh cases is said in the docstring of
-`test_no_start_state_on_fresh_pose_seeds`."""
+seeds 10-13 for (d) (the test's are 0-1). Since then (c)'s index limits were chosen on pose
+seeds 808-6363 and measured once on 7171-8383 (`test_no_start_state_on_fresh_pose_seeds`
+says which); those sets stay here as what the search must keep. The bars that hold here
+with margin are asserted; what does not hold on fresh cases is said in the docstrings of
+`test_no_start_state_on_fresh_pose_seeds` and
+`test_no_start_state_with_calibrated_hands_holds_what_the_fit_holds`."""
 
 from __future__ import annotations
 
