@@ -175,7 +175,8 @@ Not among them: 808, 5353 and 8282, 18 of 20 each (`test_no_start_state_on_fresh
 
 @pytest.mark.slow
 def test_no_start_state_on_fresh_pose_seeds() -> None:
-    """(c) on 59 pose seeds: at least 19 of 20 on each (measured 1,161 of 1,180 poses).
+    """(c) on 59 pose seeds: at least 19 of 20 on each (measured 1,167 of 1,180 poses; 1,147 before
+    session 10, when 5 of them fell below 19: 1313, 2222, 4343, 5252, 7878).
 
     Session 10's index limits (`AcquireConfig.limit_fingers`) and nudge on the mouse were
     chosen on 808-4343 and 5151-6363 (1313 among them, diagnosed: the index's distal joint
