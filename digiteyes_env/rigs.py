@@ -83,11 +83,11 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 # fingers (`neighbours`, off on every rig) changed none of six smooth motions' errors by more
 # than 0.01 mm or 0.04 deg and cost 9-12% of its fit: off (its real-time loop misses its frame
 # rate target already).
-# From no start state (`q0=None`) the search's silhouettes hardly tell the index's distal
-# flexion and the edge fit does not move it: a search that has not fully verified the hand
-# it never found tries the index's flexions at their limits, and one not accepted then nudges
-# the index (`AcquireConfig.limit_fingers`, `nudge_fingers`; RESULTS.md, "The mouse rig's
-# bars"). Only before the hand is first found: a tracked hand's lost frames search as before.
+# The search's silhouettes hardly tell the index's distal flexion and the edge fit does not
+# move it far: a search that has not fully verified a hand never found (`q0=None`), or that
+# found nothing accepted for a lost estimate, tries the index's flexions at their limits; one
+# for a hand never found and not accepted then nudges the index (`AcquireConfig.limit_fingers`,
+# `nudge_fingers`; RESULTS.md, "The mouse rig's bars"). Clean frames cost the same.
 MOUSE_ACQUIRE = AcquireConfig(limit_fingers=("index",), nudge_fingers=("index",))
 MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31, motion_margin=2.5,
                                                      pairs_where_overlapping=True),

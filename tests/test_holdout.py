@@ -139,8 +139,9 @@ def assert_confidence_bar(rows: list[tuple[float, bool]]) -> None:
 @pytest.mark.slow
 def test_confidence_on_fresh_pools() -> None:
     """The confidence bar on the pools at seeds 31-33 (hands 10% larger and smaller with the
-    nominal model among them, as in `test_confidence`): measured 98.5% of 391 frames > 5 mm
-    off flagged, 3.3% of 782 frames within 2 mm flagged."""
+    nominal model among them, as in `test_confidence`): measured 99.0% of 388 frames > 5 mm
+    off flagged, 2.8% of 783 frames within 2 mm flagged (98.5% of 391 and 3.3% of 782 before
+    session 10's index limits in the lost frames' search)."""
     rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=5)
     try:
         rows = pooled_errors(rig, rig.model, other_model=scaled_mouse)
@@ -153,8 +154,9 @@ def test_confidence_on_fresh_pools() -> None:
 def test_confidence_on_other_hand_sizes_with_their_calibrated_models() -> None:
     """The confidence bar on the 5th-percentile female and 95th-percentile male hands, each
     tracked with its calibrated model, pools at seeds 31-33 (no other-size case: the model is
-    the user's): measured 96.7% of 151 and 97.3% of 149 frames > 5 mm off flagged, 3.0% of 779
-    and 1.6% of 774 frames within 2 mm flagged."""
+    the user's): measured 95.3% of 148 and 96.5% of 144 frames > 5 mm off flagged, 3.0% of 788
+    and 1.9% of 786 frames within 2 mm flagged (96.7% of 151, 97.3% of 149, 3.0% of 779 and
+    1.6% of 774 before session 10's index limits in the lost frames' search)."""
     rows = []
     for shape in OTHER_HANDS.values():
         rig = user_rig(shape)
@@ -239,8 +241,9 @@ def test_no_start_state_with_calibrated_hands_holds_what_the_fit_holds() -> None
 @pytest.mark.slow
 @pytest.mark.parametrize("hand_shape", ["nominal", "population"])
 def test_pointing_random_actions_at_30hz_on_fresh_env_seeds(hand_shape: str) -> None:
-    """(d) at camera_hz=30 on env seeds 10-13: measured 6.6% of steps lost and 89.7% within
-    2 mm (nominal hand), 8.0% and 88.3% (a new ANSUR II hand each reset, calibrated)."""
+    """(d) at camera_hz=30 on env seeds 10-13: measured 3.8% of steps lost and 92.5% within
+    2 mm (nominal hand), 3.9% and 90.7% (a new ANSUR II hand each reset, calibrated); 6.6% /
+    89.7% and 8.0% / 88.3% before session 10's index limits in the lost frames' search."""
     lost_all, good_all = [], []
     for seed in range(10, 14):
         lost, good = random_episode(seed, 250, camera_hz=30, control_hz=10.0, processing_delay=0.0,
@@ -254,10 +257,12 @@ def test_pointing_random_actions_at_30hz_on_fresh_env_seeds(hand_shape: str) -> 
 @pytest.mark.slow
 @pytest.mark.parametrize("hand_shape", ["nominal", "population"])
 def test_pointing_random_actions_at_10hz_on_fresh_env_seeds(hand_shape: str) -> None:
-    """(d) at the default 10 Hz on env seeds 10-13: every lost stretch ends in a good estimate
-    (measured 35 stretches judged, nominal; 44, population)."""
+    """(d) at the default 10 Hz on env seeds 10-15: every lost stretch ends in a good estimate
+    (measured 28 stretches judged, nominal; 42, population). Seeds 14-15 were added when the
+    index limits in the lost frames' search left 20 and 30 stretches on seeds 10-13 (35 and 44
+    before)."""
     judged = 0
-    for seed in range(10, 14):
+    for seed in range(10, 16):
         lost, good = random_episode(seed, 400, control_hz=10.0, processing_delay=0.0, hand_shape=hand_shape)
         for first, last in lost_stretches(lost):
             if first + GOOD_WITHIN_STEPS >= len(lost):

@@ -54,11 +54,12 @@ state of its palm that supports that finger best (`graft`, `AcquireConfig.graft_
 refined, and then the fingers of `AcquireConfig.nudge_fingers` (full-stereo and the mouse:
 the index) that its image supports poorly are nudged (`nudge`: each state moved a little
 each way, refined and verified), since the edge fit from a finger a little off settles a
-few millimetres off at its tip, where the fit from the truth holds it. Before the nudge, a best result not fully
-verified has the flexions of `AcquireConfig.limit_fingers` (the mouse: the index) tried at
-their limits (`limits`): a short distal link barely changes the silhouette, so its grid
-value may be anywhere in its range, and the edge fit does not move it far. (All three only
-while the hand was never found.)
+few millimetres off at its tip, where the fit from the truth holds it (both only while the
+hand was never found). Before the nudge, a best result not fully verified has the flexions
+of `AcquireConfig.limit_fingers` (the mouse: the index) tried at their limits (`limits`): a
+short distal link barely changes the silhouette, so its grid value may be anywhere in its
+range, and the edge fit does not move it far; so does a lost per-frame estimate's search
+that found nothing accepted.
 And the searches of a run that never found the hand, each continuing from the last one's
 result, build the next orientations of the ranking, not the same ones again, ranked with
 the fingers curled (`AcquireConfig.explore_rounds`, `explore_curls`): a flat hand's
@@ -217,7 +218,8 @@ class AcquireConfig:
     """Radians a nudged finger's state is moved each way (`nudge_fingers`)."""
     limit_fingers: tuple[str, ...] = ()
     """A search for a hand never found whose best result is not fully verified (confidence
-    below 1, accepted or not) then tries these fingers' flexions at their limits
+    below 1, accepted or not), and a lost per-frame estimate's search whose result is not
+    accepted (`accept_above`), then try these fingers' flexions at their limits
     (`Acquirer.limits`): each flexion state set to its lower and to its upper limit in turn,
     refined and verified, the most confident state kept; before the nudge (`nudge_fingers`).
     A finger's distal link is short: its flexion changes the silhouette's overlap by a
@@ -1031,8 +1033,8 @@ class Acquirer:
                     best = found
             if best[1].confidence >= cfg.accept_above:
                 break
-        # Only while the hand was never found (no start, or the last search's result): a lost
-        # per-frame estimate's search keeps its own rule.
+        # The graft and the nudge only while the hand was never found (no start, or the last
+        # search's result): a lost per-frame estimate's search keeps its own rule.
         if (start is None or continued) and best is not None:
             unaccepted = best[1].confidence < cfg.accept_above
             if cfg.graft_fingers and unaccepted:
@@ -1043,6 +1045,9 @@ class Acquirer:
                 best = self.limits(best, refine, verified)
             if cfg.nudge_fingers and unaccepted:
                 best = self.nudge(best, refine, verified)
+        elif best is not None and cfg.limit_fingers and best[1].confidence < cfg.accept_above:
+            # A lost per-frame estimate's search: the limits too, where it found nothing accepted.
+            best = self.limits(best, refine, verified)
         # Remembered only for a run that has not found the hand: an accepted result, or a lost
         # per-frame estimate's search, starts no continued run (the next search compares with it).
         never_found = (start is None or continued) and best is not None and best[1].confidence < cfg.accept_above
