@@ -437,8 +437,14 @@ class Tracker:
         # Tracked and verified until now: a frame that turns lost is most likely nearly right.
         was_verified = self.acquired and self.report is not None and not self.report.lost
         fitted = None
-        if self.acquired:
+        if self.acquired or self._carried:
+            # Never found, but the estimate is the search's best so far: fitted on like a
+            # tracked one, so a nearly right search result converges between searches.
             q, fitted = self._track(frames)
+            if not self.acquired and self.acquirer is not None:
+                self.acquired = self.report.reacquired = fitted.confidence >= self.acquirer.config.accept_above
+                self.report.lost = not self.acquired
+                self._carried = not self.acquired
         else:
             q = self.q.copy()
             self.frame += 1
@@ -465,7 +471,7 @@ class Tracker:
             found = self.acquirer.search(
                 frames, refine=lambda start, enough: self._refine(frames, start, acq.refine_passes, enough),
                 verify=lambda state: self.verifier.verify(frames, state),
-                start=q if self.acquired or self._carried else None,
+                start=q if self.acquired or self._carried else None, continued=self._carried,
                 start_enough=cfg.verify.lost_below if was_verified and acq.keep_verified_start else None)
             # Never found yet (q0=None): the search's best, even unaccepted, is a better estimate
             # than the start state, and the next frame's search starts from it (it stays lost).
@@ -486,7 +492,18 @@ class Tracker:
                     evidence = found[1]
                     self.acquired = True
                     report.reacquired = True
-            self._failed_searches = 0 if evidence is not None else self._failed_searches + 1
+            if found is None:
+                # No hand in the images (it left the view, or the frame is blank): a search when
+                # it comes back is no repeated failure. A lost track has ended: the search runs
+                # on as it does before the hand is first found, from the last estimate (fitted
+                # on, tried first where the hand comes back near it, else after the blob's
+                # hypotheses, and across frames: `AcquireConfig.explore_rounds`).
+                self._failed_searches = 0
+                if self.acquired:
+                    self.acquired, self._carried = False, True
+                    self.acquirer.forget()
+            else:
+                self._failed_searches = 0 if evidence is not None else self._failed_searches + 1
         elif not report.lost:
             self._failed_searches = 0
         report.unverified_fingers = [n for n in self.model.chain_names
