@@ -106,13 +106,13 @@ def occluder(rig: Rig, n: int, seed: int, radius_px: float = 14.0, grey: int = 2
     return Case(f"occluder r={radius_px:g}px", truth, frames, rig.model, np.ones(n, bool))
 
 
-def out_of_view(rig: Rig, n_away: int, n_back: int, seed: int, away: float = 0.3) -> Case:
-    """The hand slides `away` metres along a random direction parallel to the table, out of
-    view (wholly, or in the full rigs' wider views mostly: part of it may stay in some
-    image), in 5 frames, stays there for `n_away` frames, and reappears at a random state
-    within the limits for `n_back` frames (holding still). A table hand reappears anywhere
-    on the table; a free (full) hand at a random state with the hand in view
-    (`static_poses`' rule), its palm turned uniformly over all 3-D rotations."""
+def out_of_view(rig: Rig, n_away: int, n_back: int, seed: int, away: float | None = None) -> Case:
+    """The hand slides along a random direction parallel to the table until it is wholly out
+    of every camera's view (`away` metres given: that far, whatever stays in view), in 5
+    frames, stays there for `n_away` frames, and reappears at a random state within the
+    limits for `n_back` frames (holding still). A table hand reappears anywhere on the table;
+    a free (full) hand at a random state with the hand in view (`static_poses`' rule), its
+    palm turned uniformly over all 3-D rotations."""
     model = rig.model
     rng = np.random.default_rng(seed)
     start = model.start_state()
@@ -120,6 +120,15 @@ def out_of_view(rig: Rig, n_away: int, n_back: int, seed: int, away: float = 0.3
     direction /= np.linalg.norm(direction)
     along = ([model.state_index("palm_x"), model.state_index("palm_z")] if model.palm == "free"
              else slice(0, 2))
+    if away is None:
+        away = _distance_out_of_view(rig, start, along, direction)
+        # Along an orthographic camera's view direction the hand never leaves that view:
+        # other directions, drawn apart from the case's own stream (its return stays the same).
+        turns = np.random.default_rng([seed, 1])
+        while away is None:
+            direction = turns.normal(size=2)
+            direction /= np.linalg.norm(direction)
+            away = _distance_out_of_view(rig, start, along, direction)
     leave = [start.copy() for _ in range(5 + n_away)]
     for i, q in enumerate(leave):
         q[along] += direction * away * min(1.0, (i + 1) / 5)
@@ -131,7 +140,23 @@ def out_of_view(rig: Rig, n_away: int, n_back: int, seed: int, away: float = 0.3
     renderer = rig.renderer
     frames = [renderer.render_unclipped(q) for q in truth]
     in_view = np.array([_hand_in_view(rig, q) for q in truth])
-    return Case(f"out_of_view away={away:g}m", truth, frames, model, in_view)
+    return Case(f"out_of_view away={away:.2f}m", truth, frames, model, in_view)
+
+
+def _distance_out_of_view(rig: Rig, q: np.ndarray, along: slice | list[int], direction: np.ndarray,
+                          shortest: float = 0.3, longest: float = 1.5, step: float = 0.05) -> float | None:
+    """The shortest slide of state q along `direction` (from `shortest`, in `step`s) that leaves
+    no part of the hand in any image (the model's silhouettes, which the rig renders); None
+    when none up to `longest` does."""
+    from tracker.acquire import Acquirer
+
+    silhouettes = Acquirer(rig.model, rig.cameras).silhouettes
+    for distance in np.arange(shortest, longest + step / 2, step):
+        moved = q.copy()
+        moved[along] += direction * distance
+        if not any(mask.any() for mask in silhouettes(moved)):
+            return round(float(distance), 3)
+    return None
 
 
 def _in_view_state(rig: Rig, rng: np.random.Generator, tries: int = 1000) -> np.ndarray:
