@@ -492,18 +492,7 @@ class Tracker:
                     evidence = found[1]
                     self.acquired = True
                     report.reacquired = True
-            if found is None:
-                # No hand in the images (it left the view, or the frame is blank): a search when
-                # it comes back is no repeated failure. A lost track has ended: the search runs
-                # on as it does before the hand is first found, from the last estimate (fitted
-                # on, tried first where the hand comes back near it, else after the blob's
-                # hypotheses, and across frames: `AcquireConfig.explore_rounds`).
-                self._failed_searches = 0
-                if self.acquired:
-                    self.acquired, self._carried = False, True
-                    self.acquirer.forget()
-            else:
-                self._failed_searches = 0 if evidence is not None else self._failed_searches + 1
+            self._failed_searches = 0 if evidence is not None else self._failed_searches + 1
         elif not report.lost:
             self._failed_searches = 0
         report.unverified_fingers = [n for n in self.model.chain_names
