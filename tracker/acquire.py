@@ -956,7 +956,7 @@ class Acquirer:
 
     # ------------------------------------------------------------------ search
     def search(self, frames: Sequence[np.ndarray], refine: Refine, verify: Callable[[np.ndarray], Verification],
-               start: np.ndarray | None = None, start_enough: float | None = None, continued: bool = False
+               start: np.ndarray | None = None, start_enough: float | None = None
                ) -> tuple[np.ndarray, Verification] | None:
         """The first refined state whose verified confidence reaches `accept_above`, else the
         most confident one tried (with `AcquireConfig.rank_by_overlap`: the one, refined or as
@@ -997,7 +997,7 @@ class Acquirer:
         # palm in place and wrong fingers: they are chosen by the edges (`finger_choices`).
         tagged = itertools.chain(((q, True) for q in first), ((q, False) for _, q in self.hypotheses(blobs)),
                                  ((q, False) for q in last))
-        continued = start is not None and (continued or (self._last is not None and np.array_equal(start, self._last)))
+        continued = start is not None and self._last is not None and np.array_equal(start, self._last)
         if not continued or len(self._explored) >= cfg.explore_rounds:
             self._explored = []
         pool = list(self._pool) if continued else []
@@ -1031,8 +1031,7 @@ class Acquirer:
 
     def forget(self) -> None:
         """Drop what a run of searches carries between frames (the verified pool, the last
-        result, the orientations explored): the tracker was reset, found the hand, or lost it
-        from view."""
+        result, the orientations explored): the tracker was reset or found the hand."""
         self._pool, self._last, self._explored = [], None, []
 
     def nudge(self, found: tuple[np.ndarray, Verification], refine: Refine,

@@ -437,14 +437,8 @@ class Tracker:
         # Tracked and verified until now: a frame that turns lost is most likely nearly right.
         was_verified = self.acquired and self.report is not None and not self.report.lost
         fitted = None
-        if self.acquired or self._carried:
-            # Never found, but the estimate is the search's best so far: fitted on like a
-            # tracked one, so a nearly right search result converges between searches.
+        if self.acquired:
             q, fitted = self._track(frames)
-            if not self.acquired and self.acquirer is not None:
-                self.acquired = self.report.reacquired = fitted.confidence >= self.acquirer.config.accept_above
-                self.report.lost = not self.acquired
-                self._carried = not self.acquired
         else:
             q = self.q.copy()
             self.frame += 1
@@ -471,7 +465,7 @@ class Tracker:
             found = self.acquirer.search(
                 frames, refine=lambda start, enough: self._refine(frames, start, acq.refine_passes, enough),
                 verify=lambda state: self.verifier.verify(frames, state),
-                start=q if self.acquired or self._carried else None, continued=self._carried,
+                start=q if self.acquired or self._carried else None,
                 start_enough=cfg.verify.lost_below if was_verified and acq.keep_verified_start else None)
             # Never found yet (q0=None): the search's best, even unaccepted, is a better estimate
             # than the start state, and the next frame's search starts from it (it stays lost).
