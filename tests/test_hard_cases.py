@@ -13,8 +13,9 @@ from digiteyes_env import hard_cases
 def test_out_of_view_leaves_no_part_of_the_hand_in_any_image(name: str) -> None:
     rig = digiteyes_env.rig(name, noise_sigma=0.0)
     try:
-        far = rig.model.start_state()
-        along = [0, 1] if rig.model.palm == "table" else [rig.model.state_index("palm_x"), rig.model.state_index("palm_z")]
+        model = rig.model
+        far = model.start_state()
+        along = [0, 1] if model.palm == "table" else [model.state_index("palm_x"), model.state_index("palm_z")]
         far[along] += 50.0  # the scene without the hand
         empty = rig.renderer.render_unclipped(far)
         for seed in range(6):
