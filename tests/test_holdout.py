@@ -139,8 +139,8 @@ def assert_confidence_bar(rows: list[tuple[float, bool]]) -> None:
 @pytest.mark.slow
 def test_confidence_on_fresh_pools() -> None:
     """The confidence bar on the pools at seeds 31-33 (hands 10% larger and smaller with the
-    nominal model among them, as in `test_confidence`): measured 99.0% of 388 frames > 5 mm
-    off flagged, 2.8% of 783 frames within 2 mm flagged (98.5% of 391 and 3.3% of 782 before
+    nominal model among them, as in `test_confidence`): measured 99.0% of 390 frames > 5 mm
+    off flagged, 2.8% of 782 frames within 2 mm flagged (98.5% of 393 and 3.3% of 781 before
     session 10's index limits in the lost frames' search)."""
     rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=5)
     try:
@@ -154,9 +154,9 @@ def test_confidence_on_fresh_pools() -> None:
 def test_confidence_on_other_hand_sizes_with_their_calibrated_models() -> None:
     """The confidence bar on the 5th-percentile female and 95th-percentile male hands, each
     tracked with its calibrated model, pools at seeds 31-33 (no other-size case: the model is
-    the user's): measured 95.3% of 148 and 96.5% of 144 frames > 5 mm off flagged, 3.0% of 788
-    and 1.9% of 786 frames within 2 mm flagged (96.7% of 151, 97.3% of 149, 3.0% of 779 and
-    1.6% of 774 before session 10's index limits in the lost frames' search)."""
+    the user's): measured 95.3% of 149 and 96.6% of 146 frames > 5 mm off flagged, 3.0% of 788
+    and 1.9% of 785 frames within 2 mm flagged (96.7% of 152, 97.4% of 151, 3.0% of 779 and
+    1.6% of 773 before session 10's index limits in the lost frames' search)."""
     rows = []
     for shape in OTHER_HANDS.values():
         rig = user_rig(shape)
