@@ -26,6 +26,11 @@ distal part's (its last link and tip: what a fingertip reading rests on). Every 
 support is reported too. A frame is lost when the confidence is below
 `VerifyConfig.lost_below`.
 
+Each finger's own confidence (`Verification.finger_confidence`, what the 3D mouse's buttons
+trust) rests on what is read of it: a decisive finger's as in the frame's confidence; another
+finger's on its whole outline (a button reads the finger's abduction, its direction, which the
+whole outline shows); a finger whose outline the image does not show enough of has none.
+
 Generic over hand models (table or free palm) and cameras (perspective or orthographic):
 it needs only the model's capsules, its palm box and the cameras.
 """
@@ -34,7 +39,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -157,11 +162,20 @@ class Verification:
     """Per finger: enough of its outline was visible for its support to be judged."""
     samples: int
     """Visible outline samples (all cameras)."""
+    reading_support: dict[str, float] = field(default_factory=dict)
+    """Per finger: the support of what is read of it, `finger_support` for a decisive finger
+    (its fingertip too: the cursor reads the index tip), its whole outline's alone for another
+    (a button reads the finger's abduction, shown by the whole outline; the distal test would
+    hold a right button whose fingertip the fit leaves a pixel or two short: RESULTS.md).
+    Empty: `finger_support`."""
 
     def finger_confidence(self) -> dict[str, float]:
-        """Per finger support where judged, else the palm's (a hidden finger is as sure as
-        the hand it belongs to)."""
-        return {n: (s if self.finger_judged[n] else self.palm_support) for n, s in self.finger_support.items()}
+        """Per finger its `reading_support` where judged, else 0: a finger the image does not
+        show enough of is not verified by it (its button holds, `digiteyes_env.interface`).
+        (It was the palm's support, "as sure as its hand"; a wrong finger fitted behind the
+        palm or another finger then verified: RESULTS.md.)"""
+        reading = self.reading_support or self.finger_support
+        return {n: (reading[n] if self.finger_judged[n] else 0.0) for n in self.finger_support}
 
 
 def _ratio(num: float, den: float) -> float:
@@ -180,6 +194,9 @@ class Verifier:
         if c.decisive_fingers is not None and not set(c.decisive_fingers) <= set(names):
             raise ValueError(f"decisive_fingers {c.decisive_fingers} must be fingers of the model: {names}")
         self._decisive = [i for i, n in enumerate(names) if c.decisive_fingers is None or n in c.decisive_fingers]
+        # Fingers whose reading is their whole outline (`Verification.reading_support`).
+        self._outline_read = [i not in self._decisive for i in range(len(names))]
+        self._all_decisive = not any(self._outline_read)
         n_links, n_chains = model.n_links, len(names)
         self._n_chains = n_chains
         s = c.side_samples
@@ -649,9 +666,13 @@ class Verifier:
         judged = [v >= min_finger for v in seen[:n_chains]]
         total_visible = sum(seen[: n_chains + 1])
         names = self.model.chain_names
+        reading = {} if self._all_decisive else {
+            n: whole if outline else f
+            for n, whole, f, outline in zip(names, ratio[:n_chains], finger, self._outline_read, strict=True)}
         return Verification(
             confidence=min([palm] + [finger[i] for i in self._decisive if judged[i]]),
             support=_ratio(sum(backed[: n_chains + 1]), total_visible),
             palm_support=palm, finger_support=dict(zip(names, finger, strict=True)),
             finger_judged=dict(zip(names, judged, strict=True)), samples=int(total_visible),
+            reading_support=reading,
         )

@@ -1,0 +1,70 @@
+"""Per-finger confidence and the 3D mouse's buttons (`digiteyes_env.interface`, the hold rule):
+a button finger whose estimate is wrong is flagged unverified, so the mapping neither presses
+nor releases its button from it, while right fingers stay verified; and a finger the image
+does not show is not verified by it."""
+
+from __future__ import annotations
+
+from digiteyes_env import hard_cases
+from digiteyes_env.accuracy import NOISE_SIGMA
+from digiteyes_env.interface import ScalingMapping
+from digiteyes_env.rigs import rig as make_rig
+from tracker import Tracker
+from tracker.verify import Verification
+
+WRONG_RAD = 0.1
+"""A button finger's estimate is wrong when its abduction is more than this off the truth (the
+buttons' hysteresis is 0.15 rad wide); right within it."""
+
+BUTTON_FINGERS = ("thumb", "little")
+
+
+def test_a_finger_the_image_does_not_show_is_not_verified() -> None:
+    """A finger too hidden to be judged has confidence 0, not its palm's: a wrong finger fitted
+    behind the palm or another finger is not vouched for by the hand it belongs to."""
+    names = ("index", "little", "thumb")
+    evidence = Verification(confidence=1.0, support=1.0, palm_support=1.0,
+                            finger_support=dict.fromkeys(names, 1.0),
+                            finger_judged={"index": True, "little": False, "thumb": True}, samples=100,
+                            reading_support={"index": 1.0, "little": 1.0, "thumb": 0.8})
+    assert evidence.finger_confidence() == {"index": 1.0, "little": 0.0, "thumb": 0.8}
+
+
+def test_after_a_recovery_no_wrong_button_finger_moves_a_button() -> None:
+    """The hand leaves the view or bad frames replace it, then comes back (`hard_cases.run_recovery`'s
+    cases, seeds 1 and 2): the fit finds the palm and index again but leaves the thumb (seed 1,
+    after bad frames) or the little finger (seed 2, after the hand was out of view) ~0.4-0.6 rad
+    off. That finger is flagged on every frame it is wrong, so its button holds; the mapping
+    changes no button while its finger is wrong; right fingers on verified frames stay verified."""
+    wrong = wrong_trusted = wrong_changes = right = right_flagged = 0
+    for seed in (1, 2):
+        for kind in hard_cases.RECOVERY_KINDS:
+            rig = make_rig("mouse", noise_sigma=NOISE_SIGMA, seed=seed + 20_000)
+            try:
+                case = (hard_cases.out_of_view(rig, 20, 12, seed) if kind == "out_of_view"
+                        else hard_cases.bad_frames(rig, kind, 20, 12, seed))
+            finally:
+                rig.close()
+            model = rig.model
+            states = [model.state_index(f"{f}_abd") for f in BUTTON_FINGERS]
+            trk = Tracker(model, rig.cameras, case.truth[0], rig.tracker_config)
+            mapping = ScalingMapping(model)
+            last = None
+            for frame, (truth, images) in enumerate(zip(case.truth, case.images, strict=True)):
+                q = trk.update(images)
+                rep = trk.report
+                _, buttons = mapping(q, frame / 10, rep.lost, rep.unverified_fingers)
+                for b, (finger, state) in enumerate(zip(BUTTON_FINGERS, states, strict=True)):
+                    off = abs(q[state] - truth[state]) > WRONG_RAD
+                    trusted = not rep.lost and finger not in rep.unverified_fingers
+                    if off:
+                        wrong += bool(case.in_view[frame])
+                        wrong_trusted += bool(case.in_view[frame]) and trusted
+                        wrong_changes += last is not None and buttons[b] != last[b]
+                    elif case.in_view[frame] and not rep.lost:
+                        right += 1
+                        right_flagged += finger in rep.unverified_fingers
+                last = buttons
+    assert wrong >= 40, wrong  # the diagnosed fingers: 36 frames of the thumb, 12 of the little finger
+    assert wrong_trusted == 0 and wrong_changes == 0, (wrong_trusted, wrong_changes)
+    assert right >= 150 and right_flagged <= 0.02 * right, (right_flagged, right)
