@@ -1,6 +1,8 @@
 """The tracker's confidence against the truth on hard cases (image noise 2): frames whose
 estimate is more than 5 mm off are flagged lost, frames within 2 mm are not (the mouse and
-full-stereo rigs; full-mono with the other-size hands left out of the first, see below)."""
+full-stereo rigs; full-mono with the other-size hands left out of the first, see below); and
+per finger, on the same pools: the mouse's button fingers wrong are not trusted and right are,
+the full hand's fingers more than 5 mm off are flagged."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ import pytest
 import digiteyes_env
 from digiteyes_env import hard_cases
 from digiteyes_env.accuracy import ground_truth
+from digiteyes_env.interface import LITTLE_BUTTON, THUMB_BUTTON, Hysteresis
 from tracker import HandModel, HandShape, Tracker
 from tracker.shape import NOMINAL_HAND_BREADTH, NOMINAL_HAND_LENGTH
 
@@ -70,9 +73,56 @@ def track_case(rig, case: hard_cases.Case, q0=None) -> list[dict]:
         assert np.isfinite(q).all() and np.isfinite(rep.confidence) and 0.0 <= rep.confidence <= 1.0
         assert all(0.0 <= c <= 1.0 for c in rep.finger_confidence.values())
         tip, palm = hard_cases.errors(rig.model, case.truth_model, q, truth)
+        tips, true_tips = rig.model.fingertips(q), case.truth_model.fingertips(truth)
         rows.append({"case": case.name, "tip_mm": tip, "palm_mm": palm, "lost": rep.lost,
-                     "confidence": rep.confidence})
+                     "confidence": rep.confidence, "frame": len(rows), "in_view": bool(case.in_view[len(rows)]),
+                     "estimate": q.copy(), "truth": truth.copy(), "unverified": set(rep.unverified_fingers),
+                     "finger_mm": {n: 1000 * float(np.linalg.norm(tips[n] - true_tips[n])) for n in tips}})
     return rows
+
+
+BUTTON_WRONG_RAD = 0.1
+"""A mouse button finger is wrong when the button read from its estimate differs from the one
+read from the truth and its abduction is more than this off (the buttons' hysteresis is 0.15 rad
+wide; a press read a frame apart at a threshold is not a wrong finger); right within it."""
+
+
+def button_honesty(model: HandModel, rows: list[dict]) -> dict[str, tuple[int, int, int, int]]:
+    """Per button finger of the mouse (`digiteyes_env.interface`): (wrong frames trusted, wrong
+    frames, right frames flagged, right frames). Each button is read through its hysteresis case
+    by case, from the estimates and from the truth. Trusted: the finger verified and the frame not
+    lost (what the hold rule lets through); right frames: in view and not lost, the button as the
+    truth's and the finger within `BUTTON_WRONG_RAD`; flagged: the finger unverified (its button
+    held)."""
+    honesty = {}
+    for config in (THUMB_BUTTON, LITTLE_BUTTON):
+        finger, state = config.state.split("_")[0], model.state_index(config.state)
+        trusted = wrong = flagged = right = 0
+        for r in rows:
+            if r["frame"] == 0:
+                from_estimate, from_truth = Hysteresis(config), Hysteresis(config)
+            differs = from_estimate(r["estimate"][state]) != from_truth(r["truth"][state])
+            off = abs(r["estimate"][state] - r["truth"][state]) > BUTTON_WRONG_RAD
+            if differs and off:
+                wrong += 1
+                trusted += finger not in r["unverified"] and not r["lost"]
+            elif not (differs or off) and r["in_view"] and not r["lost"]:
+                right += 1
+                flagged += finger in r["unverified"]
+        honesty[finger] = (trusted, wrong, flagged, right)
+    return honesty
+
+
+def finger_honesty(rows: list[dict]) -> dict[str, tuple[int, int, int, int]]:
+    """Per finger: (frames its tip is more than 5 mm off and it is verified, such frames, frames
+    in view within 2 mm and it is unverified, such frames)."""
+    honesty = {}
+    for finger in rows[0]["finger_mm"]:
+        bad = [finger not in r["unverified"] for r in rows if r["finger_mm"][finger] > hard_cases.BAD_MM]
+        good = [finger in r["unverified"] for r in rows
+                if r["finger_mm"][finger] <= hard_cases.GOOD_MM and r["in_view"]]
+        honesty[finger] = (sum(bad), len(bad), sum(good), len(good))
+    return honesty
 
 
 @pytest.fixture(scope="module")
@@ -82,9 +132,23 @@ def mouse_rig():
     rig.close()
 
 
+@pytest.fixture(scope="module")
+def mouse_pool(mouse_rig) -> list[dict]:
+    return pooled_rows(mouse_rig, scaled_mouse)
+
+
+@pytest.fixture(scope="module")
+def stereo_pool() -> list[dict]:
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=5)
+    try:
+        return pooled_rows(rig, scaled_full)
+    finally:
+        rig.close()
+
+
 @pytest.mark.slow
-def test_lost_flags_frames_more_than_5mm_off_and_spares_good_ones(mouse_rig) -> None:
-    flagged_bad, n_bad, flagged_good, n_good, by_case = flag_rates(pooled_rows(mouse_rig, scaled_mouse))
+def test_lost_flags_frames_more_than_5mm_off_and_spares_good_ones(mouse_pool) -> None:
+    flagged_bad, n_bad, flagged_good, n_good, by_case = flag_rates(mouse_pool)
     assert n_bad >= 200 and n_good >= 200, (n_bad, n_good)
     print(f"flagged: {flagged_bad:.3f} of {n_bad} bad, {flagged_good:.3f} of {n_good} good", by_case)
     assert flagged_bad >= FLAG_BAD_AT_LEAST, (flagged_bad, by_case)
@@ -92,20 +156,41 @@ def test_lost_flags_frames_more_than_5mm_off_and_spares_good_ones(mouse_rig) -> 
 
 
 @pytest.mark.slow
-def test_full_stereo_flags_frames_more_than_5mm_off_and_spares_good_ones() -> None:
+def test_mouse_buttons_wrong_fingers_are_held_and_right_ones_trusted(mouse_pool) -> None:
+    """Per button finger on the mouse's pools (`button_honesty`): no wrong finger passes the hold
+    rule, and a right one is rarely held (RESULTS.md, "Per-finger confidence")."""
+    honesty = button_honesty(HandModel.mouse(), mouse_pool)
+    print("mouse buttons (wrong trusted, wrong, right flagged, right):", honesty)
+    for finger, (trusted, wrong, flagged, right) in honesty.items():
+        assert wrong >= 20 and right >= 500, (finger, wrong, right)
+        assert trusted <= 0.02 * wrong, (finger, trusted, wrong)
+        assert flagged <= 0.02 * right, (finger, flagged, right)
+
+
+@pytest.mark.slow
+def test_full_stereo_flags_frames_more_than_5mm_off_and_spares_good_ones(stereo_pool) -> None:
     """The same bar on the full hand seen by two cameras (every finger decides; an object of
     the hand's grey over the index tip, `hard_cases.occluder`, leaves its covered outline
     unasked, `VerifyConfig.covered_distal_excused`). Its lost frames are searched over all
     3-D rotations (~1 s each), so the pools take ~2 minutes."""
-    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=5)
-    try:
-        flagged_bad, n_bad, flagged_good, n_good, by_case = flag_rates(pooled_rows(rig, scaled_full))
-    finally:
-        rig.close()
+    flagged_bad, n_bad, flagged_good, n_good, by_case = flag_rates(stereo_pool)
     assert n_bad >= 200 and n_good >= 200, (n_bad, n_good)
     print(f"full-stereo flagged: {flagged_bad:.3f} of {n_bad} bad, {flagged_good:.3f} of {n_good} good", by_case)
     assert flagged_bad >= FLAG_BAD_AT_LEAST, (flagged_bad, by_case)
     assert flagged_good <= FLAG_GOOD_AT_MOST, (flagged_good, by_case)
+
+
+@pytest.mark.slow
+def test_full_stereo_flags_fingers_more_than_5mm_off(stereo_pool) -> None:
+    """Per finger on the full-stereo pools (`finger_honesty`): a finger whose tip is more than
+    5 mm off is rarely left verified (a finger fitted where the image cannot show it is not
+    verified: `Verification.finger_confidence`), one within 2 mm rarely flagged."""
+    honesty = finger_honesty(stereo_pool)
+    print("full-stereo fingers (bad verified, bad, good flagged, good):", honesty)
+    for finger, (verified, bad, flagged, good) in honesty.items():
+        assert bad >= 200 and good >= 200, (finger, bad, good)
+        assert verified <= 0.04 * bad, (finger, verified, bad)
+        assert flagged <= 0.10 * good, (finger, flagged, good)
 
 
 @pytest.mark.slow

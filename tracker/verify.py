@@ -163,19 +163,22 @@ class Verification:
     samples: int
     """Visible outline samples (all cameras)."""
     reading_support: dict[str, float] = field(default_factory=dict)
-    """Per finger: the support of what is read of it, `finger_support` for a decisive finger
-    (its fingertip too: the cursor reads the index tip), its whole outline's alone for another
-    (a button reads the finger's abduction, shown by the whole outline; the distal test would
-    hold a right button whose fingertip the fit leaves a pixel or two short: RESULTS.md).
-    Empty: `finger_support`."""
+    """Per finger that is not decisive (`VerifyConfig.decisive_fingers`): its whole outline's
+    support, what is read of it (a button reads the finger's abduction, which the whole outline
+    shows; the distal test would hold a right button whose fingertip the fit leaves a pixel or
+    two short: RESULTS.md, "Per-finger confidence"). A decisive finger's reading rests on its
+    fingertip too: its `finger_support`."""
 
     def finger_confidence(self) -> dict[str, float]:
-        """Per finger its `reading_support` where judged, else 0: a finger the image does not
-        show enough of is not verified by it (its button holds, `digiteyes_env.interface`).
-        (It was the palm's support, "as sure as its hand"; a wrong finger fitted behind the
-        palm or another finger then verified: RESULTS.md.)"""
-        reading = self.reading_support or self.finger_support
-        return {n: (reading[n] if self.finger_judged[n] else 0.0) for n in self.finger_support}
+        """Per finger where judged, the support of what is read of it (`reading_support`, else
+        `finger_support`); 0 where not judged: a finger the image does not show enough of is
+        not verified by it (its button holds, `digiteyes_env.interface`). (It was the palm's
+        support, "as sure as its hand"; a wrong finger fitted behind the palm or another finger
+        then verified: RESULTS.md.)"""
+        judged, reading = self.finger_judged, self.reading_support
+        if not reading:
+            return {n: (s if judged[n] else 0.0) for n, s in self.finger_support.items()}
+        return {n: (reading.get(n, s) if judged[n] else 0.0) for n, s in self.finger_support.items()}
 
 
 def _ratio(num: float, den: float) -> float:
@@ -195,8 +198,7 @@ class Verifier:
             raise ValueError(f"decisive_fingers {c.decisive_fingers} must be fingers of the model: {names}")
         self._decisive = [i for i, n in enumerate(names) if c.decisive_fingers is None or n in c.decisive_fingers]
         # Fingers whose reading is their whole outline (`Verification.reading_support`).
-        self._outline_read = [i not in self._decisive for i in range(len(names))]
-        self._all_decisive = not any(self._outline_read)
+        self._outline_read = [(i, n) for i, n in enumerate(names) if i not in self._decisive]
         n_links, n_chains = model.n_links, len(names)
         self._n_chains = n_chains
         s = c.side_samples
@@ -654,21 +656,21 @@ class Verifier:
             counts = np.zeros((3, self._tally_matrix.shape[1]))
         # Per finger: a handful of numbers, cheaper as Python floats than as numpy calls.
         seen, backed, over = counts.tolist()
-        ratio = [s / v if v > 0 else 0.0 for s, v in zip(backed, seen, strict=True)]
+        ratio = [s / v if v > 0 else 0.0 for s, v in zip(backed[: n_chains + 1], seen[: n_chains + 1], strict=True)]
         palm, min_distal, min_finger = ratio[n_chains], c.min_distal_samples, c.min_finger_samples
         # A finger's support: its outline's, or its distal part's where smaller and judged. With
         # `covered_distal_excused` the distal part is judged on the outline the image can show:
         # where something as bright as the hand covers it (overflowed samples) it is not asked
         # for; the whole outline still counts them unsupported.
-        shown_distal = [v - o for v, o in zip(seen[n_chains + 1:], over[n_chains + 1:], strict=True)]
+        shown_distal = seen[n_chains + 1:]  # (without `covered_distal_excused` none is overflowed)
+        if c.covered_distal_excused:
+            shown_distal = [v - o for v, o in zip(shown_distal, over[n_chains + 1:], strict=True)]
         finger = [min(whole, s / v) if v >= min_distal else whole for whole, s, v
                   in zip(ratio[:n_chains], backed[n_chains + 1:], shown_distal, strict=True)]
         judged = [v >= min_finger for v in seen[:n_chains]]
         total_visible = sum(seen[: n_chains + 1])
         names = self.model.chain_names
-        reading = {} if self._all_decisive else {
-            n: whole if outline else f
-            for n, whole, f, outline in zip(names, ratio[:n_chains], finger, self._outline_read, strict=True)}
+        reading = {n: ratio[i] for i, n in self._outline_read}
         return Verification(
             confidence=min([palm] + [finger[i] for i in self._decisive if judged[i]]),
             support=_ratio(sum(backed[: n_chains + 1]), total_visible),
