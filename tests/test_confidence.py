@@ -147,7 +147,7 @@ def stereo_pool() -> list[dict]:
 
 
 @pytest.mark.slow
-def test_lost_flags_frames_more_than_5mm_off_and_spares_good_ones(mouse_pool) -> None:
+def test_mouse_flags_frames_more_than_5mm_off_and_spares_good_ones(mouse_pool) -> None:
     flagged_bad, n_bad, flagged_good, n_good, by_case = flag_rates(mouse_pool)
     assert n_bad >= 200 and n_good >= 200, (n_bad, n_good)
     print(f"flagged: {flagged_bad:.3f} of {n_bad} bad, {flagged_good:.3f} of {n_good} good", by_case)

@@ -5,11 +5,14 @@ does not show is not verified by it."""
 
 from __future__ import annotations
 
+import numpy as np
+import pytest
+
 from digiteyes_env import hard_cases
 from digiteyes_env.accuracy import NOISE_SIGMA
-from digiteyes_env.interface import ScalingMapping
+from digiteyes_env.interface import ScalingConfig, ScalingMapping
 from digiteyes_env.rigs import rig as make_rig
-from tracker import Tracker
+from tracker import HandModel, Tracker
 from tracker.verify import Verification
 
 WRONG_RAD = 0.1
@@ -68,3 +71,52 @@ def test_after_a_recovery_no_wrong_button_finger_moves_a_button() -> None:
     assert wrong >= 40, wrong  # the diagnosed fingers: 36 frames of the thumb, 12 of the little finger
     assert wrong_trusted == 0 and wrong_changes == 0, (wrong_trusted, wrong_changes)
     assert right >= 150 and right_flagged <= 0.02 * right, (right_flagged, right)
+
+
+@pytest.mark.slow
+def test_pointing_random_actions_no_wrong_finger_moves_a_button() -> None:
+    """End to end: DigitEyes/Pointing-v0 at camera_hz=30 under random actions (env seeds 10-13, up
+    to 30 s each). No button the interface shows changes, under the hold rule, to a state the true
+    hand's button does not have while its finger's estimate is more than `WRONG_RAD` off the truth
+    at capture; the same readings through the mapping without the hold rule do (the per-finger
+    flags and the hold rule are what keep them out)."""
+    import gymnasium as gym
+
+    model = HandModel.mouse()
+    states = [model.state_index(f"{f}_abd") for f in BUTTON_FINGERS]
+    wrong_shown, readings = 0, []
+    for seed in (10, 11, 12, 13):
+        env = gym.make("DigitEyes/Pointing-v0", camera_hz=30)
+        try:
+            _, info = env.reset(seed=seed)
+            env.action_space.seed(seed)
+            truth_at = {round(info["t"], 6): info["hand_true"].copy()}
+            true_map, shown, capture = ScalingMapping(model), info["buttons"].copy(), None
+            for _ in range(1800):
+                _, _, terminated, truncated, info = env.step(env.action_space.sample())
+                truth_at[round(info["t"], 6)] = info["hand_true"].copy()
+                if info["capture_time"] != capture:  # a fresh reading acted this step
+                    capture = info["capture_time"]
+                    truth = truth_at[round(capture, 6)]
+                    _, true_buttons = true_map(truth, info["available_time"])
+                    off = np.abs(info["hand_est"][states] - truth[states]) > WRONG_RAD
+                    wrong_shown += int((off & (info["buttons"] != shown) & (info["buttons"] != true_buttons)).sum())
+                    shown = info["buttons"].copy()
+                    diag = info["tracker"]
+                    readings.append((seed, info["hand_est"], truth, info["available_time"], true_buttons, off,
+                                     bool(diag.get("lost", False)), diag.get("unverified_fingers", ())))
+                if terminated or truncated:
+                    break
+        finally:
+            env.close()
+    unheld, last_seed, last = 0, None, None
+    for seed, estimate, _, t, true_buttons, off, _, _ in readings:
+        if seed != last_seed:
+            raw, last_seed, last = ScalingMapping(model, ScalingConfig(hold_when_lost=False)), seed, None
+        _, buttons = raw(estimate, t)
+        unheld += 0 if last is None else int((off & (buttons != last) & (buttons != true_buttons)).sum())
+        last = buttons
+    print(f"{len(readings)} readings: wrong-finger button changes shown {wrong_shown}, without the hold rule {unheld}")
+    assert len(readings) >= 1500
+    assert wrong_shown == 0
+    assert unheld >= 10
