@@ -184,12 +184,13 @@ def test_full_stereo_flags_frames_more_than_5mm_off_and_spares_good_ones(stereo_
 def test_full_stereo_flags_fingers_more_than_5mm_off(stereo_pool) -> None:
     """Per finger on the full-stereo pools (`finger_honesty`): a finger whose tip is more than
     5 mm off is rarely left verified (a finger fitted where the image cannot show it is not
-    verified: `Verification.finger_confidence`), one within 2 mm rarely flagged."""
+    verified: `Verification.finger_confidence`; with the palm's support there, the little
+    finger's were 26 of 656), one within 2 mm rarely flagged."""
     honesty = finger_honesty(stereo_pool)
     print("full-stereo fingers (bad verified, bad, good flagged, good):", honesty)
     for finger, (verified, bad, flagged, good) in honesty.items():
         assert bad >= 200 and good >= 200, (finger, bad, good)
-        assert verified <= 0.04 * bad, (finger, verified, bad)
+        assert verified <= 0.035 * bad, (finger, verified, bad)
         assert flagged <= 0.10 * good, (finger, flagged, good)
 
 
