@@ -132,6 +132,17 @@ class TrackerConfig:
     re-acquisition")."""
     polish_passes: int = 4
     """Detection passes (one Gauss-Newton step each) of that polish."""
+    refind_fingers: tuple[str, ...] = ()
+    """Fingers searched for again while the hand is tracked and verified, when the image shows
+    one (`Verification.finger_judged`) but does not support it (below `VerifyConfig.lost_below`):
+    each of its states is tried at `refind_values` points spread over its range, refined and
+    verified, and the trial its image supports best is kept if the frame's confidence does not
+    fall. Without it a finger the fit has lost stays lost, since its features are looked for
+    near its wrong prediction (the mouse's buttons: RESULTS.md, "Per-finger confidence")."""
+    refind_values: int = 5
+    """Trials per state of such a finger, spread evenly over its range, its limits included."""
+    refind_every: int = 5
+    """Frames before a finger whose search found nothing better is searched for again."""
     acquire: AcquireConfig | None = field(default_factory=AcquireConfig)
     """Settings of the global search that finds the hand when lost or started without q0
     (`tracker.acquire`); None: no search (lost stays lost, q0 is required)."""
@@ -148,6 +159,12 @@ class TrackerConfig:
             checks.number(name, getattr(self, name), minimum=0)
         for name in ("refine_motion", "hold_check_motion", "observed_variance", "robust_residual"):
             checks.number(name, getattr(self, name), minimum=0, infinite_ok=True)  # inf: never (without_extensions)
+        for name in ("refind_values", "refind_every"):
+            if not isinstance(getattr(self, name), int):
+                raise ValueError(f"{name} must be a whole number >= 1, got {getattr(self, name)!r}")
+            checks.number(name, getattr(self, name), minimum=1)
+        if not (isinstance(self.refind_fingers, tuple) and all(isinstance(n, str) for n in self.refind_fingers)):
+            raise ValueError(f"refind_fingers must be a tuple of finger names, got {self.refind_fingers!r}")
         for name in ("wide_search_found", "polish_below"):
             if not 0 <= checks.number(name, getattr(self, name)) <= 1:
                 raise ValueError(f"{name} must be a fraction within 0-1, got {getattr(self, name)!r}")
@@ -286,6 +303,14 @@ class Tracker:
         self._failed_searches = 0
         self._carried = False
         """Not yet found, and the estimate is the best search result so far (not the start state)."""
+        unknown = set(self.config.refind_fingers) - set(model.chain_names)
+        if unknown:
+            raise ValueError(f"TrackerConfig.refind_fingers {sorted(unknown)} are not fingers of the model: "
+                             f"{model.chain_names}")
+        self._refind_states = {chain.name: [model.state_index(f"{chain.name}_{j.name}") for j in chain.joints
+                                            if j.actuated] for chain in model.chains
+                               if chain.name in self.config.refind_fingers}
+        self._refind_after: dict[str, int] = {}  # finger -> the frame before which it is not searched again
         self.q = model.start_state() if q0 is None else model.clip(q0)
         self._q_previous: np.ndarray | None = None
         self._observed = np.ones(model.n_states, dtype=bool)
@@ -381,6 +406,7 @@ class Tracker:
         self.acquired = q0 is not None
         self._failed_searches = 0
         self._carried = False
+        self._refind_after = {}
         if self.acquirer is not None:
             self.acquirer.forget()
         self.q = self.model.start_state() if q0 is None else self.model.clip(q0)
@@ -450,15 +476,18 @@ class Tracker:
                                       confidence=kept.confidence, finger_confidence=kept.finger_confidence())
         report = self.report
         assert report is not None
+        polished_evidence = None
         if fitted is not None and not report.lost and self.verifier.decisive_support(fitted) < cfg.polish_below:
             # Verified, but not well: more detection passes from the estimate, kept if the
             # image supports them better.
             polished, _ = self._refine(frames, q, cfg.polish_passes)
             better = self.verifier.verify(frames, polished)
             if better.confidence > report.confidence:
-                q = polished
+                q, polished_evidence = polished, better
                 self.q = q.copy()
                 report.confidence, report.finger_confidence = better.confidence, better.finger_confidence()
+        if fitted is not None and not report.lost and self._refind_states:
+            q = self._refind_fingers(frames, q, fitted if polished_evidence is None else polished_evidence)
         evidence = None
         if self.acquirer is not None and report.lost and (self._failed_searches < 3 or self.frame % 3 == 0):
             acq = self.acquirer.config
@@ -492,6 +521,38 @@ class Tracker:
         report.unverified_fingers = [n for n in self.model.chain_names
                                      if report.finger_confidence.get(n, 0.0) < cfg.verify.lost_below]
         return q.copy()
+
+    def _refind_fingers(self, frames: list[np.ndarray], q: np.ndarray, evidence: Verification) -> np.ndarray:
+        """A verified frame's estimate with each finger of `TrackerConfig.refind_fingers` that the
+        image shows but does not support searched for again (`refind_fingers`); sets the
+        report's confidences from the state kept. Returns the estimate."""
+        cfg, report = self.config, self.report
+        assert report is not None
+        low, passes = cfg.verify.lost_below, cfg.acquire.refine_passes if cfg.acquire else cfg.polish_passes
+        best = (q, evidence)
+        for name, states in self._refind_states.items():
+            if (not best[1].finger_judged[name] or best[1].finger_confidence()[name] >= low
+                    or self.frame < self._refind_after.get(name, 0)):
+                continue
+            found = False
+            for state in states:
+                lower, upper = self.model.lower[state], self.model.upper[state]
+                for value in np.linspace(lower, upper, cfg.refind_values):
+                    trial = best[0].copy()
+                    trial[state] = value
+                    refined, verified = self._refine(frames, trial, passes)
+                    verified = verified or self.verifier.verify(frames, refined)
+                    if (verified.confidence >= best[1].confidence
+                            and verified.finger_confidence()[name] > best[1].finger_confidence()[name]):
+                        best, found = (refined, verified), True
+            if not found or best[1].finger_confidence()[name] < low:
+                self._refind_after[name] = self.frame + cfg.refind_every
+        if best[0] is not q:
+            if self._q_previous is not None:  # the found finger's jump is no velocity to predict with
+                self._q_previous = self._q_previous + (best[0] - q)
+            self.q = best[0].copy()
+            report.confidence, report.finger_confidence = best[1].confidence, best[1].finger_confidence()
+        return best[0]
 
     def fit(self, images: Sequence[np.ndarray]) -> np.ndarray:
         """Only the per-frame fit, from the last estimate: returns the new estimate, float64
