@@ -5,6 +5,8 @@ does not show is not verified by it."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -33,12 +35,15 @@ def test_a_finger_the_image_does_not_show_is_not_verified() -> None:
     assert evidence.finger_confidence() == {"index": 1.0, "little": 0.0, "thumb": 0.8}
 
 
-def test_after_a_recovery_no_wrong_button_finger_moves_a_button() -> None:
+@pytest.mark.parametrize("refind", [False, True], ids=["fit alone", "fingers searched again"])
+def test_after_a_recovery_no_wrong_button_finger_moves_a_button(refind: bool) -> None:
     """The hand leaves the view or bad frames replace it, then comes back (`hard_cases.run_recovery`'s
-    cases, seeds 1 and 2): the fit finds the palm and index again but leaves the thumb (seed 1,
-    after bad frames) or the little finger (seed 2, after the hand was out of view) ~0.4-0.6 rad
+    cases, seeds 1 and 2): the fit alone finds the palm and index again but leaves the thumb (seed
+    1, after bad frames) or the little finger (seed 2, after the hand was out of view) ~0.4-0.6 rad
     off. That finger is flagged on every frame it is wrong, so its button holds; the mapping
-    changes no button while its finger is wrong; right fingers on verified frames stay verified."""
+    changes no button while its finger is wrong; right fingers on verified frames stay verified.
+    With the rig's search for such fingers (`TrackerConfig.refind_fingers`) they are found again:
+    few frames are left wrong (3 measured, against 48 without), and the same holds for those."""
     wrong = wrong_trusted = wrong_changes = right = right_flagged = 0
     for seed in (1, 2):
         for kind in hard_cases.RECOVERY_KINDS:
@@ -50,7 +55,8 @@ def test_after_a_recovery_no_wrong_button_finger_moves_a_button() -> None:
                 rig.close()
             model = rig.model
             states = [model.state_index(f"{f}_abd") for f in BUTTON_FINGERS]
-            trk = Tracker(model, rig.cameras, case.truth[0], rig.tracker_config)
+            config = rig.tracker_config if refind else replace(rig.tracker_config, refind_fingers=())
+            trk = Tracker(model, rig.cameras, case.truth[0], config)
             mapping = ScalingMapping(model)
             last = None
             for frame, (truth, images) in enumerate(zip(case.truth, case.images, strict=True)):
@@ -68,7 +74,10 @@ def test_after_a_recovery_no_wrong_button_finger_moves_a_button() -> None:
                         right += 1
                         right_flagged += finger in rep.unverified_fingers
                 last = buttons
-    assert wrong >= 40, wrong  # the diagnosed fingers: 36 frames of the thumb, 12 of the little finger
+    if refind:
+        assert wrong <= 10, wrong
+    else:
+        assert wrong >= 40, wrong  # the diagnosed fingers: 36 frames of the thumb, 12 of the little finger
     assert wrong_trusted == 0 and wrong_changes == 0, (wrong_trusted, wrong_changes)
     assert right >= 150 and right_flagged <= 0.02 * right, (right_flagged, right)
 
