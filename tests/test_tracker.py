@@ -371,7 +371,8 @@ def test_the_polish_answers_the_fingers_not_the_palm(rigs, palm: float, index: f
     assert rig.tracker_config.polish_below == 0.95
     q = model.start_state()
     images = rig.render(q)
-    trk = Tracker(model, rig.cameras, q, rig.tracker_config)
+    # (The little finger's search, `refind_fingers`, refines too: off here, the polish alone counted.)
+    trk = Tracker(model, rig.cameras, q, dataclasses.replace(rig.tracker_config, refind_fingers=()))
     support = dict.fromkeys(model.chain_names, 1.0) | {"index": index, "little": 0.5}
     evidence = Verification(confidence=min(palm, index), support=min(palm, index), palm_support=palm,
                             finger_support=support, finger_judged=dict.fromkeys(model.chain_names, True), samples=100)
