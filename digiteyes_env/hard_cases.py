@@ -34,6 +34,7 @@ from digiteyes_env.motion import respect_table, smooth_sequence
 from digiteyes_env.render import HandRenderer
 from digiteyes_env.rigs import Rig
 from tracker import HandModel, HandShape
+from tracker.acquire import Acquirer
 
 GOOD_MM = 2.0
 """An estimate within this (index tip height and palm position) is good."""
@@ -121,14 +122,19 @@ def out_of_view(rig: Rig, n_away: int, n_back: int, seed: int, away: float | Non
     along = ([model.state_index("palm_x"), model.state_index("palm_z")] if model.palm == "free"
              else slice(0, 2))
     if away is None:
-        away = _distance_out_of_view(rig, start, along, direction)
+        silhouettes = Acquirer(model, rig.cameras).silhouettes
+        away = _distance_out_of_view(silhouettes, start, along, direction)
         # Along an orthographic camera's view direction the hand never leaves that view:
         # other directions, drawn apart from the case's own stream (its return stays the same).
         turns = np.random.default_rng([seed, 1])
-        while away is None:
+        for _ in range(100):
+            if away is not None:
+                break
             direction = turns.normal(size=2)
             direction /= np.linalg.norm(direction)
-            away = _distance_out_of_view(rig, start, along, direction)
+            away = _distance_out_of_view(silhouettes, start, along, direction)
+        else:
+            raise ValueError(f"rig {rig.name!r}: no slide of up to 1.5 m along the table takes the hand out of view")
     leave = [start.copy() for _ in range(5 + n_away)]
     for i, q in enumerate(leave):
         q[along] += direction * away * min(1.0, (i + 1) / 5)
@@ -143,14 +149,12 @@ def out_of_view(rig: Rig, n_away: int, n_back: int, seed: int, away: float | Non
     return Case(f"out_of_view away={away:.2f}m", truth, frames, model, in_view)
 
 
-def _distance_out_of_view(rig: Rig, q: np.ndarray, along: slice | list[int], direction: np.ndarray,
-                          shortest: float = 0.3, longest: float = 1.5, step: float = 0.05) -> float | None:
+def _distance_out_of_view(silhouettes: Callable[[np.ndarray], list[np.ndarray]], q: np.ndarray,
+                          along: slice | list[int], direction: np.ndarray, shortest: float = 0.3,
+                          longest: float = 1.5, step: float = 0.05) -> float | None:
     """The shortest slide of state q along `direction` (from `shortest`, in `step`s) that leaves
-    no part of the hand in any image (the model's silhouettes, which the rig renders); None
-    when none up to `longest` does."""
-    from tracker.acquire import Acquirer
-
-    silhouettes = Acquirer(rig.model, rig.cameras).silhouettes
+    no part of the hand in any image (`silhouettes`: the model's, one per camera, which the rig
+    renders); None when none up to `longest` does."""
     for distance in np.arange(shortest, longest + step / 2, step):
         moved = q.copy()
         moved[along] += direction * distance

@@ -93,7 +93,12 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
                                                      pairs_where_overlapping=True),
                               verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7), polish_below=0.95,
                               occlusion=OcclusionConfig(behind_palm=False, interpenetrating=False),
-                              acquire=MOUSE_ACQUIRE, refind_fingers=("thumb", "little"))
+                              acquire=MOUSE_ACQUIRE,
+                              # The buttons' fingers: one the fit lost is looked for near its wrong
+                              # prediction and never found again (a thumb 0.41 rad off for good after
+                              # 20 blank frames), so its button could not be used (RESULTS.md,
+                              # "Per-finger confidence, and fingers searched again").
+                              refind_fingers=("thumb", "little"))
 
 # The full hand's free palm may be turned any way: its search tries orientations over all 3-D
 # rotations, the fingers' curls on a grid, fits the predicted contour to the blob's outline and

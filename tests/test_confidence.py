@@ -147,6 +147,7 @@ def stereo_pool() -> list[dict]:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("mouse_pool")  # one worker builds the shared pool once
 def test_mouse_flags_frames_more_than_5mm_off_and_spares_good_ones(mouse_pool) -> None:
     flagged_bad, n_bad, flagged_good, n_good, by_case = flag_rates(mouse_pool)
     assert n_bad >= 200 and n_good >= 200, (n_bad, n_good)
@@ -156,6 +157,7 @@ def test_mouse_flags_frames_more_than_5mm_off_and_spares_good_ones(mouse_pool) -
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("mouse_pool")  # one worker builds the shared pool once
 def test_mouse_buttons_wrong_fingers_are_held_and_right_ones_trusted(mouse_pool) -> None:
     """Per button finger on the mouse's pools (`button_honesty`): no wrong finger passes the hold
     rule, and a right one is rarely held (RESULTS.md, "Per-finger confidence")."""
@@ -168,6 +170,7 @@ def test_mouse_buttons_wrong_fingers_are_held_and_right_ones_trusted(mouse_pool)
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("stereo_pool")
 def test_full_stereo_flags_frames_more_than_5mm_off_and_spares_good_ones(stereo_pool) -> None:
     """The same bar on the full hand seen by two cameras (every finger decides; an object of
     the hand's grey over the index tip, `hard_cases.occluder`, leaves its covered outline
@@ -181,6 +184,7 @@ def test_full_stereo_flags_frames_more_than_5mm_off_and_spares_good_ones(stereo_
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("stereo_pool")
 def test_full_stereo_flags_fingers_more_than_5mm_off(stereo_pool) -> None:
     """Per finger on the full-stereo pools (`finger_honesty`): a finger whose tip is more than
     5 mm off is rarely left verified (a finger fitted where the image cannot show it is not

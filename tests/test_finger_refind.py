@@ -52,3 +52,52 @@ def test_refind_fingers_must_be_fingers_of_the_model() -> None:
             TrackerConfig(refind_values=0)
     finally:
         rig.close()
+
+
+def test_no_finger_is_searched_again_on_a_clean_motion() -> None:
+    """The bench's clean smooth motion (seed 0, σ = 2): every finger verifies, so no trial is
+    refined (the search costs clean frames nothing)."""
+    from digiteyes_env.accuracy import ground_truth
+
+    rig = digiteyes_env.rig("mouse", noise_sigma=NOISE_SIGMA, seed=0)
+    try:
+        truth = ground_truth(rig.model, 101, 0)
+        frames = [rig.render(q) for q in truth[1:]]
+    finally:
+        rig.close()
+    trk = Tracker(rig.model, rig.cameras, truth[0], rig.tracker_config)
+    refined = []
+    refine = trk._refine
+    trk._refine = lambda *args, **kw: refined.append(1) or refine(*args, **kw)
+    for images in frames:
+        trk.update(images)
+        assert not trk.report.lost
+    assert not refined, len(refined)
+
+
+def test_the_found_fingers_jump_is_no_velocity() -> None:
+    """The prediction extrapolates the last motion (`velocity_prediction`): after the thumb is
+    found again, the difference of the last two estimates is what it was before the search."""
+    rig = digiteyes_env.rig("mouse", noise_sigma=NOISE_SIGMA, seed=1 + 20_000)
+    try:
+        case = hard_cases.bad_frames(rig, "blank", 20, 12, 1)
+    finally:
+        rig.close()
+    trk = Tracker(rig.model, rig.cameras, case.truth[0], rig.tracker_config)
+    thumb = rig.model.state_index("thumb_abd")
+    calls = []
+    search = trk._refind_fingers
+
+    def watched(frames, q, evidence):
+        before = q - trk._q_previous
+        found = search(frames, q, evidence)
+        calls.append((before, found - trk._q_previous, abs(found[thumb] - q[thumb])))
+        return found
+
+    trk._refind_fingers = watched
+    for images in case.images:
+        trk.update(images)
+    moved = [(before, after) for before, after, jump in calls if jump > 0.2]
+    assert moved, "the thumb was never found again"
+    for before, after in moved:
+        np.testing.assert_allclose(after, before, atol=1e-12)

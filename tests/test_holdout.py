@@ -167,28 +167,30 @@ def test_confidence_on_other_hand_sizes_with_their_calibrated_models() -> None:
     assert_confidence_bar(rows)
 
 
-FRESH_POSE_SEEDS = (101, 202, 303, 404, 505, 606, 707, 909, 1111, 1212, 1313, 1414, 1515, 1616, 1717, 1818, 1919,
-                    2121, 2222, 2323, 2424, 2525, 2626, 2727, 2828, 3131, 3232, 3333, 3434, 3535, 3636, 3737,
-                    3838, 3939, 4141, 4242, 4343, 5151, 5252, 5454, 5555, 5656, 5757, 5858, 5959, 6161, 6262,
-                    6363, 7171, 7272, 7373, 7474, 7575, 7676, 7777, 7878, 7979, 8181, 8383)
-"""Pose seeds of (c) on which 19 of 20 hold (each with a rig of its own, sensor-noise seed 9).
-Not among them: 808, 5353 and 8282, 18 of 20 each (`test_no_start_state_on_fresh_pose_seeds`)."""
+FRESH_POSE_SEEDS = (101, 202, 303, 404, 505, 606, 707, 808, 909, 1111, 1212, 1313, 1414, 1515, 1616, 1717, 1818,
+                    1919, 2121, 2222, 2323, 2424, 2525, 2626, 2727, 2828, 3131, 3232, 3333, 3434, 3535, 3636,
+                    3737, 3838, 3939, 4141, 4242, 4343, 5151, 5252, 5353, 5454, 5555, 5656, 5757, 5858, 5959,
+                    6161, 6262, 6363, 7171, 7272, 7373, 7474, 7575, 7676, 7777, 7878, 7979, 8181, 8282, 8383)
+"""Pose seeds of (c), each with a rig of its own (sensor-noise seed 9). Session 10's index limits
+were chosen looking at 808-4343 and 5151-6363; 101-707 and 7171-8383 were not looked at."""
+SHORT_SETS = 3
+"""Sets allowed below 19 of 20 (measured: 808, 5353 and 8282, 18 each)."""
 
 
 @pytest.mark.slow
 def test_no_start_state_on_fresh_pose_seeds() -> None:
-    """(c) on 59 pose seeds: at least 19 of 20 on each (measured 1,167 of 1,180 poses; 1,147 before
-    session 10, when 5 of them fell below 19: 1313, 2222, 4343, 5252, 7878).
+    """(c) on 62 pose seeds: at least 19 of 20 on all but `SHORT_SETS`, 18 on those, and at
+    least 1,215 of 1,240 poses (measured 1,221; before session 10's index limits 8 sets fell
+    below 19: 808, 1313, 2222, 4343, 5252, 5353, 7878, 8282).
 
     Session 10's index limits (`AcquireConfig.limit_fingers`) and nudge on the mouse were
     chosen on 808-4343 and 5151-6363 (1313 among them, diagnosed: the index's distal joint
     near its limit, which the silhouette does not tell), then measured once on 7171-8383
-    (231 -> 234 of 240 poses). Not everywhere: 808, 5353 and 8282 give 18 of 20, at states
-    the image verifies at confidence 1.0 with the index tip 2.0-3.8 mm off (the edge fit
-    hardly sees the distal flexion: refined from distal flexions 0.35-0.78 rad, one such
-    pose stays put, each verified at 1.0, tip 0-3.9 mm off), the per-frame fit's limit,
-    not the search's."""
-    short = []
+    (231 -> 234 of 240 poses). The three short sets give 18 of 20 at states the image
+    verifies at confidence 1.0 with the index tip 2.0-3.8 mm off (the edge fit hardly sees
+    the distal flexion: refined from distal flexions 0.35-0.78 rad, one such pose stays put,
+    each verified at 1.0, tip 0-3.9 mm off), the per-frame fit's limit, not the search's."""
+    counts, misses = {}, {}
     for seed in FRESH_POSE_SEEDS:
         rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=9)  # a rig per seed: the noise as measured
         try:
@@ -196,10 +198,12 @@ def test_no_start_state_on_fresh_pose_seeds() -> None:
                                               frames=WITHIN_FRAMES)
         finally:
             rig.close()
-        if sum(r["good"] for r in rows) < 19:
-            short.append((seed, [(r["pose"], round(r["tip_mm"], 1), round(r["palm_mm"], 1)) for r in rows
-                                 if not r["good"]]))
-    assert not short, short
+        counts[seed] = sum(r["good"] for r in rows)
+        misses[seed] = [(r["pose"], round(r["tip_mm"], 1), round(r["palm_mm"], 1)) for r in rows if not r["good"]]
+    short = {seed: misses[seed] for seed, n in counts.items() if n < 19}
+    print(f"(c) fresh pose seeds: {sum(counts.values())} of {20 * len(counts)}; below 19: {short}")
+    assert len(short) <= SHORT_SETS and min(counts.values()) >= 18, short
+    assert sum(counts.values()) >= 1215, (sum(counts.values()), short)
 
 
 CALIBRATED_HANDS = {**{f"h{k}": HandShape.sample(np.random.default_rng(k)) for k in range(1, 9)}, **OTHER_HANDS}
@@ -209,8 +213,8 @@ CALIBRATED_HANDS = {**{f"h{k}": HandShape.sample(np.random.default_rng(k)) for k
 @pytest.mark.slow
 def test_no_start_state_with_calibrated_hands_holds_what_the_fit_holds() -> None:
     """(c) with 10 hands of other sizes, each tracked with its calibrated model, pose seeds
-    101-404 (40 sets of 20): measured 771 of 800 poses from no start state (767 before session
-    10's index limits; 773 started at the truth). 5 sets fall below 19 (h2 303: 17; h4 101,
+    101-404 (40 sets of 20): measured 771-772 of 800 poses from no start state (767 before
+    session 10's index limits; 773 started at the truth). 5 sets fall below 19 (h2 303: 17; h4 101,
     202, 303: 18, 17, 16; h6 202: 18), and started at the truth each of them falls below 19
     too (18, 18, 18, 15, 18): the calibrated model's fit, not the search. Asserted: at least
     769 in all, and 19 of 20 from no start state on every set that holds 19 from the truth."""
@@ -235,6 +239,7 @@ def test_no_start_state_with_calibrated_hands_holds_what_the_fit_holds() -> None
             found, truth_held = found + counts["none"], truth_held + counts["truth"]
             if counts["none"] < 19 <= counts["truth"]:
                 short.append((name, seed, counts))
+    print(f"(c) calibrated hands: {found} of 800 from no start state, {truth_held} from the truth; short {short}")
     assert found >= 769 and not short, (found, truth_held, short)
 
 

@@ -228,7 +228,7 @@ def test_without_extensions_switches_everything_off() -> None:
     assert not base.occlusion.enabled and base.features.motion_margin == 0.0
     assert not base.features.pairs_where_overlapping
     assert base.refine_motion == np.inf and base.hold_check_motion == np.inf and base.wide_search_found == 0.0
-    assert base.polish_below == 0.0 and base.width_weight == 0.0
+    assert base.polish_below == 0.0 and base.width_weight == 0.0 and base.refind_fingers == ()
     assert dataclasses.replace(base, occlusion=OcclusionConfig()).occlusion.enabled
 
 

@@ -1043,7 +1043,7 @@ class Acquirer:
                     best = grafted
             if cfg.limit_fingers and best[1].confidence < 1.0:
                 best = self.limits(best, refine, verified)
-            if cfg.nudge_fingers and unaccepted:
+            if cfg.nudge_fingers and best[1].confidence < cfg.accept_above:  # (the limits may have accepted it)
                 best = self.nudge(best, refine, verified)
         elif best is not None and cfg.limit_fingers and best[1].confidence < cfg.accept_above:
             # A lost per-frame estimate's search: the limits too, where it found nothing accepted.
@@ -1095,7 +1095,7 @@ class Acquirer:
         outline's support breaking ties). The silhouette barely tells a short link's flexion,
         so the search's value of it may be anywhere in its range; the edge fit's basin is
         narrower than that range, and the limits are where such a joint's grid value is
-        furthest off (the grid spans 0.1-0.9 of each range, `finger_grid`)."""
+        furthest off (the grids span 0.05-0.95 or 0.1-0.9 of each range)."""
         model = self.model
 
         def score(state: tuple[np.ndarray, Verification]) -> tuple[float, float]:

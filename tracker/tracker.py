@@ -140,9 +140,11 @@ class TrackerConfig:
     fall. Without it a finger the fit has lost stays lost, since its features are looked for
     near its wrong prediction (the mouse's buttons: RESULTS.md, "Per-finger confidence")."""
     refind_values: int = 5
-    """Trials per state of such a finger, spread evenly over its range, its limits included."""
+    """Trials per state of such a finger, spread evenly over its range, its limits included (at
+    least 2)."""
     refind_every: int = 5
-    """Frames before a finger whose search found nothing better is searched for again."""
+    """Frames before a finger that was searched for is searched for again (a finger the next
+    frames' fit pulls off again is not searched on every frame)."""
     acquire: AcquireConfig | None = field(default_factory=AcquireConfig)
     """Settings of the global search that finds the hand when lost or started without q0
     (`tracker.acquire`); None: no search (lost stays lost, q0 is required)."""
@@ -159,10 +161,10 @@ class TrackerConfig:
             checks.number(name, getattr(self, name), minimum=0)
         for name in ("refine_motion", "hold_check_motion", "observed_variance", "robust_residual"):
             checks.number(name, getattr(self, name), minimum=0, infinite_ok=True)  # inf: never (without_extensions)
-        for name in ("refind_values", "refind_every"):
-            if not isinstance(getattr(self, name), int):
-                raise ValueError(f"{name} must be a whole number >= 1, got {getattr(self, name)!r}")
-            checks.number(name, getattr(self, name), minimum=1)
+        for name, least in (("refind_values", 2), ("refind_every", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise ValueError(f"{name} must be a whole number >= {least}, got {value!r}")
         if not (isinstance(self.refind_fingers, tuple) and all(isinstance(n, str) for n in self.refind_fingers)):
             raise ValueError(f"refind_fingers must be a tuple of finger names, got {self.refind_fingers!r}")
         for name in ("wide_search_found", "polish_below"):
@@ -187,12 +189,12 @@ class TrackerConfig:
 
     def without_extensions(self) -> TrackerConfig:
         """These settings with the occlusion and fast-motion extensions off: no occlusion
-        masks, no widened, repeated or polishing search, no held-estimate check, every state
+        masks, no widened, repeated or polishing search, no finger searched again, no held-estimate check, every state
         extrapolated, no width residuals, no palm edges (the tracker as the 1994 paper
         assumes: no occlusion, slow motion, the palm placed through the fingers). The
         benchmark's baseline."""
         return replace(self, occlusion=replace(self.occlusion, enabled=False), refine_motion=float("inf"),
-                       hold_check_motion=float("inf"), polish_below=0.0,
+                       hold_check_motion=float("inf"), polish_below=0.0, refind_fingers=(),
                        wide_search_found=0.0, observed_variance=float("inf"), width_weight=0.0, palm_edge_weight=0.0,
                        features=replace(self.features, motion_margin=0.0, pairs_where_overlapping=False))
 
@@ -221,7 +223,9 @@ class FrameReport:
     """How well the image supports the estimate, in [0, 1]: the smallest of the palm's and
     the decisive fingers' outline support (`tracker.verify`)."""
     finger_confidence: dict[str, float] = field(default_factory=dict)
-    """Per finger (model chain names): its own outline support, in [0, 1]."""
+    """Per finger (model chain names), in [0, 1]: a decisive finger's support (its outline's,
+    or its distal part's where smaller), another's its whole outline's, and 0 for a finger the
+    image does not show enough of (`Verification.finger_confidence`)."""
     unverified_fingers: list[str] = field(default_factory=list)
     """Fingers whose confidence is below `VerifyConfig.lost_below` (the same rule as `lost`):
     what they show (the 3D mouse's buttons) is not to be trusted this frame."""
@@ -457,7 +461,9 @@ class Tracker:
         `AcquireConfig.accept_above`); before the hand was ever found its best result is the
         estimate even below that (the frame stays lost) and the next frame's search starts
         from it. A frame verified below `TrackerConfig.polish_below` is
-        first polished by more detection passes."""
+        first polished by more detection passes; on a verified frame a finger of
+        `TrackerConfig.refind_fingers` the image shows but does not support is searched for
+        again (`_refind_fingers`)."""
         frames = self.check_images(images)
         cfg = self.config
         # Tracked and verified until now: a frame that turns lost is most likely nearly right.
@@ -515,6 +521,7 @@ class Tracker:
                     evidence = found[1]
                     self.acquired = True
                     report.reacquired = True
+                    self._refind_after = {}  # the hand found again: its fingers may be searched at once
             self._failed_searches = 0 if evidence is not None else self._failed_searches + 1
         elif not report.lost:
             self._failed_searches = 0
@@ -534,19 +541,17 @@ class Tracker:
             if (not best[1].finger_judged[name] or best[1].finger_confidence()[name] >= low
                     or self.frame < self._refind_after.get(name, 0)):
                 continue
-            found = False
             for state in states:
                 lower, upper = self.model.lower[state], self.model.upper[state]
                 for value in np.linspace(lower, upper, cfg.refind_values):
                     trial = best[0].copy()
                     trial[state] = value
-                    refined, verified = self._refine(frames, trial, passes)
-                    verified = verified or self.verifier.verify(frames, refined)
+                    refined, _ = self._refine(frames, trial, passes)
+                    verified = self.verifier.verify(frames, refined)
                     if (verified.confidence >= best[1].confidence
                             and verified.finger_confidence()[name] > best[1].finger_confidence()[name]):
-                        best, found = (refined, verified), True
-            if not found or best[1].finger_confidence()[name] < low:
-                self._refind_after[name] = self.frame + cfg.refind_every
+                        best = (refined, verified)
+            self._refind_after[name] = self.frame + cfg.refind_every
         if best[0] is not q:
             if self._q_previous is not None:  # the found finger's jump is no velocity to predict with
                 self._q_previous = self._q_previous + (best[0] - q)
