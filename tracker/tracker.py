@@ -536,9 +536,9 @@ class Tracker:
         cfg, report = self.config, self.report
         assert report is not None
         low, passes = cfg.verify.lost_below, cfg.acquire.refine_passes if cfg.acquire else cfg.polish_passes
-        best = (q, evidence)
+        best, confidence = (q, evidence), report.finger_confidence  # (the report's: evidence's, made once)
         for name, states in self._refind_states.items():
-            if (not best[1].finger_judged[name] or best[1].finger_confidence()[name] >= low
+            if (confidence[name] >= low or not best[1].finger_judged[name]
                     or self.frame < self._refind_after.get(name, 0)):
                 continue
             for state in states:
@@ -548,15 +548,15 @@ class Tracker:
                     trial[state] = value
                     refined, _ = self._refine(frames, trial, passes)
                     verified = self.verifier.verify(frames, refined)
-                    if (verified.confidence >= best[1].confidence
-                            and verified.finger_confidence()[name] > best[1].finger_confidence()[name]):
-                        best = (refined, verified)
+                    trial_confidence = verified.finger_confidence()
+                    if verified.confidence >= best[1].confidence and trial_confidence[name] > confidence[name]:
+                        best, confidence = (refined, verified), trial_confidence
             self._refind_after[name] = self.frame + cfg.refind_every
         if best[0] is not q:
             if self._q_previous is not None:  # the found finger's jump is no velocity to predict with
                 self._q_previous = self._q_previous + (best[0] - q)
             self.q = best[0].copy()
-            report.confidence, report.finger_confidence = best[1].confidence, best[1].finger_confidence()
+            report.confidence, report.finger_confidence = best[1].confidence, confidence
         return best[0]
 
     def fit(self, images: Sequence[np.ndarray]) -> np.ndarray:
