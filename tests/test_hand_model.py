@@ -309,3 +309,11 @@ def test_forward_frames_are_rigid(model: HandModel, rng: np.random.Generator) ->
             for c, f in zip(model.link_chain, model.link_frame, strict=True)
         ]
         np.testing.assert_allclose(lengths, expected, atol=1e-12)
+
+
+def test_chain_states_name_each_fingers_states_base_to_tip() -> None:
+    mouse = HandModel.mouse()
+    assert [mouse.state_names[i] for i in mouse.chain_states("index")] == ["index_mcp", "index_pip", "index_dip"]
+    assert [mouse.state_names[i] for i in mouse.chain_states("thumb")] == ["thumb_abd"]
+    with pytest.raises(ValueError, match="unknown finger"):
+        mouse.chain_states("ring")

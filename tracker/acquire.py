@@ -340,9 +340,7 @@ class Acquirer:
         self._choices = self._flexion_grid(self.config.fine_grid, coupled=False,
                                            abductions=self.config.choice_abductions)
         self._choice_names = [model.chains[model.link_chain[links[0]]].name for _, links, _ in self._choices]
-        self._finger_states = [(chain.name, np.array([model.state_index(f"{chain.name}_{j.name}")
-                                                      for j in chain.joints if j.actuated], int))
-                               for chain in model.chains]
+        self._finger_states = [(name, np.array(model.chain_states(name), int)) for name in model.chain_names]
         for field_name in ("nudge_fingers", "limit_fingers"):
             if not set(getattr(self.config, field_name)) <= set(model.chain_names):
                 raise ValueError(f"AcquireConfig.{field_name} {getattr(self.config, field_name)} must be fingers of "
@@ -547,7 +545,7 @@ class Acquirer:
         model, cfg = self.model, self.config
         grid = []
         for chain in model.chains:
-            idx = np.array([model.state_index(f"{chain.name}_{j.name}") for j in chain.joints if j.actuated])
+            idx = np.array(model.chain_states(chain.name))
             if len(idx) == 0 or len(idx) > cfg.max_finger_states:
                 continue
             axes = []

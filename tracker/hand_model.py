@@ -302,6 +302,14 @@ class HandModel:
         except ValueError:
             raise ValueError(f"unknown state {name!r}; states are {self.state_names}") from None
 
+    def chain_states(self, name: str) -> list[int]:
+        """Indices of finger `name`'s states (its actuated joints, base to tip); ValueError
+        listing the fingers when unknown."""
+        for chain in self.chains:
+            if chain.name == name:
+                return [self.state_index(f"{name}_{j.name}") for j in chain.joints if j.actuated]
+        raise ValueError(f"unknown finger {name!r}; fingers are {self.chain_names}")
+
     # ------------------------------------------------------------------ kinematics
     def world_from_palm(self, q: np.ndarray) -> np.ndarray:
         """Palm pose (4, 4) of state q."""

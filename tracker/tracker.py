@@ -311,9 +311,8 @@ class Tracker:
         if unknown:
             raise ValueError(f"TrackerConfig.refind_fingers {sorted(unknown)} are not fingers of the model: "
                              f"{model.chain_names}")
-        self._refind_states = {chain.name: [model.state_index(f"{chain.name}_{j.name}") for j in chain.joints
-                                            if j.actuated] for chain in model.chains
-                               if chain.name in self.config.refind_fingers}
+        self._refind_states = {name: model.chain_states(name) for name in model.chain_names
+                               if name in self.config.refind_fingers}
         self._refind_after: dict[str, int] = {}  # finger -> the frame before which it is not searched again
         self.q = model.start_state() if q0 is None else model.clip(q0)
         self._q_previous: np.ndarray | None = None
