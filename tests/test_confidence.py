@@ -125,6 +125,17 @@ def finger_honesty(rows: list[dict]) -> dict[str, tuple[int, int, int, int]]:
     return honesty
 
 
+def assert_honest(honesty: dict[str, tuple[int, int, int, int]], least_wrong: int, least_right: int,
+                  wrong_passed: float, right_flagged: float) -> None:
+    """Per finger of `button_honesty` / `finger_honesty` (wrong passed, wrong, right flagged,
+    right): enough frames of each, at most these fractions passed while wrong and flagged
+    while right."""
+    for finger, (passed, wrong, flagged, right) in honesty.items():
+        assert wrong >= least_wrong and right >= least_right, (finger, wrong, right)
+        assert passed <= wrong_passed * wrong, (finger, passed, wrong)
+        assert flagged <= right_flagged * right, (finger, flagged, right)
+
+
 @pytest.fixture(scope="module")
 def mouse_rig():
     rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=5)
@@ -163,10 +174,7 @@ def test_mouse_buttons_wrong_fingers_are_held_and_right_ones_trusted(mouse_pool)
     rule, and a right one is rarely held (RESULTS.md, "Per-finger confidence")."""
     honesty = button_honesty(HandModel.mouse(), mouse_pool)
     print("mouse buttons (wrong trusted, wrong, right flagged, right):", honesty)
-    for finger, (trusted, wrong, flagged, right) in honesty.items():
-        assert wrong >= 20 and right >= 500, (finger, wrong, right)
-        assert trusted <= 0.02 * wrong, (finger, trusted, wrong)
-        assert flagged <= 0.02 * right, (finger, flagged, right)
+    assert_honest(honesty, least_wrong=20, least_right=500, wrong_passed=0.02, right_flagged=0.02)
 
 
 @pytest.mark.slow
@@ -192,10 +200,7 @@ def test_full_stereo_flags_fingers_more_than_5mm_off(stereo_pool) -> None:
     finger's were 26 of 656), one within 2 mm rarely flagged."""
     honesty = finger_honesty(stereo_pool)
     print("full-stereo fingers (bad verified, bad, good flagged, good):", honesty)
-    for finger, (verified, bad, flagged, good) in honesty.items():
-        assert bad >= 200 and good >= 200, (finger, bad, good)
-        assert verified <= 0.035 * bad, (finger, verified, bad)
-        assert flagged <= 0.10 * good, (finger, flagged, good)
+    assert_honest(honesty, least_wrong=200, least_right=200, wrong_passed=0.035, right_flagged=0.10)
 
 
 @pytest.mark.slow
