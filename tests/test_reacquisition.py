@@ -326,6 +326,51 @@ def test_the_edges_choose_a_finger_the_silhouettes_cannot() -> None:
     assert min(alone) > 0.8 and np.median(chosen) < 0.2 and max(chosen) < 0.4, (alone, chosen)
 
 
+def test_each_finger_searched_on_its_own_finds_its_state_with_the_palm_held() -> None:
+    # Random full-hand poses with the index, middle and ring fingers' flexions set far off (the
+    # palm, thumb and little finger true), refined by the whole edge fit: those three tips end
+    # 34-117 mm off and the confidence 0 on every pose. Each finger searched on its own, its
+    # trials refined by the fit of its states alone and judged by its own support
+    # (`search_fingers`, the rig's settings) brings 15 of the 18 tips within 5 mm (measured:
+    # every one on 4 of the 6 poses) and raises the confidence on every pose (0.4-0.95). A rig
+    # of its own: its noise draws do not depend on the tests before it.
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
+    try:
+        model = rig.model
+        wrong_fingers = ("index", "middle", "ring")
+        rows = [model.chain_names.index(n) for n in wrong_fingers]
+        off, found, raised = [], [], []
+        for truth in hard_cases.static_poses(rig, 6, seed=11):
+            trk = Tracker(model, rig.cameras, truth, rig.tracker_config)
+            frames = trk.check_images(rig.render(truth))
+            blobs = trk.acquirer.segment(frames)
+            assert blobs is not None
+            wrong = truth.copy()
+            for name in wrong_fingers:
+                flex = [model.state_index(f"{name}_{joint}") for joint in ("mcp", "pip", "dip")]
+                wrong[flex] = np.where(truth[flex] > 0.7, 0.15, 1.2)
+
+            def refine(q, enough, trk=trk, frames=frames):
+                return trk._refine(frames, q, trk.acquirer.config.refine_passes, enough)
+
+            def refine_states(q, states, trk=trk, frames=frames):
+                return trk._refine_states(frames, q, states, trk.acquirer.config.refine_passes)
+
+            def verify(q, trk=trk, frames=frames):
+                return trk.verifier.verify(frames, q)
+
+            before = trk.acquirer._refined(wrong, None, refine, verify)
+            q, after = trk.acquirer.search_fingers(before, blobs, refine, refine_states, verify)
+            true_tips = model.tips(model.forward(truth))[rows]
+            off += (1000 * np.linalg.norm(model.tips(model.forward(before[0]))[rows] - true_tips, axis=1)).tolist()
+            found += (1000 * np.linalg.norm(model.tips(model.forward(q))[rows] - true_tips, axis=1)).tolist()
+            raised.append(after.confidence > before[1].confidence)
+    finally:
+        rig.close()
+    assert min(off) > 20, off
+    assert sum(e <= 5.0 for e in found) >= 14 and all(raised), (np.round(found, 1), raised)
+
+
 def test_the_graft_takes_each_finger_from_the_state_that_supports_it(stereo_rig) -> None:
     # Two states of one palm (the truth's), each with one finger bent far off: the index in
     # one, the middle in the other, each confidence low. The graft takes each finger from the
@@ -472,7 +517,8 @@ def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -
                                  {"explore_rounds": 0}, {"explore_rounds": 3, "explore_curls": (0.4, 1.5)},
                                  {"explore_curls": (0.4,)}, {"part_area": 0.3}, {"graft_reach": -0.001},
                                  {"graft_turn": float("nan")}, {"nudge_step": 0.0}, {"nudge_fingers": (1,)},
-                                 {"limit_fingers": ("index", 2)}])
+                                 {"limit_fingers": ("index", 2)}, {"finger_search": -1},
+                                 {"finger_search": 3, "fine_grid": 0}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
         AcquireConfig(**bad)

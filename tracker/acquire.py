@@ -86,6 +86,10 @@ Refine = Callable[[np.ndarray, float | None], tuple[np.ndarray, Verification | N
 """`Acquirer.search`'s refinement: (start state, confidence enough to stop, or None: refined
 to convergence) -> (refined state, its verification or None)."""
 
+RefineStates = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""`Acquirer.search`'s refinement of some states alone: (start state, indices of the states
+the fit may move) -> the refined state (the tracker's edge fit, every other state held)."""
+
 RECENT_SILHOUETTES = 8
 """Silhouettes kept by `Acquirer.silhouettes` for states asked for again (and posed hands
 kept in the palm frame per finger state, `Acquirer._draw_all`)."""
@@ -232,6 +236,16 @@ class AcquireConfig:
     graft_turn: float = 0.1
     """Palm rotations (rad) within this of the best result's count as its palm for the graft."""
 
+    finger_search: int = 0
+    """A search for a hand never found whose best result is not accepted then has (after the
+    graft and the nudge) each finger whose support is below `choice_enough` searched on its own with the palm and
+    the other fingers held (`Acquirer.search_fingers`): its state as it stands and this many
+    others of the choices' grid (`fine_grid` flexions x `choice_abductions`; the best finger
+    overlaps, at least `choice_spacing` apart), each refined by the edge fit of that finger's
+    states alone and scored by that finger's own verified support. Given the palm the fingers
+    are nearly independent, and a fit of the whole hand from one wrong finger moves the palm
+    and the others. 0: none."""
+
     rank_by_overlap: bool = False
     """Results below `accept_above` are ranked by their silhouette's overlap with the blobs,
     and each hypothesis is a result as it stands as well as refined, not by confidence alone:
@@ -243,7 +257,7 @@ class AcquireConfig:
         for name in ("palm_iterations", "finger_grid", "max_finger_states", "finger_sweeps", "polish_rounds",
                      "hypotheses", "refine_passes", "rotation_directions", "rotation_rolls", "rotation_candidates",
                      "curl_grid", "fine_grid", "contour_steps", "finger_choices",
-                     "choice_abductions", "explore_rounds"):
+                     "choice_abductions", "explore_rounds", "finger_search"):
             checks.integer(f"AcquireConfig.{name}", getattr(self, name), minimum=0)
         if (self.hypotheses < 1 or self.refine_passes < 1 or self.finger_grid < 2 or self.palm_iterations < 1
                 or self.explore_rounds < 1):
@@ -256,7 +270,7 @@ class AcquireConfig:
                 or self.contour_steps < 0 or min(grids) < 0 or 1 in grids):
             raise ValueError(f"AcquireConfig needs rotation_directions, contour_steps >= 0, rotation_rolls and "
                              f"rotation_candidates >= 1, curl_grid and fine_grid 0 or >= 2, got {self}")
-        if self.finger_choices and not self.fine_grid:
+        if (self.finger_choices or self.finger_search) and not self.fine_grid:
             raise ValueError(f"finger_choices picks among the fine grid's flexions: it needs fine_grid >= 2, "
                              f"got {self}")
         if not all(isinstance(c, (int, float)) and 0.0 <= c <= 1.0 for c in self.explore_curls):
@@ -973,8 +987,8 @@ class Acquirer:
 
     # ------------------------------------------------------------------ search
     def search(self, frames: Sequence[np.ndarray], refine: Refine, verify: Callable[[np.ndarray], Verification],
-               start: np.ndarray | None = None, start_enough: float | None = None
-               ) -> tuple[np.ndarray, Verification] | None:
+               start: np.ndarray | None = None, start_enough: float | None = None,
+               refine_states: RefineStates | None = None) -> tuple[np.ndarray, Verification] | None:
         """The first refined state whose verified confidence reaches `accept_above`, else the
         most confident one tried (with `AcquireConfig.rank_by_overlap`: the one, refined or as
         it stands, whose silhouette best overlaps the blobs), with its verification; None when
@@ -1043,6 +1057,8 @@ class Acquirer:
                 best = self.limits(best, refine, verified)
             if cfg.nudge_fingers and best[1].confidence < cfg.accept_above:  # (the limits may have accepted it)
                 best = self.nudge(best, refine, verified)
+            if cfg.finger_search and refine_states is not None and best[1].confidence < cfg.accept_above:
+                best = self.search_fingers(best, blobs, refine, refine_states, verified)
         elif best is not None and cfg.limit_fingers and best[1].confidence < cfg.accept_above:
             # A lost per-frame estimate's search: the limits too, where it found nothing accepted.
             best = self.limits(best, refine, verified)
@@ -1084,6 +1100,50 @@ class Acquirer:
                     tried = self._refined(model.clip(trial), None, refine, verify)
                     if score(tried, name) > score(best, name):
                         best = tried
+        return best
+
+    def search_fingers(self, found: tuple[np.ndarray, Verification], blobs: list[Blob], refine: Refine,
+                       refine_states: RefineStates, verify: Callable[[np.ndarray], Verification]
+                       ) -> tuple[np.ndarray, Verification]:
+        """`found` with each finger whose support is below `choice_enough` searched on its own
+        (`AcquireConfig.finger_search`): its state as it stands and up to `finger_search`
+        others of the choices' grid (the best overlaps of that finger's silhouette with the
+        blobs, at least `choice_spacing` apart), each refined by the edge fit of that finger's
+        states alone (`refine_states`, the palm and the other fingers held) and verified; the
+        one its own outline supports best (`Verification.finger_support`, the whole outline's
+        support breaking ties) is kept for the next finger. Then the whole state is refined
+        once more, kept where it is more confident. The finger's own support judges a trial
+        because nothing else moved; the whole edge fit from a wrong finger moves the palm and
+        the other fingers (`choose_fingers` ranks by the whole outline for that reason)."""
+        cfg, model = self.config, self.model
+
+        def score(state: tuple[np.ndarray, Verification], name: str) -> tuple[float, float]:
+            return state[1].finger_support[name], state[1].support
+
+        best = found
+        for (states, links, values), name in zip(self._choices, self._choice_names, strict=True):
+            if best[1].finger_support[name] >= cfg.choice_enough:
+                continue
+            moved = np.array(model.chain_states(name), int)
+            overlaps = self._finger_overlaps(best[0], blobs, states, links, values)
+            chosen: list[np.ndarray] = [best[0][states]]
+            for i in np.argsort(-overlaps, kind="stable"):
+                if len(chosen) > cfg.finger_search:
+                    break
+                if all(np.abs(values[i] - c).max() >= cfg.choice_spacing for c in chosen):
+                    chosen.append(values[i])
+            base = best[0]
+            for value in chosen:
+                trial = base.copy()
+                trial[states] = value
+                refined = refine_states(model.clip(trial), moved)
+                tried = (refined, verify(refined))
+                if score(tried, name) > score(best, name):
+                    best = tried
+        if best is not found:
+            whole = self._refined(best[0], None, refine, verify)
+            if (whole[1].confidence, whole[1].support) > (best[1].confidence, best[1].support):
+                best = whole
         return best
 
     def limits(self, found: tuple[np.ndarray, Verification], refine: Refine,

@@ -500,7 +500,8 @@ class Tracker:
                 frames, refine=lambda start, enough: self._refine(frames, start, acq.refine_passes, enough),
                 verify=lambda state: self.verifier.verify(frames, state),
                 start=q if self.acquired or self._carried else None,
-                start_enough=cfg.verify.lost_below if was_verified and acq.keep_verified_start else None)
+                start_enough=cfg.verify.lost_below if was_verified and acq.keep_verified_start else None,
+                refine_states=lambda start, states: self._refine_states(frames, start, states, acq.refine_passes))
             # Never found yet (q0=None): the search's best, even unaccepted, is a better estimate
             # than the start state, and the next frame's search starts from it (it stays lost).
             carry = found is not None and not self.acquired and found[1].confidence < acq.accept_above
@@ -594,6 +595,32 @@ class Tracker:
                 if evidence.confidence >= enough:
                     break
         return q, evidence
+
+    def _refine_states(self, frames: list[np.ndarray], q: np.ndarray, states: np.ndarray, passes: int) -> np.ndarray:
+        """The Gauss-Newton fit from q of `states` alone, every other state held, over up to
+        `passes` detection passes (fewer once converged, `REFINE_CONVERGED`): the global search's
+        per-finger search (`AcquireConfig.finger_search`). The tracker's own state is left alone."""
+        stabiliser = self._stabiliser[np.ix_(states, states)]
+        for _ in range(passes):
+            measured, _ = self.measure(frames, q, search="near", remember=False)
+            if sum(len(m.link_index) + len(m.tip_chain) for m in measured) == 0:
+                break
+            residual, jacobian = self.residuals(q, measured)
+            if len(residual) == 0 or not np.isfinite(residual).all() or not np.isfinite(jacobian).all():
+                break
+            columns = jacobian[:, states]
+            try:
+                step = np.linalg.solve(columns.T @ columns + stabiliser, columns.T @ residual)
+            except np.linalg.LinAlgError:
+                break
+            if not np.isfinite(step).all():
+                break
+            q = q.copy()
+            q[states] -= step
+            q = self._clip(q)
+            if np.abs(columns @ step).max() < REFINE_CONVERGED:
+                break
+        return q
 
     def _track(self, frames: list[np.ndarray]) -> tuple[np.ndarray, Verification]:
         """The per-frame fit from the last estimate (`fit`) and its verification; sets `report`.
