@@ -331,17 +331,20 @@ def test_each_finger_searched_on_its_own_finds_its_state_with_the_palm_held() ->
     # palm, thumb and little finger true), refined by the whole edge fit: those three tips end
     # 34-117 mm off and the confidence 0 on every pose. Each finger searched on its own, its
     # trials refined by the fit of its states alone and judged by its own support
-    # (`search_fingers`, the rig's settings) brings 15 of the 18 tips within 5 mm (measured:
-    # every one on 4 of the 6 poses) and raises the confidence on every pose (0.4-0.95). A rig
-    # of its own: its noise draws do not depend on the tests before it.
+    # (`search_fingers`, 6 other states a finger; the rig's other settings; full-stereo keeps it
+    # off: from no start state it found 17 / 15 / 13 of 20 poses on seeds 2024 / 7 / 11 against
+    # 16 / 18 / 14) brings 15 of the 18 tips within 5 mm (measured: every one on 4 of the 6
+    # poses) and raises the confidence on every pose (0.4-0.95). A rig of its own: its noise
+    # draws do not depend on the tests before it.
     rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
     try:
         model = rig.model
+        config = replace(rig.tracker_config, acquire=replace(rig.tracker_config.acquire, finger_search=6))
         wrong_fingers = ("index", "middle", "ring")
         rows = [model.chain_names.index(n) for n in wrong_fingers]
         off, found, raised = [], [], []
         for truth in hard_cases.static_poses(rig, 6, seed=11):
-            trk = Tracker(model, rig.cameras, truth, rig.tracker_config)
+            trk = Tracker(model, rig.cameras, truth, config)
             frames = trk.check_images(rig.render(truth))
             blobs = trk.acquirer.segment(frames)
             assert blobs is not None

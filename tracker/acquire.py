@@ -244,7 +244,9 @@ class AcquireConfig:
     overlaps, at least `choice_spacing` apart), each refined by the edge fit of that finger's
     states alone and scored by that finger's own verified support. Given the palm the fingers
     are nearly independent, and a fit of the whole hand from one wrong finger moves the palm
-    and the others. 0: none."""
+    and the others. 0: none (every rig: on full-stereo at 6, `q0=None` found 17 / 15 / 13 of
+    20 random poses on pose seeds 2024 / 7 / 11 against 16 / 18 / 14 without, at ~2x the CPU
+    of a search)."""
 
     rank_by_overlap: bool = False
     """Results below `accept_above` are ranked by their silhouette's overlap with the blobs,
