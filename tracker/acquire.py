@@ -273,8 +273,8 @@ class AcquireConfig:
             raise ValueError(f"AcquireConfig needs rotation_directions, contour_steps >= 0, rotation_rolls and "
                              f"rotation_candidates >= 1, curl_grid and fine_grid 0 or >= 2, got {self}")
         if (self.finger_choices or self.finger_search) and not self.fine_grid:
-            raise ValueError(f"finger_choices picks among the fine grid's flexions: it needs fine_grid >= 2, "
-                             f"got {self}")
+            raise ValueError(f"finger_choices and finger_search pick among the fine grid's flexions: they need "
+                             f"fine_grid >= 2, got {self}")
         if not all(isinstance(c, (int, float)) and 0.0 <= c <= 1.0 for c in self.explore_curls):
             raise ValueError(f"AcquireConfig.explore_curls must be fractions in [0, 1], got {self}")
         if len(self.explore_curls) > self.explore_rounds - 1:
