@@ -540,3 +540,32 @@ def test_the_free_palm_searches_are_refused_on_a_table_hand(mouse_rig, free_palm
     palm either would silently do nothing sensible."""
     with pytest.raises(ValueError, match="free"):
         Acquirer(mouse_rig.model, mouse_rig.cameras, AcquireConfig(**free_palm_only))
+
+
+def test_fingertips_seen_in_both_views_are_triangulated_and_reached() -> None:
+    # The fingertips the two views' outlines show, found from the true palm (the search gives
+    # its own), triangulated: random full-hand poses' tips are among them where both views
+    # show them (measured: TIP_SEEN of the 50 within 3 mm, the rest hidden in a view); and
+    # the inverse kinematics from the start state's fingers puts each finger's tip on its
+    # true tip (measured: every one within 0.1 mm). A rig of its own: its noise draws do not
+    # depend on the tests before it.
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
+    try:
+        model = rig.model
+        acquirer = Acquirer(model, rig.cameras, rig.tracker_config.acquire)
+        seen, missed = [], []
+        for truth in hard_cases.static_poses(rig, 10, seed=2024):
+            blobs = acquirer.segment(rig.render(truth))
+            assert blobs is not None
+            tips = acquirer.seen_fingertips(truth, blobs)
+            start = model.start_state()
+            start[:7] = truth[:7]
+            for c, name in enumerate(model.chain_names):
+                target = model.tips(model.forward(truth))[c]
+                seen.append(1000 * np.linalg.norm(tips - target, axis=1).min())
+                missed.append(1000 * min(acquirer.reach_tip(start, name, target, coupling)[1]
+                                         for coupling in (0.0, 0.6, 1.0)))
+    finally:
+        rig.close()
+    assert sum(e <= 3.0 for e in seen) >= TIP_SEEN, np.round(seen, 1)
+    assert max(missed) <= 0.5, np.round(missed, 2)

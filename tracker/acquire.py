@@ -101,6 +101,20 @@ where it continues from the last one's result."""
 OUTLINE_STEP = 3
 """A blob's outline is kept every this many of its (half-resolution) pixels (`Blob.outline`)."""
 
+TIP_DEPTH = 0.5
+"""A fingertip seen on an outline is where the outline turns as a round cap does: the chord a
+quarter of the cap either side of it passes at least this many fingertip radii inside the blob
+(a round cap: 1), the most of its neighbours (`Acquirer.seen_fingertips`)."""
+TIP_STEPS = 12
+"""Damped Gauss-Newton steps of a finger's inverse kinematics (`Acquirer.reach_tip`)."""
+TIP_DAMPING = 1e-4
+"""Their damping (m² per rad²): small against a finger's lever arms (~0.01 m² per rad²), it keeps the
+redundant finger's steps near their start."""
+TIP_REACH = 0.004
+"""A seen fingertip is a finger's candidate where its inverse kinematics reaches it within this (m)."""
+TIP_DISTAL = (0.1, 0.5, 0.9)
+"""Starts of a finger's inverse kinematics: its last flexion at these fractions of its range."""
+
 
 @dataclass(frozen=True)
 class AcquireConfig:
@@ -247,6 +261,12 @@ class AcquireConfig:
     and the others. 0: none (every rig: on full-stereo at 6, `q0=None` found 17 / 15 / 13 of
     20 random poses on pose seeds 2024 / 7 / 11 against 16 / 18 / 14 without, at ~2x the CPU
     of a search)."""
+
+    tip_search: bool = False
+    """A search for a hand never found whose best result is not accepted then (after
+    `finger_search`) has each finger whose support is below `choice_enough` set by inverse
+    kinematics to each fingertip the views show (`Acquirer.search_tips`): candidates that do
+    not come from the silhouette's overlap, found on the outlines and triangulated. False: none."""
 
     rank_by_overlap: bool = False
     """Results below `accept_above` are ranked by their silhouette's overlap with the blobs,
@@ -1061,9 +1081,15 @@ class Acquirer:
                 best = self.nudge(best, refine, verified)
             if cfg.finger_search and refine_states is not None and best[1].confidence < cfg.accept_above:
                 best = self.search_fingers(best, blobs, refine, refine_states, verified)
-        elif best is not None and cfg.limit_fingers and best[1].confidence < cfg.accept_above:
-            # A lost per-frame estimate's search: the limits too, where it found nothing accepted.
-            best = self.limits(best, refine, verified)
+            if cfg.tip_search and refine_states is not None and best[1].confidence < cfg.accept_above:
+                best = self.search_tips(best, blobs, refine, refine_states, verified)
+        elif best is not None and best[1].confidence < cfg.accept_above:
+            # A lost per-frame estimate's search: the limits and the fingertips seen too, where
+            # it found nothing accepted.
+            if cfg.limit_fingers:
+                best = self.limits(best, refine, verified)
+            if cfg.tip_search and refine_states is not None and best[1].confidence < cfg.accept_above:
+                best = self.search_tips(best, blobs, refine, refine_states, verified)
         # Remembered only for a run that has not found the hand: an accepted result, or a lost
         # per-frame estimate's search, starts no continued run (the next search compares with it).
         never_found = (start is None or continued) and best is not None and best[1].confidence < cfg.accept_above
@@ -1139,6 +1165,116 @@ class Acquirer:
                 trial = base.copy()
                 trial[states] = value
                 refined = refine_states(model.clip(trial), moved)
+                tried = (refined, verify(refined))
+                if score(tried, name) > score(best, name):
+                    best = tried
+        if best is not found:
+            whole = self._refined(best[0], None, refine, verify)
+            if (whole[1].confidence, whole[1].support) > (best[1].confidence, best[1].support):
+                best = whole
+        return best
+
+    # ------------------------------------------------------------------ fingertips seen
+    def seen_fingertips(self, q: np.ndarray, blobs: list[Blob]) -> np.ndarray:
+        """World points (n, 3) where the views' outlines show fingertips, given q's palm
+        (`AcquireConfig.tip_search`): in each view, the outline points that are farthest from
+        the palm's projected centre within `TIP_WINDOW` fingertip radii along the outline and
+        beyond the fingers' anchors, each moved inwards by a fingertip's radius (the outline
+        lies on the fingertip's surface, the model's tip at its centre); every combination of
+        one such point per view is triangulated by least squares, kept where the views agree
+        within a fingertip's radius. A finger curled into the blob shows no tip."""
+        model = self.model
+        palm = model.world_from_palm(q)
+        centre = palm[:3, :3] @ model.palm_center + palm[:3, 3]
+        radius = float(min(c.joints[-1].radius for c in model.chains))
+        views = []
+        for camera, blob in zip(self.cameras, blobs, strict=True):
+            self._signed_distance(blob)
+            outline = blob.outline
+            c = camera.project(centre[None])[0]
+            scale = float(np.linalg.norm(camera.project((centre + radius * camera.world_from_cam[:3, 0])[None])[0] - c)
+                          ) / radius  # pixels per metre at the palm
+            r = radius * scale
+            # A fingertip's round cap: the outline a quarter turn of the cap either side of
+            # its apex has its chord's midpoint a radius inside the blob (0 along a straight edge).
+            w = max(1, int(round(0.5 * np.pi * r / (2 * OUTLINE_STEP))))
+            mid = 0.5 * (np.roll(outline, w, axis=0) + np.roll(outline, -w, axis=0))
+            depth = np.linalg.norm(mid - outline, axis=1)
+            cell = np.clip(((mid - 0.5) / 2).round().astype(int), 0, np.array(blob.mask.shape[::-1]) - 1)
+            depth[blob.mask[cell[:, 1], cell[:, 0]] == 0] = 0.0  # concave: no tip
+            neighbours = np.stack([np.roll(depth, s) for s in range(-w, w + 1)])
+            peaks = np.flatnonzero((depth >= neighbours.max(axis=0)) & (depth >= TIP_DEPTH * r))
+            inward = (mid[peaks] - outline[peaks]) / depth[peaks, None]
+            views.append(outline[peaks] + r * inward)
+        tips = []
+        for combination in itertools.product(*views):
+            point, error = self._triangulate(np.array(combination), centre)
+            if error <= radius * scale:
+                tips.append(point)
+        return np.array(tips).reshape(-1, 3)
+
+    def _triangulate(self, pixels: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, float]:
+        """The world point whose projections best fit `pixels` (one per camera, full
+        resolution), by Gauss-Newton from `start`, and its worst pixel residual."""
+        point = start.astype(float)
+        for _ in range(3):  # exact in one step for orthographic cameras
+            residual = np.concatenate([c.project(point[None])[0] - p for c, p in zip(self.cameras, pixels,
+                                                                                     strict=True)])
+            jacobian = np.concatenate([c.pixel_jacobian(c.to_camera(point[None]), np.eye(3)[None])[0]
+                                       for c in self.cameras])
+            point = point - np.linalg.lstsq(jacobian, residual, rcond=None)[0]
+        residual = np.concatenate([c.project(point[None])[0] - p for c, p in zip(self.cameras, pixels, strict=True)])
+        return point, float(np.abs(residual).max())
+
+    def reach_tip(self, q: np.ndarray, name: str, target: np.ndarray, distal: float) -> tuple[np.ndarray, float]:
+        """Finger `name`'s states that put its tip at `target` (world) with the rest of q held,
+        by damped Gauss-Newton steps from q with the finger's last state set to `distal` of
+        its range (a planar finger's three flexions reach a point in its plane along a curve:
+        the damped steps stay near their start, which picks one), clipped to the joint limits;
+        and the tip's miss (m)."""
+        model = self.model
+        states = np.array(model.chain_states(name), int)
+        c = model.chain_names.index(name)
+        trial = q.copy()
+        last = states[-1]
+        trial[last] = model.lower[last] + distal * (model.upper[last] - model.lower[last])
+        chain, frame = np.array([c]), np.array([model.tip_frame[c]])
+        for _ in range(TIP_STEPS):
+            pose = model.forward(trial)
+            tip = model.tips(pose)[c]
+            columns = model.point_jacobian(trial, pose, chain, frame, tip[None])[0][:, states]
+            trial = trial.copy()
+            trial[states] -= np.linalg.solve(columns.T @ columns + TIP_DAMPING * np.eye(len(states)),
+                                             columns.T @ (tip - target))
+            trial = model.clip(trial)
+        return trial, float(np.linalg.norm(model.tips(model.forward(trial))[c] - target))
+
+    def search_tips(self, found: tuple[np.ndarray, Verification], blobs: list[Blob], refine: Refine,
+                    refine_states: RefineStates, verify: Callable[[np.ndarray], Verification]
+                    ) -> tuple[np.ndarray, Verification]:
+        """`found` with each finger whose support is below `choice_enough` set by inverse
+        kinematics to each fingertip the views show (`seen_fingertips`, from found's palm)
+        that it reaches within `TIP_REACH` (`reach_tip`, each of `TIP_DISTAL`), refined
+        by the edge fit of that finger's states alone (`refine_states`) and verified; the
+        trial its own outline supports best kept (as `search_fingers`). Then the whole state
+        is refined once more, kept where it is more confident."""
+        cfg, model = self.config, self.model
+
+        def score(state: tuple[np.ndarray, Verification], name: str) -> tuple[float, float]:
+            return state[1].finger_support[name], state[1].support
+
+        tips = self.seen_fingertips(found[0], blobs)
+        best = found
+        for name in model.chain_names:
+            if best[1].finger_support[name] >= cfg.choice_enough or len(tips) == 0:
+                continue
+            moved = np.array(model.chain_states(name), int)
+            base = best[0]
+            for target, distal in itertools.product(tips, TIP_DISTAL):
+                trial, miss = self.reach_tip(base, name, target, distal)
+                if miss > TIP_REACH:
+                    continue
+                refined = refine_states(trial, moved)
                 tried = (refined, verify(refined))
                 if score(tried, name) > score(best, name):
                     best = tried
