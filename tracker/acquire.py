@@ -262,7 +262,7 @@ class AcquireConfig:
     20 random poses on pose seeds 2024 / 7 / 11 against 16 / 18 / 14 without, at ~2x the CPU
     of a search)."""
 
-    tip_search: bool = False
+    tip_search: int = 0
     """A search for a hand never found whose best result is not accepted then (after
     `finger_search`) has each finger whose support is below `choice_enough` set by inverse
     kinematics to each fingertip the views show (`Acquirer.search_tips`): candidates that do
@@ -279,7 +279,7 @@ class AcquireConfig:
         for name in ("palm_iterations", "finger_grid", "max_finger_states", "finger_sweeps", "polish_rounds",
                      "hypotheses", "refine_passes", "rotation_directions", "rotation_rolls", "rotation_candidates",
                      "curl_grid", "fine_grid", "contour_steps", "finger_choices",
-                     "choice_abductions", "explore_rounds", "finger_search"):
+                     "choice_abductions", "explore_rounds", "finger_search", "tip_search"):
             checks.integer(f"AcquireConfig.{name}", getattr(self, name), minimum=0)
         if (self.hypotheses < 1 or self.refine_passes < 1 or self.finger_grid < 2 or self.palm_iterations < 1
                 or self.explore_rounds < 1):
@@ -1197,7 +1197,7 @@ class Acquirer:
             r = radius * scale
             # A fingertip's round cap: the outline a quarter turn of the cap either side of
             # its apex has its chord's midpoint a radius inside the blob (0 along a straight edge).
-            w = max(1, int(round(0.5 * np.pi * r / (2 * OUTLINE_STEP))))
+            w = max(1, round(0.5 * np.pi * r / (2 * OUTLINE_STEP)))
             mid = 0.5 * (np.roll(outline, w, axis=0) + np.roll(outline, -w, axis=0))
             depth = np.linalg.norm(mid - outline, axis=1)
             cell = np.clip(((mid - 0.5) / 2).round().astype(int), 0, np.array(blob.mask.shape[::-1]) - 1)
@@ -1206,6 +1206,7 @@ class Acquirer:
             peaks = np.flatnonzero((depth >= neighbours.max(axis=0)) & (depth >= TIP_DEPTH * r))
             inward = (mid[peaks] - outline[peaks]) / depth[peaks, None]
             views.append(outline[peaks] + r * inward)
+        self._tip_views = views  # each view's own, for fingertips the other view hides (`search_tips`)
         tips = []
         for combination in itertools.product(*views):
             point, error = self._triangulate(np.array(combination), centre)
@@ -1249,6 +1250,39 @@ class Acquirer:
             trial = model.clip(trial)
         return trial, float(np.linalg.norm(model.tips(model.forward(trial))[c] - target))
 
+    def reach_pixel(self, q: np.ndarray, name: str, view: int, pixel: np.ndarray, distal: float
+                    ) -> tuple[np.ndarray, float]:
+        """As `reach_tip`, the finger's tip put on `pixel` of camera `view` (the other views
+        hide it): the damped steps keep the finger nearest its start along the view's ray;
+        the miss in pixels."""
+        model, camera = self.model, self.cameras[view]
+        states = np.array(model.chain_states(name), int)
+        c = model.chain_names.index(name)
+        trial = q.copy()
+        last = states[-1]
+        trial[last] = model.lower[last] + distal * (model.upper[last] - model.lower[last])
+        chain, frame = np.array([c]), np.array([model.tip_frame[c]])
+        for _ in range(TIP_STEPS):
+            pose = model.forward(trial)
+            tip = model.tips(pose)[c]
+            in_camera = camera.to_camera(tip[None])
+            jac = model.point_jacobian(trial, pose, chain, frame, tip[None])
+            columns = camera.pixel_jacobian(in_camera, jac)[0][:, states]
+            per_metre = camera.pixel_jacobian(in_camera, np.eye(3)[None])[0]
+            damping = TIP_DAMPING * float(np.mean(per_metre ** 2)) * 1.5  # TIP_DAMPING in pixels²
+            trial = trial.copy()
+            trial[states] -= np.linalg.solve(columns.T @ columns + damping * np.eye(len(states)),
+                                             columns.T @ (camera.project(tip[None])[0] - pixel))
+            trial = model.clip(trial)
+        tip = model.tips(model.forward(trial))[c]
+        return trial, float(np.linalg.norm(camera.project(tip[None])[0] - pixel))
+
+    def _per_metre(self, view: int, q: np.ndarray) -> float:
+        """Pixels per metre of camera `view` at q's palm."""
+        camera = self.cameras[view]
+        in_camera = camera.to_camera(self.model.world_from_palm(q)[:3, 3][None])
+        return float(np.sqrt(np.mean(camera.pixel_jacobian(in_camera, np.eye(3)[None])[0] ** 2) * 1.5))
+
     def search_tips(self, found: tuple[np.ndarray, Verification], blobs: list[Blob], refine: Refine,
                     refine_states: RefineStates, verify: Callable[[np.ndarray], Verification]
                     ) -> tuple[np.ndarray, Verification]:
@@ -1270,13 +1304,23 @@ class Acquirer:
                 continue
             moved = np.array(model.chain_states(name), int)
             base = best[0]
+            trials = []
             for target, distal in itertools.product(tips, TIP_DISTAL):
                 trial, miss = self.reach_tip(base, name, target, distal)
-                if miss > TIP_REACH:
-                    continue
+                if miss <= TIP_REACH:
+                    trials.append(trial)
+            if cfg.tip_search > 1:
+                for view, pixels in enumerate(self._tip_views):
+                    for pixel in pixels:
+                        trial, miss = self.reach_pixel(base, name, view, pixel, TIP_DISTAL[len(TIP_DISTAL) // 2])
+                        if miss <= TIP_REACH * self._per_metre(view, base):
+                            trials.append(trial)
+            for trial in trials:
                 refined = refine_states(trial, moved)
                 tried = (refined, verify(refined))
-                if score(tried, name) > score(best, name):
+                # Nothing else moved: a finger laid over another's edges raises its own
+                # support and lowers the other's, the whole outline's no better.
+                if score(tried, name) > score(best, name) and tried[1].support >= best[1].support:
                     best = tried
         if best is not found:
             whole = self._refined(best[0], None, refine, verify)
