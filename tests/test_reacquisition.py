@@ -521,7 +521,8 @@ def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -
                                  {"explore_curls": (0.4,)}, {"part_area": 0.3}, {"graft_reach": -0.001},
                                  {"graft_turn": float("nan")}, {"nudge_step": 0.0}, {"nudge_fingers": (1,)},
                                  {"limit_fingers": ("index", 2)}, {"finger_search": -1},
-                                 {"finger_search": 3, "fine_grid": 0}])
+                                 {"finger_search": 3, "fine_grid": 0}, {"tip_search": 3},
+                                 {"tip_search": -1}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
         AcquireConfig(**bad)
@@ -558,7 +559,7 @@ def test_fingertips_seen_in_both_views_are_triangulated_and_reached() -> None:
         for truth in hard_cases.static_poses(rig, 10, seed=2024):
             blobs = acquirer.segment(rig.render(truth))
             assert blobs is not None
-            tips = acquirer.seen_fingertips(truth, blobs)
+            tips, _ = acquirer.seen_fingertips(truth, blobs)
             start = model.start_state()
             start[:7] = truth[:7]
             for c, name in enumerate(model.chain_names):

@@ -263,10 +263,11 @@ class AcquireConfig:
     of a search)."""
 
     tip_search: int = 0
-    """A search for a hand never found whose best result is not accepted then (after
-    `finger_search`) has each finger whose support is below `choice_enough` set by inverse
-    kinematics to each fingertip the views show (`Acquirer.search_tips`): candidates that do
-    not come from the silhouette's overlap, found on the outlines and triangulated. False: none."""
+    """A search whose best result is not accepted (a hand never found: after `finger_search`;
+    a lost estimate's: after the limits) then has each finger whose support is below
+    `choice_enough` set by inverse kinematics to each fingertip the views' outlines show
+    (`Acquirer.search_tips`): 1, those two views agree on (triangulated); 2, those one view
+    alone shows too. 0: none (every rig but full-stereo, 2: RESULTS)."""
 
     rank_by_overlap: bool = False
     """Results below `accept_above` are ranked by their silhouette's overlap with the blobs,
@@ -292,6 +293,8 @@ class AcquireConfig:
                 or self.contour_steps < 0 or min(grids) < 0 or 1 in grids):
             raise ValueError(f"AcquireConfig needs rotation_directions, contour_steps >= 0, rotation_rolls and "
                              f"rotation_candidates >= 1, curl_grid and fine_grid 0 or >= 2, got {self}")
+        if self.tip_search > 2:
+            raise ValueError(f"AcquireConfig.tip_search is 0, 1 or 2, got {self.tip_search}")
         if (self.finger_choices or self.finger_search) and not self.fine_grid:
             raise ValueError(f"finger_choices and finger_search pick among the fine grid's flexions: they need "
                              f"fine_grid >= 2, got {self}")
@@ -1175,14 +1178,15 @@ class Acquirer:
         return best
 
     # ------------------------------------------------------------------ fingertips seen
-    def seen_fingertips(self, q: np.ndarray, blobs: list[Blob]) -> np.ndarray:
-        """World points (n, 3) where the views' outlines show fingertips, given q's palm
-        (`AcquireConfig.tip_search`): in each view, the outline points that are farthest from
-        the palm's projected centre within `TIP_WINDOW` fingertip radii along the outline and
-        beyond the fingers' anchors, each moved inwards by a fingertip's radius (the outline
-        lies on the fingertip's surface, the model's tip at its centre); every combination of
-        one such point per view is triangulated by least squares, kept where the views agree
-        within a fingertip's radius. A finger curled into the blob shows no tip."""
+    def seen_fingertips(self, q: np.ndarray, blobs: list[Blob]) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Where the views' outlines show fingertips, given q's palm (`AcquireConfig.tip_search`):
+        world points (n, 3), and each view's own fingertips (pixels (m, 2), full resolution).
+        In each view a fingertip is where the outline turns as a fingertip's round cap does
+        (`TIP_DEPTH`), moved inwards by a fingertip's radius (the outline lies on the
+        fingertip's surface, the model's tip at its centre); every combination of one per view
+        is triangulated by least squares (the cameras' own projections: no axis assumed), kept
+        where the views agree within a fingertip's radius. A finger curled into the blob, or
+        seen end on, shows no tip; a palm corner shows one (no finger reaches it)."""
         model = self.model
         palm = model.world_from_palm(q)
         centre = palm[:3, :3] @ model.palm_center + palm[:3, 3]
@@ -1206,13 +1210,12 @@ class Acquirer:
             peaks = np.flatnonzero((depth >= neighbours.max(axis=0)) & (depth >= TIP_DEPTH * r))
             inward = (mid[peaks] - outline[peaks]) / depth[peaks, None]
             views.append(outline[peaks] + r * inward)
-        self._tip_views = views  # each view's own, for fingertips the other view hides (`search_tips`)
         tips = []
         for combination in itertools.product(*views):
             point, error = self._triangulate(np.array(combination), centre)
             if error <= radius * scale:
                 tips.append(point)
-        return np.array(tips).reshape(-1, 3)
+        return np.array(tips).reshape(-1, 3), views
 
     def _triangulate(self, pixels: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, float]:
         """The world point whose projections best fit `pixels` (one per camera, full
@@ -1288,16 +1291,19 @@ class Acquirer:
                     ) -> tuple[np.ndarray, Verification]:
         """`found` with each finger whose support is below `choice_enough` set by inverse
         kinematics to each fingertip the views show (`seen_fingertips`, from found's palm)
-        that it reaches within `TIP_REACH` (`reach_tip`, each of `TIP_DISTAL`), refined
-        by the edge fit of that finger's states alone (`refine_states`) and verified; the
-        trial its own outline supports best kept (as `search_fingers`). Then the whole state
-        is refined once more, kept where it is more confident."""
+        that it reaches within `TIP_REACH` (`reach_tip`, from each of `TIP_DISTAL`), and with
+        `tip_search` 2 to each one view alone shows (`reach_pixel`), each refined by the edge
+        fit of that finger's states alone (`refine_states`) and verified; the trial its own
+        outline supports best kept (as `search_fingers`). Then the whole state is refined once
+        more, kept where it is more confident. Nothing is tried where no two views agree on a
+        fingertip (the palm is likely off). These candidates do not come from the silhouettes'
+        overlap, which ranks a finger's true state low where the fingers overlap in a view."""
         cfg, model = self.config, self.model
 
         def score(state: tuple[np.ndarray, Verification], name: str) -> tuple[float, float]:
             return state[1].finger_support[name], state[1].support
 
-        tips = self.seen_fingertips(found[0], blobs)
+        tips, views = self.seen_fingertips(found[0], blobs)
         best = found
         for name in model.chain_names:
             if best[1].finger_support[name] >= cfg.choice_enough or len(tips) == 0:
@@ -1310,7 +1316,7 @@ class Acquirer:
                 if miss <= TIP_REACH:
                     trials.append(trial)
             if cfg.tip_search > 1:
-                for view, pixels in enumerate(self._tip_views):
+                for view, pixels in enumerate(views):
                     for pixel in pixels:
                         trial, miss = self.reach_pixel(base, name, view, pixel, TIP_DISTAL[len(TIP_DISTAL) // 2])
                         if miss <= TIP_REACH * self._per_metre(view, base):
@@ -1318,9 +1324,7 @@ class Acquirer:
             for trial in trials:
                 refined = refine_states(trial, moved)
                 tried = (refined, verify(refined))
-                # Nothing else moved: a finger laid over another's edges raises its own
-                # support and lowers the other's, the whole outline's no better.
-                if score(tried, name) > score(best, name) and tried[1].support >= best[1].support:
+                if score(tried, name) > score(best, name):
                     best = tried
         if best is not found:
             whole = self._refined(best[0], None, refine, verify)
