@@ -75,6 +75,14 @@ class FeatureConfig:
     """Largest angle (rad) between the predicted and measured link directions."""
     tip_lateral: tuple[float, ...] = (-0.4, 0.0, 0.4)
     """Lateral offsets (in projected radii) of the averaged tip search lines."""
+    tip_measured_radius: bool = False
+    """The tracker steps a measured tip boundary back by the finger's measured radius (half
+    its links' measured widths, this image's) rather than the model's projected one. A
+    shaded finger's edges lie a fraction of a pixel inside its silhouette (its dark limb):
+    a link's two edges cancel it, the tip's one does not, so a tip measured one model radius
+    back from its boundary lies that much short along the finger, and a single view, which
+    sees the index's flexions nearly edge-on, trades them to match it. The mouse rig uses it
+    (RESULTS.md, "The mouse rig's bars")."""
 
 
 @dataclass(frozen=True)

@@ -190,13 +190,14 @@ class TrackerConfig:
     def without_extensions(self) -> TrackerConfig:
         """These settings with the occlusion and fast-motion extensions off: no occlusion
         masks, no widened, repeated or polishing search, no finger searched again, no held-estimate check, every state
-        extrapolated, no width residuals, no palm edges (the tracker as the 1994 paper
-        assumes: no occlusion, slow motion, the palm placed through the fingers). The
-        benchmark's baseline."""
+        extrapolated, no width residuals, no palm edges, each tip centre a model radius back from its
+        boundary (the tracker as the 1994 paper assumes: no occlusion, slow motion, the palm placed
+        through the fingers). The benchmark's baseline."""
         return replace(self, occlusion=replace(self.occlusion, enabled=False), refine_motion=float("inf"),
                        hold_check_motion=float("inf"), polish_below=0.0, refind_fingers=(),
                        wide_search_found=0.0, observed_variance=float("inf"), width_weight=0.0, palm_edge_weight=0.0,
-                       features=replace(self.features, motion_margin=0.0, pairs_where_overlapping=False))
+                       features=replace(self.features, motion_margin=0.0, pairs_where_overlapping=False,
+                                        tip_measured_radius=False))
 
 
 @dataclass
@@ -340,6 +341,13 @@ class Tracker:
         self._link_point_start = (chain_of_point, frame_of_point - 1)
         self._link_point_end = (chain_of_point, frame_of_point)
         self._tip_radius = model.link_radius[model.tip_link]
+        # Per chain, the indices of its links' width samples in a flattened (n_links, samples_per_link)
+        # array, padded with the index of a NaN appended at the end (`_tip_radius_shortfall`).
+        per_link = self.config.features.samples_per_link
+        samples = [np.flatnonzero(np.repeat(model.link_chain == c, per_link)) for c in range(len(model.chains))]
+        widest = max(len(x) for x in samples)
+        self._chain_samples = np.array([np.pad(x, (0, widest - len(x)), constant_values=model.n_links * per_link)
+                                        for x in samples])
         # Residual points: link-axis points, then the tips; the DH frame that carries each.
         self._point_chain = np.concatenate([model.link_chain[self._link_of_point], np.arange(len(model.chains))])
         self._point_frame = np.concatenate([model.link_frame[self._link_of_point], model.tip_frame])
@@ -753,6 +761,10 @@ class Tracker:
             normal, rho = links.normal[last], links.rho[last]
             off = np.where(on_line, (normal * tip_point).sum(axis=1) - rho, 0.0)
             tip_point = tip_point - off[:, None] * normal
+            if fcfg.tip_measured_radius:
+                # The boundary lies inside the silhouette as the links' edges do: the tip
+                # centre is one measured radius back from it, not one model radius.
+                tip_point = tip_point + self._tip_radius_shortfall(links.width, link_hw, link_ok)[:, None] * tip_dir
             tip_ok = tip_found & tip_visible
             # Without the last link's line, the side-to-side place of the measured tip is the
             # prediction's: only its along-axis component is a measurement.
@@ -842,6 +854,21 @@ class Tracker:
             idx = np.flatnonzero(edges.found & (cams == camera))
             out.append((candidates[idx], edges.normal[idx], edges.rho[idx]) if len(idx) else empty)
         return out
+
+    def _tip_radius_shortfall(self, width: np.ndarray, half_width: np.ndarray, found: np.ndarray) -> np.ndarray:
+        """Per finger (chain), how far (pixels) its measured radius falls short of the model's
+        projected one (`FeatureConfig.tip_measured_radius`): the median, over the measured
+        widths (n_links, samples_per_link; NaN where none) of its links with a measured line
+        (`found`), of the predicted half width `half_width` (n_links,) less half the measured
+        width. 0 (the model's radius) for a finger whose last link has no measured line (its
+        widths may be another finger's) or with fewer than `min_edge_pairs` widths."""
+        shortfall = np.where(found[:, None], half_width[:, None] - 0.5 * width, np.nan)  # NaN: not measured
+        per_chain = np.sort(np.append(shortfall, np.nan)[self._chain_samples], axis=1)  # each chain's, NaNs last
+        count = np.isfinite(per_chain).sum(axis=1)
+        rows = np.arange(len(count))
+        low, high = per_chain[rows, np.maximum(count - 1, 0) // 2], per_chain[rows, count // 2 - (count == 0)]
+        ok = (count >= self.config.features.min_edge_pairs) & found[self.model.tip_link]
+        return np.where(ok, 0.5 * (low + high), 0.0)
 
     def _width_change(self, width: np.ndarray, fcfg: FeatureConfig) -> np.ndarray:
         """Measured change (n,) of link widths (n, samples_per_link; NaN where not measured)
