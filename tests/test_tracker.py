@@ -433,3 +433,67 @@ def test_palm_edge_settings_are_checked_and_shape_residuals_refuse_them(rigs) ->
     assert sum(len(m.palm_edge) for m in measured) > 0
     with pytest.raises(ValueError, match="palm box's shape"):
         trk.residuals(q, measured, with_shape=True)
+
+
+# ---------------------------------------------------------------------- the tip's measured radius
+def _index_tip_shortfall_px(rig, config: TrackerConfig, poses: np.ndarray) -> float:
+    """Median, over `poses`, of how far (pixels) the index tip measured at the true state lies
+    beyond its true projection along the distal link's image direction (negative: short)."""
+    cam, model, along = rig.cameras[0], rig.model, []
+    for q in poses:
+        trk = Tracker(model, rig.cameras, q, config)
+        measured = trk.measure(trk.check_images(rig.render(q)), q, remember=False)[0][0]
+        if 0 not in measured.tip_chain:
+            continue
+        pose = model.forward(q)
+        start, end = cam.project(model.link_segments(pose)[model.tip_link[0]])
+        tip = measured.tip_point[list(measured.tip_chain).index(0)]
+        along.append((tip - cam.project(model.tips(pose))[0]) @ (end - start) / np.linalg.norm(end - start))
+    assert len(along) >= 0.9 * len(poses), len(along)
+    return float(np.median(along))
+
+
+def test_the_mouse_tip_is_one_measured_radius_back_from_its_boundary(rigs) -> None:
+    """A shaded finger's edges lie inside its silhouette (its measured widths fall ~0.4 px short
+    of the model's): a tip centre one model radius back from its measured boundary lies short
+    along the finger, which the mouse's single view trades against the index's flexions. One
+    measured radius back (`FeatureConfig.tip_measured_radius`, the mouse rig) it lies within a
+    tenth of a pixel. Noiseless renders at 100 random static poses (pose seed 11), the index
+    tip measured at the truth: median +0.02 px with it, -0.15 px without (seeds 2024 / 5:
+    +0.08 / +0.04 against -0.12 / -0.13)."""
+    from digiteyes_env import hard_cases
+
+    rig = rigs["mouse"]
+    assert rig.tracker_config.features.tip_measured_radius
+    assert not rig.tracker_config.without_extensions().features.tip_measured_radius
+    poses = hard_cases.static_poses(rig, 100, seed=11)
+    model_radius = dataclasses.replace(rig.tracker_config, features=dataclasses.replace(
+        rig.tracker_config.features, tip_measured_radius=False))
+    assert abs(_index_tip_shortfall_px(rig, rig.tracker_config, poses)) <= 0.1
+    assert _index_tip_shortfall_px(rig, model_radius, poses) < -0.1
+
+
+def test_tip_radius_shortfall_is_each_fingers_median_of_its_measured_links(rigs) -> None:
+    """Per finger: the median of (model half width - measured width / 2) over the samples of
+    its links with a measured line; 0 where its last link has no line or too few widths."""
+    rig = rigs["mouse"]
+    model = rig.model
+    trk = Tracker(model, rig.cameras, model.start_state(), rig.tracker_config)
+    s = rig.tracker_config.features.samples_per_link
+    half_width = np.full(model.n_links, 8.0)
+    width = np.full((model.n_links, s), 15.0)  # 0.5 px short on every link
+    index, little, thumb = (np.flatnonzero(model.link_chain == c) for c in range(3))
+    width[index[0]] = 14.0  # 1 px short on the index's proximal link
+    width[index[1], :3] = np.nan  # not measured there
+    width[little[0]] = 10.0  # a wrong edge, on an unmeasured link: ignored
+    found = np.ones(model.n_links, dtype=bool)
+    found[little[0]] = False
+    found[thumb[-1]] = False  # no line on the thumb's last link: its tip keeps the model radius
+    shortfall = trk._tip_radius_shortfall(width, half_width, found)
+    # The index's 3 s - 3 samples: s at 1.0, more at 0.5 (the median); the little's unmeasured link left out.
+    assert shortfall[0] == pytest.approx(0.5)
+    assert shortfall[1] == pytest.approx(0.5)
+    assert shortfall[2] == 0.0
+    few = np.full((model.n_links, s), np.nan)
+    few[index[-1], :3] = 15.0  # fewer than min_edge_pairs widths
+    assert trk._tip_radius_shortfall(few, half_width, np.ones(model.n_links, dtype=bool))[0] == 0.0
