@@ -90,9 +90,8 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 # `nudge_fingers`; RESULTS.md, "The mouse rig's bars"). Clean frames cost the same.
 # Its tips stay one model radius back from their boundaries (`FeatureConfig.tip_measured_radius`
 # off): one measured radius back takes out the tips' shading bias and the fit holds more static
-# poses from the truth, but it changes where the fit lands from a state far off (after 20 blank
-# frames), and the recovery case in which the fit alone loses the thumb for good (recovery seed 1,
-# tests/test_finger_refind.py and test_finger_confidence.py) then no longer loses it.
+# poses, but the fit from a far-off state lands elsewhere, and the cases that show a button finger
+# lost by the fit alone and searched again (tests/test_finger_refind.py) no longer lose it.
 MOUSE_ACQUIRE = AcquireConfig(limit_fingers=("index",), nudge_fingers=("index",))
 MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31, motion_margin=2.5,
                                                      pairs_where_overlapping=True),
