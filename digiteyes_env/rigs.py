@@ -88,13 +88,9 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 # found nothing accepted for a lost estimate, tries the index's flexions at their limits; one
 # for a hand never found and not accepted then nudges the index (`AcquireConfig.limit_fingers`,
 # `nudge_fingers`; RESULTS.md, "The mouse rig's bars"). Clean frames cost the same.
-# Its tips stay one model radius back from their boundaries (`FeatureConfig.tip_measured_radius`
-# off): one measured radius back takes out the tips' shading bias and the fit holds more static
-# poses, but the fit from a far-off state lands elsewhere, and the cases that show a button finger
-# lost by the fit alone and searched again (tests/test_finger_refind.py) no longer lose it.
 MOUSE_ACQUIRE = AcquireConfig(limit_fingers=("index",), nudge_fingers=("index",))
 MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31, motion_margin=2.5,
-                                                     pairs_where_overlapping=True),
+                                                     pairs_where_overlapping=True, tip_measured_radius=True),
                               verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7), polish_below=0.95,
                               occlusion=OcclusionConfig(behind_palm=False, interpenetrating=False),
                               acquire=MOUSE_ACQUIRE,

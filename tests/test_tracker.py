@@ -453,24 +453,24 @@ def _index_tip_shortfall_px(rig, config: TrackerConfig, poses: np.ndarray) -> fl
     return float(np.median(along))
 
 
-def test_a_tip_one_measured_radius_back_from_its_boundary_lies_on_the_tip(rigs) -> None:
-    """A shaded finger's edges lie inside its silhouette (the mouse's measured widths fall ~0.4 px
-    short of the model's): a tip centre one model radius back from its measured boundary lies
-    short along the finger, which the mouse's single view trades against the index's flexions.
-    One measured radius back (`FeatureConfig.tip_measured_radius`) it lies within a tenth of a
-    pixel. Noiseless mouse renders at 100 random static poses (pose seed 11), the index tip
-    measured at the truth: median +0.02 px with it, -0.15 px without (seeds 2024 / 5: +0.08 /
-    +0.04 against -0.12 / -0.13)."""
+def test_the_mouse_tip_is_one_measured_radius_back_from_its_boundary(rigs) -> None:
+    """A shaded finger's edges lie inside its silhouette (its measured widths fall ~0.4 px short
+    of the model's): a tip centre one model radius back from its measured boundary lies short
+    along the finger, which the mouse's single view trades against the index's flexions. One
+    measured radius back (`FeatureConfig.tip_measured_radius`, the mouse rig) it lies within a
+    tenth of a pixel. Noiseless renders at 100 random static poses (pose seed 11), the index
+    tip measured at the truth: median +0.02 px with it, -0.15 px without (seeds 2024 / 5:
+    +0.08 / +0.04 against -0.12 / -0.13)."""
     from digiteyes_env import hard_cases
 
     rig = rigs["mouse"]
-    config = rig.tracker_config
-    measured_radius = dataclasses.replace(config, features=dataclasses.replace(config.features,
-                                                                               tip_measured_radius=True))
-    assert not measured_radius.without_extensions().features.tip_measured_radius
+    assert rig.tracker_config.features.tip_measured_radius
+    assert not rig.tracker_config.without_extensions().features.tip_measured_radius
     poses = hard_cases.static_poses(rig, 100, seed=11)
-    assert abs(_index_tip_shortfall_px(rig, measured_radius, poses)) <= 0.1
-    assert _index_tip_shortfall_px(rig, config, poses) < -0.1
+    model_radius = dataclasses.replace(rig.tracker_config, features=dataclasses.replace(
+        rig.tracker_config.features, tip_measured_radius=False))
+    assert abs(_index_tip_shortfall_px(rig, rig.tracker_config, poses)) <= 0.1
+    assert _index_tip_shortfall_px(rig, model_radius, poses) < -0.1
 
 
 def test_tip_radius_shortfall_is_each_fingers_median_of_its_measured_links(rigs) -> None:
@@ -478,10 +478,8 @@ def test_tip_radius_shortfall_is_each_fingers_median_of_its_measured_links(rigs)
     its links with a measured line; 0 where its last link has no line or too few widths."""
     rig = rigs["mouse"]
     model = rig.model
-    config = dataclasses.replace(rig.tracker_config, features=dataclasses.replace(
-        rig.tracker_config.features, tip_measured_radius=True))
-    trk = Tracker(model, rig.cameras, model.start_state(), config)
-    s = config.features.samples_per_link
+    trk = Tracker(model, rig.cameras, model.start_state(), rig.tracker_config)
+    s = rig.tracker_config.features.samples_per_link
     half_width = np.full(model.n_links, 8.0)
     width = np.full((model.n_links, s), 15.0)  # 0.5 px short on every link
     index, little, thumb = (np.flatnonzero(model.link_chain == c) for c in range(3))

@@ -81,9 +81,8 @@ class FeatureConfig:
     shaded finger's edges lie a fraction of a pixel inside its silhouette (its dark limb):
     a link's two edges cancel it, the tip's one does not, so a tip measured one model radius
     back from its boundary lies that much short along the finger, and a single view, which
-    sees the index's flexions nearly edge-on, trades them to match it (on the mouse rig's noiseless
-    renders the index tip lies a median 0.12-0.15 px short, 0.02-0.08 px beyond with it). Off on
-    every rig (`digiteyes_env/rigs.py` says why for the mouse)."""
+    sees the index's flexions nearly edge-on, trades them to match it. The mouse rig uses it
+    (RESULTS.md, "The mouse rig's bars")."""
 
 
 @dataclass(frozen=True)
