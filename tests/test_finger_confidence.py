@@ -38,14 +38,15 @@ def test_a_finger_the_image_does_not_show_is_not_verified() -> None:
 @pytest.mark.parametrize("refind", [False, True], ids=["fit alone", "fingers searched again"])
 def test_after_a_recovery_no_wrong_button_finger_moves_a_button(refind: bool) -> None:
     """The hand leaves the view or bad frames replace it, then comes back (`hard_cases.run_recovery`'s
-    cases, seeds 1 and 2): the fit alone finds the palm and index again but leaves the thumb (seed
-    1, after bad frames) or the little finger (seed 2, after the hand was out of view) ~0.4-0.6 rad
-    off. That finger is flagged on every frame it is wrong, so its button holds; the mapping
-    changes no button while its finger is wrong; right fingers on verified frames stay verified.
+    cases, seeds 6 and 22): the fit alone finds the palm and index again but leaves the thumb (seed
+    6, after bad frames) or the little finger (seed 22, after the hand was out of view) more than
+    0.3 rad off (of recovery seeds 0-29, only seeds 6, 12 and 22 leave a button finger so). That
+    finger is flagged on every frame it is wrong, so its button holds; the mapping changes no
+    button while its finger is wrong; right fingers on verified frames stay verified.
     With the rig's search for such fingers (`TrackerConfig.refind_fingers`) they are found again:
-    few frames are left wrong (3 measured, against 48 without), and the same holds for those."""
+    few frames are left wrong (8 measured, against 49 without), and the same holds for those."""
     wrong = wrong_trusted = wrong_changes = right = right_flagged = 0
-    for seed in (1, 2):
+    for seed in (6, 22):
         for kind in hard_cases.RECOVERY_KINDS:
             rig = make_rig("mouse", noise_sigma=NOISE_SIGMA, seed=seed + 20_000)
             try:
@@ -77,7 +78,7 @@ def test_after_a_recovery_no_wrong_button_finger_moves_a_button(refind: bool) ->
     if refind:
         assert wrong <= 10, wrong
     else:
-        assert wrong >= 40, wrong  # the diagnosed fingers: 36 frames of the thumb, 12 of the little finger
+        assert wrong >= 40, wrong  # the thumb's 3 x 12 clean frames, the little finger's 12 (49 measured)
     assert wrong_trusted == 0 and wrong_changes == 0, (wrong_trusted, wrong_changes)
     assert right >= 150 and right_flagged <= 0.02 * right, (right_flagged, right)
 
