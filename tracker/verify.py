@@ -197,8 +197,10 @@ class Verifier:
         if c.decisive_fingers is not None and not set(c.decisive_fingers) <= set(names):
             raise ValueError(f"decisive_fingers {c.decisive_fingers} must be fingers of the model: {names}")
         self._decisive = [i for i, n in enumerate(names) if c.decisive_fingers is None or n in c.decisive_fingers]
-        # Fingers whose reading is their whole outline (`Verification.reading_support`).
-        self._outline_read = [(i, n) for i, n in enumerate(names) if i not in self._decisive]
+        # Per finger (`verify`'s tallies): its bin, its name, its distal part's bin, whether it is
+        # decisive, and whether its reading is its whole outline (`Verification.reading_support`).
+        self._chain_bins = [(i, n, len(names) + 1 + i, i in self._decisive, i not in self._decisive)
+                            for i, n in enumerate(names)]
         n_links, n_chains = model.n_links, len(names)
         self._n_chains = n_chains
         s = c.side_samples
@@ -268,7 +270,7 @@ class Verifier:
                 w = np.zeros(m + 2 * L)
                 w[2 * L + a], w[2 * L + b] = 1 - t, t
                 wn = np.zeros(2 * n_segments)
-                wn[L + e] = 1.0  # its edge's normal, turned outwards each frame
+                wn[L + e] = 1.0  # its edge's normal (outwards: `_camera_constants`' "difference")
                 rows.append(w)
                 nrm_rows.append(wn)
                 bins.append(n_chains)
@@ -336,9 +338,12 @@ class Verifier:
         self._palm_weights = np.ascontiguousarray(self._weights[n_link:, 2 * L:2 * L + 8])
         assert not self._weights[n_link:, :2 * L].any() and not self._weights[n_link:, 2 * L + 8:].any()
         self._palm_offset_column = self._offsets_out[[c.reach, c.reach + 1, -1]][:, None, None].copy()
-        # Per sample: visible, supported, overflowed (`verify`).
-        self._evidence = np.zeros((3, len(self._weights)))
+        # Per sample: visible, supported, overflowed (`verify`), as 1 or 0: the visibility lookup
+        # and the support test write their rows in place, and the tallies (whole numbers, exact in
+        # float32) are one product.
+        self._evidence = np.zeros((3, len(self._weights)), np.uint8)
         self._visible, self._supported, self._overflowed = self._evidence
+        self._tally_matrix = self._tally_matrix.astype(np.float32)
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
         # A grey at least as near the hand's as `level` (the midpoint of the hand's and the table's).
         self._as_bright_as = np.greater_equal if c.polarity > 0 else np.less_equal
@@ -387,19 +392,26 @@ class Verifier:
         coords = np.empty((len(self._offsets_out), n, 2), np.float32)  # as cv2.remap reads them
         lookup = np.empty((1, n, 2), np.float32)
         profiles = np.empty((1, (len(self._offsets)) * n), np.uint8)  # one row, as cv2.remap samples it
-        background_at = np.empty((1, n), np.uint8)  # then which samples are shown, as 1 or 0
+        background_at = self._evidence[:1]  # then which samples are shown, as 1 or 0 (`_visible`)
         shown = background_at[0]
         rows = profiles.reshape(-1, n)
         inner, outer = rows[:-2], rows[2:]
-        strength = np.empty((len(self._offsets) - 2, n), np.int16)
-        key = np.empty_like(strength)
+        key = np.empty((len(self._offsets) - 2, n), np.int16)
         n_segments = n_links + len(BOX_EDGES)
         axis, length = np.empty((n_segments, 2), np.float32), np.empty(n_segments, np.float32)
         pixel_radius = np.empty(n_links + 1)
         palm_coords = np.empty((3, n - n_link, 2), np.float32)
         palm_lookup = np.empty((1, n - n_link, 2), np.float32)
         palm_background_at = np.empty((1, n - n_link), np.uint8)
-        return {"outwards": (-self._outwards if mirrors else self._outwards)[:, :, None],
+        # The segments' axes from the projected points, per case of `_silhouette`: a box edge's
+        # the other way round where its outward normal is the opposite of (-dy, dx) of its
+        # direction (b - a), so that every segment's normal, `direction` times `_PERPENDICULAR`,
+        # is its outward one (the same numbers as the normal times the sign: the products of
+        # the negated matrix are negated exactly).
+        outwards = -self._outwards if mirrors else self._outwards
+        difference = np.repeat(self._segment_difference[None], len(outwards), axis=0)
+        difference[:, n_links:] *= outwards[:, :, None]
+        return {"difference": difference,
                 "inverse_depth": np.empty(m), "pixel_radius": pixel_radius,
                 "radius_column": pixel_radius[None, :n_links, None],
                 "axis": axis, "axis_uv": (axis[:, 0], axis[:, 1]), "length": length, "length_column": length[:, None],
@@ -417,17 +429,21 @@ class Verifier:
                 "basis": basis, "uv": basis[:m], "radial": basis[m:].reshape(2, n_links, 2),
                 "frame": frame, "frame_flat": frame.reshape(-1, 2), "direction": frame[1], "normal": frame[0],
                 "link_frame": frame[:, :n_links], "edge_normal": frame[0, n_links:], "normals": normals,
-                "padded": padded, "half": half, "half_links": [half[a:b] for a, b in self._runs],
+                "padded": padded, "pad4": np.full_like(padded, 4 * self._pad), "half": half,
+                "half_pad": np.full((n, 2), 0.5 * self._pad, np.float32),
+                "palm_half_pad": np.full((n - n_link, 2), 0.5 * self._pad, np.float32),
+                "half_links": [half[a:b] for a, b in self._runs],
                 "half_palm": half[r + 2 * n_links:],
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
                 "lookup": lookup, "lookup_row": lookup[0], "background_at": background_at, "shown": shown,
                 "shown_bool": shown.view(bool), "links_shown": shown[:n_link], "palm_shown": shown[n_link:],
                 "profiles": profiles, "deep_inside": rows[0], "on_outline": rows[self.config.reach],
                 "far_outside": rows[-1],
-                # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
-                "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
-                "strength": strength, "background": strength[-2:], "key": key, "best": np.empty(n, np.int16),
-                "low": np.empty(n, np.int16), "odd": np.empty(n, bool), "bright": np.empty(n, bool),
+                # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt
+                # (`cv2.addWeighted`'s arguments, times 16).
+                "rise": (inner, 16.0, outer, -16.0) if self.config.polarity > 0 else (outer, 16.0, inner, -16.0),
+                "background": key[-2:], "key": key, "best": np.empty(n, np.int16),
+                "low": np.empty(n, np.int16), "bright": np.empty(n, bool),
                 # `palm_outline`'s: the box edges' segment frames, the corners' pixels, and its
                 # own samples' normals, points, rows (outline, a pixel outwards, outside) and lookup.
                 "edge_axis": axis[n_links:], "edge_length": length[n_links:],
@@ -472,28 +488,27 @@ class Verifier:
             return None
         n_links = self.model.n_links
         length = k["length"]
-        shown_links = min(length.tolist()[:n_links]) > 1.0  # a link seen end-on has no outline
+        lengths = length.tolist()
+        shown_links = min(lengths[:n_links]) > 1.0  # a link seen end-on has no outline
         if not shown_links:
             shown_link = length > 1.0
-        np.maximum(length, 1e-9, out=length)
+        if min(lengths) < 1e-9:  # (a float32 not below 1e-9 is not below its float32 either)
+            np.maximum(length, 1e-9, out=length)
         np.divide(k["axis"], k["length_column"], out=k["direction"])
         np.matmul(k["direction"], _PERPENDICULAR, out=k["normal"])
         np.multiply(k["radius_column"], k["link_frame"], out=k["radial"])
         pts = np.matmul(self._weights, k["basis"], out=k["pts"])
-        np.multiply(k["edge_normal"], k["outwards"][view_case], out=k["edge_normal"])
         np.matmul(self._normal_weights, k["frame_flat"], out=k["normals"])
         coords = k["coords"]  # profile positions, then outside points
         np.multiply(self._offset_column, k["normals"], out=coords)
         coords += pts
         self._draw_mask(k)
-        lookup = k["lookup_row"]
-        np.add(k["outside"], self._pad, out=lookup)
-        lookup *= 0.5
+        # The outside points in the mask: (x + pad) / 2, in float32 as x / 2 + pad / 2 (exact halves).
+        cv2.scaleAdd(k["outside"], 0.5, k["half_pad"], k["lookup_row"])
         cv2.remap(k["mask"], k["lookup"], None, cv2.INTER_NEAREST, k["background_at"], cv2.BORDER_REPLICATE)
         if not shown_links:
             k["links_shown"] *= shown_link[self._sample_link]
         k["palm_shown"] *= self._silhouette[view_case]
-        self._visible[...] = k["shown"]
         return coords
 
     def palm_outlines(self, pose: HandPose) -> list[tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
@@ -519,8 +534,7 @@ class Verifier:
         edge_length, edge_direction = k["edge_length"], k["edge_direction"]
         np.maximum(edge_length, 1e-9, out=edge_length)
         np.divide(k["edge_axis"], k["edge_length_column"], out=edge_direction)
-        np.matmul(edge_direction, _PERPENDICULAR, out=k["edge_normal"])
-        np.multiply(k["edge_normal"], k["outwards"][view_case], out=k["edge_normal"])
+        np.matmul(edge_direction, _PERPENDICULAR, out=k["edge_normal"])  # outwards (`_segment_frames`)
         # The palm rows of `_outline`'s products: each sample's normal is its edge's, and its
         # point a combination of the corners' pixels (the same product of the same rows).
         np.take(k["edge_normal"], self._edge_of_sample, axis=0, out=k["palm_normals"])
@@ -529,9 +543,7 @@ class Verifier:
         np.multiply(self._palm_offset_column, k["palm_normals"], out=coords)
         coords += pts
         self._draw_mask(k)
-        lookup = k["palm_lookup_row"]
-        np.add(coords[2], self._pad, out=lookup)
-        lookup *= 0.5
+        cv2.scaleAdd(coords[2], 0.5, k["palm_half_pad"], k["palm_lookup_row"])
         cv2.remap(k["mask"], k["palm_lookup"], None, cv2.INTER_NEAREST, k["palm_background_at"],
                   cv2.BORDER_REPLICATE)
         shown = k["palm_shown_only"]
@@ -565,11 +577,11 @@ class Verifier:
         # normal. Palm: the box edges between a face turned to the camera and one turned away;
         # normals point away from the face turned to the camera. Each axis of the box has one
         # face turned to the camera (the + or - one) or none; the 27 cases' silhouettes are tabled.
-        np.matmul(self._segment_difference, uv, out=k["axis"])
-        np.hypot(*k["axis_uv"], out=k["length"])
         view_case = 0
         for e, centre, limit in zip(eye, k["palm_centre"], k["limit"], strict=True):  # 3 floats: Python's
             view_case = 3 * view_case + (1 if e - centre > limit else 2 if centre - e > limit else 0)
+        np.matmul(k["difference"][view_case], uv, out=k["axis"])
+        np.hypot(*k["axis_uv"], out=k["length"])
         return view_case
 
     def _draw_mask(self, k: dict) -> None:
@@ -582,8 +594,9 @@ class Verifier:
         background)."""
         mask, half, padded = k["mask"], k["half"], k["padded"]
         k["inside"].fill(1)
-        np.add(k["projected"], self._pad, out=padded)  # the runs' points, the links' ends, the palm's corners
-        padded *= 4  # half scale, 3 fractional bits (cv2 `shift`)
+        # The runs' points, the links' ends, the palm's corners, padded, at half scale with 3
+        # fractional bits (cv2 `shift`): 4 (x + pad), in float32 as 4 x + 4 pad (4 x is exact).
+        cv2.scaleAdd(k["projected"], 4.0, k["pad4"], padded)
         np.rint(padded, out=half, casting="unsafe")  # rounded in float32, then whole numbers to int32
         width = max(1, round(float(k["pixel_radius"][self.model.n_links])))
         cv2.polylines(mask, k["half_links"], False, 0, width, cv2.LINE_8, 3)
@@ -607,6 +620,7 @@ class Verifier:
         counts = None  # per bin: visible, supported, overflowed samples
         evidence = self._evidence  # per sample: visible, supported, overflowed
         visible, supported, overflowed = self._visible, self._supported, self._overflowed
+        supported_bool = supported.view(bool)
         for camera, image in enumerate(frames):
             coords = self._outline(pose, points, camera)
             if coords is None:
@@ -616,65 +630,73 @@ class Verifier:
             cv2.remap(image, k["profile_map"], None, cv2.INTER_LINEAR, dst=k["profiles"],
                       borderMode=cv2.BORDER_REPLICATE)
             # The edge strength across the outline, here doubled (central differences without
-            # the 0.5; the thresholds are doubled too).
-            strength = k["strength"]
-            np.subtract(*k["rise"], out=strength, dtype=np.int16)
-            # Outside the outline: background, mostly flat.
-            mag = np.abs(k["background"].compress(k["shown_bool"], axis=1)).ravel()
+            # the 0.5; the thresholds are doubled too), times 16 (for `key`, below): whole
+            # numbers, exact in any precision cv2 computes them.
+            key = k["key"]
+            cv2.addWeighted(*k["rise"], 0.0, key, cv2.CV_16S)
+            # Outside the outline: background, mostly flat (16 x strength: its median / 16,
+            # halved, is exact).
+            mag = k["background"].compress(k["shown_bool"], axis=1).ravel()
             if not len(mag):  # no sample visible
                 continue
-            noise = 1.4826 * (0.5 * float(np.sort(mag)[len(mag) // 2]))
+            np.abs(mag, out=mag)
+            mag.sort()
+            noise = 1.4826 * (float(mag[len(mag) // 2]) / 32.0)
             threshold = max(c.min_contrast, c.noise_factor * noise)
             # Supported: the strongest edge (strength 16 x key // 16, integer, at least twice the
             # threshold; strengths are at most 255) lies near (odd key).
-            key = k["key"]
-            np.left_shift(strength, 4, out=key)
             key += self._codes
             best = np.maximum.reduce(key, axis=0, out=k["best"])
             # That is, best - 16 x threshold is odd and not negative (its sign and lowest bit).
             low = k["low"]
             np.subtract(best, 16 * min(math.ceil(2.0 * threshold), 256), out=low)
             np.bitwise_and(low, -32767, out=low)
-            found = np.equal(low, 1, out=k["odd"])
+            found = np.equal(low, 1, out=supported_bool)
             found &= k["shown_bool"]
-            supported[...] = found
             # Overflowed: unsupported where the image on the predicted outline itself is nearer
             # the hand's grey than the table's, both judged by the supported samples' profile
             # ends (the hand's grey seen beyond where the model ends it: an object in front, or
             # a hand reaching further).
             # (Without `covered_distal_excused` none is: the row stays as made, zeros.)
             if c.covered_distal_excused and (n_found := np.count_nonzero(found)) >= c.min_finger_samples:
-                level = 0.5 * float(k["deep_inside"] @ supported + k["far_outside"] @ supported) / n_found
+                level = 0.5 * float(np.matmul(k["deep_inside"], supported, dtype=float)
+                                    + np.matmul(k["far_outside"], supported, dtype=float)) / n_found
                 bright = self._as_bright_as(k["on_outline"], level, out=k["bright"])
                 np.subtract(visible, supported, out=overflowed)
                 overflowed *= bright
             elif c.covered_distal_excused:
-                overflowed.fill(0.0)
+                overflowed.fill(0)
             tally = evidence @ self._tally_matrix
             counts = tally if counts is None else counts + tally
         if counts is None:  # no camera shows any of the outline
             counts = np.zeros((3, self._tally_matrix.shape[1]))
-        # Per finger: a handful of numbers, cheaper as Python floats than as numpy calls.
+        # Per finger: a handful of numbers, cheaper as Python floats than as numpy calls (the
+        # counts are whole numbers: their sums are exact in any order).
         seen, backed, over = counts.tolist()
-        ratio = [s / v if v > 0 else 0.0 for s, v in zip(backed[: n_chains + 1], seen[: n_chains + 1], strict=True)]
-        palm, min_distal, min_finger = ratio[n_chains], c.min_distal_samples, c.min_finger_samples
-        # A finger's support: its outline's, or its distal part's where smaller and judged. With
-        # `covered_distal_excused` the distal part is judged on the outline the image can show:
-        # where something as bright as the hand covers it (overflowed samples) it is not asked
-        # for; the whole outline still counts them unsupported.
-        shown_distal = seen[n_chains + 1:]  # (without `covered_distal_excused` none is overflowed)
-        if c.covered_distal_excused:
-            shown_distal = [v - o for v, o in zip(shown_distal, over[n_chains + 1:], strict=True)]
-        finger = [min(whole, s / v) if v >= min_distal else whole for whole, s, v
-                  in zip(ratio[:n_chains], backed[n_chains + 1:], shown_distal, strict=True)]
-        judged = [v >= min_finger for v in seen[:n_chains]]
-        total_visible = sum(seen[: n_chains + 1])
-        names = self.model.chain_names
-        reading = {n: ratio[i] for i, n in self._outline_read}
+        palm_seen, palm_backed = seen[n_chains], backed[n_chains]
+        palm = palm_backed / palm_seen if palm_seen > 0 else 0.0
+        min_distal, min_finger, excused = c.min_distal_samples, c.min_finger_samples, c.covered_distal_excused
+        confidence, total_visible, total_supported = palm, palm_seen, palm_backed
+        finger_support, finger_judged, reading = {}, {}, {}
+        for i, name, distal, decisive, read in self._chain_bins:
+            v, s = seen[i], backed[i]
+            total_visible += v
+            total_supported += s
+            whole = s / v if v > 0 else 0.0
+            # A finger's support: its outline's, or its distal part's where smaller and judged.
+            # With `covered_distal_excused` the distal part is judged on the outline the image
+            # can show: where something as bright as the hand covers it (overflowed samples) it
+            # is not asked for; the whole outline still counts them unsupported.
+            shown_distal = seen[distal] - over[distal] if excused else seen[distal]
+            finger = min(whole, backed[distal] / shown_distal) if shown_distal >= min_distal else whole
+            finger_support[name] = finger
+            finger_judged[name] = judged = v >= min_finger
+            if read:
+                reading[name] = whole
+            if decisive and judged and finger < confidence:
+                confidence = finger
         return Verification(
-            confidence=min([palm] + [finger[i] for i in self._decisive if judged[i]]),
-            support=_ratio(sum(backed[: n_chains + 1]), total_visible),
-            palm_support=palm, finger_support=dict(zip(names, finger, strict=True)),
-            finger_judged=dict(zip(names, judged, strict=True)), samples=int(total_visible),
+            confidence=confidence, support=_ratio(total_supported, total_visible), palm_support=palm,
+            finger_support=finger_support, finger_judged=finger_judged, samples=int(total_visible),
             reading_support=reading,
         )
