@@ -197,6 +197,7 @@ class Verifier:
         if c.decisive_fingers is not None and not set(c.decisive_fingers) <= set(names):
             raise ValueError(f"decisive_fingers {c.decisive_fingers} must be fingers of the model: {names}")
         self._decisive = [i for i, n in enumerate(names) if c.decisive_fingers is None or n in c.decisive_fingers]
+        self._decisive_names = [names[i] for i in self._decisive]
         # Per finger (`verify`'s tallies): its bin, its name, its distal part's bin, whether it is
         # decisive, and whether its reading is its whole outline (`Verification.reading_support`).
         self._chain_bins = [(i, n, len(names) + 1 + i, i in self._decisive, i not in self._decisive)
@@ -343,6 +344,7 @@ class Verifier:
         # float32) are one product.
         self._evidence = np.zeros((3, len(self._weights)), np.uint8)
         self._visible, self._supported, self._overflowed = self._evidence
+        self._supported_bool = self._supported.view(bool)
         self._tally_matrix = self._tally_matrix.astype(np.float32)
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
         # A grey at least as near the hand's as `level` (the midpoint of the hand's and the table's).
@@ -396,7 +398,8 @@ class Verifier:
         shown = background_at[0]
         rows = profiles.reshape(-1, n)
         inner, outer = rows[:-2], rows[2:]
-        key = np.empty((len(self._offsets) - 2, n), np.int16)
+        strength = np.empty((len(self._offsets) - 2, n), np.int16)
+        key = np.empty_like(strength)
         n_segments = n_links + len(BOX_EDGES)
         axis, length = np.empty((n_segments, 2), np.float32), np.empty(n_segments, np.float32)
         pixel_radius = np.empty(n_links + 1)
@@ -422,6 +425,7 @@ class Verifier:
                 # The silhouette mask: the pad and border stay 0; drawing writes only 0s, so each
                 # frame sets the inside alone (a copy of the whole mask costs more).
                 "mask": mask, "inside": mask[lo:hi_v, lo:hi_u],
+                "perspective": cam.is_perspective,
                 "limit": self._palm_half.tolist() if cam.is_perspective else [0.0] * 3,
                 "palm_centre": self.model.palm_center.tolist() if cam.is_perspective else [0.0] * 3,
                 "image": image, "scaled": image[:, :2], "depth": image[:, 2], "depth_column": image[:, 2:],
@@ -429,9 +433,7 @@ class Verifier:
                 "basis": basis, "uv": basis[:m], "radial": basis[m:].reshape(2, n_links, 2),
                 "frame": frame, "frame_flat": frame.reshape(-1, 2), "direction": frame[1], "normal": frame[0],
                 "link_frame": frame[:, :n_links], "edge_normal": frame[0, n_links:], "normals": normals,
-                "padded": padded, "pad4": np.full_like(padded, 4 * self._pad), "half": half,
-                "half_pad": np.full((n, 2), 0.5 * self._pad, np.float32),
-                "palm_half_pad": np.full((n - n_link, 2), 0.5 * self._pad, np.float32),
+                "padded": padded, "half": half,
                 "half_links": [half[a:b] for a, b in self._runs],
                 "half_palm": half[r + 2 * n_links:],
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
@@ -439,10 +441,9 @@ class Verifier:
                 "shown_bool": shown.view(bool), "links_shown": shown[:n_link], "palm_shown": shown[n_link:],
                 "profiles": profiles, "deep_inside": rows[0], "on_outline": rows[self.config.reach],
                 "far_outside": rows[-1],
-                # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt
-                # (`cv2.addWeighted`'s arguments, times 16).
-                "rise": (inner, 16.0, outer, -16.0) if self.config.polarity > 0 else (outer, 16.0, inner, -16.0),
-                "background": key[-2:], "key": key, "best": np.empty(n, np.int16),
+                # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
+                "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
+                "strength": strength, "background": strength[-2:], "key": key, "best": np.empty(n, np.int16),
                 "low": np.empty(n, np.int16), "bright": np.empty(n, bool),
                 # `palm_outline`'s: the box edges' segment frames, the corners' pixels, and its
                 # own samples' normals, points, rows (outline, a pixel outwards, outside) and lookup.
@@ -503,8 +504,9 @@ class Verifier:
         np.multiply(self._offset_column, k["normals"], out=coords)
         coords += pts
         self._draw_mask(k)
-        # The outside points in the mask: (x + pad) / 2, in float32 as x / 2 + pad / 2 (exact halves).
-        cv2.scaleAdd(k["outside"], 0.5, k["half_pad"], k["lookup_row"])
+        lookup = k["lookup_row"]
+        np.add(k["outside"], self._pad, out=lookup)
+        lookup *= 0.5
         cv2.remap(k["mask"], k["lookup"], None, cv2.INTER_NEAREST, k["background_at"], cv2.BORDER_REPLICATE)
         if not shown_links:
             k["links_shown"] *= shown_link[self._sample_link]
@@ -543,7 +545,9 @@ class Verifier:
         np.multiply(self._palm_offset_column, k["palm_normals"], out=coords)
         coords += pts
         self._draw_mask(k)
-        cv2.scaleAdd(coords[2], 0.5, k["palm_half_pad"], k["palm_lookup_row"])
+        lookup = k["palm_lookup_row"]
+        np.add(coords[2], self._pad, out=lookup)
+        lookup *= 0.5
         cv2.remap(k["mask"], k["palm_lookup"], None, cv2.INTER_NEAREST, k["palm_background_at"],
                   cv2.BORDER_REPLICATE)
         shown = k["palm_shown_only"]
@@ -555,7 +559,7 @@ class Verifier:
         pixel radii, every segment's image axis and length (buffers of camera `camera`), and
         which faces of the palm box are turned to the camera (the case of `_silhouette`);
         None when part of the hand lies behind the camera."""
-        cam, k = self.cameras[camera], self._cams[camera]
+        k = self._cams[camera]
         depth = k["depth"]
         np.matmul(points, k["project"], out=k["image"])
         if not min(depth.tolist()) > 1e-3:  # part of the hand behind the camera: not verified there
@@ -566,7 +570,7 @@ class Verifier:
         np.divide(1.0, k["basis_depth"], out=inverse_depth)
         np.matmul(inverse_depth, k["radius"], out=radius)  # per link, then their mean
         rot, trans = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
-        if cam.is_perspective:
+        if k["perspective"]:
             # Palm face k = s is turned to the camera when the eye, in the palm's frame, lies
             # beyond that face's plane: s (eye - centre)_k > half extent_k.
             eye = ((k["eye"] - trans) @ rot).tolist()
@@ -594,11 +598,10 @@ class Verifier:
         background)."""
         mask, half, padded = k["mask"], k["half"], k["padded"]
         k["inside"].fill(1)
-        # The runs' points, the links' ends, the palm's corners, padded, at half scale with 3
-        # fractional bits (cv2 `shift`): 4 (x + pad), in float32 as 4 x + 4 pad (4 x is exact).
-        cv2.scaleAdd(k["projected"], 4.0, k["pad4"], padded)
+        np.add(k["projected"], self._pad, out=padded)  # the runs' points, the links' ends, the palm's corners
+        padded *= 4  # half scale, 3 fractional bits (cv2 `shift`)
         np.rint(padded, out=half, casting="unsafe")  # rounded in float32, then whole numbers to int32
-        width = max(1, round(float(k["pixel_radius"][self.model.n_links])))
+        width = max(1, round(k["pixel_radius"].item(-1)))  # the links' mean pixel radius
         cv2.polylines(mask, k["half_links"], False, 0, width, cv2.LINE_8, 3)
         # The box's silhouette: the convex hull of its projected corners (one convex fill).
         cv2.fillConvexPoly(mask, cv2.convexHull(k["half_palm"]), 0, cv2.LINE_8, 3)
@@ -607,9 +610,8 @@ class Verifier:
     def decisive_support(self, evidence: Verification) -> float:
         """The smallest support among the judged decisive fingers of `evidence` (1 when none is
         judged): the fingers' part of its confidence (the rest is the palm's)."""
-        names = self.model.chain_names
-        return min((evidence.finger_support[names[i]] for i in self._decisive
-                    if evidence.finger_judged[names[i]]), default=1.0)
+        support, judged = evidence.finger_support, evidence.finger_judged
+        return min([support[n] for n in self._decisive_names if judged[n]], default=1.0)
 
     def verify(self, frames: Sequence[np.ndarray], q: np.ndarray) -> Verification:
         """The evidence for state q in validated grey images (one per camera)."""
@@ -620,7 +622,7 @@ class Verifier:
         counts = None  # per bin: visible, supported, overflowed samples
         evidence = self._evidence  # per sample: visible, supported, overflowed
         visible, supported, overflowed = self._visible, self._supported, self._overflowed
-        supported_bool = supported.view(bool)
+        supported_bool = self._supported_bool
         for camera, image in enumerate(frames):
             coords = self._outline(pose, points, camera)
             if coords is None:
@@ -630,21 +632,21 @@ class Verifier:
             cv2.remap(image, k["profile_map"], None, cv2.INTER_LINEAR, dst=k["profiles"],
                       borderMode=cv2.BORDER_REPLICATE)
             # The edge strength across the outline, here doubled (central differences without
-            # the 0.5; the thresholds are doubled too), times 16 (for `key`, below): whole
-            # numbers, exact in any precision cv2 computes them.
-            key = k["key"]
-            cv2.addWeighted(*k["rise"], 0.0, key, cv2.CV_16S)
-            # Outside the outline: background, mostly flat (16 x strength: its median / 16,
-            # halved, is exact).
+            # the 0.5; the thresholds are doubled too).
+            strength = k["strength"]
+            np.subtract(*k["rise"], out=strength, dtype=np.int16)
+            # Outside the outline: background, mostly flat.
             mag = k["background"].compress(k["shown_bool"], axis=1).ravel()
             if not len(mag):  # no sample visible
                 continue
             np.abs(mag, out=mag)
             mag.sort()
-            noise = 1.4826 * (float(mag[len(mag) // 2]) / 32.0)
+            noise = 1.4826 * (0.5 * float(mag[len(mag) // 2]))
             threshold = max(c.min_contrast, c.noise_factor * noise)
             # Supported: the strongest edge (strength 16 x key // 16, integer, at least twice the
             # threshold; strengths are at most 255) lies near (odd key).
+            key = k["key"]
+            np.left_shift(strength, 4, out=key)
             key += self._codes
             best = np.maximum.reduce(key, axis=0, out=k["best"])
             # That is, best - 16 x threshold is odd and not negative (its sign and lowest bit).
