@@ -332,7 +332,9 @@ class Verifier:
                 front = _EDGE_FACES[e][0] if facing[_EDGE_FACES[e][0]] else _EDGE_FACES[e][1]
                 # The face to the left of (dx, dy) in the image, v downwards, lies at -(-dy, dx).
                 self._outwards[case, e] = _edge_turn(e, front)
+        self._silhouette_rows = list(self._silhouette)  # (views made once)
         self._points = np.empty((r + m, 4))  # homogeneous world points of a state, shared by the cameras
+        self._corner_points = self._points[-8:]
         # `palm_outline`: the palm samples' rows of the products, their points from the box's
         # corners alone (the other weights are 0), and the offsets of its rows.
         n_link = self._n_link_samples
@@ -414,7 +416,7 @@ class Verifier:
         outwards = -self._outwards if mirrors else self._outwards
         difference = np.repeat(self._segment_difference[None], len(outwards), axis=0)
         difference[:, n_links:] *= outwards[:, :, None]
-        return {"difference": difference,
+        return {"differences": list(difference),  # (views made once)
                 "inverse_depth": np.empty(m), "pixel_radius": pixel_radius,
                 "radius_column": pixel_radius[None, :n_links, None],
                 "axis": axis, "axis_uv": (axis[:, 0], axis[:, 1]), "length": length, "length_column": length[:, None],
@@ -461,7 +463,7 @@ class Verifier:
         homogeneous (r + m, 4)."""
         points = self._points
         points[:-8] = pose.frames[self._end_chain, self._end_frame, :, 3]
-        np.matmul(self._palm_corners, pose.world_from_palm.T, out=points[-8:])
+        np.matmul(self._palm_corners, pose.world_from_palm.T, out=self._corner_points)
         return points
 
     def outline(self, pose: HandPose, camera: int) -> tuple[np.ndarray, np.ndarray]:
@@ -510,7 +512,7 @@ class Verifier:
         cv2.remap(k["mask"], k["lookup"], None, cv2.INTER_NEAREST, k["background_at"], cv2.BORDER_REPLICATE)
         if not shown_links:
             k["links_shown"] *= shown_link[self._sample_link]
-        k["palm_shown"] *= self._silhouette[view_case]
+        k["palm_shown"] *= self._silhouette_rows[view_case]
         return coords
 
     def palm_outlines(self, pose: HandPose) -> list[tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
@@ -551,7 +553,7 @@ class Verifier:
         cv2.remap(k["mask"], k["palm_lookup"], None, cv2.INTER_NEAREST, k["palm_background_at"],
                   cv2.BORDER_REPLICATE)
         shown = k["palm_shown_only"]
-        shown *= self._silhouette[view_case]
+        shown *= self._silhouette_rows[view_case]
         return coords[0], coords[1], shown.view(bool)
 
     def _segment_frames(self, pose: HandPose, points: np.ndarray, camera: int) -> int | None:
@@ -584,7 +586,7 @@ class Verifier:
         view_case = 0
         for e, centre, limit in zip(eye, k["palm_centre"], k["limit"], strict=True):  # 3 floats: Python's
             view_case = 3 * view_case + (1 if e - centre > limit else 2 if centre - e > limit else 0)
-        np.matmul(k["difference"][view_case], uv, out=k["axis"])
+        np.matmul(k["differences"][view_case], uv, out=k["axis"])
         np.hypot(*k["axis_uv"], out=k["length"])
         return view_case
 
