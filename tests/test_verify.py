@@ -133,3 +133,38 @@ def test_the_covered_distal_setting_is_a_bool() -> None:
 
     with pytest.raises(ValueError, match="covered_distal_excused"):
         VerifyConfig(covered_distal_excused=1)
+
+
+@pytest.mark.parametrize("rig_name", ["mouse", "full-stereo"])
+def test_a_verification_does_not_depend_on_the_ones_before_it(rig_name: str) -> None:
+    """`Verifier` refills its buffers on every call (the silhouette mask, the per-sample
+    evidence shared by the cameras): a state verifies to the same numbers whatever was verified
+    before it (other states, blank frames where no sample is supported), with the same verifier
+    or a fresh one."""
+    from digiteyes_env.accuracy import ground_truth
+
+    rig = digiteyes_env.rig(rig_name, noise_sigma=2.0, seed=0)
+    model = rig.model
+    truth = ground_truth(model, 40, 2)[::5]
+    try:
+        images = [rig.render(q) for q in truth]
+    finally:
+        rig.close()
+    # The true states, their fingers bent further and further (supported less and less).
+    fingers = [i for name in model.chain_names for i in model.chain_states(name)]
+    states = [q.copy() for q in truth]
+    for k, q in enumerate(states):
+        q[fingers] += 0.02 * k
+        states[k] = model.clip(q)
+    blank = [np.zeros_like(image) for image in images[0]]
+    config = rig.tracker_config.verify
+    verifier = Verifier(rig.model, rig.cameras, config)
+    first = [verifier.verify(image, q) for q, image in zip(states, images, strict=True)]
+    again = []
+    for i in reversed(range(len(states))):
+        verifier.verify(blank, states[(i + 3) % len(states)])
+        again.insert(0, verifier.verify(images[i], states[i]))
+    fresh = [Verifier(rig.model, rig.cameras, config).verify(image, q) for q, image in zip(states, images, strict=True)]
+    assert first == again == fresh  # every field, exactly
+    assert len({evidence.support for evidence in first}) == len(states)  # each state its own evidence
+    assert max(evidence.confidence for evidence in first) >= config.lost_below
