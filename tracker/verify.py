@@ -271,7 +271,7 @@ class Verifier:
                 w = np.zeros(m + 2 * L)
                 w[2 * L + a], w[2 * L + b] = 1 - t, t
                 wn = np.zeros(2 * n_segments)
-                wn[L + e] = 1.0  # its edge's normal (outwards: `_camera_constants`' "difference")
+                wn[L + e] = 1.0  # its edge's normal (outwards: `_camera_constants`' "differences")
                 rows.append(w)
                 nrm_rows.append(wn)
                 bins.append(n_chains)
@@ -435,8 +435,7 @@ class Verifier:
                 "basis": basis, "uv": basis[:m], "radial": basis[m:].reshape(2, n_links, 2),
                 "frame": frame, "frame_flat": frame.reshape(-1, 2), "direction": frame[1], "normal": frame[0],
                 "link_frame": frame[:, :n_links], "edge_normal": frame[0, n_links:], "normals": normals,
-                "padded": padded, "half": half,
-                "half_links": [half[a:b] for a, b in self._runs],
+                "padded": padded, "half": half, "half_links": [half[a:b] for a, b in self._runs],
                 "half_palm": half[r + 2 * n_links:],
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
                 "lookup": lookup, "lookup_row": lookup[0], "background_at": background_at, "shown": shown,
@@ -495,7 +494,7 @@ class Verifier:
         shown_links = min(lengths[:n_links]) > 1.0  # a link seen end-on has no outline
         if not shown_links:
             shown_link = length > 1.0
-        if min(lengths) < 1e-9:  # (a float32 not below 1e-9 is not below its float32 either)
+        if min(lengths) < 1e-9:  # else np.maximum would change none (no float32 lies in [1e-9, float32(1e-9)))
             np.maximum(length, 1e-9, out=length)
         np.divide(k["axis"], k["length_column"], out=k["direction"])
         np.matmul(k["direction"], _PERPENDICULAR, out=k["normal"])
