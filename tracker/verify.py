@@ -203,7 +203,7 @@ class Verifier:
         self._chain_bins = [(i, n, len(names) + 1 + i, i in self._decisive, i not in self._decisive)
                             for i, n in enumerate(names)]
         n_links, n_chains = model.n_links, len(names)
-        self._n_chains = n_chains
+        self._n_links, self._n_chains = n_links, n_chains
         s = c.side_samples
         self._fractions = np.linspace(0.1, 0.9, s)
         self._tip_angles = np.asarray(c.tip_angles, dtype=float)
@@ -488,7 +488,7 @@ class Verifier:
         view_case = self._segment_frames(pose, points, camera)
         if view_case is None:
             return None
-        n_links = self.model.n_links
+        n_links = self._n_links
         length = k["length"]
         lengths = length.tolist()
         shown_links = min(lengths[:n_links]) > 1.0  # a link seen end-on has no outline
@@ -582,9 +582,10 @@ class Verifier:
         # normal. Palm: the box edges between a face turned to the camera and one turned away;
         # normals point away from the face turned to the camera. Each axis of the box has one
         # face turned to the camera (the + or - one) or none; the 27 cases' silhouettes are tabled.
-        view_case = 0
-        for e, centre, limit in zip(eye, k["palm_centre"], k["limit"], strict=True):  # 3 floats: Python's
-            view_case = 3 * view_case + (1 if e - centre > limit else 2 if centre - e > limit else 0)
+        (ex, ey, ez), (cx, cy, cz), (lx, ly, lz) = eye, k["palm_centre"], k["limit"]  # 3 floats each: Python's
+        view_case = (9 * (1 if ex - cx > lx else 2 if cx - ex > lx else 0)
+                     + 3 * (1 if ey - cy > ly else 2 if cy - ey > ly else 0)
+                     + (1 if ez - cz > lz else 2 if cz - ez > lz else 0))
         np.matmul(k["differences"][view_case], uv, out=k["axis"])
         np.hypot(*k["axis_uv"], out=k["length"])
         return view_case
@@ -630,8 +631,7 @@ class Verifier:
                 continue
             # The profiles, as one row of samples (uint8, as the image; `features.sample`).
             k = self._cams[camera]
-            cv2.remap(image, k["profile_map"], None, cv2.INTER_LINEAR, dst=k["profiles"],
-                      borderMode=cv2.BORDER_REPLICATE)
+            cv2.remap(image, k["profile_map"], None, cv2.INTER_LINEAR, k["profiles"], cv2.BORDER_REPLICATE)
             # The edge strength across the outline, here doubled (central differences without
             # the 0.5; the thresholds are doubled too).
             strength = k["strength"]
