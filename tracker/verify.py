@@ -197,10 +197,13 @@ class Verifier:
         if c.decisive_fingers is not None and not set(c.decisive_fingers) <= set(names):
             raise ValueError(f"decisive_fingers {c.decisive_fingers} must be fingers of the model: {names}")
         self._decisive = [i for i, n in enumerate(names) if c.decisive_fingers is None or n in c.decisive_fingers]
-        # Fingers whose reading is their whole outline (`Verification.reading_support`).
-        self._outline_read = [(i, n) for i, n in enumerate(names) if i not in self._decisive]
+        self._decisive_names = [names[i] for i in self._decisive]
+        # Per finger (`verify`'s tallies): its bin, its name, its distal part's bin, whether it is
+        # decisive, and whether its reading is its whole outline (`Verification.reading_support`).
+        self._chain_bins = [(i, n, len(names) + 1 + i, i in self._decisive, i not in self._decisive)
+                            for i, n in enumerate(names)]
         n_links, n_chains = model.n_links, len(names)
-        self._n_chains = n_chains
+        self._n_links, self._n_chains = n_links, n_chains
         s = c.side_samples
         self._fractions = np.linspace(0.1, 0.9, s)
         self._tip_angles = np.asarray(c.tip_angles, dtype=float)
@@ -268,7 +271,7 @@ class Verifier:
                 w = np.zeros(m + 2 * L)
                 w[2 * L + a], w[2 * L + b] = 1 - t, t
                 wn = np.zeros(2 * n_segments)
-                wn[L + e] = 1.0  # its edge's normal, turned outwards each frame
+                wn[L + e] = 1.0  # its edge's normal (outwards: `_camera_constants`' "differences")
                 rows.append(w)
                 nrm_rows.append(wn)
                 bins.append(n_chains)
@@ -329,16 +332,22 @@ class Verifier:
                 front = _EDGE_FACES[e][0] if facing[_EDGE_FACES[e][0]] else _EDGE_FACES[e][1]
                 # The face to the left of (dx, dy) in the image, v downwards, lies at -(-dy, dx).
                 self._outwards[case, e] = _edge_turn(e, front)
+        self._silhouette_rows = list(self._silhouette)  # (views made once)
         self._points = np.empty((r + m, 4))  # homogeneous world points of a state, shared by the cameras
+        self._corner_points = self._points[-8:]
         # `palm_outline`: the palm samples' rows of the products, their points from the box's
         # corners alone (the other weights are 0), and the offsets of its rows.
         n_link = self._n_link_samples
         self._palm_weights = np.ascontiguousarray(self._weights[n_link:, 2 * L:2 * L + 8])
         assert not self._weights[n_link:, :2 * L].any() and not self._weights[n_link:, 2 * L + 8:].any()
         self._palm_offset_column = self._offsets_out[[c.reach, c.reach + 1, -1]][:, None, None].copy()
-        # Per sample: visible, supported, overflowed (`verify`).
-        self._evidence = np.zeros((3, len(self._weights)))
+        # Per sample: visible, supported, overflowed (`verify`), as 1 or 0: the visibility lookup
+        # and the support test write their rows in place, and the tallies (whole numbers, exact in
+        # float32) are one product.
+        self._evidence = np.zeros((3, len(self._weights)), np.uint8)
         self._visible, self._supported, self._overflowed = self._evidence
+        self._supported_bool = self._supported.view(bool)
+        self._tally_matrix = self._tally_matrix.astype(np.float32)
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
         # A grey at least as near the hand's as `level` (the midpoint of the hand's and the table's).
         self._as_bright_as = np.greater_equal if c.polarity > 0 else np.less_equal
@@ -387,7 +396,7 @@ class Verifier:
         coords = np.empty((len(self._offsets_out), n, 2), np.float32)  # as cv2.remap reads them
         lookup = np.empty((1, n, 2), np.float32)
         profiles = np.empty((1, (len(self._offsets)) * n), np.uint8)  # one row, as cv2.remap samples it
-        background_at = np.empty((1, n), np.uint8)  # then which samples are shown, as 1 or 0
+        background_at = self._evidence[:1]  # then which samples are shown, as 1 or 0 (`_visible`)
         shown = background_at[0]
         rows = profiles.reshape(-1, n)
         inner, outer = rows[:-2], rows[2:]
@@ -399,7 +408,15 @@ class Verifier:
         palm_coords = np.empty((3, n - n_link, 2), np.float32)
         palm_lookup = np.empty((1, n - n_link, 2), np.float32)
         palm_background_at = np.empty((1, n - n_link), np.uint8)
-        return {"outwards": (-self._outwards if mirrors else self._outwards)[:, :, None],
+        # The segments' axes from the projected points, per case of `_silhouette`: a box edge's
+        # the other way round where its outward normal is the opposite of (-dy, dx) of its
+        # direction (b - a), so that every segment's normal, `direction` times `_PERPENDICULAR`,
+        # is its outward one (the same numbers as the normal times the sign: the products of
+        # the negated matrix are negated exactly).
+        outwards = -self._outwards if mirrors else self._outwards
+        difference = np.repeat(self._segment_difference[None], len(outwards), axis=0)
+        difference[:, n_links:] *= outwards[:, :, None]
+        return {"differences": list(difference),  # (views made once)
                 "inverse_depth": np.empty(m), "pixel_radius": pixel_radius,
                 "radius_column": pixel_radius[None, :n_links, None],
                 "axis": axis, "axis_uv": (axis[:, 0], axis[:, 1]), "length": length, "length_column": length[:, None],
@@ -410,6 +427,7 @@ class Verifier:
                 # The silhouette mask: the pad and border stay 0; drawing writes only 0s, so each
                 # frame sets the inside alone (a copy of the whole mask costs more).
                 "mask": mask, "inside": mask[lo:hi_v, lo:hi_u],
+                "perspective": cam.is_perspective,
                 "limit": self._palm_half.tolist() if cam.is_perspective else [0.0] * 3,
                 "palm_centre": self.model.palm_center.tolist() if cam.is_perspective else [0.0] * 3,
                 "image": image, "scaled": image[:, :2], "depth": image[:, 2], "depth_column": image[:, 2:],
@@ -427,7 +445,7 @@ class Verifier:
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
                 "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
                 "strength": strength, "background": strength[-2:], "key": key, "best": np.empty(n, np.int16),
-                "low": np.empty(n, np.int16), "odd": np.empty(n, bool), "bright": np.empty(n, bool),
+                "low": np.empty(n, np.int16), "bright": np.empty(n, bool),
                 # `palm_outline`'s: the box edges' segment frames, the corners' pixels, and its
                 # own samples' normals, points, rows (outline, a pixel outwards, outside) and lookup.
                 "edge_axis": axis[n_links:], "edge_length": length[n_links:],
@@ -444,7 +462,7 @@ class Verifier:
         homogeneous (r + m, 4)."""
         points = self._points
         points[:-8] = pose.frames[self._end_chain, self._end_frame, :, 3]
-        np.matmul(self._palm_corners, pose.world_from_palm.T, out=points[-8:])
+        np.matmul(self._palm_corners, pose.world_from_palm.T, out=self._corner_points)
         return points
 
     def outline(self, pose: HandPose, camera: int) -> tuple[np.ndarray, np.ndarray]:
@@ -470,17 +488,18 @@ class Verifier:
         view_case = self._segment_frames(pose, points, camera)
         if view_case is None:
             return None
-        n_links = self.model.n_links
+        n_links = self._n_links
         length = k["length"]
-        shown_links = min(length.tolist()[:n_links]) > 1.0  # a link seen end-on has no outline
+        lengths = length.tolist()
+        shown_links = min(lengths[:n_links]) > 1.0  # a link seen end-on has no outline
         if not shown_links:
             shown_link = length > 1.0
-        np.maximum(length, 1e-9, out=length)
+        if min(lengths) < 1e-9:  # else np.maximum would change none (no float32 lies in [1e-9, float32(1e-9)))
+            np.maximum(length, 1e-9, out=length)
         np.divide(k["axis"], k["length_column"], out=k["direction"])
         np.matmul(k["direction"], _PERPENDICULAR, out=k["normal"])
         np.multiply(k["radius_column"], k["link_frame"], out=k["radial"])
         pts = np.matmul(self._weights, k["basis"], out=k["pts"])
-        np.multiply(k["edge_normal"], k["outwards"][view_case], out=k["edge_normal"])
         np.matmul(self._normal_weights, k["frame_flat"], out=k["normals"])
         coords = k["coords"]  # profile positions, then outside points
         np.multiply(self._offset_column, k["normals"], out=coords)
@@ -492,8 +511,7 @@ class Verifier:
         cv2.remap(k["mask"], k["lookup"], None, cv2.INTER_NEAREST, k["background_at"], cv2.BORDER_REPLICATE)
         if not shown_links:
             k["links_shown"] *= shown_link[self._sample_link]
-        k["palm_shown"] *= self._silhouette[view_case]
-        self._visible[...] = k["shown"]
+        k["palm_shown"] *= self._silhouette_rows[view_case]
         return coords
 
     def palm_outlines(self, pose: HandPose) -> list[tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
@@ -519,8 +537,7 @@ class Verifier:
         edge_length, edge_direction = k["edge_length"], k["edge_direction"]
         np.maximum(edge_length, 1e-9, out=edge_length)
         np.divide(k["edge_axis"], k["edge_length_column"], out=edge_direction)
-        np.matmul(edge_direction, _PERPENDICULAR, out=k["edge_normal"])
-        np.multiply(k["edge_normal"], k["outwards"][view_case], out=k["edge_normal"])
+        np.matmul(edge_direction, _PERPENDICULAR, out=k["edge_normal"])  # outwards (`_segment_frames`)
         # The palm rows of `_outline`'s products: each sample's normal is its edge's, and its
         # point a combination of the corners' pixels (the same product of the same rows).
         np.take(k["edge_normal"], self._edge_of_sample, axis=0, out=k["palm_normals"])
@@ -535,7 +552,7 @@ class Verifier:
         cv2.remap(k["mask"], k["palm_lookup"], None, cv2.INTER_NEAREST, k["palm_background_at"],
                   cv2.BORDER_REPLICATE)
         shown = k["palm_shown_only"]
-        shown *= self._silhouette[view_case]
+        shown *= self._silhouette_rows[view_case]
         return coords[0], coords[1], shown.view(bool)
 
     def _segment_frames(self, pose: HandPose, points: np.ndarray, camera: int) -> int | None:
@@ -543,7 +560,7 @@ class Verifier:
         pixel radii, every segment's image axis and length (buffers of camera `camera`), and
         which faces of the palm box are turned to the camera (the case of `_silhouette`);
         None when part of the hand lies behind the camera."""
-        cam, k = self.cameras[camera], self._cams[camera]
+        k = self._cams[camera]
         depth = k["depth"]
         np.matmul(points, k["project"], out=k["image"])
         if not min(depth.tolist()) > 1e-3:  # part of the hand behind the camera: not verified there
@@ -554,7 +571,7 @@ class Verifier:
         np.divide(1.0, k["basis_depth"], out=inverse_depth)
         np.matmul(inverse_depth, k["radius"], out=radius)  # per link, then their mean
         rot, trans = pose.world_from_palm[:3, :3], pose.world_from_palm[:3, 3]
-        if cam.is_perspective:
+        if k["perspective"]:
             # Palm face k = s is turned to the camera when the eye, in the palm's frame, lies
             # beyond that face's plane: s (eye - centre)_k > half extent_k.
             eye = ((k["eye"] - trans) @ rot).tolist()
@@ -565,11 +582,12 @@ class Verifier:
         # normal. Palm: the box edges between a face turned to the camera and one turned away;
         # normals point away from the face turned to the camera. Each axis of the box has one
         # face turned to the camera (the + or - one) or none; the 27 cases' silhouettes are tabled.
-        np.matmul(self._segment_difference, uv, out=k["axis"])
+        (ex, ey, ez), (cx, cy, cz), (lx, ly, lz) = eye, k["palm_centre"], k["limit"]  # 3 floats each: Python's
+        view_case = (9 * (1 if ex - cx > lx else 2 if cx - ex > lx else 0)
+                     + 3 * (1 if ey - cy > ly else 2 if cy - ey > ly else 0)
+                     + (1 if ez - cz > lz else 2 if cz - ez > lz else 0))
+        np.matmul(k["differences"][view_case], uv, out=k["axis"])
         np.hypot(*k["axis_uv"], out=k["length"])
-        view_case = 0
-        for e, centre, limit in zip(eye, k["palm_centre"], k["limit"], strict=True):  # 3 floats: Python's
-            view_case = 3 * view_case + (1 if e - centre > limit else 2 if centre - e > limit else 0)
         return view_case
 
     def _draw_mask(self, k: dict) -> None:
@@ -585,7 +603,7 @@ class Verifier:
         np.add(k["projected"], self._pad, out=padded)  # the runs' points, the links' ends, the palm's corners
         padded *= 4  # half scale, 3 fractional bits (cv2 `shift`)
         np.rint(padded, out=half, casting="unsafe")  # rounded in float32, then whole numbers to int32
-        width = max(1, round(float(k["pixel_radius"][self.model.n_links])))
+        width = max(1, round(k["pixel_radius"].item(-1)))  # the links' mean pixel radius
         cv2.polylines(mask, k["half_links"], False, 0, width, cv2.LINE_8, 3)
         # The box's silhouette: the convex hull of its projected corners (one convex fill).
         cv2.fillConvexPoly(mask, cv2.convexHull(k["half_palm"]), 0, cv2.LINE_8, 3)
@@ -594,9 +612,8 @@ class Verifier:
     def decisive_support(self, evidence: Verification) -> float:
         """The smallest support among the judged decisive fingers of `evidence` (1 when none is
         judged): the fingers' part of its confidence (the rest is the palm's)."""
-        names = self.model.chain_names
-        return min((evidence.finger_support[names[i]] for i in self._decisive
-                    if evidence.finger_judged[names[i]]), default=1.0)
+        support, judged = evidence.finger_support, evidence.finger_judged
+        return min([support[n] for n in self._decisive_names if judged[n]], default=1.0)
 
     def verify(self, frames: Sequence[np.ndarray], q: np.ndarray) -> Verification:
         """The evidence for state q in validated grey images (one per camera)."""
@@ -607,23 +624,25 @@ class Verifier:
         counts = None  # per bin: visible, supported, overflowed samples
         evidence = self._evidence  # per sample: visible, supported, overflowed
         visible, supported, overflowed = self._visible, self._supported, self._overflowed
+        supported_bool = self._supported_bool
         for camera, image in enumerate(frames):
             coords = self._outline(pose, points, camera)
             if coords is None:
                 continue
             # The profiles, as one row of samples (uint8, as the image; `features.sample`).
             k = self._cams[camera]
-            cv2.remap(image, k["profile_map"], None, cv2.INTER_LINEAR, dst=k["profiles"],
-                      borderMode=cv2.BORDER_REPLICATE)
+            cv2.remap(image, k["profile_map"], None, cv2.INTER_LINEAR, k["profiles"], cv2.BORDER_REPLICATE)
             # The edge strength across the outline, here doubled (central differences without
             # the 0.5; the thresholds are doubled too).
             strength = k["strength"]
             np.subtract(*k["rise"], out=strength, dtype=np.int16)
             # Outside the outline: background, mostly flat.
-            mag = np.abs(k["background"].compress(k["shown_bool"], axis=1)).ravel()
+            mag = k["background"].compress(k["shown_bool"], axis=1).ravel()
             if not len(mag):  # no sample visible
                 continue
-            noise = 1.4826 * (0.5 * float(np.sort(mag)[len(mag) // 2]))
+            np.abs(mag, out=mag)
+            mag.sort()
+            noise = 1.4826 * (0.5 * float(mag[len(mag) // 2]))
             threshold = max(c.min_contrast, c.noise_factor * noise)
             # Supported: the strongest edge (strength 16 x key // 16, integer, at least twice the
             # threshold; strengths are at most 255) lies near (odd key).
@@ -635,46 +654,52 @@ class Verifier:
             low = k["low"]
             np.subtract(best, 16 * min(math.ceil(2.0 * threshold), 256), out=low)
             np.bitwise_and(low, -32767, out=low)
-            found = np.equal(low, 1, out=k["odd"])
+            found = np.equal(low, 1, out=supported_bool)
             found &= k["shown_bool"]
-            supported[...] = found
             # Overflowed: unsupported where the image on the predicted outline itself is nearer
             # the hand's grey than the table's, both judged by the supported samples' profile
             # ends (the hand's grey seen beyond where the model ends it: an object in front, or
             # a hand reaching further).
             # (Without `covered_distal_excused` none is: the row stays as made, zeros.)
             if c.covered_distal_excused and (n_found := np.count_nonzero(found)) >= c.min_finger_samples:
-                level = 0.5 * float(k["deep_inside"] @ supported + k["far_outside"] @ supported) / n_found
+                level = 0.5 * float(np.matmul(k["deep_inside"], supported, dtype=float)
+                                    + np.matmul(k["far_outside"], supported, dtype=float)) / n_found
                 bright = self._as_bright_as(k["on_outline"], level, out=k["bright"])
                 np.subtract(visible, supported, out=overflowed)
                 overflowed *= bright
             elif c.covered_distal_excused:
-                overflowed.fill(0.0)
+                overflowed.fill(0)
             tally = evidence @ self._tally_matrix
             counts = tally if counts is None else counts + tally
         if counts is None:  # no camera shows any of the outline
             counts = np.zeros((3, self._tally_matrix.shape[1]))
-        # Per finger: a handful of numbers, cheaper as Python floats than as numpy calls.
+        # Per finger: a handful of numbers, cheaper as Python floats than as numpy calls (the
+        # counts are whole numbers: their sums are exact in any order).
         seen, backed, over = counts.tolist()
-        ratio = [s / v if v > 0 else 0.0 for s, v in zip(backed[: n_chains + 1], seen[: n_chains + 1], strict=True)]
-        palm, min_distal, min_finger = ratio[n_chains], c.min_distal_samples, c.min_finger_samples
-        # A finger's support: its outline's, or its distal part's where smaller and judged. With
-        # `covered_distal_excused` the distal part is judged on the outline the image can show:
-        # where something as bright as the hand covers it (overflowed samples) it is not asked
-        # for; the whole outline still counts them unsupported.
-        shown_distal = seen[n_chains + 1:]  # (without `covered_distal_excused` none is overflowed)
-        if c.covered_distal_excused:
-            shown_distal = [v - o for v, o in zip(shown_distal, over[n_chains + 1:], strict=True)]
-        finger = [min(whole, s / v) if v >= min_distal else whole for whole, s, v
-                  in zip(ratio[:n_chains], backed[n_chains + 1:], shown_distal, strict=True)]
-        judged = [v >= min_finger for v in seen[:n_chains]]
-        total_visible = sum(seen[: n_chains + 1])
-        names = self.model.chain_names
-        reading = {n: ratio[i] for i, n in self._outline_read}
+        palm_seen, palm_backed = seen[n_chains], backed[n_chains]
+        palm = palm_backed / palm_seen if palm_seen > 0 else 0.0
+        min_distal, min_finger, excused = c.min_distal_samples, c.min_finger_samples, c.covered_distal_excused
+        confidence, total_visible, total_supported = palm, palm_seen, palm_backed
+        finger_support, finger_judged, reading = {}, {}, {}
+        for i, name, distal, decisive, read in self._chain_bins:
+            v, s = seen[i], backed[i]
+            total_visible += v
+            total_supported += s
+            whole = s / v if v > 0 else 0.0
+            # A finger's support: its outline's, or its distal part's where smaller and judged.
+            # With `covered_distal_excused` the distal part is judged on the outline the image
+            # can show: where something as bright as the hand covers it (overflowed samples) it
+            # is not asked for; the whole outline still counts them unsupported.
+            shown_distal = seen[distal] - over[distal] if excused else seen[distal]
+            finger = min(whole, backed[distal] / shown_distal) if shown_distal >= min_distal else whole
+            finger_support[name] = finger
+            finger_judged[name] = judged = v >= min_finger
+            if read:
+                reading[name] = whole
+            if decisive and judged and finger < confidence:
+                confidence = finger
         return Verification(
-            confidence=min([palm] + [finger[i] for i in self._decisive if judged[i]]),
-            support=_ratio(sum(backed[: n_chains + 1]), total_visible),
-            palm_support=palm, finger_support=dict(zip(names, finger, strict=True)),
-            finger_judged=dict(zip(names, judged, strict=True)), samples=int(total_visible),
+            confidence=confidence, support=_ratio(total_supported, total_visible), palm_support=palm,
+            finger_support=finger_support, finger_judged=finger_judged, samples=int(total_visible),
             reading_support=reading,
         )
