@@ -111,13 +111,11 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
 # index (the finger the interface reads) nudged by 0.2 rad in each state; and the next
 # two searches of a run that never found the hand build the next 4 orientations each, ranked
 # with the fingers curled to 0.4 and then 0.8 of their range (`tracker.acquire`; RESULTS.md,
-# "Confidence and re-acquisition"). A search whose best result is not accepted then sets each poorly supported
-# finger to each fingertip both views' outlines show, triangulated (`AcquireConfig.tip_search`; from no start state
-# 79 rather than 75 of 100 random poses, 4.8% -> 3.6% of the good frames of the confidence pools flagged).
+# "Confidence and re-acquisition").
 FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation_candidates=4, hypotheses=2,
                              curl_grid=4, fine_grid=5, contour_steps=30, rank_by_overlap=True, finger_choices=3,
                              choice_abductions=3, graft_fingers=True, explore_rounds=3,
-                             explore_curls=(0.4, 0.8), nudge_fingers=("index",), tip_search=1)
+                             explore_curls=(0.4, 0.8), nudge_fingers=("index",))
 
 # The full hand's palm box is seen against the table with no forearm: its silhouette edges are
 # occluding edges, fitted as line features beside the links' (`TrackerConfig.palm_edge_weight`;

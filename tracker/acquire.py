@@ -267,11 +267,12 @@ class AcquireConfig:
     a lost estimate's: after the limits) then has each finger whose support is below
     `choice_enough` set by inverse kinematics to each fingertip the views' outlines show
     (`Acquirer.search_tips`): 1, those two views agree on (triangulated); 2, those one view
-    alone shows too. 0: none (every rig but full-stereo, 1: from no start state 19 / 16 / 15 of
-    20 random poses on pose seeds 2024 / 7 / 11 against 16 / 18 / 14 without, 15 / 14 on the
-    held-out 101 / 202 against 13 / 14; the hand back in view found within 5 frames as often
-    (6 of 12, 4 of 8 held out); the confidence pools' good frames flagged 3.6% against 4.8%;
-    ~1.4x the CPU of a never-found search. At 2: 19 / 15 / 18 and 13 / 12 held out. The palm
+    alone shows too. 0: none (every rig; on full-stereo at 1, from no start state 19 / 16 / 15
+    of 20 random poses on pose seeds 2024 / 7 / 11 against 16 / 18 / 14 without, 15 / 14 on
+    the held-out 101 / 202 against 13 / 14; the hand back in view found within 5 frames as
+    often (6 of 12, 4 of 8 held out); the confidence pools' good frames flagged 3.6% against
+    4.8%; ~1.4x the CPU of a never-found search; off since seed 7 falls below its test's 17.
+    At 2: 19 / 15 / 18 and 13 / 12 held out. The palm
     is often what a failed search misses, or the index's height by a few millimetres; the
     trials change the result carried to the next frame's search, which flips poses both ways)."""
 
