@@ -152,6 +152,12 @@ STEREO_TRACKER = TrackerConfig(acquire=FULL_ACQUIRE, verify=VerifyConfig(covered
 # noise of the draws; smooth and wider motions unchanged (joints within 0.01 deg); 4% more
 # CPU per fit; and after 20 blank frames (bad-frame seed 0) the search took 9 frames rather
 # than 6 to find the hand.
+# The tips stay one model radius back from their boundaries (the mouse's measured radius,
+# `FeatureConfig.tip_measured_radius`, is off here): this view's measured widths do not show
+# the shading's shortfall (at the true pose, its median per finger -0.12 to +0.09 px, against
+# +0.15 to +0.24 on the mouse, spread over ~0.8 px), so stepping back by them adds noise, not a
+# correction. Measured with it: after 20 blank frames 8, 0, 9, 0 frames to recover (seeds 0-3)
+# rather than 6, 4, 3, 0; the smooth motion's mean tip error 1.32 rather than 1.12 mm.
 MONO_TRACKER = TrackerConfig(width_weight=1.0, acquire=AcquireConfig(keep_verified_start=True),
                              palm_edge_weight=MONO_PALM_EDGES,
                              occlusion=OcclusionConfig(interpenetrating=False))
