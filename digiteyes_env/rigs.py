@@ -110,12 +110,13 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
 # each finger grafted from the verified state of its palm that supports it best, then its
 # index (the finger the interface reads) nudged by 0.2 rad in each state; and the next
 # two searches of a run that never found the hand build the next 4 orientations each, ranked
-# with the fingers curled to 0.4 and then 0.8 of their range (`tracker.acquire`; RESULTS.md,
-# "Confidence and re-acquisition").
+# with the fingers curled to 0.4 and then 0.8 of their range; a result still not accepted has
+# each poorly supported finger set to the fingertips the two views agree on (`tip_search`)
+# (`tracker.acquire`; RESULTS.md, "Confidence and re-acquisition").
 FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation_candidates=4, hypotheses=2,
                              curl_grid=4, fine_grid=5, contour_steps=30, rank_by_overlap=True, finger_choices=3,
                              choice_abductions=3, graft_fingers=True, explore_rounds=3,
-                             explore_curls=(0.4, 0.8), nudge_fingers=("index",))
+                             explore_curls=(0.4, 0.8), nudge_fingers=("index",), tip_search=True)
 
 # The full hand's palm box is seen against the table with no forearm: its silhouette edges are
 # occluding edges, fitted as line features beside the links' (`TrackerConfig.palm_edge_weight`;

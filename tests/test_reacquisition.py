@@ -326,20 +326,19 @@ def test_the_edges_choose_a_finger_the_silhouettes_cannot() -> None:
     assert min(alone) > 0.8 and np.median(chosen) < 0.2 and max(chosen) < 0.4, (alone, chosen)
 
 
-def test_each_finger_searched_on_its_own_finds_its_state_with_the_palm_held() -> None:
+def test_fingers_set_to_the_fingertips_the_views_show_come_back_with_the_palm_held() -> None:
     # Random full-hand poses with the index, middle and ring fingers' flexions set far off (the
     # palm, thumb and little finger true), refined by the whole edge fit: those three tips end
-    # 34-117 mm off and the confidence 0 on every pose. Each finger searched on its own, its
-    # trials refined by the fit of its states alone and judged by its own support
-    # (`search_fingers`, 6 other states a finger; the rig's other settings; full-stereo keeps it
-    # off: from no start state it found 17 / 15 / 13 of 20 poses on seeds 2024 / 7 / 11 against
-    # 16 / 18 / 14) brings 15 of the 18 tips within 5 mm (measured: every one on 4 of the 6
-    # poses) and raises the confidence on every pose (0.4-0.95). A rig of its own: its noise
-    # draws do not depend on the tests before it.
+    # 34-117 mm off and the confidence 0 on every pose. Each poorly supported finger set by
+    # inverse kinematics to each fingertip the two views agree on, refined by the fit of its
+    # states alone and judged by its own support (`search_tips`, full-stereo's
+    # `AcquireConfig.tip_search`) brings 12 of the 18 tips within 5 mm (measured) and raises
+    # the confidence on every pose. A rig of its own: its noise draws do not depend on the
+    # tests before it.
     rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
     try:
         model = rig.model
-        config = replace(rig.tracker_config, acquire=replace(rig.tracker_config.acquire, finger_search=6))
+        config = rig.tracker_config
         wrong_fingers = ("index", "middle", "ring")
         rows = [model.chain_names.index(n) for n in wrong_fingers]
         off, found, raised = [], [], []
@@ -363,7 +362,7 @@ def test_each_finger_searched_on_its_own_finds_its_state_with_the_palm_held() ->
                 return trk.verifier.verify(frames, q)
 
             before = trk.acquirer._refined(wrong, None, refine, verify)
-            q, after = trk.acquirer.search_fingers(before, blobs, refine, refine_states, verify)
+            q, after = trk.acquirer.search_tips(before, blobs, refine, refine_states, verify)
             true_tips = model.tips(model.forward(truth))[rows]
             off += (1000 * np.linalg.norm(model.tips(model.forward(before[0]))[rows] - true_tips, axis=1)).tolist()
             found += (1000 * np.linalg.norm(model.tips(model.forward(q))[rows] - true_tips, axis=1)).tolist()
@@ -371,7 +370,7 @@ def test_each_finger_searched_on_its_own_finds_its_state_with_the_palm_held() ->
     finally:
         rig.close()
     assert min(off) > 20, off
-    assert sum(e <= 5.0 for e in found) >= 14 and all(raised), (np.round(found, 1), raised)
+    assert sum(e <= 5.0 for e in found) >= 11 and all(raised), (np.round(found, 1), raised)
 
 
 def test_the_graft_takes_each_finger_from_the_state_that_supports_it(stereo_rig) -> None:
@@ -493,13 +492,15 @@ def test_a_nudged_index_leaves_the_edge_fits_nearby_minimum() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("seed", "at_least"), [(2024, 15), (7, 17), (11, 12)])
+@pytest.mark.parametrize(("seed", "at_least"), [(2024, 18), (7, 15), (11, 14)])
 def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -> None:
     """Full-stereo, q0=None on 20 random static poses (palm turned anywhere): within 2 mm in
-    5 frames (the bar is 19; not met). Measured on session 9's final tracker: 16, 18 and 14 on
-    pose seeds 2024, 7 and 11 (17, 10 and 5 on session 8's; from the truth the tracker holds
-    18 and 18 on 2024 and 7); held at one or two fewer, since a small change anywhere in the
-    fit moves single poses across 2 mm (one of 2024's is 2.1 mm off). A rig of its own: its
+    5 frames (the bar is 19; not met). Measured with the fingertips' search (session 11,
+    `AcquireConfig.tip_search`): 19, 16 and 15 on pose seeds 2024, 7 and 11 (16, 18 and 14 on
+    session 9's and 10's tracker, 17, 10 and 5 on session 8's; from the truth the tracker holds
+    18 and 18 on 2024 and 7); held at one fewer, since a small change anywhere in the fit or the
+    search moves single poses across 2 mm (the fingertips' search gained 4 poses over these and
+    the held-out 101 and 202, losing 2 on seed 7). A rig of its own: its
     noise draws do not depend on which tests used the module's rig before."""
     rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
     try:
@@ -520,12 +521,19 @@ def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -
                                  {"explore_rounds": 0}, {"explore_rounds": 3, "explore_curls": (0.4, 1.5)},
                                  {"explore_curls": (0.4,)}, {"part_area": 0.3}, {"graft_reach": -0.001},
                                  {"graft_turn": float("nan")}, {"nudge_step": 0.0}, {"nudge_fingers": (1,)},
-                                 {"limit_fingers": ("index", 2)}, {"finger_search": -1},
-                                 {"finger_search": 3, "fine_grid": 0}, {"tip_search": 3},
-                                 {"tip_search": -1}])
+                                 {"limit_fingers": ("index", 2)}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
         AcquireConfig(**bad)
+
+
+def test_the_fingertips_search_needs_two_views() -> None:
+    rig = digiteyes_env.rig("full-mono")
+    try:
+        with pytest.raises(ValueError, match="tip_search"):
+            Acquirer(rig.model, rig.cameras, AcquireConfig(tip_search=True))
+    finally:
+        rig.close()
 
 
 @pytest.mark.parametrize("field", ["nudge_fingers", "limit_fingers"])

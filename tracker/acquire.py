@@ -250,31 +250,14 @@ class AcquireConfig:
     graft_turn: float = 0.1
     """Palm rotations (rad) within this of the best result's count as its palm for the graft."""
 
-    finger_search: int = 0
-    """A search for a hand never found whose best result is not accepted then has (after the
-    graft and the nudge) each finger whose support is below `choice_enough` searched on its own with the palm and
-    the other fingers held (`Acquirer.search_fingers`): its state as it stands and this many
-    others of the choices' grid (`fine_grid` flexions x `choice_abductions`; the best finger
-    overlaps, at least `choice_spacing` apart), each refined by the edge fit of that finger's
-    states alone and scored by that finger's own verified support. Given the palm the fingers
-    are nearly independent, and a fit of the whole hand from one wrong finger moves the palm
-    and the others. 0: none (every rig: on full-stereo at 6, `q0=None` found 17 / 15 / 13 of
-    20 random poses on pose seeds 2024 / 7 / 11 against 16 / 18 / 14 without, at ~2x the CPU
-    of a search)."""
-
-    tip_search: int = 0
-    """A search whose best result is not accepted (a hand never found: after `finger_search`;
-    a lost estimate's: after the limits) then has each finger whose support is below
-    `choice_enough` set by inverse kinematics to each fingertip the views' outlines show
-    (`Acquirer.search_tips`): 1, those two views agree on (triangulated); 2, those one view
-    alone shows too. 0: none (every rig; on full-stereo at 1, from no start state 19 / 16 / 15
-    of 20 random poses on pose seeds 2024 / 7 / 11 against 16 / 18 / 14 without, 15 / 14 on
-    the held-out 101 / 202 against 13 / 14; the hand back in view found within 5 frames as
-    often (6 of 12, 4 of 8 held out); the confidence pools' good frames flagged 3.6% against
-    4.8%; ~1.4x the CPU of a never-found search; off since seed 7 falls below its test's 17.
-    At 2: 19 / 15 / 18 and 13 / 12 held out. The palm
-    is often what a failed search misses, or the index's height by a few millimetres; the
-    trials change the result carried to the next frame's search, which flips poses both ways)."""
+    tip_search: bool = False
+    """A search whose best result is not accepted (a hand never found: after the nudge; a lost
+    estimate's: after the limits) then has each finger whose support is below `choice_enough`
+    set by inverse kinematics to each fingertip two views' outlines agree on, triangulated
+    (`Acquirer.search_tips`). Full-stereo (RESULTS.md, "Fingertips the two views show"): from no
+    start state 19 / 16 / 15 of 20 random poses on pose seeds 2024 / 7 / 11 against 16 / 18 / 14
+    without, 15 / 14 on the held-out 101 / 202 against 13 / 14; the confidence pools' good frames
+    flagged 3.6% against 4.8%; ~1.4x the CPU of a never-found search."""
 
     rank_by_overlap: bool = False
     """Results below `accept_above` are ranked by their silhouette's overlap with the blobs,
@@ -287,7 +270,7 @@ class AcquireConfig:
         for name in ("palm_iterations", "finger_grid", "max_finger_states", "finger_sweeps", "polish_rounds",
                      "hypotheses", "refine_passes", "rotation_directions", "rotation_rolls", "rotation_candidates",
                      "curl_grid", "fine_grid", "contour_steps", "finger_choices",
-                     "choice_abductions", "explore_rounds", "finger_search", "tip_search"):
+                     "choice_abductions", "explore_rounds"):
             checks.integer(f"AcquireConfig.{name}", getattr(self, name), minimum=0)
         if (self.hypotheses < 1 or self.refine_passes < 1 or self.finger_grid < 2 or self.palm_iterations < 1
                 or self.explore_rounds < 1):
@@ -300,11 +283,9 @@ class AcquireConfig:
                 or self.contour_steps < 0 or min(grids) < 0 or 1 in grids):
             raise ValueError(f"AcquireConfig needs rotation_directions, contour_steps >= 0, rotation_rolls and "
                              f"rotation_candidates >= 1, curl_grid and fine_grid 0 or >= 2, got {self}")
-        if self.tip_search > 2:
-            raise ValueError(f"AcquireConfig.tip_search is 0, 1 or 2, got {self.tip_search}")
-        if (self.finger_choices or self.finger_search) and not self.fine_grid:
-            raise ValueError(f"finger_choices and finger_search pick among the fine grid's flexions: they need "
-                             f"fine_grid >= 2, got {self}")
+        if self.finger_choices and not self.fine_grid:
+            raise ValueError(f"finger_choices picks among the fine grid's flexions: it needs fine_grid >= 2, "
+                             f"got {self}")
         if not all(isinstance(c, (int, float)) and 0.0 <= c <= 1.0 for c in self.explore_curls):
             raise ValueError(f"AcquireConfig.explore_curls must be fractions in [0, 1], got {self}")
         if len(self.explore_curls) > self.explore_rounds - 1:
@@ -366,6 +347,9 @@ class Acquirer:
         self.model = model
         self.cameras = list(cameras)
         self.config = config or AcquireConfig()
+        if self.config.tip_search and len(self.cameras) < 2:
+            raise ValueError(f"AcquireConfig.tip_search triangulates fingertips: it needs two or more cameras, "
+                             f"got {len(self.cameras)}")
         self.polarity = polarity
         self._palm_corners = model.palm_box
         self._buffers = [np.zeros(((c.height + 1) // 2, (c.width + 1) // 2), np.uint8) for c in self.cameras]
@@ -1089,8 +1073,6 @@ class Acquirer:
                 best = self.limits(best, refine, verified)
             if cfg.nudge_fingers and best[1].confidence < cfg.accept_above:  # (the limits may have accepted it)
                 best = self.nudge(best, refine, verified)
-            if cfg.finger_search and refine_states is not None and best[1].confidence < cfg.accept_above:
-                best = self.search_fingers(best, blobs, refine, refine_states, verified)
             if cfg.tip_search and refine_states is not None and best[1].confidence < cfg.accept_above:
                 best = self.search_tips(best, blobs, refine, refine_states, verified)
         elif best is not None and best[1].confidence < cfg.accept_above:
@@ -1138,50 +1120,6 @@ class Acquirer:
                     tried = self._refined(model.clip(trial), None, refine, verify)
                     if score(tried, name) > score(best, name):
                         best = tried
-        return best
-
-    def search_fingers(self, found: tuple[np.ndarray, Verification], blobs: list[Blob], refine: Refine,
-                       refine_states: RefineStates, verify: Callable[[np.ndarray], Verification]
-                       ) -> tuple[np.ndarray, Verification]:
-        """`found` with each finger whose support is below `choice_enough` searched on its own
-        (`AcquireConfig.finger_search`): its state as it stands and up to `finger_search`
-        others of the choices' grid (the best overlaps of that finger's silhouette with the
-        blobs, at least `choice_spacing` apart), each refined by the edge fit of that finger's
-        states alone (`refine_states`, the palm and the other fingers held) and verified; the
-        one its own outline supports best (`Verification.finger_support`, the whole outline's
-        support breaking ties) is kept for the next finger. Then the whole state is refined
-        once more, kept where it is more confident. The finger's own support judges a trial
-        because nothing else moved; the whole edge fit from a wrong finger moves the palm and
-        the other fingers (`choose_fingers` ranks by the whole outline for that reason)."""
-        cfg, model = self.config, self.model
-
-        def score(state: tuple[np.ndarray, Verification], name: str) -> tuple[float, float]:
-            return state[1].finger_support[name], state[1].support
-
-        best = found
-        for (states, links, values), name in zip(self._choices, self._choice_names, strict=True):
-            if best[1].finger_support[name] >= cfg.choice_enough:
-                continue
-            moved = np.array(model.chain_states(name), int)
-            overlaps = self._finger_overlaps(best[0], blobs, states, links, values)
-            chosen: list[np.ndarray] = [best[0][states]]
-            for i in np.argsort(-overlaps, kind="stable"):
-                if len(chosen) > cfg.finger_search:
-                    break
-                if all(np.abs(values[i] - c).max() >= cfg.choice_spacing for c in chosen):
-                    chosen.append(values[i])
-            base = best[0]
-            for value in chosen:
-                trial = base.copy()
-                trial[states] = value
-                refined = refine_states(model.clip(trial), moved)
-                tried = (refined, verify(refined))
-                if score(tried, name) > score(best, name):
-                    best = tried
-        if best is not found:
-            whole = self._refined(best[0], None, refine, verify)
-            if (whole[1].confidence, whole[1].support) > (best[1].confidence, best[1].support):
-                best = whole
         return best
 
     # ------------------------------------------------------------------ fingertips seen
@@ -1260,49 +1198,17 @@ class Acquirer:
             trial = model.clip(trial)
         return trial, float(np.linalg.norm(model.tips(model.forward(trial))[c] - target))
 
-    def reach_pixel(self, q: np.ndarray, name: str, view: int, pixel: np.ndarray, distal: float
-                    ) -> tuple[np.ndarray, float]:
-        """As `reach_tip`, the finger's tip put on `pixel` of camera `view` (the other views
-        hide it): the damped steps keep the finger nearest its start along the view's ray;
-        the miss in pixels."""
-        model, camera = self.model, self.cameras[view]
-        states = np.array(model.chain_states(name), int)
-        c = model.chain_names.index(name)
-        trial = q.copy()
-        last = states[-1]
-        trial[last] = model.lower[last] + distal * (model.upper[last] - model.lower[last])
-        chain, frame = np.array([c]), np.array([model.tip_frame[c]])
-        for _ in range(TIP_STEPS):
-            pose = model.forward(trial)
-            tip = model.tips(pose)[c]
-            in_camera = camera.to_camera(tip[None])
-            jac = model.point_jacobian(trial, pose, chain, frame, tip[None])
-            columns = camera.pixel_jacobian(in_camera, jac)[0][:, states]
-            per_metre = camera.pixel_jacobian(in_camera, np.eye(3)[None])[0]
-            damping = TIP_DAMPING * float(np.mean(per_metre ** 2)) * 1.5  # TIP_DAMPING in pixels²
-            trial = trial.copy()
-            trial[states] -= np.linalg.solve(columns.T @ columns + damping * np.eye(len(states)),
-                                             columns.T @ (camera.project(tip[None])[0] - pixel))
-            trial = model.clip(trial)
-        tip = model.tips(model.forward(trial))[c]
-        return trial, float(np.linalg.norm(camera.project(tip[None])[0] - pixel))
-
-    def _per_metre(self, view: int, q: np.ndarray) -> float:
-        """Pixels per metre of camera `view` at q's palm."""
-        camera = self.cameras[view]
-        in_camera = camera.to_camera(self.model.world_from_palm(q)[:3, 3][None])
-        return float(np.sqrt(np.mean(camera.pixel_jacobian(in_camera, np.eye(3)[None])[0] ** 2) * 1.5))
-
     def search_tips(self, found: tuple[np.ndarray, Verification], blobs: list[Blob], refine: Refine,
                     refine_states: RefineStates, verify: Callable[[np.ndarray], Verification]
                     ) -> tuple[np.ndarray, Verification]:
         """`found` with each finger whose support is below `choice_enough` set by inverse
         kinematics to each fingertip the views show (`seen_fingertips`, from found's palm)
-        that it reaches within `TIP_REACH` (`reach_tip`, from each of `TIP_DISTAL`), and with
-        `tip_search` 2 to each one view alone shows (`reach_pixel`), each refined by the edge
-        fit of that finger's states alone (`refine_states`) and verified; the trial its own
-        outline supports best kept (as `search_fingers`). Then the whole state is refined once
-        more, kept where it is more confident. Nothing is tried where no two views agree on a
+        that it reaches within `TIP_REACH` (`reach_tip`, from each of `TIP_DISTAL`), each
+        refined by the edge fit of that finger's states alone (`refine_states`: given the palm
+        the fingers are nearly independent, and the whole fit from a wrong finger moves the palm
+        and the others) and verified; the trial its own outline supports best is kept (the
+        whole outline's support breaking ties). Then the whole state is refined once more,
+        kept where it is more confident. Nothing is tried where no two views agree on a
         fingertip (the palm is likely off). These candidates do not come from the silhouettes'
         overlap, which ranks a finger's true state low where the fingers overlap in a view."""
         cfg, model = self.config, self.model
@@ -1310,7 +1216,7 @@ class Acquirer:
         def score(state: tuple[np.ndarray, Verification], name: str) -> tuple[float, float]:
             return state[1].finger_support[name], state[1].support
 
-        tips, views = self.seen_fingertips(found[0], blobs)
+        tips, _ = self.seen_fingertips(found[0], blobs)
         best = found
         for name in model.chain_names:
             if best[1].finger_support[name] >= cfg.choice_enough or len(tips) == 0:
@@ -1322,12 +1228,6 @@ class Acquirer:
                 trial, miss = self.reach_tip(base, name, target, distal)
                 if miss <= TIP_REACH:
                     trials.append(trial)
-            if cfg.tip_search > 1:
-                for view, pixels in enumerate(views):
-                    for pixel in pixels:
-                        trial, miss = self.reach_pixel(base, name, view, pixel, TIP_DISTAL[len(TIP_DISTAL) // 2])
-                        if miss <= TIP_REACH * self._per_metre(view, base):
-                            trials.append(trial)
             for trial in trials:
                 refined = refine_states(trial, moved)
                 tried = (refined, verify(refined))

@@ -607,7 +607,7 @@ class Tracker:
     def _refine_states(self, frames: list[np.ndarray], q: np.ndarray, states: np.ndarray, passes: int) -> np.ndarray:
         """The Gauss-Newton fit from q of `states` alone, every other state held, over up to
         `passes` detection passes (fewer once converged, `REFINE_CONVERGED`): the global search's
-        per-finger search (`AcquireConfig.finger_search`). The tracker's own state is left alone."""
+        fingertips' search (`AcquireConfig.tip_search`). The tracker's own state is left alone."""
         stabiliser = self._stabiliser[np.ix_(states, states)]
         for _ in range(passes):
             measured, _ = self.measure(frames, q, search="near", remember=False)
