@@ -12,7 +12,7 @@ import pytest
 import digiteyes_env
 from digiteyes_env import hard_cases
 from tracker import AcquireConfig, Acquirer, Tracker, Verification
-from tracker.acquire import _angle, _overlap, moments_of, rotation_grid
+from tracker.acquire import TIP_DISTAL, _angle, _overlap, moments_of, rotation_grid
 from tracker.rotations import matrix_from_quaternion, quaternion_from_matrix
 
 WITHIN_FRAMES = 5
@@ -326,6 +326,53 @@ def test_the_edges_choose_a_finger_the_silhouettes_cannot() -> None:
     assert min(alone) > 0.8 and np.median(chosen) < 0.2 and max(chosen) < 0.4, (alone, chosen)
 
 
+def test_fingers_set_to_the_fingertips_the_views_show_come_back_with_the_palm_held() -> None:
+    # Random full-hand poses with the index, middle and ring fingers' flexions set far off (the
+    # palm, thumb and little finger true), refined by the whole edge fit: those three tips end
+    # 34-117 mm off and the confidence 0 on every pose. Each poorly supported finger set by
+    # inverse kinematics to each fingertip the two views agree on, refined by the fit of its
+    # states alone and judged by its own support (`search_tips`, full-stereo's
+    # `AcquireConfig.tip_search`) brings 12 of the 18 tips within 5 mm (measured) and raises
+    # the confidence on every pose. A rig of its own: its noise draws do not depend on the
+    # tests before it.
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
+    try:
+        model = rig.model
+        config = rig.tracker_config
+        wrong_fingers = ("index", "middle", "ring")
+        rows = [model.chain_names.index(n) for n in wrong_fingers]
+        off, found, raised = [], [], []
+        for truth in hard_cases.static_poses(rig, 6, seed=11):
+            trk = Tracker(model, rig.cameras, truth, config)
+            frames = trk.check_images(rig.render(truth))
+            blobs = trk.acquirer.segment(frames)
+            assert blobs is not None
+            wrong = truth.copy()
+            for name in wrong_fingers:
+                flex = [model.state_index(f"{name}_{joint}") for joint in ("mcp", "pip", "dip")]
+                wrong[flex] = np.where(truth[flex] > 0.7, 0.15, 1.2)
+
+            def refine(q, enough, trk=trk, frames=frames):
+                return trk._refine(frames, q, trk.acquirer.config.refine_passes, enough)
+
+            def refine_states(q, states, trk=trk, frames=frames):
+                return trk._refine_states(frames, q, states, trk.acquirer.config.refine_passes)
+
+            def verify(q, trk=trk, frames=frames):
+                return trk.verifier.verify(frames, q)
+
+            before = trk.acquirer._refined(wrong, None, refine, verify)
+            q, after = trk.acquirer.search_tips(before, blobs, refine, refine_states, verify)
+            true_tips = model.tips(model.forward(truth))[rows]
+            off += (1000 * np.linalg.norm(model.tips(model.forward(before[0]))[rows] - true_tips, axis=1)).tolist()
+            found += (1000 * np.linalg.norm(model.tips(model.forward(q))[rows] - true_tips, axis=1)).tolist()
+            raised.append(after.confidence > before[1].confidence)
+    finally:
+        rig.close()
+    assert min(off) > 20, off
+    assert sum(e <= 5.0 for e in found) >= 11 and all(raised), (np.round(found, 1), raised)
+
+
 def test_the_graft_takes_each_finger_from_the_state_that_supports_it(stereo_rig) -> None:
     # Two states of one palm (the truth's), each with one finger bent far off: the index in
     # one, the middle in the other, each confidence low. The graft takes each finger from the
@@ -445,13 +492,15 @@ def test_a_nudged_index_leaves_the_edge_fits_nearby_minimum() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("seed", "at_least"), [(2024, 15), (7, 17), (11, 12)])
+@pytest.mark.parametrize(("seed", "at_least"), [(2024, 18), (7, 15), (11, 14)])
 def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -> None:
     """Full-stereo, q0=None on 20 random static poses (palm turned anywhere): within 2 mm in
-    5 frames (the bar is 19; not met). Measured on session 9's final tracker: 16, 18 and 14 on
-    pose seeds 2024, 7 and 11 (17, 10 and 5 on session 8's; from the truth the tracker holds
-    18 and 18 on 2024 and 7); held at one or two fewer, since a small change anywhere in the
-    fit moves single poses across 2 mm (one of 2024's is 2.1 mm off). A rig of its own: its
+    5 frames (the bar is 19; not met). Measured with the fingertips' search (session 11,
+    `AcquireConfig.tip_search`): 19, 16 and 15 on pose seeds 2024, 7 and 11 (16, 18 and 14 on
+    session 9's and 10's tracker, 17, 10 and 5 on session 8's; from the truth the tracker holds
+    18 and 18 on 2024 and 7); held at one fewer, since a small change anywhere in the fit or the
+    search moves single poses across 2 mm (the fingertips' search gained 4 poses over these and
+    the held-out 101 and 202, losing 2 on seed 7). A rig of its own: its
     noise draws do not depend on which tests used the module's rig before."""
     rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
     try:
@@ -478,6 +527,15 @@ def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
         AcquireConfig(**bad)
 
 
+def test_the_fingertips_search_needs_two_views() -> None:
+    rig = digiteyes_env.rig("full-mono")
+    try:
+        with pytest.raises(ValueError, match="tip_search"):
+            Acquirer(rig.model, rig.cameras, AcquireConfig(tip_search=True))
+    finally:
+        rig.close()
+
+
 @pytest.mark.parametrize("field", ["nudge_fingers", "limit_fingers"])
 def test_nudged_and_limited_fingers_must_be_the_models(stereo_rig, field: str) -> None:
     with pytest.raises(ValueError, match=field):
@@ -491,3 +549,33 @@ def test_the_free_palm_searches_are_refused_on_a_table_hand(mouse_rig, free_palm
     palm either would silently do nothing sensible."""
     with pytest.raises(ValueError, match="free"):
         Acquirer(mouse_rig.model, mouse_rig.cameras, AcquireConfig(**free_palm_only))
+
+
+def test_fingertips_seen_in_both_views_are_triangulated_and_reached() -> None:
+    # The fingertips the two views' outlines show, found from the true palm (the search gives
+    # its own), triangulated: random full-hand poses' tips are among them where both views
+    # show them (measured: 23 of the 50 within 3 mm, most of the rest hidden or not a round
+    # cap in one view); and the inverse kinematics from the start state's fingers (its last
+    # flexion at each of 3 starts) puts each finger's tip on its true tip (measured: every one
+    # within 0.9 mm; from one start, 24 mm off at worst). A rig of its own: its noise draws do not
+    # depend on the tests before it.
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
+    try:
+        model = rig.model
+        acquirer = Acquirer(model, rig.cameras, rig.tracker_config.acquire)
+        seen, missed = [], []
+        for truth in hard_cases.static_poses(rig, 10, seed=2024):
+            blobs = acquirer.segment(rig.render(truth))
+            assert blobs is not None
+            tips, _ = acquirer.seen_fingertips(truth, blobs)
+            start = model.start_state()
+            start[:7] = truth[:7]
+            for c, name in enumerate(model.chain_names):
+                target = model.tips(model.forward(truth))[c]
+                seen.append(1000 * np.linalg.norm(tips - target, axis=1).min())
+                missed.append(1000 * min(acquirer.reach_tip(start, name, target, distal)[1]
+                                         for distal in TIP_DISTAL))
+    finally:
+        rig.close()
+    assert sum(e <= 3.0 for e in seen) >= 20, np.round(seen, 1)
+    assert max(missed) <= 1.0, np.round(missed, 2)

@@ -86,6 +86,10 @@ Refine = Callable[[np.ndarray, float | None], tuple[np.ndarray, Verification | N
 """`Acquirer.search`'s refinement: (start state, confidence enough to stop, or None: refined
 to convergence) -> (refined state, its verification or None)."""
 
+RefineStates = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""`Acquirer.search`'s refinement of some states alone: (start state, indices of the states
+the fit may move) -> the refined state (the tracker's edge fit, every other state held)."""
+
 RECENT_SILHOUETTES = 8
 """Silhouettes kept by `Acquirer.silhouettes` for states asked for again (and posed hands
 kept in the palm frame per finger state, `Acquirer._draw_all`)."""
@@ -96,6 +100,20 @@ where it continues from the last one's result."""
 
 OUTLINE_STEP = 3
 """A blob's outline is kept every this many of its (half-resolution) pixels (`Blob.outline`)."""
+
+TIP_DEPTH = 0.5
+"""A fingertip seen on an outline is where the outline turns as a round cap does: the chord a
+quarter of the cap either side of it passes at least this many fingertip radii inside the blob
+(a round cap: 1), the most of its neighbours (`Acquirer.seen_fingertips`)."""
+TIP_STEPS = 12
+"""Damped Gauss-Newton steps of a finger's inverse kinematics (`Acquirer.reach_tip`)."""
+TIP_DAMPING = 1e-4
+"""Their damping (m² per rad²): small against a finger's lever arms (~0.01 m² per rad²), it keeps the
+redundant finger's steps near their start."""
+TIP_REACH = 0.004
+"""A seen fingertip is a finger's candidate where its inverse kinematics reaches it within this (m)."""
+TIP_DISTAL = (0.1, 0.5, 0.9)
+"""Starts of a finger's inverse kinematics: its last flexion at these fractions of its range."""
 
 
 @dataclass(frozen=True)
@@ -232,6 +250,15 @@ class AcquireConfig:
     graft_turn: float = 0.1
     """Palm rotations (rad) within this of the best result's count as its palm for the graft."""
 
+    tip_search: bool = False
+    """A search whose best result is not accepted (a hand never found: after the nudge; a lost
+    estimate's: after the limits) then has each finger whose support is below `choice_enough`
+    set by inverse kinematics to each fingertip two views' outlines agree on, triangulated
+    (`Acquirer.search_tips`). Full-stereo (RESULTS.md, "Fingertips the two views show"): from no
+    start state 19 / 16 / 15 of 20 random poses on pose seeds 2024 / 7 / 11 against 16 / 18 / 14
+    without, 15 / 14 on the held-out 101 / 202 against 13 / 14; the confidence pools' good frames
+    flagged 3.6% against 4.8%; ~1.4x the CPU of a never-found search."""
+
     rank_by_overlap: bool = False
     """Results below `accept_above` are ranked by their silhouette's overlap with the blobs,
     and each hypothesis is a result as it stands as well as refined, not by confidence alone:
@@ -320,6 +347,9 @@ class Acquirer:
         self.model = model
         self.cameras = list(cameras)
         self.config = config or AcquireConfig()
+        if self.config.tip_search and len(self.cameras) < 2:
+            raise ValueError(f"AcquireConfig.tip_search triangulates fingertips: it needs two or more cameras, "
+                             f"got {len(self.cameras)}")
         self.polarity = polarity
         self._palm_corners = model.palm_box
         self._buffers = [np.zeros(((c.height + 1) // 2, (c.width + 1) // 2), np.uint8) for c in self.cameras]
@@ -973,8 +1003,8 @@ class Acquirer:
 
     # ------------------------------------------------------------------ search
     def search(self, frames: Sequence[np.ndarray], refine: Refine, verify: Callable[[np.ndarray], Verification],
-               start: np.ndarray | None = None, start_enough: float | None = None
-               ) -> tuple[np.ndarray, Verification] | None:
+               start: np.ndarray | None = None, start_enough: float | None = None,
+               refine_states: RefineStates | None = None) -> tuple[np.ndarray, Verification] | None:
         """The first refined state whose verified confidence reaches `accept_above`, else the
         most confident one tried (with `AcquireConfig.rank_by_overlap`: the one, refined or as
         it stands, whose silhouette best overlaps the blobs), with its verification; None when
@@ -1043,9 +1073,15 @@ class Acquirer:
                 best = self.limits(best, refine, verified)
             if cfg.nudge_fingers and best[1].confidence < cfg.accept_above:  # (the limits may have accepted it)
                 best = self.nudge(best, refine, verified)
-        elif best is not None and cfg.limit_fingers and best[1].confidence < cfg.accept_above:
-            # A lost per-frame estimate's search: the limits too, where it found nothing accepted.
-            best = self.limits(best, refine, verified)
+            if cfg.tip_search and refine_states is not None and best[1].confidence < cfg.accept_above:
+                best = self.search_tips(best, blobs, refine, refine_states, verified)
+        elif best is not None and best[1].confidence < cfg.accept_above:
+            # A lost per-frame estimate's search: the limits and the fingertips seen too, where
+            # it found nothing accepted.
+            if cfg.limit_fingers:
+                best = self.limits(best, refine, verified)
+            if cfg.tip_search and refine_states is not None and best[1].confidence < cfg.accept_above:
+                best = self.search_tips(best, blobs, refine, refine_states, verified)
         # Remembered only for a run that has not found the hand: an accepted result, or a lost
         # per-frame estimate's search, starts no continued run (the next search compares with it).
         never_found = (start is None or continued) and best is not None and best[1].confidence < cfg.accept_above
@@ -1084,6 +1120,123 @@ class Acquirer:
                     tried = self._refined(model.clip(trial), None, refine, verify)
                     if score(tried, name) > score(best, name):
                         best = tried
+        return best
+
+    # ------------------------------------------------------------------ fingertips seen
+    def seen_fingertips(self, q: np.ndarray, blobs: list[Blob]) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Where the views' outlines show fingertips, given q's palm (`AcquireConfig.tip_search`):
+        world points (n, 3), and each view's own fingertips (pixels (m, 2), full resolution).
+        In each view a fingertip is where the outline turns as a fingertip's round cap does
+        (`TIP_DEPTH`), moved inwards by a fingertip's radius (the outline lies on the
+        fingertip's surface, the model's tip at its centre); every combination of one per view
+        is triangulated by least squares (the cameras' own projections: no axis assumed), kept
+        where the views agree within a fingertip's radius. A finger curled into the blob, or
+        seen end on, shows no tip; a palm corner shows one (no finger reaches it)."""
+        model = self.model
+        palm = model.world_from_palm(q)
+        centre = palm[:3, :3] @ model.palm_center + palm[:3, 3]
+        radius = float(min(c.joints[-1].radius for c in model.chains))
+        views = []
+        for camera, blob in zip(self.cameras, blobs, strict=True):
+            self._signed_distance(blob)
+            outline = blob.outline
+            c = camera.project(centre[None])[0]
+            scale = float(np.linalg.norm(camera.project((centre + radius * camera.world_from_cam[:3, 0])[None])[0] - c)
+                          ) / radius  # pixels per metre at the palm
+            r = radius * scale
+            # A fingertip's round cap: the outline a quarter turn of the cap either side of
+            # its apex has its chord's midpoint a radius inside the blob (0 along a straight edge).
+            w = max(1, round(0.5 * np.pi * r / (2 * OUTLINE_STEP)))
+            mid = 0.5 * (np.roll(outline, w, axis=0) + np.roll(outline, -w, axis=0))
+            depth = np.linalg.norm(mid - outline, axis=1)
+            cell = np.clip(((mid - 0.5) / 2).round().astype(int), 0, np.array(blob.mask.shape[::-1]) - 1)
+            depth[blob.mask[cell[:, 1], cell[:, 0]] == 0] = 0.0  # concave: no tip
+            neighbours = np.stack([np.roll(depth, s) for s in range(-w, w + 1)])
+            peaks = np.flatnonzero((depth >= neighbours.max(axis=0)) & (depth >= TIP_DEPTH * r))
+            inward = (mid[peaks] - outline[peaks]) / depth[peaks, None]
+            views.append(outline[peaks] + r * inward)
+        tips = []
+        for combination in itertools.product(*views):
+            point, error = self._triangulate(np.array(combination), centre)
+            if error <= radius * scale:
+                tips.append(point)
+        return np.array(tips).reshape(-1, 3), views
+
+    def _triangulate(self, pixels: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, float]:
+        """The world point whose projections best fit `pixels` (one per camera, full
+        resolution), by Gauss-Newton from `start`, and its worst pixel residual."""
+        point = start.astype(float)
+        for _ in range(3):  # exact in one step for orthographic cameras
+            residual = np.concatenate([c.project(point[None])[0] - p for c, p in zip(self.cameras, pixels,
+                                                                                     strict=True)])
+            jacobian = np.concatenate([c.pixel_jacobian(c.to_camera(point[None]), np.eye(3)[None])[0]
+                                       for c in self.cameras])
+            point = point - np.linalg.lstsq(jacobian, residual, rcond=None)[0]
+        residual = np.concatenate([c.project(point[None])[0] - p for c, p in zip(self.cameras, pixels, strict=True)])
+        return point, float(np.abs(residual).max())
+
+    def reach_tip(self, q: np.ndarray, name: str, target: np.ndarray, distal: float) -> tuple[np.ndarray, float]:
+        """Finger `name`'s states that put its tip at `target` (world) with the rest of q held,
+        by damped Gauss-Newton steps from q with the finger's last state set to `distal` of
+        its range (a planar finger's three flexions reach a point in its plane along a curve:
+        the damped steps stay near their start, which picks one), clipped to the joint limits;
+        and the tip's miss (m)."""
+        model = self.model
+        states = np.array(model.chain_states(name), int)
+        c = model.chain_names.index(name)
+        trial = q.copy()
+        last = states[-1]
+        trial[last] = model.lower[last] + distal * (model.upper[last] - model.lower[last])
+        chain, frame = np.array([c]), np.array([model.tip_frame[c]])
+        for _ in range(TIP_STEPS):
+            pose = model.forward(trial)
+            tip = model.tips(pose)[c]
+            columns = model.point_jacobian(trial, pose, chain, frame, tip[None])[0][:, states]
+            trial = trial.copy()
+            trial[states] -= np.linalg.solve(columns.T @ columns + TIP_DAMPING * np.eye(len(states)),
+                                             columns.T @ (tip - target))
+            trial = model.clip(trial)
+        return trial, float(np.linalg.norm(model.tips(model.forward(trial))[c] - target))
+
+    def search_tips(self, found: tuple[np.ndarray, Verification], blobs: list[Blob], refine: Refine,
+                    refine_states: RefineStates, verify: Callable[[np.ndarray], Verification]
+                    ) -> tuple[np.ndarray, Verification]:
+        """`found` with each finger whose support is below `choice_enough` set by inverse
+        kinematics to each fingertip the views show (`seen_fingertips`, from found's palm)
+        that it reaches within `TIP_REACH` (`reach_tip`, from each of `TIP_DISTAL`), each
+        refined by the edge fit of that finger's states alone (`refine_states`: given the palm
+        the fingers are nearly independent, and the whole fit from a wrong finger moves the palm
+        and the others) and verified; the trial its own outline supports best is kept (the
+        whole outline's support breaking ties). Then the whole state is refined once more,
+        kept where it is more confident. Nothing is tried where no two views agree on a
+        fingertip (the palm is likely off). These candidates do not come from the silhouettes'
+        overlap, which ranks a finger's true state low where the fingers overlap in a view."""
+        cfg, model = self.config, self.model
+
+        def score(state: tuple[np.ndarray, Verification], name: str) -> tuple[float, float]:
+            return state[1].finger_support[name], state[1].support
+
+        tips, _ = self.seen_fingertips(found[0], blobs)
+        best = found
+        for name in model.chain_names:
+            if best[1].finger_support[name] >= cfg.choice_enough or len(tips) == 0:
+                continue
+            moved = np.array(model.chain_states(name), int)
+            base = best[0]
+            trials = []
+            for target, distal in itertools.product(tips, TIP_DISTAL):
+                trial, miss = self.reach_tip(base, name, target, distal)
+                if miss <= TIP_REACH:
+                    trials.append(trial)
+            for trial in trials:
+                refined = refine_states(trial, moved)
+                tried = (refined, verify(refined))
+                if score(tried, name) > score(best, name):
+                    best = tried
+        if best is not found:
+            whole = self._refined(best[0], None, refine, verify)
+            if (whole[1].confidence, whole[1].support) > (best[1].confidence, best[1].support):
+                best = whole
         return best
 
     def limits(self, found: tuple[np.ndarray, Verification], refine: Refine,
