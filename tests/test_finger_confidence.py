@@ -78,7 +78,8 @@ def test_after_a_recovery_no_wrong_button_finger_moves_a_button(refind: bool) ->
     if refind:
         assert wrong <= 10, wrong
     else:
-        assert wrong >= 40, wrong  # the thumb's 3 x 12 clean frames, the little finger's 12 (49 measured)
+        # The thumb's 3 x 12 clean frames, the little finger's 12 (49 measured: one more frame > 0.1 rad).
+        assert wrong >= 40, wrong
     assert wrong_trusted == 0 and wrong_changes == 0, (wrong_trusted, wrong_changes)
     assert right >= 150 and right_flagged <= 0.02 * right, (right_flagged, right)
 

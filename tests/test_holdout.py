@@ -172,7 +172,8 @@ FRESH_POSE_SEEDS = (101, 202, 303, 404, 505, 606, 707, 808, 909, 1111, 1212, 131
                     3737, 3838, 3939, 4141, 4242, 4343, 5151, 5252, 5353, 5454, 5555, 5656, 5757, 5858, 5959,
                     6161, 6262, 6363, 7171, 7272, 7373, 7474, 7575, 7676, 7777, 7878, 7979, 8181, 8282, 8383)
 """Pose seeds of (c), each with a rig of its own (sensor-noise seed 9). Session 10's index limits
-were chosen looking at 808-4343 and 5151-6363; 101-707 and 7171-8383 were not looked at."""
+were chosen looking at 808-4343 and 5151-6363; 101-707 and 7171-8383 were not looked at then
+(session 11's tips' measured radius was diagnosed on 808, 5353 and 8282)."""
 SHORT_SETS = 0
 """Sets allowed below 19 of 20 (measured: none; 808, 5353 and 8282 at 18 each before the tip's
 measured radius, `FeatureConfig.tip_measured_radius`)."""
@@ -214,6 +215,11 @@ CALIBRATED_HANDS = {**{f"h{k}": HandShape.sample(np.random.default_rng(k)) for k
 """Hands of other sizes for (c): 8 drawn from the population (`HandShape.sample`), the two extremes."""
 
 
+SEARCH_SHORT = {("male p95", 101)}
+"""Calibrated sets below 19 from no start state that hold 19 from the truth (measured: this one,
+18 against 20, since the tips' measured radius; none before)."""
+
+
 @pytest.mark.slow
 def test_no_start_state_with_calibrated_hands_holds_what_the_fit_holds() -> None:
     """(c) with 10 hands of other sizes, each tracked with its calibrated model, pose seeds
@@ -227,7 +233,8 @@ def test_no_start_state_with_calibrated_hands_holds_what_the_fit_holds() -> None
     frame (before the tip's measured radius: 5 sets below 19, h2 303: 17; h4 101, 202, 303: 18,
     17, 16; h6 202: 18, each below 19 from the truth too, and every set holding 19 from the
     truth held 19 from no start state). Asserted: at least 780 in all, at most 4 sets below 19
-    from no start state, and none of them more than 2 poses below what it holds from the truth."""
+    from no start state, and every set that holds 19 from the truth holds 19 from no start
+    state but those of `SEARCH_SHORT`."""
     found = truth_held = 0
     short = []
     for name, shape in CALIBRATED_HANDS.items():
@@ -251,7 +258,8 @@ def test_no_start_state_with_calibrated_hands_holds_what_the_fit_holds() -> None
                 short.append((name, seed, counts))
     print(f"(c) calibrated hands: {found} of 800 from no start state, {truth_held} from the truth; short {short}")
     assert found >= 780 and len(short) <= 4, (found, truth_held, short)
-    assert all(counts["none"] >= counts["truth"] - 2 for _, _, counts in short), short
+    search_short = {(name, seed) for name, seed, counts in short if counts["truth"] >= 19}
+    assert search_short <= SEARCH_SHORT, search_short
 
 
 @pytest.mark.slow

@@ -431,7 +431,7 @@ def test_a_continued_search_builds_the_next_orientations(stereo_rig) -> None:
 
     for rounds in (3, 1):
         full = stereo_rig.tracker_config.acquire
-        config = replace(full, explore_rounds=rounds, finger_choices=0, graft_fingers=False,
+        config = replace(full, explore_rounds=rounds, finger_choices=0, graft_fingers=False, tip_search=False,
                          explore_curls=full.explore_curls[:rounds - 1])
         acquirer = Acquirer(model, stereo_rig.cameras, config)
         built, start = [], None
@@ -446,7 +446,7 @@ def test_a_continued_search_builds_the_next_orientations(stereo_rig) -> None:
         else:
             assert max(apart) == 0.0, apart
     acquirer = Acquirer(model, stereo_rig.cameras, replace(stereo_rig.tracker_config.acquire, finger_choices=0,
-                                                           graft_fingers=False))
+                                                           graft_fingers=False, tip_search=False))
     first = acquirer.search(frames, refine, verify)
     assert first is not None
     acquirer.search(frames, refine, verify, start=first[0] + 1e-6)  # not the last result: from the top
@@ -521,19 +521,23 @@ def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -
                                  {"explore_rounds": 0}, {"explore_rounds": 3, "explore_curls": (0.4, 1.5)},
                                  {"explore_curls": (0.4,)}, {"part_area": 0.3}, {"graft_reach": -0.001},
                                  {"graft_turn": float("nan")}, {"nudge_step": 0.0}, {"nudge_fingers": (1,)},
-                                 {"limit_fingers": ("index", 2)}])
+                                 {"limit_fingers": ("index", 2)}, {"tip_search": 2}, {"graft_fingers": "yes"}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
         AcquireConfig(**bad)
 
 
-def test_the_fingertips_search_needs_two_views() -> None:
+def test_the_fingertips_search_needs_two_views_and_the_fit_of_a_finger_alone(stereo_rig) -> None:
     rig = digiteyes_env.rig("full-mono")
     try:
         with pytest.raises(ValueError, match="tip_search"):
             Acquirer(rig.model, rig.cameras, AcquireConfig(tip_search=True))
     finally:
         rig.close()
+    acquirer = Acquirer(stereo_rig.model, stereo_rig.cameras, AcquireConfig(tip_search=True))
+    frames = stereo_rig.render(stereo_rig.model.start_state())
+    with pytest.raises(ValueError, match="refine_states"):
+        acquirer.search(frames, lambda q, enough: (q, None), lambda q: _verification(stereo_rig.model, 0.0))
 
 
 @pytest.mark.parametrize("field", ["nudge_fingers", "limit_fingers"])
@@ -572,7 +576,7 @@ def test_fingertips_seen_in_both_views_are_triangulated_and_reached() -> None:
             start[:7] = truth[:7]
             for c, name in enumerate(model.chain_names):
                 target = model.tips(model.forward(truth))[c]
-                seen.append(1000 * np.linalg.norm(tips - target, axis=1).min())
+                seen.append(1000 * np.linalg.norm(tips - target, axis=1).min(initial=np.inf))
                 missed.append(1000 * min(acquirer.reach_tip(start, name, target, distal)[1]
                                          for distal in TIP_DISTAL))
     finally:

@@ -283,6 +283,9 @@ class AcquireConfig:
                 or self.contour_steps < 0 or min(grids) < 0 or 1 in grids):
             raise ValueError(f"AcquireConfig needs rotation_directions, contour_steps >= 0, rotation_rolls and "
                              f"rotation_candidates >= 1, curl_grid and fine_grid 0 or >= 2, got {self}")
+        for name in ("rank_by_overlap", "graft_fingers", "keep_verified_start", "tip_search"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"AcquireConfig.{name} must be True or False, got {getattr(self, name)!r}")
         if self.finger_choices and not self.fine_grid:
             raise ValueError(f"finger_choices picks among the fine grid's flexions: it needs fine_grid >= 2, "
                              f"got {self}")
@@ -1022,7 +1025,11 @@ class Acquirer:
         least this, before any segmentation, and then ends the search even below
         `accept_above` (the tracker passes its lost rule's threshold: a per-frame fit that a
         few more passes make verified is not lost, and the blob's hypotheses, built from the
-        model's start state, rarely beat a fit that overlaps the blob)."""
+        model's start state, rarely beat a fit that overlaps the blob).
+        `refine_states(q, states)`: the fit of some states alone, the rest held (the tracker's
+        `_refine_states`); needed by `AcquireConfig.tip_search`."""
+        if self.config.tip_search and refine_states is None:
+            raise ValueError("AcquireConfig.tip_search refines a finger alone: Acquirer.search needs refine_states")
         best: tuple[np.ndarray, Verification] | None = None
         if start is not None and start_enough is not None:
             best = self._refined(start, start_enough, refine, verify)
@@ -1104,10 +1111,6 @@ class Acquirer:
         whole edge fit, so the palm and the other fingers move too; the trial is kept by the
         nudged finger's support alone (not its confidence or overlap)."""
         cfg, model = self.config, self.model
-
-        def score(state: tuple[np.ndarray, Verification], name: str) -> tuple[float, float]:
-            return state[1].finger_support[name], state[1].support
-
         best = found
         for name, states in self._finger_states:
             if name not in cfg.nudge_fingers or best[1].finger_support[name] >= cfg.choice_enough:
@@ -1118,7 +1121,7 @@ class Acquirer:
                     trial = base.copy()
                     trial[state] += sign * cfg.nudge_step
                     tried = self._refined(model.clip(trial), None, refine, verify)
-                    if score(tried, name) > score(best, name):
+                    if _finger_score(tried, name) > _finger_score(best, name):
                         best = tried
         return best
 
@@ -1128,43 +1131,49 @@ class Acquirer:
         world points (n, 3), and each view's own fingertips (pixels (m, 2), full resolution).
         In each view a fingertip is where the outline turns as a fingertip's round cap does
         (`TIP_DEPTH`), moved inwards by a fingertip's radius (the outline lies on the
-        fingertip's surface, the model's tip at its centre); every combination of one per view
-        is triangulated by least squares (the cameras' own projections: no axis assumed), kept
-        where the views agree within a fingertip's radius. A finger curled into the blob, or
+        fingertip's surface, the model's tip at its centre), each closed outline on its own;
+        every combination of one per view is triangulated by least squares (the cameras' own
+        projections: no axis assumed), kept where every view agrees within a fingertip's radius
+        (its own pixels). A finger curled into the blob, or
         seen end on, shows no tip; a palm corner shows one (no finger reaches it)."""
         model = self.model
         palm = model.world_from_palm(q)
         centre = palm[:3, :3] @ model.palm_center + palm[:3, 3]
         radius = float(min(c.joints[-1].radius for c in model.chains))
-        views = []
+        views, radii = [], []
         for camera, blob in zip(self.cameras, blobs, strict=True):
-            self._signed_distance(blob)
-            outline = blob.outline
             c = camera.project(centre[None])[0]
-            scale = float(np.linalg.norm(camera.project((centre + radius * camera.world_from_cam[:3, 0])[None])[0] - c)
-                          ) / radius  # pixels per metre at the palm
-            r = radius * scale
+            r = float(np.linalg.norm(camera.project((centre + radius * camera.world_from_cam[:3, 0])[None])[0] - c))
+            radii.append(r)  # a fingertip's radius in this view's pixels, at the palm
             # A fingertip's round cap: the outline a quarter turn of the cap either side of
             # its apex has its chord's midpoint a radius inside the blob (0 along a straight edge).
             w = max(1, round(0.5 * np.pi * r / (2 * OUTLINE_STEP)))
-            mid = 0.5 * (np.roll(outline, w, axis=0) + np.roll(outline, -w, axis=0))
-            depth = np.linalg.norm(mid - outline, axis=1)
-            cell = np.clip(((mid - 0.5) / 2).round().astype(int), 0, np.array(blob.mask.shape[::-1]) - 1)
-            depth[blob.mask[cell[:, 1], cell[:, 0]] == 0] = 0.0  # concave: no tip
-            neighbours = np.stack([np.roll(depth, s) for s in range(-w, w + 1)])
-            peaks = np.flatnonzero((depth >= neighbours.max(axis=0)) & (depth >= TIP_DEPTH * r))
-            inward = (mid[peaks] - outline[peaks]) / depth[peaks, None]
-            views.append(outline[peaks] + r * inward)
+            found = []
+            # Each closed outline on its own (a hand the image border cuts is several parts).
+            contours, _ = cv2.findContours(blob.mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+            for contour in contours:
+                outline = contour.reshape(-1, 2)[::OUTLINE_STEP] * 2.0 + 0.5
+                if len(outline) < 2 * w + 1:
+                    continue  # a speck, no fingertip
+                mid = 0.5 * (np.roll(outline, w, axis=0) + np.roll(outline, -w, axis=0))
+                depth = np.linalg.norm(mid - outline, axis=1)
+                cell = np.clip(((mid - 0.5) / 2).round().astype(int), 0, np.array(blob.mask.shape[::-1]) - 1)
+                depth[blob.mask[cell[:, 1], cell[:, 0]] == 0] = 0.0  # concave: no tip
+                neighbours = np.stack([np.roll(depth, s) for s in range(-w, w + 1)])
+                peaks = np.flatnonzero((depth >= neighbours.max(axis=0)) & (depth >= TIP_DEPTH * r))
+                inward = (mid[peaks] - outline[peaks]) / depth[peaks, None]
+                found.append(outline[peaks] + r * inward)
+            views.append(np.concatenate(found) if found else np.zeros((0, 2)))
         tips = []
         for combination in itertools.product(*views):
-            point, error = self._triangulate(np.array(combination), centre)
-            if error <= radius * scale:
+            point, errors = self._triangulate(np.array(combination), centre)
+            if all(e <= r for e, r in zip(errors, radii, strict=True)):
                 tips.append(point)
         return np.array(tips).reshape(-1, 3), views
 
-    def _triangulate(self, pixels: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, float]:
+    def _triangulate(self, pixels: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The world point whose projections best fit `pixels` (one per camera, full
-        resolution), by Gauss-Newton from `start`, and its worst pixel residual."""
+        resolution), by Gauss-Newton from `start`, and each camera's worst pixel residual."""
         point = start.astype(float)
         for _ in range(3):  # exact in one step for orthographic cameras
             residual = np.concatenate([c.project(point[None])[0] - p for c, p in zip(self.cameras, pixels,
@@ -1172,8 +1181,8 @@ class Acquirer:
             jacobian = np.concatenate([c.pixel_jacobian(c.to_camera(point[None]), np.eye(3)[None])[0]
                                        for c in self.cameras])
             point = point - np.linalg.lstsq(jacobian, residual, rcond=None)[0]
-        residual = np.concatenate([c.project(point[None])[0] - p for c, p in zip(self.cameras, pixels, strict=True)])
-        return point, float(np.abs(residual).max())
+        residual = np.array([c.project(point[None])[0] - p for c, p in zip(self.cameras, pixels, strict=True)])
+        return point, np.abs(residual).max(axis=1)
 
     def reach_tip(self, q: np.ndarray, name: str, target: np.ndarray, distal: float) -> tuple[np.ndarray, float]:
         """Finger `name`'s states that put its tip at `target` (world) with the rest of q held,
@@ -1211,17 +1220,12 @@ class Acquirer:
         kept where it is more confident. Nothing is tried where no two views agree on a
         fingertip (the palm is likely off). These candidates do not come from the silhouettes'
         overlap, which ranks a finger's true state low where the fingers overlap in a view."""
-        cfg, model = self.config, self.model
-
-        def score(state: tuple[np.ndarray, Verification], name: str) -> tuple[float, float]:
-            return state[1].finger_support[name], state[1].support
-
+        cfg = self.config
         tips, _ = self.seen_fingertips(found[0], blobs)
         best = found
-        for name in model.chain_names:
+        for name, moved in self._finger_states:
             if best[1].finger_support[name] >= cfg.choice_enough or len(tips) == 0:
                 continue
-            moved = np.array(model.chain_states(name), int)
             base = best[0]
             trials = []
             for target, distal in itertools.product(tips, TIP_DISTAL):
@@ -1231,7 +1235,7 @@ class Acquirer:
             for trial in trials:
                 refined = refine_states(trial, moved)
                 tried = (refined, verify(refined))
-                if score(tried, name) > score(best, name):
+                if _finger_score(tried, name) > _finger_score(best, name):
                     best = tried
         if best is not found:
             whole = self._refined(best[0], None, refine, verify)
@@ -1309,6 +1313,12 @@ class Acquirer:
         refinement did not end on one."""
         refined, evidence = refine(q, enough)
         return refined, evidence if evidence is not None else verify(refined)
+
+
+def _finger_score(state: tuple[np.ndarray, Verification], name: str) -> tuple[float, float]:
+    """A trial of finger `name` judged by that finger's own support, the whole outline's
+    breaking ties (the nudge's and the fingertips' search's)."""
+    return state[1].finger_support[name], state[1].support
 
 
 def rotation_grid(directions: int, rolls: int) -> np.ndarray:
