@@ -256,8 +256,8 @@ class AcquireConfig:
     set by inverse kinematics to each fingertip two views' outlines agree on, triangulated
     (`Acquirer.search_tips`). Full-stereo (RESULTS.md, "Fingertips the two views show"): from no
     start state 19 / 16 / 15 of 20 random poses on pose seeds 2024 / 7 / 11 against 16 / 18 / 14
-    without, 15 / 14 on the held-out 101 / 202 against 13 / 14; the confidence pools' good frames
-    flagged 3.6% against 4.8%; ~1.4x the CPU of a never-found search."""
+    without, 15 / 14 / 13 on the held-out 101 / 202 / 303 against 13 / 14 / 15; the confidence
+    pools' good frames flagged 3.6% against 4.8%; ~1.4x the CPU of a never-found search."""
 
     rank_by_overlap: bool = False
     """Results below `accept_above` are ranked by their silhouette's overlap with the blobs,
