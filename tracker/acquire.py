@@ -59,7 +59,9 @@ hand was never found). Before the nudge, a best result not fully verified has th
 of `AcquireConfig.limit_fingers` (the mouse: the index) tried at their limits (`limits`): a
 short distal link barely changes the silhouette, so its grid value may be anywhere in its
 range, and the edge fit does not move it far; so does a lost per-frame estimate's search
-that found nothing accepted.
+that found nothing accepted. With `AcquireConfig.tip_search` (full-stereo) a result still not
+accepted then has each poorly supported finger set by inverse kinematics to each fingertip the
+views' outlines agree on, triangulated (`search_tips`), and refined with the palm held.
 And the searches of a run that never found the hand, each continuing from the last one's
 result, build the next orientations of the ranking, not the same ones again, ranked with
 the fingers curled (`AcquireConfig.explore_rounds`, `explore_curls`): a flat hand's
