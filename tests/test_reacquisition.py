@@ -49,13 +49,21 @@ def test_hand_back_in_view_anywhere_is_found_within_5_frames(mouse_rig, seed: in
 
 
 @pytest.mark.parametrize("kind", hard_cases.BAD_FRAME_KINDS)
-def test_twenty_bad_frames_then_clean_ones_recover_within_5_frames(mouse_rig, kind: str) -> None:
-    case = hard_cases.bad_frames(mouse_rig, kind, n_bad=20, n_after=8, seed=7)
-    estimates, reports = track(mouse_rig, case, case.truth[0])
+def test_twenty_bad_frames_then_clean_ones_recover_within_5_frames(kind: str) -> None:
+    # A rig of its own: with the module's, the noise draws depended on which tests the worker
+    # ran before (under pytest-xdist, on the scheduling). The static hand's fit crawls along the
+    # index's weakly seen flexions: on fresh rigs (sensor seeds 100-151, noise frames) 1 of 52
+    # runs settles 2.0-2.5 mm off until the search finds it again (RESULTS.md, "The mouse rig's bars").
+    rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=9)
+    try:
+        case = hard_cases.bad_frames(rig, kind, n_bad=20, n_after=8, seed=7)
+    finally:
+        rig.close()
+    estimates, reports = track(rig, case, case.truth[0])
     bad = ~case.in_view
     assert all(r.lost for r, b in zip(reports, bad, strict=True) if b)  # no hand: never verified
-    k = hard_cases.recovery_frames(mouse_rig.model, case, estimates)
-    errors = [[round(e, 1) for e in hard_cases.errors(mouse_rig.model, mouse_rig.model, q, t)]
+    k = hard_cases.recovery_frames(rig.model, case, estimates)
+    errors = [[round(e, 1) for e in hard_cases.errors(rig.model, rig.model, q, t)]
               for q, t in zip(estimates, case.truth, strict=True)]
     assert k is not None and k < WITHIN_FRAMES, (k, errors[-9:], [round(r.confidence, 2) for r in reports[-9:]])
 
