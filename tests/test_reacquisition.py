@@ -19,8 +19,10 @@ WITHIN_FRAMES = 5
 """Frames allowed from the hand's return (or the first frame) to an estimate within 2 mm."""
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def mouse_rig():
+    # A fresh rig per test: a shared one's noise draws would depend on which tests ran before
+    # (under pytest-xdist, on the scheduling).
     rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=9)
     yield rig
     rig.close()
@@ -50,8 +52,8 @@ def test_hand_back_in_view_anywhere_is_found_within_5_frames(mouse_rig, seed: in
 
 @pytest.mark.parametrize("kind", hard_cases.BAD_FRAME_KINDS)
 def test_twenty_bad_frames_then_clean_ones_recover_within_5_frames(kind: str) -> None:
-    # A rig of its own: with the module's, the noise draws depended on which tests the worker
-    # ran before (under pytest-xdist, on the scheduling). The static hand's fit crawls along the
+    # A rig of its own (once the module's: its noise draws depended on the xdist schedule, and
+    # one such draw gave 7 frames). The static hand's fit crawls along the
     # index's weakly seen flexions: on fresh rigs (sensor seeds 100-151, noise frames) 1 of 52
     # runs settles 2.0-2.5 mm off until the search finds it again (RESULTS.md, "The mouse rig's bars").
     rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=9)
@@ -210,7 +212,7 @@ def test_a_hand_imaged_in_two_parts_is_segmented_whole() -> None:
         rig.close()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def stereo_rig():
     rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
     yield rig
