@@ -366,7 +366,7 @@ def test_fingers_set_to_the_fingertips_the_views_show_come_back_with_the_palm_he
                 return trk._refine(frames, q, trk.acquirer.config.refine_passes, enough)
 
             def refine_states(q, states, trk=trk, frames=frames):
-                return trk._refine_states(frames, q, states, trk.acquirer.config.refine_passes)
+                return trk._refine(frames, q, trk.acquirer.config.refine_passes, states=states)[0]
 
             def verify(q, trk=trk, frames=frames):
                 return trk.verifier.verify(frames, q)

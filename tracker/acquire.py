@@ -1029,7 +1029,7 @@ class Acquirer:
         few more passes make verified is not lost, and the blob's hypotheses, built from the
         model's start state, rarely beat a fit that overlaps the blob).
         `refine_states(q, states)`: the fit of some states alone, the rest held (the tracker's
-        `_refine_states`); needed by `AcquireConfig.tip_search`."""
+        `_refine` given `states`); needed by `AcquireConfig.tip_search`."""
         if self.config.tip_search and refine_states is None:
             raise ValueError("AcquireConfig.tip_search refines a finger alone: Acquirer.search needs refine_states")
         best: tuple[np.ndarray, Verification] | None = None

@@ -509,7 +509,7 @@ class Tracker:
                 verify=lambda state: self.verifier.verify(frames, state),
                 start=q if self.acquired or self._carried else None,
                 start_enough=cfg.verify.lost_below if was_verified and acq.keep_verified_start else None,
-                refine_states=lambda start, states: self._refine_states(frames, start, states, acq.refine_passes))
+                refine_states=lambda start, states: self._refine(frames, start, acq.refine_passes, states=states)[0])
             # Never found yet (q0=None): the search's best, even unaccepted, is a better estimate
             # than the start state, and the next frame's search starts from it (it stays lost).
             carry = found is not None and not self.acquired and found[1].confidence < acq.accept_above
@@ -579,56 +579,36 @@ class Tracker:
         Malformed images raise ValueError."""
         return self._fit(self.check_images(images))
 
-    def _refine(self, frames: list[np.ndarray], q: np.ndarray, passes: int, enough: float | None = None
-                ) -> tuple[np.ndarray, Verification | None]:
+    def _refine(self, frames: list[np.ndarray], q: np.ndarray, passes: int, enough: float | None = None,
+                states: np.ndarray | None = None) -> tuple[np.ndarray, Verification | None]:
         """The Gauss-Newton fit from state q over up to `passes` detection passes (one step
         each; fewer once converged, `REFINE_CONVERGED`, or, given `enough`, once the estimate
         has settled, `REFINE_SETTLED`, and verifies at least that: a lost frame's continued
         fit, the search's local recovery, stops as soon as the image supports it), for the
         global search; and the verification of the state returned where its last pass
-        verified it (given `enough`), else None. The tracker's own state is left alone."""
+        verified it (given `enough`), else None. Given `states`, only those are fitted, every
+        other held (the fingertips' search, `AcquireConfig.tip_search`: finger states only,
+        the free palm's quaternion is not kept tangent). The tracker's own state is left alone."""
         evidence = None
         for _ in range(passes):
             measured, _ = self.measure(frames, q, search="near", remember=False)
             if sum(len(m.link_index) + len(m.tip_chain) for m in measured) == 0:
                 break
-            solved = self._gauss_newton_step(q, measured)
-            if solved is None:
+            if states is None:
+                solved = self._gauss_newton_step(q, measured)
+                moved = None if solved is None else (solved[0], solved[3])
+            else:
+                moved = self._gauss_newton_step_of(q, measured, states)
+            if moved is None:
                 break
-            q, evidence = self._clip(q - solved[0]), None
-            if solved[3] < REFINE_CONVERGED:
+            q, evidence = self._clip(q - moved[0]), None
+            if moved[1] < REFINE_CONVERGED:
                 break
-            if enough is not None and solved[3] < REFINE_SETTLED:
+            if enough is not None and moved[1] < REFINE_SETTLED:
                 evidence = self.verifier.verify(frames, q)
                 if evidence.confidence >= enough:
                     break
         return q, evidence
-
-    def _refine_states(self, frames: list[np.ndarray], q: np.ndarray, states: np.ndarray, passes: int) -> np.ndarray:
-        """The Gauss-Newton fit from q of `states` alone, every other state held, over up to
-        `passes` detection passes (fewer once converged, `REFINE_CONVERGED`): the global search's
-        fingertips' search (`AcquireConfig.tip_search`). The tracker's own state is left alone."""
-        stabiliser = self._stabiliser[np.ix_(states, states)]
-        for _ in range(passes):
-            measured, _ = self.measure(frames, q, search="near", remember=False)
-            if sum(len(m.link_index) + len(m.tip_chain) for m in measured) == 0:
-                break
-            residual, jacobian = self.residuals(q, measured)
-            if len(residual) == 0 or not np.isfinite(residual).all() or not np.isfinite(jacobian).all():
-                break
-            columns = jacobian[:, states]
-            try:
-                step = np.linalg.solve(columns.T @ columns + stabiliser, columns.T @ residual)
-            except np.linalg.LinAlgError:
-                break
-            if not np.isfinite(step).all():
-                break
-            q = q.copy()
-            q[states] -= step
-            q = self._clip(q)
-            if np.abs(columns @ step).max() < REFINE_CONVERGED:
-                break
-        return q
 
     def _track(self, frames: list[np.ndarray]) -> tuple[np.ndarray, Verification]:
         """The per-frame fit from the last estimate (`fit`) and its verification; sets `report`.
@@ -1056,6 +1036,26 @@ class Tracker:
         change = jacobian @ step
         return step, residual - change, observed, float(np.abs(change).max())
 
+
+    def _gauss_newton_step_of(self, q: np.ndarray, measured: list[Measurements], states: np.ndarray
+                              ) -> tuple[np.ndarray, float] | None:
+        """The stabilised step (eq. 1) of `states` alone, as a step of every state (0 for the
+        others), and the largest change it makes to the features (pixels); None when it cannot
+        be taken."""
+        residual, jacobian = self.residuals(q, measured)
+        if len(residual) == 0 or not np.isfinite(residual).all() or not np.isfinite(jacobian).all():
+            return None
+        columns = jacobian[:, states]
+        try:
+            step = np.linalg.solve(columns.T @ columns + self._stabiliser[np.ix_(states, states)],
+                                   columns.T @ residual)
+        except np.linalg.LinAlgError:
+            return None
+        if not np.isfinite(step).all():
+            return None
+        full = np.zeros(self.model.n_states)
+        full[states] = step
+        return full, float(np.abs(columns @ step).max())
 
 _IDENTITY2 = np.eye(2)
 
