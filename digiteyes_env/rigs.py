@@ -117,7 +117,8 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
 FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation_candidates=4, hypotheses=2,
                              curl_grid=4, fine_grid=5, contour_steps=30, rank_by_overlap=True, finger_choices=3,
                              choice_abductions=3, graft_fingers=True, explore_rounds=3,
-                             explore_curls=(0.4, 0.8), nudge_fingers=("index",), tip_search=True)
+                             explore_curls=(0.4, 0.8), nudge_fingers=("index",), tip_search=True,
+                             far_every_ranking=True)
 
 # The full hand's palm box is seen against the table with no forearm: its silhouette edges are
 # occluding edges, fitted as line features beside the links' (`TrackerConfig.palm_edge_weight`;

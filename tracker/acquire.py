@@ -228,6 +228,14 @@ class AcquireConfig:
     fractions of its range for the second search, the next for the third, and so on (a
     curled hand's silhouette ranks the orientations near its own better than a flat one's
     does). Empty: the start state's fingers for every search."""
+    far_every_ranking: bool = False
+    """A lost estimate's search whose start does not overlap the blob (`start_overlap`: the hand
+    came back into view elsewhere, or jumped) builds its candidates from every round's ranking
+    at once (`explore_rounds`: the start state's fingers, then each of `explore_curls`), all
+    ranked together by their overlap: that estimate tells nothing of the hand's orientation,
+    and a run of such searches would try the curled rankings only frames later (a lost
+    estimate's searches are not a continued run). The rankings' candidates cost about 3x,
+    once per such search. Full-stereo. False: the start state's ranking alone."""
     nudge_fingers: tuple[str, ...] = ()
     """A search for a hand never found whose best result is not accepted then nudges these
     fingers where their support is below `choice_enough` (`Acquirer.nudge`): each state
@@ -285,7 +293,7 @@ class AcquireConfig:
                 or self.contour_steps < 0 or min(grids) < 0 or 1 in grids):
             raise ValueError(f"AcquireConfig needs rotation_directions, contour_steps >= 0, rotation_rolls and "
                              f"rotation_candidates >= 1, curl_grid and fine_grid 0 or >= 2, got {self}")
-        for name in ("rank_by_overlap", "graft_fingers", "keep_verified_start", "tip_search"):
+        for name in ("rank_by_overlap", "graft_fingers", "keep_verified_start", "tip_search", "far_every_ranking"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"AcquireConfig.{name} must be True or False, got {getattr(self, name)!r}")
         if self.finger_choices and not self.fine_grid:
@@ -380,9 +388,11 @@ class Acquirer:
             if not set(getattr(self.config, field_name)) <= set(model.chain_names):
                 raise ValueError(f"AcquireConfig.{field_name} {getattr(self.config, field_name)} must be fingers of "
                                  f"the model: {model.chain_names}")
-        if model.palm != "free" and (self.config.graft_fingers or self.config.explore_rounds > 1):
-            # Both read a free palm's quaternion and position, and its search over 3-D rotations.
-            raise ValueError("AcquireConfig.graft_fingers and explore_rounds > 1 need a free (full-hand) palm; "
+        if model.palm != "free" and (self.config.graft_fingers or self.config.explore_rounds > 1
+                                     or self.config.far_every_ranking):
+            # They read a free palm's quaternion and position, and its search over 3-D rotations.
+            raise ValueError("AcquireConfig.graft_fingers, explore_rounds > 1 and far_every_ranking need a free "
+                             "(full-hand) palm; "
                              f"the model's palm is {model.palm!r}")
         self._pool: list[tuple[np.ndarray, Verification]] = []
         self._last: np.ndarray | None = None
@@ -645,15 +655,16 @@ class Acquirer:
             steps = {s: h / 2 for s, h in steps.items()}
         return iou, q
 
-    def hypotheses(self, blobs: list[Blob]) -> Iterator[tuple[float, np.ndarray]]:
+    def hypotheses(self, blobs: list[Blob], every_ranking: bool = False) -> Iterator[tuple[float, np.ndarray]]:
         """(silhouette IoU, state) hypotheses from the blobs, lazily, most promising first: the
         palm placed on the blob's centroid from each palm turn, ranked by overlap; for the best
         `hypotheses` of those in turn, the fingers searched, the palm matched again (turn
         included) and everything polished. Lazily, so that a search that accepts an early
-        hypothesis pays nothing for the later ones."""
+        hypothesis pays nothing for the later ones. `every_ranking`: a free palm's candidates
+        from every round's ranking at once (`_free_hypotheses`)."""
         cfg = self.config
         if self._rotations is not None:
-            yield from self._free_hypotheses(blobs)
+            yield from self._free_hypotheses(blobs, every_ranking)
             return
         placed, jac = [], None
         for start in self._palm_starts():  # the starts differ in turn alone: one Jacobian serves all
@@ -811,43 +822,52 @@ class Acquirer:
             size /= 2
         return iou, q
 
-    def _free_hypotheses(self, blobs: list[Blob]) -> Iterator[tuple[float, np.ndarray]]:
+    def _free_hypotheses(self, blobs: list[Blob], every_ranking: bool = False
+                         ) -> Iterator[tuple[float, np.ndarray]]:
         """A free palm's hypotheses over all 3-D rotations (`rotation_directions`): every
         orientation of the grid, fingers at the start state, placed on the blobs (position
         and depth, `place`) and ranked by overlap; for the best distinct ones, the
         fingers' curls searched, the orientation ascended, the curls again, then the contour
         fit (`align`). Orientations the run's earlier searches built (`explore_rounds`) are
-        passed over."""
-        cfg, start = self.config, self.model.start_state()
+        passed over. `every_ranking`: the candidates of every round's ranking at once (the
+        start state's fingers, then each of `explore_curls`), each distinct from those before,
+        all ranked together by their overlap (`AcquireConfig.far_every_ranking`)."""
+        cfg = self.config
         rounds = len(self._explored)  # this search's place in the run
-        if 0 < rounds <= len(cfg.explore_curls):
-            curl = cfg.explore_curls[rounds - 1]
-            start = start.copy()
-            start[self._flexions] = self.model.lower[self._flexions] + curl * (
-                self.model.upper[self._flexions] - self.model.lower[self._flexions])
-        placed = []
-        for rotation in self._rotations:
-            q = self.place(self._rotated(start, rotation), blobs)
-            placed.append((self._iou(q, blobs), q))
-        placed.sort(key=lambda t: -t[0])
+        if every_ranking:
+            curls: list[float | None] = [None, *cfg.explore_curls]
+        else:
+            curls = [cfg.explore_curls[rounds - 1] if 0 < rounds <= len(cfg.explore_curls) else None]
         kept: list[np.ndarray] = []
         skipped = [r for rotations in self._explored for r in rotations]
         self._explored.append(kept)
         candidates = []
-        for _, q in placed:
-            rotation = matrix_from_quaternion(q[:4])
-            if all(_angle(rotation, other) >= cfg.distinct_angle for other in kept + skipped):
-                kept.append(rotation)
-                iou, q = self._search_curls(q, blobs, self._curls)
-                q = self.place(q, blobs)
-                iou, q = self._turn_ascent(q, blobs, self._iou(q, blobs))
-                iou, q = self._search_curls(q, blobs, self._curls)
-                if cfg.contour_steps:
-                    q = self.align(q, blobs)
-                    iou = self._iou(q, blobs)
-                candidates.append((iou, q))
-            if len(kept) >= cfg.rotation_candidates:
-                break
+        for curl in curls:
+            start = self.model.start_state()
+            if curl is not None:
+                start[self._flexions] = self.model.lower[self._flexions] + curl * (
+                    self.model.upper[self._flexions] - self.model.lower[self._flexions])
+            placed = []
+            for rotation in self._rotations:
+                q = self.place(self._rotated(start, rotation), blobs)
+                placed.append((self._iou(q, blobs), q))
+            placed.sort(key=lambda t: -t[0])
+            built = 0
+            for _, q in placed:
+                rotation = matrix_from_quaternion(q[:4])
+                if all(_angle(rotation, other) >= cfg.distinct_angle for other in kept + skipped):
+                    kept.append(rotation)
+                    built += 1
+                    iou, q = self._search_curls(q, blobs, self._curls)
+                    q = self.place(q, blobs)
+                    iou, q = self._turn_ascent(q, blobs, self._iou(q, blobs))
+                    iou, q = self._search_curls(q, blobs, self._curls)
+                    if cfg.contour_steps:
+                        q = self.align(q, blobs)
+                        iou = self._iou(q, blobs)
+                    candidates.append((iou, q))
+                if built >= cfg.rotation_candidates:
+                    break
         candidates.sort(key=lambda t: -t[0])
         for iou, q in candidates[: cfg.hypotheses]:
             if self._fine:
@@ -1044,6 +1064,9 @@ class Acquirer:
         if start is not None and best is None:  # near the blob: tried first; far from it (the hand jumped): last
             (first if self._iou(start, blobs) >= self.config.start_overlap else last).append(start)
         cfg = self.config
+        continued = start is not None and self._last is not None and np.array_equal(start, self._last)
+        # A lost estimate far from the blob tells nothing of the hand's orientation: every ranking's candidates.
+        every_ranking = cfg.far_every_ranking and bool(last) and not continued
 
         def rank(found: tuple[np.ndarray, Verification]) -> tuple[bool, float]:
             accepted = found[1].confidence >= cfg.accept_above
@@ -1051,9 +1074,9 @@ class Acquirer:
 
         # A start near the blob (the best so far, or the lost per-frame estimate) mostly has its
         # palm in place and wrong fingers: they are chosen by the edges (`finger_choices`).
-        tagged = itertools.chain(((q, True) for q in first), ((q, False) for _, q in self.hypotheses(blobs)),
+        tagged = itertools.chain(((q, True) for q in first),
+                                 ((q, False) for _, q in self.hypotheses(blobs, every_ranking)),
                                  ((q, False) for q in last))
-        continued = start is not None and self._last is not None and np.array_equal(start, self._last)
         if not continued or len(self._explored) >= cfg.explore_rounds:
             self._explored = []
         pool = list(self._pool) if continued else []
