@@ -463,6 +463,54 @@ def test_a_continued_search_builds_the_next_orientations(stereo_rig) -> None:
     assert len(acquirer._explored) == 1 and min(_angle(a, b) for a in acquirer._explored[0] for b in built[0]) == 0
 
 
+def test_a_hand_back_in_view_away_from_the_lost_estimate_gets_every_rankings_candidates(stereo_rig) -> None:
+    # The hand back in view after frames that held none, away from the lost estimate: that
+    # estimate tells nothing of the orientation, and the search builds its candidates from the
+    # flat hand's ranking and each curled one's at once (`far_every_ranking`). On 10 random
+    # poses (pose seed 11) the better of the two hypotheses has its palm within 2 mm on 9
+    # (measured; 5 from the flat ranking alone). A search whose last one saw a hand, or whose
+    # start overlaps the blob, builds the flat ranking's alone.
+    model = stereo_rig.model
+    config = stereo_rig.tracker_config.acquire
+    assert config.far_every_ranking
+    acquirer = Acquirer(model, stereo_rig.cameras, config)
+    alone = Acquirer(model, stereo_rig.cameras, replace(config, far_every_ranking=False))
+    found, found_alone = 0, 0
+    for truth in hard_cases.static_poses(stereo_rig, 10, seed=11):
+        blobs = acquirer.segment([np.ascontiguousarray(im) for im in stereo_rig.render(truth)])
+        assert blobs is not None
+        for searcher, every in ((acquirer, True), (alone, False)):
+            searcher._explored = []
+            palms = [np.linalg.norm(q[4:7] - truth[4:7]) for _, q in searcher.hypotheses(blobs, every)]
+            good = min(palms) <= 0.002
+            found, found_alone = (found + good, found_alone) if every else (found, found_alone + good)
+    assert found >= 9 and found > found_alone, (found, found_alone)
+
+    truth = hard_cases.static_poses(stereo_rig, 1, seed=7)[0]
+    trk = Tracker(model, stereo_rig.cameras, truth, stereo_rig.tracker_config)
+    frames = trk.check_images(stereo_rig.render(truth))
+    blank = [np.zeros_like(f) for f in frames]
+    far = truth.copy()
+    far[4:7] += [0.4, 0.0, 0.0]  # out of every view
+    near = truth.copy()  # on the blob, one finger wrong (not accepted: the hypotheses are built)
+    index = model.chain_states("index")
+    near[index] = model.upper[index]
+
+    def verify(q):
+        return trk.verifier.verify(frames, q)
+
+    def refine(q, enough):  # the edge fit left out: only which orientations are built is asked
+        return q, None
+
+    light = replace(config, finger_choices=0, tip_search=False)
+    for gone, start, built in ((True, far, 3), (False, far, 1), (True, near, 1)):
+        acquirer = Acquirer(model, stereo_rig.cameras, light)
+        if gone:
+            assert acquirer.search(blank, refine, verify, start=start) is None  # no hand in the images
+        assert acquirer.search(frames, refine, verify, start=start) is not None
+        assert len(acquirer._explored[-1]) == built * light.rotation_candidates, (gone, built)
+
+
 def test_a_nudged_index_leaves_the_edge_fits_nearby_minimum() -> None:
     # Three random full-hand poses with one index state set a little off (mcp +-0.25 rad, pip
     # +-0.3), the rest true: the edge fit from there leaves the index tip more than 2 mm off
@@ -531,7 +579,8 @@ def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -
                                  {"explore_rounds": 0}, {"explore_rounds": 3, "explore_curls": (0.4, 1.5)},
                                  {"explore_curls": (0.4,)}, {"part_area": 0.3}, {"graft_reach": -0.001},
                                  {"graft_turn": float("nan")}, {"nudge_step": 0.0}, {"nudge_fingers": (1,)},
-                                 {"limit_fingers": ("index", 2)}, {"tip_search": 2}, {"graft_fingers": "yes"}])
+                                 {"limit_fingers": ("index", 2)}, {"tip_search": 2}, {"graft_fingers": "yes"},
+                                 {"far_every_ranking": 1}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
         AcquireConfig(**bad)
@@ -556,7 +605,8 @@ def test_nudged_and_limited_fingers_must_be_the_models(stereo_rig, field: str) -
         Acquirer(stereo_rig.model, stereo_rig.cameras, AcquireConfig(**{field: ("pinky",)}))
 
 
-@pytest.mark.parametrize("free_palm_only", [{"graft_fingers": True}, {"explore_rounds": 2}])
+@pytest.mark.parametrize("free_palm_only", [{"graft_fingers": True}, {"explore_rounds": 2},
+                                            {"far_every_ranking": True}])
 def test_the_free_palm_searches_are_refused_on_a_table_hand(mouse_rig, free_palm_only: dict) -> None:
     """The graft reads a free palm's quaternion and position, and the continued searches'
     next orientations are those of the search over all 3-D rotations: on the mouse's table

@@ -397,6 +397,7 @@ class Acquirer:
         self._pool: list[tuple[np.ndarray, Verification]] = []
         self._last: np.ndarray | None = None
         self._explored: list[list[np.ndarray]] = []
+        self._gone = False  # the last search's images held no hand
         self._flexions = np.array([i for _, states in self._finger_states for i in states
                                    if "abd" not in model.state_names[i]], int)
         self._rotations = (rotation_grid(self.config.rotation_directions, self.config.rotation_rolls)
@@ -1058,6 +1059,8 @@ class Acquirer:
             if best[1].confidence >= start_enough:
                 return best
         blobs = self.segment(frames)
+        # The last search's images held no hand: one now back is anywhere (`far_every_ranking`).
+        back, self._gone = self._gone, blobs is None
         if blobs is None:
             return None
         first, last = [], []
@@ -1066,7 +1069,7 @@ class Acquirer:
         cfg = self.config
         continued = start is not None and self._last is not None and np.array_equal(start, self._last)
         # A lost estimate far from the blob tells nothing of the hand's orientation: every ranking's candidates.
-        every_ranking = cfg.far_every_ranking and bool(last) and not continued
+        every_ranking = cfg.far_every_ranking and back and bool(last) and not continued
 
         def rank(found: tuple[np.ndarray, Verification]) -> tuple[bool, float]:
             accepted = found[1].confidence >= cfg.accept_above
@@ -1124,7 +1127,7 @@ class Acquirer:
     def forget(self) -> None:
         """Drop what a run of searches carries between frames (the verified pool, the last
         result, the orientations explored): the tracker was reset or found the hand."""
-        self._pool, self._last, self._explored = [], None, []
+        self._pool, self._last, self._explored, self._gone = [], None, [], False
 
     def nudge(self, found: tuple[np.ndarray, Verification], refine: Refine,
               verify: Callable[[np.ndarray], Verification]) -> tuple[np.ndarray, Verification]:
