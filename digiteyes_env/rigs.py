@@ -114,11 +114,14 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
 # with the fingers curled to 0.4 and then 0.8 of their range; a result still not accepted has
 # each poorly supported finger set to the fingertips the two views agree on (`tip_search`)
 # (`tracker.acquire`; RESULTS.md, "Confidence and re-acquisition").
+# Left off: the hand back in view away from the lost estimate searched from every round's ranking
+# at once (`far_every_ranking`): bar (a) 7 of 12 and 6 of 8 held out within 5 frames, against 6
+# and 4, but the pools' good frames flagged 5.1% (bar 5%): the recovered pool case (seed 12's out
+# of view) has a thumb that the per-frame fit pulls 4-20 mm off even from the true state.
 FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation_candidates=4, hypotheses=2,
                              curl_grid=4, fine_grid=5, contour_steps=30, rank_by_overlap=True, finger_choices=3,
                              choice_abductions=3, graft_fingers=True, explore_rounds=3,
-                             explore_curls=(0.4, 0.8), nudge_fingers=("index",), tip_search=True,
-                             far_every_ranking=True)
+                             explore_curls=(0.4, 0.8), nudge_fingers=("index",), tip_search=True)
 
 # The full hand's palm box is seen against the table with no forearm: its silhouette edges are
 # occluding edges, fitted as line features beside the links' (`TrackerConfig.palm_edge_weight`;

@@ -66,6 +66,9 @@ And the searches of a run that never found the hand, each continuing from the la
 result, build the next orientations of the ranking, not the same ones again, ranked with
 the fingers curled (`AcquireConfig.explore_rounds`, `explore_curls`): a flat hand's
 silhouette ranks the orientation near a curled hand's anywhere from 1st to 75th of 300.
+With `AcquireConfig.far_every_ranking`, the first search after images that held no hand,
+whose lost estimate is away from the blob (the hand back in view elsewhere), builds the
+candidates of all those rankings at once.
 Generic over hand models and cameras (README, "Confidence and re-acquisition").
 """
 
@@ -233,9 +236,11 @@ class AcquireConfig:
     came back into view elsewhere, or jumped) builds its candidates from every round's ranking
     at once (`explore_rounds`: the start state's fingers, then each of `explore_curls`), all
     ranked together by their overlap: that estimate tells nothing of the hand's orientation,
-    and a run of such searches would try the curled rankings only frames later (a lost
-    estimate's searches are not a continued run). The rankings' candidates cost about 3x,
-    once per such search. Full-stereo. False: the start state's ranking alone."""
+    and a lost estimate's searches, not a continued run, never try the curled rankings. Only
+    the first search after searches whose images held no hand (the hand left the view, or bad
+    frames): a lost estimate far from a hand seen all along (fast motion) keeps the one
+    ranking. That search costs ~1.7x (0.95 -> 1.58 s on full-stereo). False (the default, and
+    full-stereo's for now: RESULTS.md): the start state's ranking alone."""
     nudge_fingers: tuple[str, ...] = ()
     """A search for a hand never found whose best result is not accepted then nudges these
     fingers where their support is below `choice_enough` (`Acquirer.nudge`): each state
