@@ -320,15 +320,7 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
         if hidden.any() or crowded_rows.any():  # else every sample stays seen
             link_hidden = hidden[:m]
             tip_hidden = hidden[m:].reshape(t, n_lat, k).any(axis=1)
-            line_crowded = crowded_rows[m:].reshape(t, n_lat)
-            tip_crowded = line_crowded.all(axis=1)
-            if line_crowded.any():
-                # A crowded line is ambiguous, not the tip: the boundary is found on the
-                # average of the lines that stay clear of other links (and their masks).
-                clear = ~line_crowded
-                tip_grad = ((gradient[m:].reshape(t, n_lat, k) * clear[:, :, None]).sum(axis=1)
-                            / np.maximum(clear.sum(axis=1), 1)[:, None])
-                tip_hidden = (hidden[m:].reshape(t, n_lat, k) & clear[:, :, None]).any(axis=1)
+            tip_crowded = crowded_rows[m:].reshape(t, n_lat).any(axis=1)
             allowed = allowed & ~np.concatenate([link_hidden, link_hidden, tip_hidden])
             rows = np.arange(m)
             left = np.rint((1 - hw) * 0.5 * (k - 1)).astype(int)
