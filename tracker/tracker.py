@@ -142,6 +142,15 @@ class TrackerConfig:
     refind_values: int = 5
     """Trials per state of such a finger, spread evenly over its range, its limits included (at
     least 2)."""
+    search_unobserved: bool = False
+    """A verified frame whose decisive fingers (`VerifyConfig.decisive_fingers`) are still
+    supported below `polish_below` after the polish has each of their states that the frame's
+    features did not observe (`observed_variance`) searched: tried at `refind_values` points
+    over its range, each refined and verified, and the best supported kept (its confidence,
+    then its whole outline's support, above the estimate's). The fit holds such a state where
+    it was (eq. 1's stabiliser, nothing else pulls it) while the hand moves on, and no further
+    pass can move it: the mouse's index over its little finger hides its distal link's far
+    edge and crowds its tip search, so its distal flexion goes unobserved (RESULTS.md)."""
     refind_every: int = 5
     """Frames before a finger that was searched for is searched for again (a finger the next
     frames' fit pulls off again is not searched on every frame)."""
@@ -499,6 +508,10 @@ class Tracker:
                 q, polished_evidence = polished, better
                 self.q = q.copy()
                 report.confidence, report.finger_confidence = better.confidence, better.finger_confidence()
+        if fitted is not None and not report.lost and cfg.search_unobserved:
+            kept = fitted if polished_evidence is None else polished_evidence
+            if self.verifier.decisive_support(kept) < cfg.polish_below:
+                q, polished_evidence = self._search_unobserved(frames, q, kept)
         if fitted is not None and not report.lost and self._refind_states:
             q = self._refind_fingers(frames, q, fitted if polished_evidence is None else polished_evidence)
         evidence = None
@@ -536,6 +549,32 @@ class Tracker:
         report.unverified_fingers = [n for n in self.model.chain_names
                                      if report.finger_confidence.get(n, 0.0) < cfg.verify.lost_below]
         return q.copy()
+
+    def _search_unobserved(self, frames: list[np.ndarray], q: np.ndarray, evidence: Verification
+                           ) -> tuple[np.ndarray, Verification]:
+        """A verified frame's estimate with each state of the decisive fingers that its features
+        did not observe searched (`TrackerConfig.search_unobserved`); sets the report's
+        confidences from the state kept. Returns the estimate and its verification."""
+        cfg, report = self.config, self.report
+        assert report is not None
+        states = [s for name in cfg.verify.decisive_fingers for s in self.model.chain_states(name)
+                  if not self._observed[s]]
+        passes = cfg.acquire.refine_passes if cfg.acquire else cfg.polish_passes
+        best = (q, evidence)
+        for state in states:
+            for value in np.linspace(self.model.lower[state], self.model.upper[state], cfg.refind_values):
+                trial = best[0].copy()
+                trial[state] = value
+                refined, _ = self._refine(frames, trial, passes)
+                verified = self.verifier.verify(frames, refined)
+                if (verified.confidence, verified.support) > (best[1].confidence, best[1].support):
+                    best = (refined, verified)
+        if best[0] is not q:
+            if self._q_previous is not None:  # the state found is no velocity to predict with
+                self._q_previous = self._q_previous + (best[0] - q)
+            self.q = best[0].copy()
+            report.confidence, report.finger_confidence = best[1].confidence, best[1].finger_confidence()
+        return best
 
     def _refind_fingers(self, frames: list[np.ndarray], q: np.ndarray, evidence: Verification) -> np.ndarray:
         """A verified frame's estimate with each finger of `TrackerConfig.refind_fingers` that the
