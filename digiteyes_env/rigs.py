@@ -102,7 +102,11 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
                               # prediction and never found again (a thumb 0.41 rad off for good after
                               # 20 blank frames), so its button could not be used (RESULTS.md,
                               # "Per-finger confidence, and fingers searched again").
-                              refind_fingers=("thumb", "little"), search_unobserved=True)
+                              refind_fingers=("thumb", "little"),
+                              # An index over its little finger has neither its distal link nor its
+                              # tip measured: its distal flexion, unobserved, is searched when the
+                              # index verifies below the polish (RESULTS.md, "The mouse rig's bars").
+                              search_unobserved=True)
 
 # The full hand's free palm may be turned any way: its search tries orientations over all 3-D
 # rotations, the fingers' curls on a grid, fits the predicted contour to the blob's outline and
