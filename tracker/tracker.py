@@ -557,8 +557,8 @@ class Tracker:
         confidences from the state kept. Returns the estimate and its verification."""
         cfg, report = self.config, self.report
         assert report is not None
-        states = [s for name in cfg.verify.decisive_fingers for s in self.model.chain_states(name)
-                  if not self._observed[s]]
+        decisive = cfg.verify.decisive_fingers or self.model.chain_names  # None: every finger
+        states = [s for name in decisive for s in self.model.chain_states(name) if not self._observed[s]]
         passes = cfg.acquire.refine_passes if cfg.acquire else cfg.polish_passes
         best = (q, evidence)
         for state in states:

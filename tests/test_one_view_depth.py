@@ -1,0 +1,84 @@
+"""Full-mono's one camera looks nearly straight down (elevation 80 degrees), so the index
+tip's height is nearly the camera's depth: one frame's features place the palm to a fraction
+of a millimetre but leave the tip's height millimetres uncertain. After bad frames, while the
+hand moved unseen, the re-acquired index flexion is held near its stale value (eq. 1's
+stabiliser) and the image cannot correct it (RESULTS.md, "Full-mono's recovery after bad
+frames"); nor can a search of its states, which the outline supports as well off
+as at the truth."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+import digiteyes_env
+from digiteyes_env import hard_cases
+from digiteyes_env.accuracy import NOISE_SIGMA
+from tracker import Tracker
+
+STALE_SEED = 7
+"""The recovery seed (`hard_cases.run_recovery("full-mono", "blank", 7)`) whose index tip is
+held 2-4 mm off after the 20 blank frames while the undisturbed tracker holds it within 1.2 mm."""
+
+
+def _case(seed: int, n_after: int = 12) -> tuple[digiteyes_env.Rig, hard_cases.Case]:
+    rig = digiteyes_env.rig("full-mono", noise_sigma=NOISE_SIGMA, seed=seed + 20_000)
+    return rig, hard_cases.bad_frames(rig, "blank", 20, n_after, seed)
+
+
+def _bounds(trk: Tracker, images: list[np.ndarray], q: np.ndarray) -> tuple[float, float]:
+    """The Cramer-Rao bounds (mm, one standard deviation) on the index tip's height and the
+    palm's position given one frame's features measured at the state q: the Gauss-Newton
+    information J'J / sigma^2 of its residuals, sigma their RMS at q (noise and model bias
+    together, so a generous noise), without eq. 1's stabiliser (the one-frame evidence)."""
+    model = trk.model
+    measured, _ = trk.measure(trk.check_images(images), q, search="near", remember=False)
+    residual, jacobian = trk.residuals(q, measured)
+    quat = q[:4]
+    jacobian[:, :4] -= np.outer(jacobian[:, :4] @ quat, quat)  # the quaternion's tangent steps, as the fit takes
+    sigma2 = float(residual @ residual) / (len(residual) - model.n_states)
+    covariance = np.linalg.inv(jacobian.T @ jacobian / sigma2 + 1e-9 * np.eye(model.n_states))
+    gradient = np.zeros(model.n_states)
+    for s in range(model.n_states):
+        dq = np.zeros(model.n_states)
+        dq[s] = 1e-5
+        gradient[s] = (model.fingertips(q + dq)["index"][1] - model.fingertips(q - dq)["index"][1]) / 2e-5
+    tip = float(np.sqrt(gradient @ covariance @ gradient))
+    return 1000 * tip, 1000 * float(np.sqrt(np.trace(covariance[4:7, 4:7])))
+
+
+def test_one_view_places_the_palm_but_not_the_index_tip_height() -> None:
+    """At the true states of the stale seed's clean frames, one frame's features bound the palm
+    within 1 mm but the index tip's height only to more than the recovery's 2 mm bar (measured:
+    tip 2.1-4.0 mm, palm 0.27-0.51 mm on frames 23-34; seeds 4 and 15: tip 3.8-5.3 and 5.7-7.8,
+    palm 0.5-0.9 and 0.35-0.45)."""
+    rig, case = _case(STALE_SEED)
+    try:
+        trk = Tracker(rig.model, rig.cameras, case.truth[0], rig.tracker_config)
+        back = int(np.flatnonzero(~case.in_view)[-1]) + 1
+        bounds = [_bounds(trk, case.images[k], case.truth[k]) for k in range(back, len(case.images))]
+    finally:
+        rig.close()
+    assert all(tip > hard_cases.GOOD_MM for tip, _ in bounds), bounds
+    assert all(palm < 1.0 for _, palm in bounds), bounds
+
+
+def test_a_search_of_the_unobserved_states_finds_wrong_tips_the_outline_supports() -> None:
+    """Why full-mono does not search its unobserved states (`TrackerConfig.search_unobserved`,
+    every finger decisive there): from the truth, with every frame searched, the third frame
+    keeps an index tip more than 2 mm off that the verification supports at least as well as
+    the true state (measured: 3.5 mm off at confidence 1.0 against the truth's 0.971; without
+    the search 1.1 mm off; recovery seed 0's frames: 9.2 mm off at the truth's 0.947)."""
+    rig, case = _case(STALE_SEED, n_after=0)
+    try:
+        config = replace(rig.tracker_config, search_unobserved=True, polish_below=1.0)
+        trk = Tracker(rig.model, rig.cameras, case.truth[0], config)
+        for k in range(3):
+            estimate = trk.update(case.images[k])
+        at_truth = trk.verifier.verify(trk.check_images(case.images[2]), case.truth[2]).confidence
+    finally:
+        rig.close()
+    tip = hard_cases.errors(rig.model, rig.model, estimate, case.truth[2])[0]
+    assert tip > hard_cases.GOOD_MM, tip
+    assert trk.report.confidence >= at_truth, (trk.report.confidence, at_truth)
