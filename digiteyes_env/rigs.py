@@ -118,14 +118,15 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
 # with the fingers curled to 0.4 and then 0.8 of their range; a result still not accepted has
 # each poorly supported finger set to the fingertips the two views agree on (`tip_search`)
 # (`tracker.acquire`; RESULTS.md, "Confidence and re-acquisition").
-# Left off: the hand back in view away from the lost estimate searched from every round's ranking
-# at once (`far_every_ranking`): bar (a) 7 of 12 and 6 of 8 held out within 5 frames, against 6
-# and 4, but the pools' good frames flagged 5.1% (bar 5%): the recovered pool case (seed 12's out
-# of view) has a thumb that the per-frame fit pulls 4-20 mm off even from the true state.
+# The hand back in view away from the lost estimate is searched from every round's ranking at
+# once (`far_every_ranking`): the lost estimate tells nothing of its orientation. Alone it
+# flagged 5.1% of the pools' good frames (bar 5%): a recovered pool case has a thumb the per-frame
+# fit pulls 4-20 mm off even from the true state, which `keep_verified_last` below mends.
 FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation_candidates=4, hypotheses=2,
                              curl_grid=4, fine_grid=5, contour_steps=30, rank_by_overlap=True, finger_choices=3,
                              choice_abductions=3, graft_fingers=True, explore_rounds=3,
-                             explore_curls=(0.4, 0.8), nudge_fingers=("index",), tip_search=True)
+                             explore_curls=(0.4, 0.8), nudge_fingers=("index",), tip_search=True,
+                             far_every_ranking=True)
 
 # The full hand's palm box is seen against the table with no forearm: its silhouette edges are
 # occluding edges, fitted as line features beside the links' (`TrackerConfig.palm_edge_weight`;
@@ -140,9 +141,13 @@ MONO_PALM_EDGES = 2.0
 # Two views hold the fit's fingertip under an object of the hand's grey over it, so there the
 # fingertip's outline that the object covers is not asked for (`VerifyConfig.covered_distal_excused`;
 # RESULTS.md, "Confidence and re-acquisition"); one view's fit can follow the object's edge, and
-# the one-camera rigs keep asking for it.
+# the one-camera rigs keep asking for it. A thumb seen by one line in one view, that line tilted
+# by its own distal link's outline, is carried 8-12 mm off by one step even from the true state:
+# a fit verified lost gives way to the last estimate where the image still verifies that
+# (`TrackerConfig.keep_verified_last`; one view verifies estimates far off in depth, so not on
+# full-mono; RESULTS.md, "The full-hand rigs' bars").
 STEREO_TRACKER = TrackerConfig(acquire=FULL_ACQUIRE, verify=VerifyConfig(covered_distal_excused=True),
-                               palm_edge_weight=STEREO_PALM_EDGES)
+                               palm_edge_weight=STEREO_PALM_EDGES, keep_verified_last=True)
 
 # The one full-hand view sees flexion mostly as foreshortening and depth: the change of each
 # link's image width along it (its slope in depth, under perspective) is measured too

@@ -151,6 +151,14 @@ class TrackerConfig:
     it was (eq. 1's stabiliser, nothing else pulls it) while the hand moves on, and no further
     pass can move it: the mouse's index over its little finger hides its distal link's far
     edge and crowds its tip search, so its distal flexion goes unobserved (RESULTS.md)."""
+    keep_verified_last: bool = False
+    """A per-frame fit verified lost gives way to the last estimate where this image still
+    verifies that (at least `VerifyConfig.lost_below`; one more verification, on such frames
+    only). A step can carry a state its features barely observe far off on a small bias: on
+    full-stereo a thumb seen by one line in one view, that line tilted by the thumb's own
+    distal link's outline, leaves the thumb 8-12 mm off after one step from the true state
+    (RESULTS.md, "The full-hand rigs' bars"). Off where one view verifies a held estimate far
+    off in depth (full-mono: 36 mm)."""
     refind_every: int = 5
     """Frames before a finger that was searched for is searched for again (a finger the next
     frames' fit pulls off again is not searched on every frame)."""
@@ -176,6 +184,9 @@ class TrackerConfig:
                 raise ValueError(f"{name} must be a whole number >= {least}, got {value!r}")
         if not (isinstance(self.refind_fingers, tuple) and all(isinstance(n, str) for n in self.refind_fingers)):
             raise ValueError(f"refind_fingers must be a tuple of finger names, got {self.refind_fingers!r}")
+        for name in ("search_unobserved", "keep_verified_last"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         for name in ("wide_search_found", "polish_below"):
             if not 0 <= checks.number(name, getattr(self, name)) <= 1:
                 raise ValueError(f"{name} must be a fraction within 0-1, got {getattr(self, name)!r}")
@@ -198,13 +209,15 @@ class TrackerConfig:
 
     def without_extensions(self) -> TrackerConfig:
         """These settings with the occlusion and fast-motion extensions off: no occlusion
-        masks, no widened, repeated or polishing search, no finger searched again, no held-estimate check, every state
+        masks, no widened, repeated or polishing search, no finger searched again, no held-estimate check, no lost fit
+        given way to the last estimate, every state
         extrapolated, no width residuals, no palm edges, each tip centre a model radius back from its
         boundary (the tracker as the 1994 paper assumes: no occlusion, slow motion, the palm placed
         through the fingers). The benchmark's baseline."""
         return replace(self, occlusion=replace(self.occlusion, enabled=False), refine_motion=float("inf"),
                        hold_check_motion=float("inf"), polish_below=0.0, refind_fingers=(),
-                       wide_search_found=0.0, observed_variance=float("inf"), width_weight=0.0, palm_edge_weight=0.0,
+                       search_unobserved=False, keep_verified_last=False, wide_search_found=0.0,
+                       observed_variance=float("inf"), width_weight=0.0, palm_edge_weight=0.0,
                        features=replace(self.features, motion_margin=0.0, pairs_where_overlapping=False,
                                         tip_measured_radius=False))
 
@@ -651,14 +664,23 @@ class Tracker:
 
     def _track(self, frames: list[np.ndarray]) -> tuple[np.ndarray, Verification]:
         """The per-frame fit from the last estimate (`fit`) and its verification; sets `report`.
+        With `TrackerConfig.keep_verified_last`, a fit verified lost gives way to the last
+        estimate where this image verifies that.
 
         Malformed images raise ValueError; bad content (no hand, a hand out of view) keeps
         the last estimate where nothing is measured; `report.confidence` says how well the
         image supports the estimate and `report.lost` that it does not."""
+        last = self.q.copy()
         q = self._fit(frames)
         report = self.report
         assert report is not None
         evidence = self.verifier.verify(frames, q)
+        lost_below = self.config.verify.lost_below
+        if self.config.keep_verified_last and evidence.confidence < lost_below and (q != last).any():
+            held = self.verifier.verify(frames, last)
+            if held.confidence >= lost_below:
+                q, evidence = last, held
+                self.q = q.copy()
         report.lost = evidence.confidence < self.config.verify.lost_below
         report.confidence, report.finger_confidence = evidence.confidence, evidence.finger_confidence()
         return q, evidence
