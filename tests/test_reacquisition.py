@@ -514,6 +514,33 @@ def test_a_hand_back_in_view_away_from_the_lost_estimate_gets_every_rankings_can
         assert len(acquirer._explored[-1]) == built * light.rotation_candidates, (gone, built)
 
 
+def test_a_lost_fit_gives_way_to_the_last_estimate_the_image_still_verifies() -> None:
+    # Full-stereo's out-of-view case at the confidence pools' seed 12, back in view: its thumb is
+    # seen by one line in one view, tilted by the thumb's own distal link, and one step from the
+    # true state carries it 2-20 mm off, verified lost (measured: 8 of 10 frames over 3 mm);
+    # `keep_verified_last` keeps the true state, which the image verifies.
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=5)
+    try:
+        case = hard_cases.out_of_view(rig, 10, 10, 16)
+        back = [i for i in range(len(case.images)) if case.in_view[i]][2:]
+        for keep in (False, True):
+            config = replace(rig.tracker_config, keep_verified_last=keep)
+            errors, lost = [], []
+            for i in back:
+                trk = Tracker(rig.model, rig.cameras, case.truth[i], config)
+                q = trk.update(case.images[i])
+                thumb = rig.model.fingertips(q)["thumb"] - rig.model.fingertips(case.truth[i])["thumb"]
+                errors.append(np.linalg.norm(thumb))
+                lost.append(trk.report.lost)
+            errors = 1000 * np.array(errors)
+            if keep:
+                assert errors.max() < 0.5 and not any(lost), errors
+            else:
+                assert (errors > 3.0).sum() >= 7 and sum(lost) >= 9, errors
+    finally:
+        rig.close()
+
+
 def test_a_nudged_index_leaves_the_edge_fits_nearby_minimum() -> None:
     # Three random full-hand poses with one index state set a little off (mcp +-0.25 rad, pip
     # +-0.3), the rest true: the edge fit from there leaves the index tip more than 2 mm off
