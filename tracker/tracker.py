@@ -511,21 +511,22 @@ class Tracker:
                                       confidence=kept.confidence, finger_confidence=kept.finger_confidence())
         report = self.report
         assert report is not None
-        current = fitted  # the verification of the estimate q (None: not tracked this frame)
-        if current is not None and not report.lost and self.verifier.decisive_support(current) < cfg.polish_below:
+        polished_evidence = None
+        if fitted is not None and not report.lost and self.verifier.decisive_support(fitted) < cfg.polish_below:
             # Verified, but not well: more detection passes from the estimate, kept if the
             # image supports them better.
             polished, _ = self._refine(frames, q, cfg.polish_passes)
             better = self.verifier.verify(frames, polished)
             if better.confidence > report.confidence:
-                q, current = polished, better
+                q, polished_evidence = polished, better
                 self.q = q.copy()
                 report.confidence, report.finger_confidence = better.confidence, better.finger_confidence()
-        if (current is not None and not report.lost and cfg.search_unobserved
-                and self.verifier.decisive_support(current) < cfg.polish_below):
-            q, current = self._search_unobserved(frames, q, current)
-        if current is not None and not report.lost and self._refind_states:
-            q = self._refind_fingers(frames, q, current)
+        if fitted is not None and not report.lost and cfg.search_unobserved:
+            kept = fitted if polished_evidence is None else polished_evidence
+            if self.verifier.decisive_support(kept) < cfg.polish_below:
+                q, polished_evidence = self._search_unobserved(frames, q, kept)
+        if fitted is not None and not report.lost and self._refind_states:
+            q = self._refind_fingers(frames, q, fitted if polished_evidence is None else polished_evidence)
         evidence = None
         if self.acquirer is not None and report.lost and (self._failed_searches < 3 or self.frame % 3 == 0):
             acq = self.acquirer.config
@@ -567,10 +568,11 @@ class Tracker:
         """A verified frame's estimate with each state of the decisive fingers that its features
         did not observe searched (`TrackerConfig.search_unobserved`); sets the report's
         confidences from the state kept. Returns the estimate and its verification."""
-        cfg = self.config
+        cfg, report = self.config, self.report
+        assert report is not None
         decisive = cfg.verify.decisive_fingers or self.model.chain_names  # None: every finger
         states = [s for name in decisive for s in self.model.chain_states(name) if not self._observed[s]]
-        passes = self._search_passes()
+        passes = cfg.acquire.refine_passes if cfg.acquire else cfg.polish_passes
         best = (q, evidence)
         for state in states:
             for value in np.linspace(self.model.lower[state], self.model.upper[state], cfg.refind_values):
@@ -581,24 +583,11 @@ class Tracker:
                 if (verified.confidence, verified.support) > (best[1].confidence, best[1].support):
                     best = (refined, verified)
         if best[0] is not q:
-            self._adopt_searched(q, best[0], best[1].confidence, best[1].finger_confidence())
+            if self._q_previous is not None:  # the state found is no velocity to predict with
+                self._q_previous = self._q_previous + (best[0] - q)
+            self.q = best[0].copy()
+            report.confidence, report.finger_confidence = best[1].confidence, best[1].finger_confidence()
         return best
-
-    def _search_passes(self) -> int:
-        """Detection passes of each trial of a tracked frame's searches (`_search_unobserved`,
-        `_refind_fingers`): the global search's where there is one."""
-        return self.config.acquire.refine_passes if self.config.acquire else self.config.polish_passes
-
-    def _adopt_searched(self, q: np.ndarray, found: np.ndarray, confidence: float,
-                        finger_confidence: dict[str, float]) -> None:
-        """A tracked frame's search found `found` in place of the estimate q: it becomes the
-        estimate, its jump no velocity to predict with, and the report takes its confidences."""
-        report = self.report
-        assert report is not None
-        if self._q_previous is not None:
-            self._q_previous = self._q_previous + (found - q)
-        self.q = found.copy()
-        report.confidence, report.finger_confidence = confidence, finger_confidence
 
     def _refind_fingers(self, frames: list[np.ndarray], q: np.ndarray, evidence: Verification) -> np.ndarray:
         """A verified frame's estimate with each finger of `TrackerConfig.refind_fingers` that the
@@ -606,7 +595,7 @@ class Tracker:
         report's confidences from the state kept. Returns the estimate."""
         cfg, report = self.config, self.report
         assert report is not None
-        low, passes = cfg.verify.lost_below, self._search_passes()
+        low, passes = cfg.verify.lost_below, cfg.acquire.refine_passes if cfg.acquire else cfg.polish_passes
         best, confidence = (q, evidence), report.finger_confidence  # (the report's: evidence's, made once)
         for name, states in self._refind_states.items():
             if (confidence[name] >= low or not best[1].finger_judged[name]
@@ -624,7 +613,10 @@ class Tracker:
                         best, confidence = (refined, verified), trial_confidence
             self._refind_after[name] = self.frame + cfg.refind_every
         if best[0] is not q:
-            self._adopt_searched(q, best[0], best[1].confidence, confidence)
+            if self._q_previous is not None:  # the found finger's jump is no velocity to predict with
+                self._q_previous = self._q_previous + (best[0] - q)
+            self.q = best[0].copy()
+            report.confidence, report.finger_confidence = best[1].confidence, confidence
         return best[0]
 
     def fit(self, images: Sequence[np.ndarray]) -> np.ndarray:
