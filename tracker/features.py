@@ -135,6 +135,17 @@ def _search_masks(n_link_rows: int, n_tips: int, n_points: int) -> np.ndarray:
                            np.ones((n_tips, n_points), dtype=bool)])
 
 
+@lru_cache(maxsize=16)
+def _row_owners(n: int, s: int, tip_link: tuple[int, ...], n_lat: int) -> tuple[np.ndarray, np.ndarray]:
+    """Which link owns each row of `detect_features`' stacked profiles (`s` normals of each of
+    `n` links, then `n_lat` lines of each tip, carried by the links `tip_link`), and the link
+    rows' indices (cached: the same every frame)."""
+    owner = np.concatenate([np.repeat(np.arange(n), s), np.repeat(np.array(tip_link, dtype=int), n_lat)])
+    rows = np.arange(n * s)
+    owner.flags.writeable = rows.flags.writeable = False  # cached: shared by every call
+    return owner, rows
+
+
 def _edge_threshold(gradient: np.ndarray, config: FeatureConfig) -> float:
     """The edge strength a peak must exceed: `min_contrast`, raised in noisy images."""
     mag = np.abs(gradient).ravel()
@@ -315,18 +326,19 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
         # link's axis (the normals start on it); a tip line's distances are computed.
         own_distance = None if len(occlusion.hidden) == 0 else np.concatenate(
             [np.repeat(np.abs(unit)[None, :] * reach[:, None], s, axis=0), np.full((t * n_lat, k), np.nan)])
-        owner = np.concatenate([np.repeat(np.arange(n), s), np.repeat(occlusion.tip_link, n_lat)])
+        owner, rows = _row_owners(n, s, tuple(occlusion.tip_link.tolist()), n_lat)
         hidden, crowded_rows = occlusion.row_masks(coords, owner, own_distance)
         if hidden.any() or crowded_rows.any():  # else every sample stays seen
             link_hidden = hidden[:m]
-            tip_hidden = hidden[m:].reshape(t, n_lat, k).any(axis=1)
-            tip_crowded = crowded_rows[m:].reshape(t, n_lat).any(axis=1)
-            allowed = allowed & ~np.concatenate([link_hidden, link_hidden, tip_hidden])
-            rows = np.arange(m)
+            tip_hidden = np.logical_or.reduce(hidden[m:].reshape(t, n_lat, k), axis=1)
+            tip_crowded = np.logical_or.reduce(crowded_rows[m:].reshape(t, n_lat), axis=1)
+            # (On booleans a > b is a & ~b: allowed where not hidden, in one call.)
+            allowed = allowed > np.concatenate([link_hidden, link_hidden, tip_hidden])
             left = np.rint((1 - hw) * 0.5 * (k - 1)).astype(int)
-            seen = (~link_hidden[rows, left] & ~link_hidden[rows, k - 1 - left]).reshape(n, s)
-            visible = seen.mean(axis=1)
-            tip_seen = ~tip_hidden[:, k // 2] & ~tip_crowded
+            seen = ~(link_hidden[rows, left] | link_hidden[rows, k - 1 - left]).reshape(n, s)
+            # (The mean as np.mean takes it, the float sum divided by the count, without its overhead.)
+            visible = np.add.reduce(seen, axis=1, dtype=float) / s
+            tip_seen = ~(tip_hidden[:, k // 2] | tip_crowded)
     threshold = _edge_threshold(gradient, config)
     expected = np.concatenate([-hw, hw, np.zeros(t)])
     # The edge-pair test where the search was widened, and where the occlusion map predicts

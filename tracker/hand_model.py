@@ -398,9 +398,11 @@ class HandModel:
         points = np.asarray(points, dtype=float)
         # Each actuated joint drives one state: point i's column of that state is the joint's
         # axis × lever arm where the joint moves the point (a joint before its frame), else 0.
-        point, chain_of, joint, state = self._joint_terms(chain, frame)
+        point, chain_of, joint, flat = self._joint_terms(chain, frame)
         jac = np.zeros((len(points), 3, self.n_states))
-        jac[point, :, state] = _cross(pose.axes[chain_of, joint], points[point] - pose.origins[chain_of, joint])
+        # (Written through the flat indices of jac[point, :, state]: the same entries, at a
+        # fraction of the cost of that multi-axis index.)
+        jac.reshape(-1)[flat] = _cross(pose.axes[chain_of, joint], points[point] - pose.origins[chain_of, joint])
         palm_origin = pose.world_from_palm[:3, 3]
         if self.palm == "free":
             rotation = pose.world_from_palm[:3, :3]
@@ -417,14 +419,17 @@ class HandModel:
 
     def _joint_terms(self, chain: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, ...]:
         """For `point_jacobian`'s points carried by frames `frame` of chains `chain`: the
-        (point, chain, joint, state) of every actuated joint that moves a point, each (u,).
-        Cached by the arrays' contents (a tracker asks for the same points every step)."""
+        (point, chain, joint) of every actuated joint that moves a point, each (u,), and the
+        flat indices (u, 3) of the entries [point, :, state] of the (n, 3, n_states) Jacobian
+        that the joint's state drives. Cached by the arrays' contents (a tracker asks for the
+        same points every step)."""
         key = (chain.dtype.char, frame.dtype.char, chain.tobytes(), frame.tobytes())
         terms = self._joint_terms_cache.get(key)
         if terms is None:
             state = self._state_of_joint[chain]  # (n, max_joints); -1 where no state drives the joint
             point, joint = np.nonzero((np.arange(self.max_joints)[None, :] < frame[:, None]) & (state >= 0))
-            terms = (point, chain[point], joint, state[point, joint])
+            flat = (point * 3 * self.n_states + state[point, joint])[:, None] + np.arange(3) * self.n_states
+            terms = (point, chain[point], joint, flat)
             if len(self._joint_terms_cache) >= 16:
                 self._joint_terms_cache.clear()
             self._joint_terms_cache[key] = terms
@@ -486,7 +491,7 @@ def _all_finite(arr: np.ndarray) -> bool:
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross products over the last axis (np.cross is slow on small arrays)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out = np.empty(a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape))
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
     out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
     out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]

@@ -149,13 +149,6 @@ class OcclusionMap:
         assert self.palm is not None
         return _polygon_edges(self.palm)
 
-    @cached_property
-    def _is_palm_link(self) -> np.ndarray:
-        """Bool (n_links,): which links are in `palm_links` (a lookup by row owner)."""
-        table = np.zeros(len(self.radius), dtype=bool)
-        table[self.palm_links] = True
-        return table
-
     @property
     def masks(self) -> bool:
         """Some samples may be masked: links overlap, or the palm masks the proximal links."""
@@ -195,7 +188,7 @@ class OcclusionMap:
         owner = np.asarray(owner)
         band = self.config.edge_band
         if self.palm is not None and len(self.palm_links):  # rows of proximal links: near the palm
-            near_palm = np.flatnonzero(self._is_palm_link[owner])
+            near_palm = _rows_of(tuple(self.palm_links.tolist()), owner.dtype.str, owner.tobytes())
             if len(near_palm):
                 out[near_palm] = _line_within(points[near_palm, 0], points[near_palm, -1], points.shape[1],
                                               self._palm_edges, band)
@@ -369,6 +362,11 @@ def _links_behind_palm(model: HandModel, segments: np.ndarray, cam: Camera, palm
     return np.flatnonzero(hidden.reshape(len(_BEHIND_FRACTIONS), -1).any(axis=0))
 
 
+_NO_LINKS, _NO_JOINED = np.zeros(0, dtype=int), np.zeros((0, 2), dtype=int)
+"""No overlapping pairs, no joined links (read-only: shared by the maps of every frame)."""
+_NO_LINKS.flags.writeable = _NO_JOINED.flags.writeable = False
+
+
 def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start: np.ndarray, end: np.ndarray,
                       radius: np.ndarray, config: OcclusionConfig, palm_corners: np.ndarray | None = None
                       ) -> OcclusionMap:
@@ -382,10 +380,10 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     reach = radius + 0.5 * config.edge_band
     lo, hi = np.minimum(start, end) - reach[:, None], np.maximum(start, end) + reach[:, None]
     palm, palm_links = None, _proximal_links(model)
-    joined = _joined(model) if config.neighbours else np.zeros((0, 2), dtype=int)
+    joined = _joined(model) if config.neighbours else _NO_JOINED
     if config.palm and palm_corners is not None:
         in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
-        if not cam.is_perspective or in_cam[:, 2].min() > 1e-3:
+        if not cam.is_perspective or np.minimum.reduce(in_cam[:, 2]) > 1e-3:
             corners = cam.project_camera_points(in_cam).astype(np.float32)
             palm = cv2.convexHull(corners)[:, 0, :].astype(float)
             if config.behind_palm:
@@ -405,14 +403,12 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     below = (lo[:, None, 0] <= hi[None, :, 0]) & (lo[:, None, 1] <= hi[None, :, 1])  # box i starts before box j ends
     i, j = np.nonzero(_pairs(model) & below & below.T)  # NaN (behind the camera) compares False
     if len(i) == 0:
-        empty = np.zeros(0, dtype=int)
-        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config, palm, palm_links, joined)
+        return OcclusionMap(start, end, radius, _NO_LINKS, _NO_LINKS, model.tip_link, config, palm, palm_links, joined)
     gap = _segment_distance_2d(start[i], end[i], start[j], end[j]) - radius[i] - radius[j] - config.edge_band
     overlap = gap < 0  # NaN (a point behind the camera) compares False
     i, j = i[overlap], j[overlap]
     if len(i) == 0:
-        empty = np.zeros(0, dtype=int)
-        return OcclusionMap(start, end, radius, empty, empty, model.tip_link, config, palm, palm_links, joined)
+        return OcclusionMap(start, end, radius, _NO_LINKS, _NO_LINKS, model.tip_link, config, palm, palm_links, joined)
     ci, cj = _closest_points_3d(segments[i, 0], segments[i, 1], segments[j, 0], segments[j, 1])
     link_radius = model.link_radius
     between = cj - ci
@@ -483,10 +479,23 @@ def _line_within(first: np.ndarray, last: np.ndarray, q: int, edges: tuple[np.nd
     b = (last - first) @ normal.T
     b[b == 0] = -1e-300
     bound = -a / b
-    lo = np.max(bound, axis=1, where=b < 0, initial=-np.inf)
-    hi = np.min(bound, axis=1, where=b > 0, initial=np.inf)
+    # (np.max and np.min are these reductions, without their wrappers' overhead.)
+    lo = np.maximum.reduce(bound, axis=1, where=b < 0, initial=-np.inf)
+    hi = np.minimum.reduce(bound, axis=1, where=b > 0, initial=np.inf)
     u = _row_fractions(q)
     return (u >= lo[:, None]) & (u <= hi[:, None])
+
+
+@lru_cache(maxsize=32)
+def _rows_of(links: tuple[int, ...], dtype: str, owner: bytes) -> np.ndarray:
+    """Indices of the rows whose owner (an integer array of `dtype`, as bytes) is one of
+    `links` (cached: a frame's rows and masked links are mostly the last frame's)."""
+    owners = np.frombuffer(owner, dtype=dtype)
+    table = np.zeros(max(max(links, default=-1), int(owners.max(initial=-1))) + 1, dtype=bool)
+    table[list(links)] = True
+    rows = np.flatnonzero(table[owners])
+    rows.flags.writeable = False  # cached: shared by every call
+    return rows
 
 
 @lru_cache(maxsize=8)

@@ -348,6 +348,9 @@ class Tracker:
         widest = max(len(x) for x in samples)
         self._chain_samples = np.array([np.pad(x, (0, widest - len(x)), constant_values=model.n_links * per_link)
                                         for x in samples])
+        self._chain_rows = np.arange(len(model.chains))
+        # The flattened widths' shortfalls, written in place each frame, and that NaN after them.
+        self._shortfall_samples = np.full(model.n_links * per_link + 1, np.nan)
         # Residual points: link-axis points, then the tips; the DH frame that carries each.
         self._point_chain = np.concatenate([model.link_chain[self._link_of_point], np.arange(len(model.chains))])
         self._point_frame = np.concatenate([model.link_frame[self._link_of_point], model.tip_frame])
@@ -776,7 +779,7 @@ class Tracker:
             # Without the last link's line, the side-to-side place of the measured tip is the
             # prediction's: only its along-axis component is a measurement.
             along = tip_dir[:, :, None] * tip_dir[:, None, :]
-            projection = np.where(on_line[:, None, None], np.eye(2)[None], along)[tip_ok]
+            projection = np.where(on_line[:, None, None], _IDENTITY2, along)[tip_ok]
             expected += int(link_visible.sum() + tip_visible.sum())
             idx = np.flatnonzero(link_ok)
             width_change = None
@@ -869,10 +872,13 @@ class Tracker:
         (`found`), of the predicted half width `half_width` (n_links,) less half the measured
         width. 0 (the model's radius) for a finger whose last link has no measured line (its
         widths may be another finger's) or with fewer than `min_edge_pairs` widths."""
-        shortfall = np.where(found[:, None], half_width[:, None] - 0.5 * width, np.nan)  # NaN: not measured
-        per_chain = np.sort(np.append(shortfall, np.nan)[self._chain_samples], axis=1)  # each chain's, NaNs last
-        count = np.isfinite(per_chain).sum(axis=1)
-        rows = np.arange(len(count))
+        samples = self._shortfall_samples
+        shortfall = samples[:-1].reshape(width.shape)
+        np.subtract(half_width[:, None], 0.5 * width, out=shortfall)
+        shortfall[~found] = np.nan  # not measured
+        per_chain = np.sort(samples[self._chain_samples], axis=1)  # each chain's, NaNs last
+        count = np.add.reduce(np.isfinite(per_chain), axis=1)
+        rows = self._chain_rows
         low, high = per_chain[rows, np.maximum(count - 1, 0) // 2], per_chain[rows, count // 2 - (count == 0)]
         ok = (count >= self.config.features.min_edge_pairs) & found[self.model.tip_link]
         return np.where(ok, 0.5 * (low + high), 0.0)
