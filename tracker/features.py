@@ -282,16 +282,17 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
 
     # Link profiles: normals to the predicted axis at `s` points along it.
     axis = end - start
-    length = np.sqrt((axis**2).sum(axis=1))
+    # (Sums by np.add.reduce, as ndarray.sum takes them, without its wrapper.)
+    length = np.sqrt(np.add.reduce(axis**2, axis=1))
     direction = axis / np.maximum(length, 1e-9)[:, None]
-    normal = np.column_stack([-direction[:, 1], direction[:, 0]])
+    normal = _normals(direction)
     centres = start[:, None, :] + fractions[None, :, None] * axis[:, None, :]  # (n, s, 2)
     link_margin, tip_margin = np.full(n, config.search_margin), np.full(t, config.search_margin)
     if motion is not None:
         # Infinite motion asks for the widest search, whatever the gain (a fixed search's too).
-        extra = [np.where(np.isposinf(x), config.max_search_margin,
-                          config.motion_margin * np.maximum(np.where(np.isposinf(x), 0.0, x) - config.motion_allowance,
-                                                            0.0)) for x in motion]
+        extra = [np.where(widest, config.max_search_margin,
+                          config.motion_margin * np.maximum(np.where(widest, 0.0, x) - config.motion_allowance, 0.0))
+                 for x, widest in ((x, x == np.inf) for x in motion)]
         link_margin = np.minimum(link_margin + extra[0], config.max_search_margin)
         tip_margin = np.minimum(tip_margin + extra[1], config.max_search_margin)
     reach = half_width + link_margin  # (n,)
@@ -299,7 +300,7 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
 
     # Tip profiles: lines along the finger at lateral offsets, each shifted so that its
     # expected boundary sits at unit = 0 (then their average is unbiased).
-    tip_normal = np.column_stack([-tip_direction[:, 1], tip_direction[:, 0]])
+    tip_normal = _normals(tip_direction)
     tip_reach = tip_half_width + tip_margin
     along = cap[None, :, None] * tip_half_width[:, None, None] + unit[None, None, :] * tip_reach[:, None, None]
     lateral = (lateral_unit[None, :] * tip_half_width[:, None])[:, :, None]
@@ -312,15 +313,16 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     gradient = np.zeros_like(profiles)
     gradient[:, 1:-1] = (profiles[:, 2:] - profiles[:, :-2]) / (2 * steps[:, None])
     link_grad = gradient[: n * s]
-    tip_grad = gradient[n * s:].reshape(t, n_lat, k).mean(axis=1)  # lateral lines averaged against noise
+    # Lateral lines averaged against noise (the mean as np.mean takes it, without its overhead).
+    tip_grad = np.add.reduce(gradient[n * s:].reshape(t, n_lat, k), axis=1) / n_lat
 
     # One edge search for everything: each link row twice (its left then its right boundary,
     # on normalised offsets so one offset vector serves every link), then the tips.
     m = n * s
     hw = np.repeat(half_width / reach, s)
     allowed = _search_masks(m, t, k)
-    seen, tip_seen, visible = np.ones((n, s), dtype=bool), np.ones(t, dtype=bool), np.ones(n)
-    link_hidden = np.zeros((m, k), dtype=bool)
+    # Without a mask every sample is seen (None: nothing to test).
+    seen = tip_seen = visible = link_hidden = None
     if occlusion is not None and occlusion.masks:
         # Link and tip rows in one pass. A normal's samples lie |offset| from their own
         # link's axis (the normals start on it); a tip line's distances are computed.
@@ -348,7 +350,7 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
         crowded[np.concatenate([occlusion.hidden, occlusion.occluder])] = config.pairs_where_overlapping
     wide = np.repeat((link_margin > config.search_margin + 0.5) | crowded, s)
     if wide.any():  # widened rows: the best edge pair anywhere on the normal, refined below
-        everywhere = ~link_hidden
+        everywhere = np.ones((m, k), dtype=bool) if link_hidden is None else ~link_hidden
         sides = np.zeros(m) if polarity is None else np.repeat(polarity, s)
         paired, left_at, right_at = _edge_pairs(link_grad[wide], unit, hw[wide], everywhere[wide], threshold,
                                                 config.width_ratio, np.repeat(reach, s)[wide], sides[wide])
@@ -362,22 +364,38 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     pos_l, pos_r = pos[:m] * reach_rep, pos[m:2 * m] * reach_rep
     width = pos_r - pos_l
     predicted = 2 * np.repeat(half_width, s)
+    left_sign = np.sign(sign[:m])
     ok = (
         found[:m] & found[m:2 * m]
-        & (np.sign(sign[:m]) == -np.sign(sign[m:2 * m]))
+        & (left_sign == -np.sign(sign[m:2 * m]))
         & (width > config.width_ratio[0] * predicted)
         & (width < config.width_ratio[1] * predicted)
-    ).reshape(n, s) & seen
+    ).reshape(n, s)
+    if seen is not None:
+        ok &= seen
     midpoints = centres + (0.5 * (pos_l + pos_r)).reshape(n, s)[..., None] * normal[:, None, :]
     line_found, line_normal, rho, line_dir = _fit_lines(midpoints, ok, direction, config)
-    if occlusion is not None:
+    if visible is None:
+        visible = np.ones(n)
+    elif occlusion is not None:
         line_found &= visible >= occlusion.config.min_visible
     links = LinkMeasurements(found=line_found & (length >= config.min_link_pixels), normal=line_normal, rho=rho,
                              direction=line_dir, midpoints=np.where(ok[..., None], midpoints, np.nan),
-                             polarity=line_found * np.sign(np.where(ok, np.sign(sign[:m]).reshape(n, s), 0).sum(1)),
+                             polarity=line_found * np.sign(
+                                 np.add.reduce(np.where(ok, left_sign.reshape(n, s), 0), axis=1)),
                              width=np.where(ok, width.reshape(n, s), np.nan), visible=visible)
     tip_point = tip_centre + (pos[2 * m:] * tip_reach)[:, None] * tip_direction
-    return links, found[2 * m:] & tip_seen, tip_point
+    tip_found = found[2 * m:] if tip_seen is None else found[2 * m:] & tip_seen
+    return links, tip_found, tip_point
+
+
+def _normals(direction: np.ndarray) -> np.ndarray:
+    """The normals (-y, x) (n, 2) of directions (n, 2), written in place (a column stack of the
+    same numbers costs several times more)."""
+    normal = np.empty_like(direction)
+    np.negative(direction[:, 1], out=normal[:, 0])
+    normal[:, 1] = direction[:, 0]
+    return normal
 
 
 def detect_links(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_width: np.ndarray,
@@ -393,31 +411,32 @@ def _fit_lines(pts: np.ndarray, valid: np.ndarray, predicted_dir: np.ndarray, co
     drops points farther than `OUTLIER_DISTANCE` from the first line. Returns found, normal,
     rho, direction (oriented like the prediction)."""
     for pass_ in range(2):
-        count = valid.sum(axis=1)
+        count = np.add.reduce(valid, axis=1)
         w = valid.astype(float)[..., None]
-        mean = (pts * w).sum(axis=1) / np.maximum(count, 1)[:, None]
+        mean = np.add.reduce(pts * w, axis=1) / np.maximum(count, 1)[:, None]
         centred = pts - mean[:, None, :]
         d = centred * w
-        sxx, syy, sxy = (d[..., 0] ** 2).sum(1), (d[..., 1] ** 2).sum(1), (d[..., 0] * d[..., 1]).sum(1)
+        sxx, syy = np.add.reduce(d[..., 0] ** 2, axis=1), np.add.reduce(d[..., 1] ** 2, axis=1)
+        sxy = np.add.reduce(d[..., 0] * d[..., 1], axis=1)
         angle = 0.5 * np.arctan2(2 * sxy, sxx - syy)
         direction = np.empty((len(pts), 2))  # filled in place (np.stack costs more than the trig)
         np.cos(angle, out=direction[:, 0])
         np.sin(angle, out=direction[:, 1])
-        cos_change = (direction * predicted_dir).sum(axis=1)
+        cos_change = np.add.reduce(direction * predicted_dir, axis=1)
         turn = cos_change < 0  # oriented like the prediction
         direction[turn] *= -1
         cos_change = np.abs(cos_change)
         normal = np.empty_like(direction)
         np.negative(direction[:, 1], out=normal[:, 0])
         normal[:, 1] = direction[:, 0]
-        distance = np.abs((centred * normal[:, None, :]).sum(axis=2))
+        distance = np.abs(np.add.reduce(centred * normal[:, None, :], axis=2))
         outliers = valid & (distance > OUTLIER_DISTANCE)
         if pass_ == 1 or not outliers.any():  # refit only when the first fit had outliers
             break
         valid = valid & ~outliers
-    count = valid.sum(axis=1)
-    rms = np.sqrt((np.where(valid, distance, 0.0) ** 2).sum(axis=1) / np.maximum(count, 1))
-    rho = (normal * mean).sum(axis=1)
+    count = np.add.reduce(valid, axis=1)
+    rms = np.sqrt(np.add.reduce(np.where(valid, distance, 0.0) ** 2, axis=1) / np.maximum(count, 1))
+    rho = np.add.reduce(normal * mean, axis=1)
     found = (count >= config.min_edge_pairs) & (rms <= config.max_line_rms) & (
         cos_change >= np.cos(config.max_angle_change)
     )
@@ -466,7 +485,7 @@ def detect_palm_edges(images: Sequence[np.ndarray], profiles_at: np.ndarray, sho
     predicted direction). Edges shorter in the image than `min_link_pixels` are not measured."""
     n_edges, k, p = profiles_at.shape[:3]
     along = profiles_at[:, -1, p // 2] - profiles_at[:, 0, p // 2]
-    span = np.sqrt((along**2).sum(axis=1))
+    span = np.sqrt(np.add.reduce(along**2, axis=1))
     predicted_dir = along / np.maximum(span, 1e-9)[:, None]
     length = span * k / max(k - 1, 1)  # the samples lie at the middles of k equal parts
     rows = profiles_at.reshape(n_edges * k, p, 2)
