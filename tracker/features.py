@@ -287,14 +287,10 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     direction = axis / np.maximum(length, 1e-9)[:, None]
     normal = _normals(direction)
     centres = start[:, None, :] + fractions[None, :, None] * axis[:, None, :]  # (n, s, 2)
-    link_margin, tip_margin = np.full(n, config.search_margin), np.full(t, config.search_margin)
-    if motion is not None:
-        # Infinite motion asks for the widest search, whatever the gain (a fixed search's too).
-        extra = [np.where(widest, config.max_search_margin,
-                          config.motion_margin * np.maximum(np.where(widest, 0.0, x) - config.motion_allowance, 0.0))
-                 for x, widest in ((x, x == np.inf) for x in motion)]
-        link_margin = np.minimum(link_margin + extra[0], config.max_search_margin)
-        tip_margin = np.minimum(tip_margin + extra[1], config.max_search_margin)
+    if motion is None:
+        link_margin, tip_margin = np.full(n, config.search_margin), np.full(t, config.search_margin)
+    else:
+        link_margin, tip_margin = _search_margins(motion[0], config), _search_margins(motion[1], config)
     reach = half_width + link_margin  # (n,)
     link_uv = centres[:, :, None, :] + (unit[None, :] * reach[:, None])[:, None, :, None] * normal[:, None, None, :]
 
@@ -345,10 +341,10 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     expected = np.concatenate([-hw, hw, np.zeros(t)])
     # The edge-pair test where the search was widened, and where the occlusion map predicts
     # another link's edges beside this one's (the nearest edge there may be the other link's).
-    crowded = np.zeros(n, dtype=bool)
+    widened = link_margin > config.search_margin + 0.5
     if occlusion is not None and len(occlusion.hidden):
-        crowded[np.concatenate([occlusion.hidden, occlusion.occluder])] = config.pairs_where_overlapping
-    wide = np.repeat((link_margin > config.search_margin + 0.5) | crowded, s)
+        widened[np.concatenate([occlusion.hidden, occlusion.occluder])] |= config.pairs_where_overlapping
+    wide = np.repeat(widened, s)
     if wide.any():  # widened rows: the best edge pair anywhere on the normal, refined below
         everywhere = np.ones((m, k), dtype=bool) if link_hidden is None else ~link_hidden
         sides = np.zeros(m) if polarity is None else np.repeat(polarity, s)
@@ -387,6 +383,16 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     tip_point = tip_centre + (pos[2 * m:] * tip_reach)[:, None] * tip_direction
     tip_found = found[2 * m:] if tip_seen is None else found[2 * m:] & tip_seen
     return links, tip_found, tip_point
+
+
+def _search_margins(motion: np.ndarray, config: FeatureConfig) -> np.ndarray:
+    """The search margins (pixels) of features whose predictions moved `motion` (pixels per
+    frame; inf: the widest search, whatever the gain, a fixed search's too): `search_margin`
+    plus `motion_margin` times the motion beyond `motion_allowance`, at most `max_search_margin`."""
+    widest = motion == np.inf
+    extra = config.motion_margin * np.maximum(np.where(widest, 0.0, motion) - config.motion_allowance, 0.0)
+    extra[widest] = config.max_search_margin
+    return np.minimum(config.search_margin + extra, config.max_search_margin)
 
 
 def _normals(direction: np.ndarray) -> np.ndarray:

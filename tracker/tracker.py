@@ -341,6 +341,7 @@ class Tracker:
         self._link_point_start = (chain_of_point, frame_of_point - 1)
         self._link_point_end = (chain_of_point, frame_of_point)
         self._tip_radius = model.link_radius[model.tip_link]
+        self._camera_constants: dict[int, tuple] = {}  # `_predict`'s, per camera (by identity)
         # Per chain, the indices of its links' width samples in a flattened (n_links, samples_per_link)
         # array, padded with the index of a NaN appended at the end (`_tip_radius_shortfall`).
         per_link = self.config.features.samples_per_link
@@ -698,7 +699,15 @@ class Tracker:
         (start, end), link half widths, tip pixels, tip half widths, and which links and tips
         are predicted inside the image, in one camera."""
         model = self.model
-        in_cam = points @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
+        constants = self._camera_constants.get(id(cam))
+        if constants is None or constants[0] is not cam:  # the camera's own, made once
+            margin = 2.0
+            constants = self._camera_constants[id(cam)] = (
+                cam, cam.cam_from_world[:3, :3].T, cam.cam_from_world[:3, 3], np.array([cam.alpha_u, cam.alpha_v]),
+                np.array([cam.u0, cam.v0]), margin, np.array([cam.width - 1 - margin, cam.height - 1 - margin]),
+                model.link_radius * cam.alpha_u * 0.5, self._tip_radius * cam.alpha_u)
+        _, rotation_t, translation, pixel_scale, centre, margin, far_bound, link_scale, tip_scale = constants
+        in_cam = points @ rotation_t + translation
         depth = in_cam[:, 2]
         in_front = depth > 1e-3
         if cam.is_perspective:
@@ -708,14 +717,12 @@ class Tracker:
             scale = np.ones(len(points))
             uv = in_cam[:, :2]
         # Both columns at once (one product, one sum; one test of each bound).
-        uv = uv * (cam.alpha_u, cam.alpha_v) + (cam.u0, cam.v0)
-        margin = 2.0
-        inside = in_front & np.logical_and.reduce(
-            (uv >= margin) & (uv <= (cam.width - 1 - margin, cam.height - 1 - margin)), axis=1)
+        uv = uv * pixel_scale + centre
+        inside = in_front & np.logical_and.reduce((uv >= margin) & (uv <= far_bound), axis=1)
         n2 = 2 * model.n_links
         start, end = uv[0:n2:2], uv[1:n2:2]
-        link_hw = model.link_radius * cam.alpha_u * 0.5 * (scale[0:n2:2] + scale[1:n2:2])
-        tip_hw = self._tip_radius * cam.alpha_u * scale[n2:]
+        link_hw = link_scale * (scale[0:n2:2] + scale[1:n2:2])
+        tip_hw = tip_scale * scale[n2:]
         link_visible = inside[0:n2:2] & inside[1:n2:2]
         tip_visible = inside[n2:] & link_visible[model.tip_link]
         return start, end, link_hw, uv[n2:], tip_hw, link_visible, tip_visible
