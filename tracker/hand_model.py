@@ -204,6 +204,7 @@ class HandModel:
         self._step_template[..., 2, 3], self._step_template[..., 3, 3] = self._d.T, 1.0
         self._poses: dict[bytes, HandPose] = {}  # the last FORWARD_CACHE_SIZE results, by state bytes
         self._joint_terms_cache: dict[tuple, tuple[np.ndarray, ...]] = {}  # `_joint_terms`, by its arrays
+        self._jacobian_templates: dict[int, np.ndarray] = {}  # `point_jacobian`'s, by its number of points
         self.link_chain = np.array(link_chain)
         """Chain index of each link, shape (n_links,)."""
         self.link_frame = np.array(link_frame)
@@ -399,7 +400,19 @@ class HandModel:
         # Each actuated joint drives one state: point i's column of that state is the joint's
         # axis × lever arm where the joint moves the point (a joint before its frame), else 0.
         point, chain_of, joint, flat = self._joint_terms(chain, frame)
-        jac = np.zeros((len(points), 3, self.n_states))
+        # Starting from the palm translation's constant columns (zeros elsewhere): the joints'
+        # terms and the palm rotation's write other columns.
+        template = self._jacobian_templates.get(len(points))
+        if template is None:
+            template = np.zeros((len(points), 3, self.n_states))
+            if self.palm == "free":
+                template[:, :, 4:7] = np.eye(3)
+            else:
+                template[:, 0, 0] = template[:, 2, 1] = 1.0
+            if len(self._jacobian_templates) >= 16:
+                self._jacobian_templates.clear()
+            self._jacobian_templates[len(points)] = template
+        jac = template.copy()
         # (Written through the flat indices of jac[point, :, state]: the same entries, at a
         # fraction of the cost of that multi-axis index.)
         jac.reshape(-1)[flat] = _cross(pose.axes[chain_of, joint], points[point] - pose.origins[chain_of, joint])
@@ -408,10 +421,7 @@ class HandModel:
             rotation = pose.world_from_palm[:3, :3]
             in_palm = (points - palm_origin) @ rotation  # R^T (P - t), row-wise
             jac[:, :, 0:4] = np.einsum("kab,nb->nak", matrix_from_quaternion_derivatives(q[:4]), in_palm)
-            jac[:, :, 4:7] += np.eye(3)
         else:
-            jac[:, 0, 0] += 1.0
-            jac[:, 2, 1] += 1.0
             lever = points - palm_origin  # e_y × lever = (lever_z, 0, -lever_x)
             jac[:, 0, 2] += lever[:, 2]
             jac[:, 2, 2] -= lever[:, 0]

@@ -14,6 +14,7 @@ The tracker sees only images, cameras, the model's geometry and the starting sta
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
 
@@ -1016,7 +1017,7 @@ class Tracker:
         non-finite numbers). `robust`: the step is solved again without the residuals it
         leaves above `TrackerConfig.robust_residual` (the wide search's wrong matches)."""
         residual, jacobian = self.residuals(q, measured)
-        if len(residual) == 0 or not np.isfinite(residual).all() or not np.isfinite(jacobian).all():
+        if len(residual) == 0 or not (_all_finite(residual) and _all_finite(jacobian)):
             return None
         if self.model.palm == "free":
             # Keep the quaternion step tangent to the unit sphere: its radial direction only
@@ -1047,7 +1048,7 @@ class Tracker:
         # (almost) nothing about that state.
         observed = covariance.diagonal() * self._stabiliser_diagonal < self.config.observed_variance
         change = jacobian @ step
-        return step, residual - change, observed, float(np.abs(change).max())
+        return step, residual - change, observed, float(np.maximum.reduce(np.abs(change)))
 
 
     def _gauss_newton_step_of(self, q: np.ndarray, measured: list[Measurements], states: np.ndarray
@@ -1092,6 +1093,12 @@ def _project(cam: Camera, points: np.ndarray, dp_world: np.ndarray | None
         return uv, duv
     uv = in_cam[:, :2] * scale + (cam.u0, cam.v0)
     return uv, None if dp_cam is None else dp_cam[:, :2, :] * scale[None, :, None]
+
+
+def _all_finite(values: np.ndarray) -> bool:
+    """Whether every entry is finite: their sum is finite only if they are (one reduction, not
+    a test per entry and another of all of them); a sum that overflows takes the entry-wise test."""
+    return math.isfinite(np.add.reduce(values, axis=None)) or bool(np.isfinite(values).all())
 
 
 def _segment_distance(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
