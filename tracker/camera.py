@@ -149,12 +149,13 @@ class Camera:
         ideal = p_in_cam[:, :2]
         if self.is_perspective:
             z = p_in_cam[:, 2:3]
-            in_front = z > 1e-9
-            if in_front.all():  # the usual case, without the cost of a floating-point state change
+            # Every point in front (the nearest's depth tested: one call, not a test per point and
+            # another of them all): the usual case, without the cost of a floating-point state change.
+            if np.minimum.reduce(z, axis=None, initial=np.inf) > 1e-9:
                 inv_z = 1.0 / z
             else:
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    inv_z = np.where(in_front, 1.0 / z, np.nan)
+                    inv_z = np.where(z > 1e-9, 1.0 / z, np.nan)
             ideal = ideal * inv_z
         # Broadcast over both columns (one product and one sum, not a stack of two).
         return ideal * (self.alpha_u, self.alpha_v) + (self.u0, self.v0)

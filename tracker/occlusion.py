@@ -210,16 +210,18 @@ class OcclusionMap:
         # by every band tested below (and a pixel for rounding) has no sample within reach
         # of it, so it is dropped before the distances, the same masks for less arithmetic.
         reach = self.radius[other] + max(band, self.config.crowd_band if crowding else band) + 1.0
-        ends = points[rows[:, None], [0, points.shape[1] - 1]]  # (r, 2, 2)
-        row_lo, row_hi = ends.min(axis=1), ends.max(axis=1)
-        link_lo = np.minimum(self.start[other], self.end[other]) - reach[:, None]
-        link_hi = np.maximum(self.start[other], self.end[other]) + reach[:, None]
-        near = ((row_lo <= link_hi) & (row_hi >= link_lo)).all(axis=1)  # NaN (behind the camera) compares False
+        first, last = points[rows, 0], points[rows, -1]  # (r, 2) each
+        row_lo, row_hi = np.minimum(first, last), np.maximum(first, last)
+        other_start, other_end = self.start[other], self.end[other]
+        link_lo = np.minimum(other_start, other_end) - reach[:, None]
+        link_hi = np.maximum(other_start, other_end) + reach[:, None]
+        # NaN (behind the camera) compares False.
+        near = np.logical_and.reduce((row_lo <= link_hi) & (row_hi >= link_lo), axis=1)
         if not near.any():
             return out, crowded
         pair, rows, own, other, nearer = pair[near], rows[near], own[near], other[near], nearer[near]
         pts = points[rows]
-        d = _point_segment_distance(pts, self.start[other][:, None], self.end[other][:, None])
+        d = _point_segment_distance(pts, other_start[near][:, None], other_end[near][:, None])
         r_other = self.radius[other][:, None]
         hit = nearer[:, None] & (d <= r_other + band)  # inside a nearer link's dilated region
         if self.config.outline or crowding:
@@ -358,8 +360,9 @@ def _links_behind_palm(model: HandModel, segments: np.ndarray, cam: Camera, palm
         if towards[0] == 0:  # the palm seen edge-on hides nothing
             return np.zeros(0, dtype=int)
         t, along = local[:, 0] * (-1.0 / towards[0]), towards[1:]
-    hidden = (t > 0) & (np.abs(local[:, 1:] + t[:, None] * along) <= reach).all(axis=1)
-    return np.flatnonzero(hidden.reshape(len(_BEHIND_FRACTIONS), -1).any(axis=0))
+    # (np.all, np.any and np.flatnonzero, without their wrappers.)
+    hidden = (t > 0) & np.logical_and.reduce(np.abs(local[:, 1:] + t[:, None] * along) <= reach, axis=1)
+    return np.nonzero(np.logical_or.reduce(hidden.reshape(len(_BEHIND_FRACTIONS), -1), axis=0))[0]
 
 
 _NO_LINKS, _NO_JOINED = np.zeros(0, dtype=int), np.zeros((0, 2), dtype=int)

@@ -761,9 +761,9 @@ class Tracker:
                     motion = tuple(np.where(np.isfinite(x), x, 0.0) for x in motion)
                 if remember:
                     self._last_prediction[cam.name] = (start, end, tip_uv)
-                    if motion is not None:
-                        image_motion = max(image_motion, float(np.max(motion[0], initial=0.0)),
-                                           float(np.max(motion[1], initial=0.0)))
+                    if motion is not None:  # (np.max is this reduction, without its wrapper)
+                        image_motion = max(image_motion, float(np.maximum.reduce(motion[0], initial=0.0)),
+                                           float(np.maximum.reduce(motion[1], initial=0.0)))
             occlusion = predict_occlusion(model, segments, cam, start, end, link_hw, ocfg,
                                           palm_corners) if ocfg.enabled else None
             polarity = self._polarity.setdefault(cam.name, np.zeros(model.n_links))
@@ -777,7 +777,7 @@ class Tracker:
             # measured tip is moved onto it (the tip search itself fixes only the along-axis place).
             on_line = link_ok[last]
             normal, rho = links.normal[last], links.rho[last]
-            off = np.where(on_line, (normal * tip_point).sum(axis=1) - rho, 0.0)
+            off = np.where(on_line, np.add.reduce(normal * tip_point, axis=1) - rho, 0.0)
             tip_point = tip_point - off[:, None] * normal
             if fcfg.tip_measured_radius:
                 # The boundary lies inside the silhouette as the links' edges do: the tip
@@ -788,8 +788,8 @@ class Tracker:
             # prediction's: only its along-axis component is a measurement.
             along = tip_dir[:, :, None] * tip_dir[:, None, :]
             projection = np.where(on_line[:, None, None], _IDENTITY2, along)[tip_ok]
-            expected += int(link_visible.sum() + tip_visible.sum())
-            idx = np.flatnonzero(link_ok)
+            expected += int(np.count_nonzero(link_visible) + np.count_nonzero(tip_visible))
+            idx = np.nonzero(link_ok)[0]
             width_change = None
             if self.config.width_weight > 0 and cam.is_perspective:
                 width_change = self._width_change(links.width[idx], fcfg)
@@ -802,7 +802,7 @@ class Tracker:
                 width_change[np.abs(predicted - width_change) > self.config.width_gate] = np.nan
             link_images.append((start, end, link_hw))
             measured.append(Measurements(link_index=idx, normal=links.normal[idx], rho=links.rho[idx],
-                                         tip_chain=np.flatnonzero(tip_ok), tip_point=tip_point[tip_ok],
+                                         tip_chain=np.nonzero(tip_ok)[0], tip_point=tip_point[tip_ok],
                                          width_change=width_change, tip_projection=projection))
         if self._palm_outline is not None:  # all cameras' palm edges in one vectorised pass
             palm = self._measure_palm(frames, pose, link_images, palm_corners, fcfg)
@@ -853,11 +853,11 @@ class Tracker:
         # `PALM_CREASE_GAP`, where the two steps merge: one distance test for both.
         cam_of, sample_of = np.nonzero(shown)  # tested on the shown samples only
         distance = _segment_distance(on_edge[cam_of, sample_of], starts[cam_of], ends[cam_of])
-        crowded = ~(distance > limit[cam_of, sample_of]).all(axis=1)
+        crowded = ~np.logical_and.reduce(distance > limit[cam_of, sample_of], axis=1)
         shown[cam_of[crowded], sample_of[crowded]] = False
         # Measured: the edges with at least `min_edge_pairs` samples left (per camera and edge).
         shown = shown.reshape(n_cams, n_edges, k)
-        cams, candidates = np.nonzero(shown.sum(axis=2) >= fcfg.min_edge_pairs)
+        cams, candidates = np.nonzero(np.add.reduce(shown, axis=2) >= fcfg.min_edge_pairs)
         empty = (np.zeros(0, int), np.zeros((0, 2)), np.zeros(0))
         if not len(cams):
             return [empty] * n_cams
@@ -1115,7 +1115,7 @@ def _segment_distance(points: np.ndarray, start: np.ndarray, end: np.ndarray) ->
 
 def _distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise distances between point arrays (n, 2)."""
-    return np.sqrt(((a - b) ** 2).sum(axis=1))
+    return np.sqrt(np.add.reduce((a - b) ** 2, axis=1))
 
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
