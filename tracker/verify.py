@@ -641,7 +641,7 @@ class Verifier:
             if not len(mag):  # no sample visible
                 continue
             np.abs(mag, out=mag)
-            mag.sort()
+            mag.partition(len(mag) // 2)  # the median in its place (a sort's, without sorting the rest)
             noise = 1.4826 * (0.5 * float(mag[len(mag) // 2]))
             threshold = max(c.min_contrast, c.noise_factor * noise)
             # Supported: the strongest edge (strength 16 x key // 16, integer, at least twice the
