@@ -230,6 +230,8 @@ class Verifier:
         self._palm_corners = np.hstack([model.palm_box, np.ones((8, 1))])
         self._end_chain = np.concatenate([run_chain, np.repeat(model.link_chain, 2)])
         self._end_frame = np.concatenate([run_ends, np.stack([model.link_frame - 1, model.link_frame], axis=1).ravel()])
+        # Their homogeneous origins' flat indices in the frames laid out (frame, chain, 4, 4).
+        self._end_index = ((self._end_frame * n_chains + self._end_chain) * 16)[:, None] + np.arange(3, 16, 4)
         # Every outline sample is a fixed linear combination of per-frame basis rows: the
         # projected points after the runs (each link's axis start and end, then the palm box's
         # corners), then each link's radius x unit normal, then its radius x unit direction
@@ -347,6 +349,8 @@ class Verifier:
         self._evidence = np.zeros((3, len(self._weights)), np.uint8)
         self._visible, self._supported, self._overflowed = self._evidence
         self._supported_bool = self._supported.view(bool)
+        # Without `covered_distal_excused` no sample is overflowed: its row (zeros) is not tallied.
+        self._tallied = self._evidence if c.covered_distal_excused else self._evidence[:2]
         self._tally_matrix = self._tally_matrix.astype(np.float32)
         self._cams = [self._camera_constants(cam) for cam in self.cameras]
         # A grey at least as near the hand's as `level` (the midpoint of the hand's and the table's).
@@ -400,8 +404,7 @@ class Verifier:
         shown = background_at[0]
         rows = profiles.reshape(-1, n)
         inner, outer = rows[:-2], rows[2:]
-        strength = np.empty((len(self._offsets) - 2, n), np.int16)
-        key = np.empty_like(strength)
+        key = np.empty((len(self._offsets) - 2, n), np.int16)
         n_segments = n_links + len(BOX_EDGES)
         axis, length = np.empty((n_segments, 2), np.float32), np.empty(n_segments, np.float32)
         pixel_radius = np.empty(n_links + 1)
@@ -438,13 +441,16 @@ class Verifier:
                 "padded": padded, "half": half, "half_links": [half[a:b] for a, b in self._runs],
                 "half_palm": half[r + 2 * n_links:],
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
-                "lookup": lookup, "lookup_row": lookup[0], "background_at": background_at, "shown": shown,
+                "lookup": lookup, "lookup_row": lookup[0], "half_pad": np.full((n, 2), 0.5 * self._pad, np.float32),
+                "pad_times_4": np.full((r + m, 2), 4.0 * self._pad, np.float32),  # (`_draw_mask`)
+                "background_at": background_at, "shown": shown,
                 "shown_bool": shown.view(bool), "links_shown": shown[:n_link], "palm_shown": shown[n_link:],
                 "profiles": profiles, "deep_inside": rows[0], "on_outline": rows[self.config.reach],
                 "far_outside": rows[-1],
-                # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt.
-                "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
-                "strength": strength, "background": strength[-2:], "key": key, "best": np.empty(n, np.int16),
+                # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt
+                # (`cv2.addWeighted`'s arguments, 16 times it).
+                "rise": (inner, 16.0, outer, -16.0) if self.config.polarity > 0 else (outer, 16.0, inner, -16.0),
+                "background": key[-2:], "key": key, "best": np.empty(n, np.int16),
                 "low": np.empty(n, np.int16), "bright": np.empty(n, bool),
                 # `palm_outline`'s: the box edges' segment frames, the corners' pixels, and its
                 # own samples' normals, points, rows (outline, a pixel outwards, outside) and lookup.
@@ -461,7 +467,9 @@ class Verifier:
         origins, as `HandModel.link_segments`), then the palm box's corners, in the world,
         homogeneous (r + m, 4)."""
         points = self._points
-        points[:-8] = pose.frames[self._end_chain, self._end_frame, :, 3]
+        # One gather of flat indices from the frames laid out depth-major, as `HandModel.forward`
+        # stores them (the transpose back is then a view; another layout is copied, the same numbers).
+        np.take(pose.frames.transpose(1, 0, 2, 3).reshape(-1), self._end_index, out=points[:-8])
         np.matmul(self._palm_corners, pose.world_from_palm.T, out=self._corner_points)
         return points
 
@@ -491,11 +499,13 @@ class Verifier:
         n_links = self._n_links
         length = k["length"]
         lengths = length.tolist()
-        shown_links = min(lengths[:n_links]) > 1.0  # a link seen end-on has no outline
-        if not shown_links:
-            shown_link = length > 1.0
-        if min(lengths) < 1e-9:  # else np.maximum would change none (no float32 lies in [1e-9, float32(1e-9)))
-            np.maximum(length, 1e-9, out=length)
+        shown_links = True
+        if min(lengths) <= 1.0:  # (usually none: every segment longer than a pixel)
+            shown_links = min(lengths[:n_links]) > 1.0  # a link seen end-on has no outline
+            if not shown_links:
+                shown_link = length > 1.0
+            if min(lengths) < 1e-9:  # else np.maximum would change none (no float32 lies in [1e-9, float32(1e-9)))
+                np.maximum(length, 1e-9, out=length)
         np.divide(k["axis"], k["length_column"], out=k["direction"])
         np.matmul(k["direction"], _PERPENDICULAR, out=k["normal"])
         np.multiply(k["radius_column"], k["link_frame"], out=k["radial"])
@@ -505,9 +515,7 @@ class Verifier:
         np.multiply(self._offset_column, k["normals"], out=coords)
         coords += pts
         self._draw_mask(k)
-        lookup = k["lookup_row"]
-        np.add(k["outside"], self._pad, out=lookup)
-        lookup *= 0.5
+        cv2.scaleAdd(k["outside"], 0.5, k["half_pad"], k["lookup_row"])  # (x + pad) / 2: the same float32
         cv2.remap(k["mask"], k["lookup"], None, cv2.INTER_NEAREST, k["background_at"], cv2.BORDER_REPLICATE)
         if not shown_links:
             k["links_shown"] *= shown_link[self._sample_link]
@@ -600,8 +608,9 @@ class Verifier:
         background)."""
         mask, half, padded = k["mask"], k["half"], k["padded"]
         k["inside"].fill(1)
-        np.add(k["projected"], self._pad, out=padded)  # the runs' points, the links' ends, the palm's corners
-        padded *= 4  # half scale, 3 fractional bits (cv2 `shift`)
+        # The runs' points, the links' ends, the palm's corners: (x + pad) 4, half scale with 3
+        # fractional bits (cv2 `shift`), as one x 4 + 4 pad (the same float32: 4 is a power of 2).
+        cv2.scaleAdd(k["projected"], 4.0, k["pad_times_4"], padded)
         np.rint(padded, out=half, casting="unsafe")  # rounded in float32, then whole numbers to int32
         width = max(1, round(k["pixel_radius"].item(-1)))  # the links' mean pixel radius
         cv2.polylines(mask, k["half_links"], False, 0, width, cv2.LINE_8, 3)
@@ -622,7 +631,7 @@ class Verifier:
         points = self._world_points(pose)
         n_chains = self._n_chains
         counts = None  # per bin: visible, supported, overflowed samples
-        evidence = self._evidence  # per sample: visible, supported, overflowed
+        tallied = self._tallied  # per sample: visible, supported(, overflowed)
         visible, supported, overflowed = self._visible, self._supported, self._overflowed
         supported_bool = self._supported_bool
         for camera, image in enumerate(frames):
@@ -633,21 +642,21 @@ class Verifier:
             k = self._cams[camera]
             cv2.remap(image, k["profile_map"], None, cv2.INTER_LINEAR, k["profiles"], cv2.BORDER_REPLICATE)
             # The edge strength across the outline, here doubled (central differences without
-            # the 0.5; the thresholds are doubled too).
-            strength = k["strength"]
-            np.subtract(*k["rise"], out=strength, dtype=np.int16)
+            # the 0.5; the thresholds are doubled too), times 16 (whole numbers: one cv2 call,
+            # exact), the key's upper part.
+            key = k["key"]
+            cv2.addWeighted(*k["rise"], 0.0, key, cv2.CV_16S)
             # Outside the outline: background, mostly flat.
             mag = k["background"].compress(k["shown_bool"], axis=1).ravel()
             if not len(mag):  # no sample visible
                 continue
+            half = len(mag) // 2
             np.abs(mag, out=mag)
-            mag.partition(len(mag) // 2)  # the median in its place (a sort's, without sorting the rest)
-            noise = 1.4826 * (0.5 * float(mag[len(mag) // 2]))
+            mag.partition(half)  # the median in its place (a sort's, without sorting the rest)
+            noise = 1.4826 * (0.03125 * float(mag[half]))  # (0.5 / 16, exact: a power of 2)
             threshold = max(c.min_contrast, c.noise_factor * noise)
             # Supported: the strongest edge (strength 16 x key // 16, integer, at least twice the
             # threshold; strengths are at most 255) lies near (odd key).
-            key = k["key"]
-            np.left_shift(strength, 4, out=key)
             key += self._codes
             best = np.maximum.reduce(key, axis=0, out=k["best"])
             # That is, best - 16 x threshold is odd and not negative (its sign and lowest bit).
@@ -669,13 +678,14 @@ class Verifier:
                 overflowed *= bright
             elif c.covered_distal_excused:
                 overflowed.fill(0)
-            tally = evidence @ self._tally_matrix
+            tally = tallied @ self._tally_matrix
             counts = tally if counts is None else counts + tally
         if counts is None:  # no camera shows any of the outline
-            counts = np.zeros((3, self._tally_matrix.shape[1]))
+            counts = np.zeros((len(tallied), self._tally_matrix.shape[1]))
         # Per finger: a handful of numbers, cheaper as Python floats than as numpy calls (the
         # counts are whole numbers: their sums are exact in any order).
-        seen, backed, over = counts.tolist()
+        rows = counts.tolist()
+        seen, backed, over = rows[0], rows[1], rows[-1]  # (over: only with `covered_distal_excused`)
         palm_seen, palm_backed = seen[n_chains], backed[n_chains]
         palm = palm_backed / palm_seen if palm_seen > 0 else 0.0
         min_distal, min_finger, excused = c.min_distal_samples, c.min_finger_samples, c.covered_distal_excused
