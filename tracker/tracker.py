@@ -14,6 +14,7 @@ The tracker sees only images, cameras, the model's geometry and the starting sta
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
 
@@ -363,6 +364,7 @@ class Tracker:
         self._link_point_start = (chain_of_point, frame_of_point - 1)
         self._link_point_end = (chain_of_point, frame_of_point)
         self._tip_radius = model.link_radius[model.tip_link]
+        self._camera_constants: dict[int, tuple] = {}  # `_predict`'s, per camera (by identity)
         # Per chain, the indices of its links' width samples in a flattened (n_links, samples_per_link)
         # array, padded with the index of a NaN appended at the end (`_tip_radius_shortfall`).
         per_link = self.config.features.samples_per_link
@@ -370,6 +372,9 @@ class Tracker:
         widest = max(len(x) for x in samples)
         self._chain_samples = np.array([np.pad(x, (0, widest - len(x)), constant_values=model.n_links * per_link)
                                         for x in samples])
+        self._chain_rows = np.arange(len(model.chains))
+        # The flattened widths' shortfalls, written in place each frame, and that NaN after them.
+        self._shortfall_samples = np.full(model.n_links * per_link + 1, np.nan)
         # Residual points: link-axis points, then the tips; the DH frame that carries each.
         self._point_chain = np.concatenate([model.link_chain[self._link_of_point], np.arange(len(model.chains))])
         self._point_frame = np.concatenate([model.link_frame[self._link_of_point], model.tip_frame])
@@ -756,7 +761,15 @@ class Tracker:
         (start, end), link half widths, tip pixels, tip half widths, and which links and tips
         are predicted inside the image, in one camera."""
         model = self.model
-        in_cam = points @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
+        constants = self._camera_constants.get(id(cam))
+        if constants is None or constants[0] is not cam:  # the camera's own, made once
+            margin = 2.0
+            constants = self._camera_constants[id(cam)] = (
+                cam, cam.cam_from_world[:3, :3].T, cam.cam_from_world[:3, 3], np.array([cam.alpha_u, cam.alpha_v]),
+                np.array([cam.u0, cam.v0]), margin, np.array([cam.width - 1 - margin, cam.height - 1 - margin]),
+                model.link_radius * cam.alpha_u * 0.5, self._tip_radius * cam.alpha_u)
+        _, rotation_t, translation, pixel_scale, centre, margin, far_bound, link_scale, tip_scale = constants
+        in_cam = points @ rotation_t + translation
         depth = in_cam[:, 2]
         in_front = depth > 1e-3
         if cam.is_perspective:
@@ -766,14 +779,12 @@ class Tracker:
             scale = np.ones(len(points))
             uv = in_cam[:, :2]
         # Both columns at once (one product, one sum; one test of each bound).
-        uv = uv * (cam.alpha_u, cam.alpha_v) + (cam.u0, cam.v0)
-        margin = 2.0
-        inside = in_front & np.logical_and.reduce(
-            (uv >= margin) & (uv <= (cam.width - 1 - margin, cam.height - 1 - margin)), axis=1)
+        uv = uv * pixel_scale + centre
+        inside = in_front & np.logical_and.reduce((uv >= margin) & (uv <= far_bound), axis=1)
         n2 = 2 * model.n_links
         start, end = uv[0:n2:2], uv[1:n2:2]
-        link_hw = model.link_radius * cam.alpha_u * 0.5 * (scale[0:n2:2] + scale[1:n2:2])
-        tip_hw = self._tip_radius * cam.alpha_u * scale[n2:]
+        link_hw = link_scale * (scale[0:n2:2] + scale[1:n2:2])
+        tip_hw = tip_scale * scale[n2:]
         link_visible = inside[0:n2:2] & inside[1:n2:2]
         tip_visible = inside[n2:] & link_visible[model.tip_link]
         return start, end, link_hw, uv[n2:], tip_hw, link_visible, tip_visible
@@ -811,9 +822,9 @@ class Tracker:
                     motion = tuple(np.where(np.isfinite(x), x, 0.0) for x in motion)
                 if remember:
                     self._last_prediction[cam.name] = (start, end, tip_uv)
-                    if motion is not None:
-                        image_motion = max(image_motion, float(np.max(motion[0], initial=0.0)),
-                                           float(np.max(motion[1], initial=0.0)))
+                    if motion is not None:  # (np.max is this reduction, without its wrapper)
+                        image_motion = max(image_motion, float(np.maximum.reduce(motion[0], initial=0.0)),
+                                           float(np.maximum.reduce(motion[1], initial=0.0)))
             occlusion = predict_occlusion(model, segments, cam, start, end, link_hw, ocfg,
                                           palm_corners) if ocfg.enabled else None
             polarity = self._polarity.setdefault(cam.name, np.zeros(model.n_links))
@@ -827,7 +838,7 @@ class Tracker:
             # measured tip is moved onto it (the tip search itself fixes only the along-axis place).
             on_line = link_ok[last]
             normal, rho = links.normal[last], links.rho[last]
-            off = np.where(on_line, (normal * tip_point).sum(axis=1) - rho, 0.0)
+            off = np.where(on_line, np.add.reduce(normal * tip_point, axis=1) - rho, 0.0)
             tip_point = tip_point - off[:, None] * normal
             if fcfg.tip_measured_radius:
                 # The boundary lies inside the silhouette as the links' edges do: the tip
@@ -837,9 +848,9 @@ class Tracker:
             # Without the last link's line, the side-to-side place of the measured tip is the
             # prediction's: only its along-axis component is a measurement.
             along = tip_dir[:, :, None] * tip_dir[:, None, :]
-            projection = np.where(on_line[:, None, None], np.eye(2)[None], along)[tip_ok]
-            expected += int(link_visible.sum() + tip_visible.sum())
-            idx = np.flatnonzero(link_ok)
+            projection = np.where(on_line[:, None, None], _IDENTITY2, along)[tip_ok]
+            expected += int(np.count_nonzero(link_visible) + np.count_nonzero(tip_visible))
+            idx = np.nonzero(link_ok)[0]
             width_change = None
             if self.config.width_weight > 0 and cam.is_perspective:
                 width_change = self._width_change(links.width[idx], fcfg)
@@ -852,7 +863,7 @@ class Tracker:
                 width_change[np.abs(predicted - width_change) > self.config.width_gate] = np.nan
             link_images.append((start, end, link_hw))
             measured.append(Measurements(link_index=idx, normal=links.normal[idx], rho=links.rho[idx],
-                                         tip_chain=np.flatnonzero(tip_ok), tip_point=tip_point[tip_ok],
+                                         tip_chain=np.nonzero(tip_ok)[0], tip_point=tip_point[tip_ok],
                                          width_change=width_change, tip_projection=projection))
         if self._palm_outline is not None:  # all cameras' palm edges in one vectorised pass
             palm = self._measure_palm(frames, pose, link_images, palm_corners, fcfg)
@@ -903,11 +914,11 @@ class Tracker:
         # `PALM_CREASE_GAP`, where the two steps merge: one distance test for both.
         cam_of, sample_of = np.nonzero(shown)  # tested on the shown samples only
         distance = _segment_distance(on_edge[cam_of, sample_of], starts[cam_of], ends[cam_of])
-        crowded = ~(distance > limit[cam_of, sample_of]).all(axis=1)
+        crowded = ~np.logical_and.reduce(distance > limit[cam_of, sample_of], axis=1)
         shown[cam_of[crowded], sample_of[crowded]] = False
         # Measured: the edges with at least `min_edge_pairs` samples left (per camera and edge).
         shown = shown.reshape(n_cams, n_edges, k)
-        cams, candidates = np.nonzero(shown.sum(axis=2) >= fcfg.min_edge_pairs)
+        cams, candidates = np.nonzero(np.add.reduce(shown, axis=2) >= fcfg.min_edge_pairs)
         empty = (np.zeros(0, int), np.zeros((0, 2)), np.zeros(0))
         if not len(cams):
             return [empty] * n_cams
@@ -930,10 +941,13 @@ class Tracker:
         (`found`), of the predicted half width `half_width` (n_links,) less half the measured
         width. 0 (the model's radius) for a finger whose last link has no measured line (its
         widths may be another finger's) or with fewer than `min_edge_pairs` widths."""
-        shortfall = np.where(found[:, None], half_width[:, None] - 0.5 * width, np.nan)  # NaN: not measured
-        per_chain = np.sort(np.append(shortfall, np.nan)[self._chain_samples], axis=1)  # each chain's, NaNs last
-        count = np.isfinite(per_chain).sum(axis=1)
-        rows = np.arange(len(count))
+        samples = self._shortfall_samples
+        shortfall = samples[:-1].reshape(width.shape)
+        np.subtract(half_width[:, None], 0.5 * width, out=shortfall)
+        shortfall[~found] = np.nan  # not measured
+        per_chain = np.sort(samples[self._chain_samples], axis=1)  # each chain's, NaNs last
+        count = np.add.reduce(np.isfinite(per_chain), axis=1)
+        rows = self._chain_rows
         low, high = per_chain[rows, np.maximum(count - 1, 0) // 2], per_chain[rows, count // 2 - (count == 0)]
         ok = (count >= self.config.features.min_edge_pairs) & found[self.model.tip_link]
         return np.where(ok, 0.5 * (low + high), 0.0)
@@ -1064,7 +1078,7 @@ class Tracker:
         non-finite numbers). `robust`: the step is solved again without the residuals it
         leaves above `TrackerConfig.robust_residual` (the wide search's wrong matches)."""
         residual, jacobian = self.residuals(q, measured)
-        if len(residual) == 0 or not np.isfinite(residual).all() or not np.isfinite(jacobian).all():
+        if len(residual) == 0 or not (_all_finite(residual) and _all_finite(jacobian)):
             return None
         if self.model.palm == "free":
             # Keep the quaternion step tangent to the unit sphere: its radial direction only
@@ -1095,7 +1109,7 @@ class Tracker:
         # (almost) nothing about that state.
         observed = covariance.diagonal() * self._stabiliser_diagonal < self.config.observed_variance
         change = jacobian @ step
-        return step, residual - change, observed, float(np.abs(change).max())
+        return step, residual - change, observed, float(np.maximum.reduce(np.abs(change)))
 
 
     def _gauss_newton_step_of(self, q: np.ndarray, measured: list[Measurements], states: np.ndarray
@@ -1142,6 +1156,12 @@ def _project(cam: Camera, points: np.ndarray, dp_world: np.ndarray | None
     return uv, None if dp_cam is None else dp_cam[:, :2, :] * scale[None, :, None]
 
 
+def _all_finite(values: np.ndarray) -> bool:
+    """Whether every entry is finite: their sum is finite only if they are (one reduction, not
+    a test per entry and another of all of them); a sum that overflows takes the entry-wise test."""
+    return math.isfinite(np.add.reduce(values, axis=None)) or bool(np.isfinite(values).all())
+
+
 def _segment_distance(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
     """Distances (n, m) of points (n, 2) from segments start -> end (n, m, 2): each point's own.
     Written per coordinate: on a frame's few thousand pairs, 2.5x faster than with einsum."""
@@ -1156,7 +1176,7 @@ def _segment_distance(points: np.ndarray, start: np.ndarray, end: np.ndarray) ->
 
 def _distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise distances between point arrays (n, 2)."""
-    return np.sqrt(((a - b) ** 2).sum(axis=1))
+    return np.sqrt(np.add.reduce((a - b) ** 2, axis=1))
 
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
