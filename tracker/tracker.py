@@ -564,8 +564,8 @@ class Tracker:
             self._failed_searches = 0 if evidence is not None else self._failed_searches + 1
         elif not report.lost:
             self._failed_searches = 0
-        report.unverified_fingers = [n for n in self.model.chain_names
-                                     if report.finger_confidence.get(n, 0.0) < cfg.verify.lost_below]
+        confidence, lost_below = report.finger_confidence, cfg.verify.lost_below
+        report.unverified_fingers = [n for n in self.model.chain_names if confidence.get(n, 0.0) < lost_below]
         return q.copy()
 
     def _search_unobserved(self, frames: list[np.ndarray], q: np.ndarray, evidence: Verification
@@ -675,7 +675,7 @@ class Tracker:
         Malformed images raise ValueError; bad content (no hand, a hand out of view) keeps
         the last estimate where nothing is measured; `report.confidence` says how well the
         image supports the estimate and `report.lost` that it does not."""
-        last = self.q.copy()
+        last = self.q  # (`_fit` replaces the estimate, never writes into it)
         q = self._fit(frames)
         report = self.report
         assert report is not None
@@ -686,7 +686,7 @@ class Tracker:
             if held.confidence >= lost_below:
                 q, evidence = last, held
                 self.q = q.copy()
-        report.lost = evidence.confidence < self.config.verify.lost_below
+        report.lost = evidence.confidence < lost_below
         report.confidence, report.finger_confidence = evidence.confidence, evidence.finger_confidence()
         return q, evidence
 

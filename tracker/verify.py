@@ -168,6 +168,11 @@ class Verification:
     shows; the distal test would hold a right button whose fingertip the fit leaves a pixel or
     two short: RESULTS.md, "Per-finger confidence"). A decisive finger's reading rests on its
     fingertip too: its `finger_support`."""
+    decisive: float | None = field(default=None, compare=False, repr=False)
+    """`Verifier.decisive_support` of this evidence, where `Verifier.verify` made it (None: not
+    made here; computed when asked)."""
+    confidences: dict[str, float] | None = field(default=None, compare=False, repr=False)
+    """`finger_confidence`, where `Verifier.verify` made it (None: computed when asked)."""
 
     def finger_confidence(self) -> dict[str, float]:
         """Per finger where judged, the support of what is read of it (`reading_support`, else
@@ -175,6 +180,8 @@ class Verification:
         not verified by it (its button holds, `digiteyes_env.interface`). (It was the palm's
         support, "as sure as its hand"; a wrong finger fitted behind the palm or another finger
         then verified: RESULTS.md.)"""
+        if self.confidences is not None:  # (made in the verification's own loop: a copy)
+            return self.confidences.copy()
         judged, reading = self.finger_judged, self.reading_support
         if not reading:
             return {n: (s if judged[n] else 0.0) for n, s in self.finger_support.items()}
@@ -316,6 +323,7 @@ class Verifier:
             codes[:, position] = code
         assert codes.max() < 16
         self._codes = np.ascontiguousarray(codes.T)
+        self._codes_below: dict[int, np.ndarray] = {}  # `verify`'s codes less 16 x twice a threshold, by that
         # Per case of the faces turned to the camera (each axis: none, + or - face; case
         # 9 a_x + 3 a_y + a_z), which palm samples lie on a silhouette edge.
         self._palm_half = np.asarray(model.palm_half_extents, dtype=float)
@@ -448,9 +456,9 @@ class Verifier:
                 "profiles": profiles, "deep_inside": rows[0], "on_outline": rows[self.config.reach],
                 "far_outside": rows[-1],
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt
-                # (`cv2.addWeighted`'s arguments, 16 times it).
-                "rise": (inner, 16.0, outer, -16.0) if self.config.polarity > 0 else (outer, 16.0, inner, -16.0),
-                "background": key[-2:], "key": key, "best": np.empty(n, np.int16),
+                # (`verify`'s difference of these rows).
+                "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
+                "background": key[-2:], "key": key,
                 "low": np.empty(n, np.int16), "bright": np.empty(n, bool),
                 # `palm_outline`'s: the box edges' segment frames, the corners' pixels, and its
                 # own samples' normals, points, rows (outline, a pixel outwards, outside) and lookup.
@@ -468,8 +476,10 @@ class Verifier:
         homogeneous (r + m, 4)."""
         points = self._points
         # One gather of flat indices from the frames laid out depth-major, as `HandModel.forward`
-        # stores them (the transpose back is then a view; another layout is copied, the same numbers).
-        np.take(pose.frames.transpose(1, 0, 2, 3).reshape(-1), self._end_index, out=points[:-8])
+        # stores them (the transpose back is then a view, which `take` reads flat; another layout
+        # is copied, the same numbers). The indices are in range: "clip" only skips the checks'
+        # buffered output.
+        pose.frames.transpose(1, 0, 2, 3).take(self._end_index, out=points[:-8], mode="clip")
         np.matmul(self._palm_corners, pose.world_from_palm.T, out=self._corner_points)
         return points
 
@@ -621,6 +631,8 @@ class Verifier:
     def decisive_support(self, evidence: Verification) -> float:
         """The smallest support among the judged decisive fingers of `evidence` (1 when none is
         judged): the fingers' part of its confidence (the rest is the palm's)."""
+        if evidence.decisive is not None:  # (made with it, in `verify`)
+            return evidence.decisive
         support, judged = evidence.finger_support, evidence.finger_judged
         return min([support[n] for n in self._decisive_names if judged[n]], default=1.0)
 
@@ -642,10 +654,11 @@ class Verifier:
             k = self._cams[camera]
             cv2.remap(image, k["profile_map"], None, cv2.INTER_LINEAR, k["profiles"], cv2.BORDER_REPLICATE)
             # The edge strength across the outline, here doubled (central differences without
-            # the 0.5; the thresholds are doubled too), times 16 (whole numbers: one cv2 call,
-            # exact), the key's upper part.
+            # the 0.5; the thresholds are doubled too), in whole numbers. (numpy's subtraction,
+            # not one `cv2.addWeighted`: inside `Tracker.update` an OpenCV function the fit does
+            # not call costs 3-5 times what it costs called again, numpy's ufuncs the fit keeps warm.)
             key = k["key"]
-            cv2.addWeighted(*k["rise"], 0.0, key, cv2.CV_16S)
+            np.subtract(*k["rise"], out=key, dtype=np.int16)
             # Outside the outline: background, mostly flat.
             mag = k["background"].compress(k["shown_bool"], axis=1).ravel()
             if not len(mag):  # no sample visible
@@ -653,15 +666,20 @@ class Verifier:
             half = len(mag) // 2
             np.abs(mag, out=mag)
             mag.partition(half)  # the median in its place (a sort's, without sorting the rest)
-            noise = 1.4826 * (0.03125 * float(mag[half]))  # (0.5 / 16, exact: a power of 2)
+            noise = 1.4826 * (0.5 * float(mag[half]))
             threshold = max(c.min_contrast, c.noise_factor * noise)
             # Supported: the strongest edge (strength 16 x key // 16, integer, at least twice the
-            # threshold; strengths are at most 255) lies near (odd key).
-            key += self._codes
-            best = np.maximum.reduce(key, axis=0, out=k["best"])
-            # That is, best - 16 x threshold is odd and not negative (its sign and lowest bit).
-            low = k["low"]
-            np.subtract(best, 16 * min(math.ceil(2.0 * threshold), 256), out=low)
+            # threshold; strengths are at most 255) lies near (odd key): the strengths times 16,
+            # the key's upper part, plus the position codes, less 16 x twice the threshold (the
+            # same for every sample: the codes less it, made once per threshold), so that the
+            # strongest one less it is odd and not negative (its sign and lowest bit).
+            below = 16 * min(math.ceil(2.0 * threshold), 256)
+            codes = self._codes_below.get(below)
+            if codes is None:
+                codes = self._codes_below[below] = self._codes - below  # (int16: |key| < 8192)
+            key *= 16
+            key += codes
+            low = np.maximum.reduce(key, axis=0, out=k["low"])
             np.bitwise_and(low, -32767, out=low)
             found = np.equal(low, 1, out=supported_bool)
             found &= k["shown_bool"]
@@ -689,8 +707,8 @@ class Verifier:
         palm_seen, palm_backed = seen[n_chains], backed[n_chains]
         palm = palm_backed / palm_seen if palm_seen > 0 else 0.0
         min_distal, min_finger, excused = c.min_distal_samples, c.min_finger_samples, c.covered_distal_excused
-        confidence, total_visible, total_supported = palm, palm_seen, palm_backed
-        finger_support, finger_judged, reading = {}, {}, {}
+        confidence, total_visible, total_supported, decisive_support = palm, palm_seen, palm_backed, 1.0
+        finger_support, finger_judged, reading, confidences = {}, {}, {}, {}
         for i, name, distal, decisive, read in self._chain_bins:
             v, s = seen[i], backed[i]
             total_visible += v
@@ -706,10 +724,15 @@ class Verifier:
             finger_judged[name] = judged = v >= min_finger
             if read:
                 reading[name] = whole
-            if decisive and judged and finger < confidence:
-                confidence = finger
+            # (`Verification.finger_confidence` and `decisive_support`, here in the same loop.)
+            confidences[name] = (whole if read else finger) if judged else 0.0
+            if decisive and judged:
+                if finger < confidence:
+                    confidence = finger
+                if finger < decisive_support:
+                    decisive_support = finger
         return Verification(
             confidence=confidence, support=_ratio(total_supported, total_visible), palm_support=palm,
             finger_support=finger_support, finger_judged=finger_judged, samples=int(total_visible),
-            reading_support=reading,
+            reading_support=reading, decisive=decisive_support, confidences=confidences,
         )
