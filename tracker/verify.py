@@ -77,6 +77,10 @@ def _edge_turn(edge: int, face: int) -> float:
 _PERPENDICULAR = np.array([[0.0, 1.0], [-1.0, 0.0]], np.float32)
 """A unit direction (x, y) times this is its unit normal (-y, x)."""
 
+_OFF_MASK = -2e9
+"""A pad that puts a looked-up point beyond the silhouette mask (`Verifier._camera_constants`):
+image points lie far nearer (a camera in front of the hand projects it within ~1e7 pixels)."""
+
 
 @dataclass(frozen=True)
 class VerifyConfig:
@@ -342,7 +346,6 @@ class Verifier:
                 front = _EDGE_FACES[e][0] if facing[_EDGE_FACES[e][0]] else _EDGE_FACES[e][1]
                 # The face to the left of (dx, dy) in the image, v downwards, lies at -(-dy, dx).
                 self._outwards[case, e] = _edge_turn(e, front)
-        self._silhouette_rows = list(self._silhouette)  # (views made once)
         self._points = np.empty((r + m, 4))  # homogeneous world points of a state, shared by the cameras
         self._corner_points = self._points[-8:]
         # `palm_outline`: the palm samples' rows of the products, their points from the box's
@@ -427,6 +430,13 @@ class Verifier:
         outwards = -self._outwards if mirrors else self._outwards
         difference = np.repeat(self._segment_difference[None], len(outwards), axis=0)
         difference[:, n_links:] *= outwards[:, :, None]
+        # The lookup's pad per case of `_silhouette`: a palm sample off the case's silhouette is
+        # looked up far beyond the mask (its replicated border, 0: not shown), so the lookup alone
+        # says which samples are shown (the same lookup of every other sample).
+        half_pads = np.full((len(outwards), n, 2), 0.5 * pad, np.float32)
+        palm_pads = np.full((len(outwards), n - n_link, 2), float(pad), np.float32)
+        palm_pads[self._silhouette == 0] = _OFF_MASK
+        half_pads[:, n_link:] = 0.5 * palm_pads
         return {"differences": list(difference),  # (views made once)
                 "inverse_depth": np.empty(m), "pixel_radius": pixel_radius,
                 "radius_column": pixel_radius[None, :n_links, None],
@@ -449,10 +459,10 @@ class Verifier:
                 "padded": padded, "half": half, "half_links": [half[a:b] for a, b in self._runs],
                 "half_palm": half[r + 2 * n_links:],
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
-                "lookup": lookup, "lookup_row": lookup[0], "half_pad": np.full((n, 2), 0.5 * self._pad, np.float32),
+                "lookup": lookup, "lookup_row": lookup[0], "half_pads": list(half_pads), "palm_pads": list(palm_pads),
                 "pad_times_4": np.full((r + m, 2), 4.0 * self._pad, np.float32),  # (`_draw_mask`)
                 "background_at": background_at, "shown": shown,
-                "shown_bool": shown.view(bool), "links_shown": shown[:n_link], "palm_shown": shown[n_link:],
+                "shown_bool": shown.view(bool), "links_shown": shown[:n_link],
                 "profiles": profiles, "deep_inside": rows[0], "on_outline": rows[self.config.reach],
                 "far_outside": rows[-1],
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt
@@ -525,11 +535,11 @@ class Verifier:
         np.multiply(self._offset_column, k["normals"], out=coords)
         coords += pts
         self._draw_mask(k)
-        cv2.scaleAdd(k["outside"], 0.5, k["half_pad"], k["lookup_row"])  # (x + pad) / 2: the same float32
+        # (x + pad) / 2: the same float32; off the mask for a palm sample off the silhouette.
+        cv2.scaleAdd(k["outside"], 0.5, k["half_pads"][view_case], k["lookup_row"])
         cv2.remap(k["mask"], k["lookup"], None, cv2.INTER_NEAREST, k["background_at"], cv2.BORDER_REPLICATE)
         if not shown_links:
             k["links_shown"] *= shown_link[self._sample_link]
-        k["palm_shown"] *= self._silhouette_rows[view_case]
         return coords
 
     def palm_outlines(self, pose: HandPose) -> list[tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
@@ -565,13 +575,11 @@ class Verifier:
         coords += pts
         self._draw_mask(k)
         lookup = k["palm_lookup_row"]
-        np.add(coords[2], self._pad, out=lookup)
+        np.add(coords[2], k["palm_pads"][view_case], out=lookup)  # (off the mask: off the silhouette)
         lookup *= 0.5
         cv2.remap(k["mask"], k["palm_lookup"], None, cv2.INTER_NEAREST, k["palm_background_at"],
                   cv2.BORDER_REPLICATE)
-        shown = k["palm_shown_only"]
-        shown *= self._silhouette_rows[view_case]
-        return coords[0], coords[1], shown.view(bool)
+        return coords[0], coords[1], k["palm_shown_only"].view(bool)
 
     def _segment_frames(self, pose: HandPose, points: np.ndarray, camera: int) -> int | None:
         """The first steps of `_outline` and `palm_outline`: the projected points, the links'
