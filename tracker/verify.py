@@ -568,7 +568,7 @@ class Verifier:
         np.matmul(edge_direction, _PERPENDICULAR, out=k["edge_normal"])  # outwards (`_segment_frames`)
         # The palm rows of `_outline`'s products: each sample's normal is its edge's, and its
         # point a combination of the corners' pixels (the same product of the same rows).
-        np.take(k["edge_normal"], self._edge_of_sample, axis=0, out=k["palm_normals"])
+        k["edge_normal"].take(self._edge_of_sample, axis=0, out=k["palm_normals"], mode="clip")  # (indices in range)
         pts = np.matmul(self._palm_weights, k["corners_uv"], out=k["palm_pts"])
         coords = k["palm_coords"]
         np.multiply(self._palm_offset_column, k["palm_normals"], out=coords)
