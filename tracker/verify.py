@@ -406,7 +406,6 @@ class Verifier:
         basis = plane[r:]
         frame = np.empty((2, n_links + len(BOX_EDGES), 2), np.float32)
         normals = np.empty((n, 2), np.float32)
-        padded = np.empty((r + m, 2), np.float32)
         half = np.empty((r + m, 2), np.int32)
         coords = np.empty((len(self._offsets_out), n, 2), np.float32)  # as cv2.remap reads them
         lookup = np.empty((1, n, 2), np.float32)
@@ -434,9 +433,7 @@ class Verifier:
         # looked up far beyond the mask (its replicated border, 0: not shown), so the lookup alone
         # says which samples are shown (the same lookup of every other sample).
         half_pads = np.full((len(outwards), n, 2), 0.5 * pad, np.float32)
-        palm_pads = np.full((len(outwards), n - n_link, 2), float(pad), np.float32)
-        palm_pads[self._silhouette == 0] = _OFF_MASK
-        half_pads[:, n_link:] = 0.5 * palm_pads
+        half_pads[:, n_link:][self._silhouette == 0] = 0.5 * _OFF_MASK
         return {"differences": list(difference),  # (views made once)
                 "inverse_depth": np.empty(m), "pixel_radius": pixel_radius,
                 "radius_column": pixel_radius[None, :n_links, None],
@@ -456,18 +453,19 @@ class Verifier:
                 "basis": basis, "uv": basis[:m], "radial": basis[m:].reshape(2, n_links, 2),
                 "frame": frame, "frame_flat": frame.reshape(-1, 2), "direction": frame[1], "normal": frame[0],
                 "link_frame": frame[:, :n_links], "edge_normal": frame[0, n_links:], "normals": normals,
-                "padded": padded, "half": half, "half_links": [half[a:b] for a, b in self._runs],
+                "half": half, "half_links": [half[a:b] for a, b in self._runs],
                 "half_palm": half[r + 2 * n_links:],
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
-                "lookup": lookup, "lookup_row": lookup[0], "half_pads": list(half_pads), "palm_pads": list(palm_pads),
+                "lookup": lookup, "lookup_row": lookup[0], "half_pads": list(half_pads),
+                "palm_half_pads": [pads[n_link:] for pads in half_pads],
                 "pad_times_4": np.full((r + m, 2), 4.0 * self._pad, np.float32),  # (`_draw_mask`)
                 "background_at": background_at, "shown": shown,
                 "shown_bool": shown.view(bool), "links_shown": shown[:n_link],
                 "profiles": profiles, "deep_inside": rows[0], "on_outline": rows[self.config.reach],
                 "far_outside": rows[-1],
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt
-                # (`verify`'s difference of these rows).
-                "rise": (inner, outer) if self.config.polarity > 0 else (outer, inner),
+                # (`cv2.addWeighted`'s arguments, 16 times it).
+                "rise": (inner, 16.0, outer, -16.0) if self.config.polarity > 0 else (outer, 16.0, inner, -16.0),
                 "background": key[-2:], "key": key,
                 "low": np.empty(n, np.int16), "bright": np.empty(n, bool),
                 # `palm_outline`'s: the box edges' segment frames, the corners' pixels, and its
@@ -535,8 +533,10 @@ class Verifier:
         np.multiply(self._offset_column, k["normals"], out=coords)
         coords += pts
         self._draw_mask(k)
-        # (x + pad) / 2: the same float32; off the mask for a palm sample off the silhouette.
-        cv2.scaleAdd(k["outside"], 0.5, k["half_pads"][view_case], k["lookup_row"])
+        # (x + pad) / 2 in float32 (one rounding, as x / 2 + pad / 2 is exact); off the mask for
+        # a palm sample off the silhouette. (`cv2.addWeighted`, as `_draw_mask`: the second call
+        # of an OpenCV function costs a third of the first's inside `Tracker.update`.)
+        cv2.addWeighted(k["outside"], 0.5, k["half_pads"][view_case], 1.0, 0.0, k["lookup_row"])
         cv2.remap(k["mask"], k["lookup"], None, cv2.INTER_NEAREST, k["background_at"], cv2.BORDER_REPLICATE)
         if not shown_links:
             k["links_shown"] *= shown_link[self._sample_link]
@@ -574,9 +574,8 @@ class Verifier:
         np.multiply(self._palm_offset_column, k["palm_normals"], out=coords)
         coords += pts
         self._draw_mask(k)
-        lookup = k["palm_lookup_row"]
-        np.add(coords[2], k["palm_pads"][view_case], out=lookup)  # (off the mask: off the silhouette)
-        lookup *= 0.5
+        lookup = k["palm_lookup_row"]  # as `_outline`'s
+        cv2.addWeighted(coords[2], 0.5, k["palm_half_pads"][view_case], 1.0, 0.0, lookup)
         cv2.remap(k["mask"], k["palm_lookup"], None, cv2.INTER_NEAREST, k["palm_background_at"],
                   cv2.BORDER_REPLICATE)
         return coords[0], coords[1], k["palm_shown_only"].view(bool)
@@ -624,12 +623,13 @@ class Verifier:
         up in this mask (cheap, and fine enough `outside_offset` pixels out), at its nearest
         pixel (`cv2.remap` rounds; the border replicated, clipped to the pad, which is not
         background)."""
-        mask, half, padded = k["mask"], k["half"], k["padded"]
+        mask, half = k["mask"], k["half"]
         k["inside"].fill(1)
         # The runs' points, the links' ends, the palm's corners: (x + pad) 4, half scale with 3
-        # fractional bits (cv2 `shift`), as one x 4 + 4 pad (the same float32: 4 is a power of 2).
-        cv2.scaleAdd(k["projected"], 4.0, k["pad_times_4"], padded)
-        np.rint(padded, out=half, casting="unsafe")  # rounded in float32, then whole numbers to int32
+        # fractional bits (cv2 `shift`), as one x 4 + 4 pad in float32 (one rounding: 4 is a power
+        # of 2), rounded to int32 (half to even, as np.rint): `cv2.addWeighted` works in float32
+        # for float32 images and rounds into an integer result, in one call.
+        cv2.addWeighted(k["projected"], 4.0, k["pad_times_4"], 1.0, 0.0, half, cv2.CV_32S)
         width = max(1, round(k["pixel_radius"].item(-1)))  # the links' mean pixel radius
         cv2.polylines(mask, k["half_links"], False, 0, width, cv2.LINE_8, 3)
         # The box's silhouette: the convex hull of its projected corners (one convex fill).
@@ -662,11 +662,12 @@ class Verifier:
             k = self._cams[camera]
             cv2.remap(image, k["profile_map"], None, cv2.INTER_LINEAR, k["profiles"], cv2.BORDER_REPLICATE)
             # The edge strength across the outline, here doubled (central differences without
-            # the 0.5; the thresholds are doubled too), in whole numbers. (numpy's subtraction,
-            # not one `cv2.addWeighted`: inside `Tracker.update` an OpenCV function the fit does
-            # not call costs 3-5 times what it costs called again, numpy's ufuncs the fit keeps warm.)
+            # the 0.5; the thresholds are doubled too), times 16 (whole numbers: one cv2 call,
+            # exact), the key's upper part. (Inside `Tracker.update` an OpenCV function the fit
+            # does not call costs 3-5 times what it costs called again: `_draw_mask` and the
+            # lookup call this one first.)
             key = k["key"]
-            np.subtract(*k["rise"], out=key, dtype=np.int16)
+            cv2.addWeighted(*k["rise"], 0.0, key, cv2.CV_16S)
             # Outside the outline: background, mostly flat.
             mag = k["background"].compress(k["shown_bool"], axis=1).ravel()
             if not len(mag):  # no sample visible
@@ -674,18 +675,17 @@ class Verifier:
             half = len(mag) // 2
             np.abs(mag, out=mag)
             mag.partition(half)  # the median in its place (a sort's, without sorting the rest)
-            noise = 1.4826 * (0.5 * float(mag[half]))
+            noise = 1.4826 * (0.03125 * float(mag[half]))  # (0.5 / 16, exact: a power of 2)
             threshold = max(c.min_contrast, c.noise_factor * noise)
             # Supported: the strongest edge (strength 16 x key // 16, integer, at least twice the
-            # threshold; strengths are at most 255) lies near (odd key): the strengths times 16,
-            # the key's upper part, plus the position codes, less 16 x twice the threshold (the
-            # same for every sample: the codes less it, made once per threshold), so that the
-            # strongest one less it is odd and not negative (its sign and lowest bit).
+            # threshold; strengths are at most 255) lies near (odd key): the position codes are
+            # added less 16 x twice the threshold (the same for every sample: the codes less it,
+            # made once per threshold), so that the strongest key is odd and not negative (its
+            # sign and lowest bit).
             below = 16 * min(math.ceil(2.0 * threshold), 256)
             codes = self._codes_below.get(below)
             if codes is None:
                 codes = self._codes_below[below] = self._codes - below  # (int16: |key| < 8192)
-            key *= 16
             key += codes
             low = np.maximum.reduce(key, axis=0, out=k["low"])
             np.bitwise_and(low, -32767, out=low)
