@@ -44,6 +44,10 @@ def _bounds(trk: Tracker, images: list[np.ndarray], q: np.ndarray) -> tuple[floa
         dq = np.zeros(model.n_states)
         dq[s] = 1e-5
         gradient[s] = (model.fingertips(q + dq)["index"][1] - model.fingertips(q - dq)["index"][1]) / 2e-5
+    # The tip's gradient in the same tangent steps: along the quaternion's radial direction, which
+    # no residual sees (its variance the regulariser's 1e9), the unnormalised quaternion scales
+    # the hand, and that leak alone made the bound ~900 m.
+    gradient[:4] -= (gradient[:4] @ quat) * quat
     tip = float(np.sqrt(gradient @ covariance @ gradient))
     return 1000 * tip, 1000 * float(np.sqrt(np.trace(covariance[4:7, 4:7])))
 
@@ -82,3 +86,43 @@ def test_a_search_of_the_unobserved_states_finds_wrong_tips_the_outline_supports
     tip = hard_cases.errors(rig.model, rig.model, estimate, case.truth[2])[0]
     assert tip > hard_cases.GOOD_MM, tip
     assert trk.report.confidence >= at_truth, (trk.report.confidence, at_truth)
+
+
+def _fit_minimum(rig: digiteyes_env.Rig, q: np.ndarray, images: list[np.ndarray], passes: int = 30
+                 ) -> tuple[float, float]:
+    """The per-frame fit's own minimum on one image: `passes` detection passes from the true state q
+    on that image alone (no velocity prediction), as (index tip height error, signed; palm error), mm."""
+    trk = Tracker(rig.model, rig.cameras, q, replace(rig.tracker_config, velocity_prediction=0.0))
+    for _ in range(passes):
+        estimate = trk.fit(images)
+    tip = rig.model.fingertips(estimate)["index"][1] - rig.model.fingertips(q)["index"][1]
+    return 1000 * float(tip), 1000 * float(np.linalg.norm(estimate[4:7] - q[4:7]))
+
+
+def test_the_one_view_error_is_a_bias_fresh_noise_does_not_average_out() -> None:
+    """Whether information carried across frames (a recursive prior in place of eq. 1's
+    stabiliser) could bring full-mono within 2 mm: only if the per-frame error were the sensor
+    noise's. It is not. At the true states of recovery seeds 7 (index tip) and 4 (palm), the
+    fit's own minimum on one image of the true pose, rendered again with fresh noise, lands on
+    the same wrong state each time: more than 2 mm off, scattered by a fraction of a millimetre;
+    the tip's scatter a fraction of its Cramer-Rao bound above (whose noise, the residual RMS at
+    the truth, is the features' bias: 0.21-0.39 px on noise-free images against 0.22-0.38 px on
+    noisy ones). Measured, 8 draws, frames 23-34: seed 7 tip means -3.9 to +13.1 mm, spreads
+    0.05-1.3 mm (bound 2.1-4.0); seed 4 palm means 0.8-3.5 mm, spreads 0.02-0.8 mm (bound
+    0.5-0.9). Seed 7's largest errors come from one link's width change
+    (`TrackerConfig.width_weight`): on frame 25 the index proximal link's measured +1.2 px (a
+    whole-pixel step in the point-sampled widths along it) against -0.4 px predicted pulls the
+    minimum's tip 8.4 mm; seed 4's palm is the box's short edges (RESULTS.md)."""
+    for seed, frames, reading in ((STALE_SEED, (25, 28), 0), (4, (30, 32), 1)):
+        rig, case = _case(seed, n_after=10)
+        try:
+            trk = Tracker(rig.model, rig.cameras, case.truth[0], rig.tracker_config)
+            for k in frames:
+                q = case.truth[k]
+                errors = np.array([_fit_minimum(rig, q, rig.render(q))[reading] for _ in range(4)])
+                bound = _bounds(trk, case.images[k], q)[reading]
+                assert abs(errors.mean()) > hard_cases.GOOD_MM, (seed, k, errors)
+                assert errors.std() < 0.5, (seed, k, errors)
+                assert reading == 1 or errors.std() < 0.25 * bound, (seed, k, errors, bound)
+        finally:
+            rig.close()
