@@ -96,6 +96,32 @@ def test_mask_lookup_rounds_to_the_nearest_pixel_and_reads_the_border_outside() 
     assert read[0].tolist() == [0, 1, 1, 2, 9, 9, 99, 99]
 
 
+def test_a_point_off_the_mask_reads_its_replicated_border_and_the_drawing_points_round_as_rint() -> None:
+    """What `Verifier` leaves to OpenCV besides: a palm sample off the silhouette is looked up at
+    `_OFF_MASK` / 2 beyond the mask, read as its replicated border (0 there: not shown); and
+    `cv2.addWeighted` of float32 images into int32 (the mask's drawing points) adds in float32
+    and rounds half to even, as float32 arithmetic and then `np.rint` do (a float64 sum would
+    round ~1% of these points otherwise)."""
+    import cv2
+
+    from tracker.verify import _OFF_MASK
+
+    mask = np.ones((5, 7), np.uint8)
+    mask[0], mask[-1], mask[:, 0], mask[:, -1] = 0, 0, 0, 0
+    lookup = np.array([[[3.0, 2.0], [0.5 * _OFF_MASK, 2.0], [3.0, 0.5 * _OFF_MASK + 1e3], [1e7, 1e7]]], np.float32)
+    read = cv2.remap(mask, lookup, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+    assert read[0].tolist() == [1, 0, 0, 0]
+    rng = np.random.default_rng(0)
+    # Points whose x 4 + 4 pad lies within float32 rounding of a half pixel.
+    target = np.floor(rng.uniform(0, 2000, 20000)) + 0.5 + rng.choice([-1.0, 0.0, 1.0], 20000) * 2.0**-14
+    points = ((target - 36.0) / 4).astype(np.float32).reshape(-1, 2)
+    pad = np.full_like(points, 36.0)
+    rounded = cv2.addWeighted(points, 4.0, pad, 1.0, 0.0, dtype=cv2.CV_32S)
+    expected = np.rint(points * np.float32(4.0) + pad).astype(np.int32)
+    assert (expected != np.rint(points.astype(float) * 4.0 + 36.0)).sum() > 100  # the test can tell them apart
+    assert np.array_equal(rounded, expected)
+
+
 def test_an_object_over_the_fingertip_leaves_its_covered_outline_unasked_but_a_wrong_finger_flagged() -> None:
     """`VerifyConfig.covered_distal_excused` (the full-stereo rig's): with a disc of the hand's
     grey over the index tip (`hard_cases.occluder`) the true state verifies, its index ~0.2
