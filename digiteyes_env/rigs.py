@@ -94,7 +94,8 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 # held-out sets 137 of 140 poses against 140: search noise, the fit from the truth gains there).
 MOUSE_ACQUIRE = AcquireConfig(limit_fingers=("index",), nudge_fingers=("index",))
 MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31, motion_margin=2.5,
-                                                     pairs_where_overlapping=True, tip_measured_radius=True),
+                                                     pairs_where_overlapping=True, tip_measured_radius=True,
+                                                     one_sided_links=True),
                               verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7), polish_below=0.95,
                               occlusion=OcclusionConfig(behind_palm=False, interpenetrating=False),
                               acquire=MOUSE_ACQUIRE,

@@ -83,6 +83,16 @@ class FeatureConfig:
     back from its boundary lies that much short along the finger, and a single view, which
     sees the index's flexions nearly edge-on, trades them to match it. The mouse rig uses it
     (RESULTS.md, "The mouse rig's bars")."""
+    one_sided_links: bool = False
+    """Where the occlusion map predicts exactly one of a normal's two boundaries hidden, the
+    seen one is measured alone (the nearest edge, among the samples not hidden, to its
+    predicted place, of the sign the link's last measured polarity gives it where that is
+    known) and the normal's midpoint is that edge moved inward by the predicted half width;
+    the line fit takes these with the edge pairs, and such normals count as visible. Without
+    it a finger crossing another has none of its links measured where the crossing hides one
+    side of each. A shaded link's edges lie 0.05-0.15 px inside its silhouette (measured
+    widths run 0.1-0.3 px narrow), so such a midpoint lies that much off the axis towards
+    the hidden side. The mouse rig uses it."""
 
 
 @dataclass(frozen=True)
@@ -108,7 +118,8 @@ class LinkMeasurements:
     no edge pair was accepted)."""
     visible: np.ndarray
     """(n_links,): fraction of each link's normals whose two predicted boundaries are not
-    hidden by a nearer link (1 without an occlusion map; `tracker.occlusion`)."""
+    hidden by a nearer link (1 without an occlusion map; `tracker.occlusion`); with
+    `FeatureConfig.one_sided_links`, whose boundaries are not both hidden."""
 
 
 @lru_cache(maxsize=16)
@@ -318,7 +329,7 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     hw = np.repeat(half_width / reach, s)
     allowed = _search_masks(m, t, k)
     # Without a mask every sample is seen (None: nothing to test).
-    seen = tip_seen = visible = link_hidden = None
+    seen = tip_seen = visible = link_hidden = one_sided = None
     if occlusion is not None and occlusion.masks:
         # Link and tip rows in one pass. A normal's samples lie |offset| from their own
         # link's axis (the normals start on it); a tip line's distances are computed.
@@ -333,9 +344,12 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
             # (On booleans a > b is a & ~b: allowed where not hidden, in one call.)
             allowed = allowed > np.concatenate([link_hidden, link_hidden, tip_hidden])
             left = np.rint((1 - hw) * 0.5 * (k - 1)).astype(int)
-            seen = ~(link_hidden[rows, left] | link_hidden[rows, k - 1 - left]).reshape(n, s)
+            hidden_left, hidden_right = link_hidden[rows, left], link_hidden[rows, k - 1 - left]
+            seen = ~(hidden_left | hidden_right).reshape(n, s)
+            if config.one_sided_links:
+                one_sided = (hidden_left ^ hidden_right).reshape(n, s)
             # (The mean as np.mean takes it, the float sum divided by the count, without its overhead.)
-            visible = np.add.reduce(seen, axis=1, dtype=float) / s
+            visible = np.add.reduce(seen if one_sided is None else seen | one_sided, axis=1, dtype=float) / s
             tip_seen = ~(tip_hidden[:, k // 2] | tip_crowded)
     threshold = _edge_threshold(gradient, config)
     expected = np.concatenate([-hw, hw, np.zeros(t)])
@@ -369,7 +383,23 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     ).reshape(n, s)
     if seen is not None:
         ok &= seen
-    midpoints = centres + (0.5 * (pos_l + pos_r)).reshape(n, s)[..., None] * normal[:, None, :]
+    middle = 0.5 * (pos_l + pos_r)
+    if one_sided is not None and one_sided.any():
+        # One boundary predicted hidden: the seen one alone, the midpoint half a width inward.
+        ok = ok.ravel()  # a view: one-sided rows are set in place
+        one = np.flatnonzero(one_sided)
+        left_seen = ~hidden_left[one]
+        side = np.where(left_seen, 1.0, -1.0)  # the seen edge's sign relative to the left edge's
+        want = side * (0.0 if polarity is None else np.repeat(polarity, s)[one])
+        grad = link_grad[one]
+        allow = ~link_hidden[one] & ((want[:, None] == 0) | (np.sign(grad) == want[:, None]))
+        got, at, edge_sign = _nearest_edges(grad, unit, -side * hw[one], allow, threshold)
+        ok[one] = got
+        middle[one] = (at + side * hw[one]) * reach_rep[one]
+        left_sign[one] = side * np.sign(edge_sign)
+        width[one] = np.nan
+        ok = ok.reshape(n, s)
+    midpoints = centres + middle.reshape(n, s)[..., None] * normal[:, None, :]
     line_found, line_normal, rho, line_dir = _fit_lines(midpoints, ok, direction, config)
     if visible is None:
         visible = np.ones(n)
