@@ -92,6 +92,8 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 # (`FeatureConfig.tip_measured_radius`): the shading bias of a tip's single edge is what the one
 # view traded against the index's flexions; (c) then holds 19 on every one of 62 pose sets (on 7
 # held-out sets 137 of 140 poses against 140: search noise, the fit from the truth gains there).
+# Where the index crosses the little finger, a link with one boundary hidden, or against the
+# finger it crosses, is measured from its other boundary (`FeatureConfig.one_sided_links`).
 MOUSE_ACQUIRE = AcquireConfig(limit_fingers=("index",), nudge_fingers=("index",))
 MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31, motion_margin=2.5,
                                                      pairs_where_overlapping=True, tip_measured_radius=True,

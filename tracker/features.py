@@ -84,15 +84,18 @@ class FeatureConfig:
     sees the index's flexions nearly edge-on, trades them to match it. The mouse rig uses it
     (RESULTS.md, "The mouse rig's bars")."""
     one_sided_links: bool = False
-    """Where the occlusion map predicts exactly one of a normal's two boundaries hidden, the
-    seen one is measured alone (the nearest edge, among the samples not hidden, to its
-    predicted place, of the sign the link's last measured polarity gives it where that is
-    known) and the normal's midpoint is that edge moved inward by the predicted half width;
-    the line fit takes these with the edge pairs, and such normals count as visible. Without
-    it a finger crossing another has none of its links measured where the crossing hides one
-    side of each. A shaded link's edges lie 0.05-0.15 px inside its silhouette (measured
-    widths run 0.1-0.3 px narrow), so such a midpoint lies that much off the axis towards
-    the hidden side. The mouse rig uses it."""
+    """Measure a link from one boundary where the occlusion map makes its other unusable to
+    the edge-pair test: hidden by a nearer link, or, on a nearer link, lying against the
+    farther link it crosses (`_against_farther`: there a shaded limb before a brighter
+    finger is an edge of the wrong sign, or none). On a normal with exactly one such
+    boundary and no edge pair, the other boundary is the nearest edge, on its half of the
+    normal and not hidden, to its predicted place, of the sign the link's last measured
+    polarity gives it where that is known; the normal's midpoint is that edge moved inward
+    by the predicted half width, and the line fit takes these with the edge pairs (their
+    normals count as visible). Without it a finger crossing another has its links measured
+    on neither side of the crossing. A shaded link's edges lie 0.05-0.15 px inside its
+    silhouette (measured widths run 0.1-0.3 px narrow), so such a midpoint lies that much
+    off the axis towards the unused side. The mouse rig uses it."""
 
 
 @dataclass(frozen=True)
@@ -347,7 +350,9 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
             hidden_left, hidden_right = link_hidden[rows, left], link_hidden[rows, k - 1 - left]
             seen = ~(hidden_left | hidden_right).reshape(n, s)
             if config.one_sided_links:
-                one_sided = (hidden_left ^ hidden_right).reshape(n, s)
+                against = _against_farther(centres, normal, half_width, occlusion)
+                unusable_left = hidden_left | against[..., 0].ravel()
+                one_sided = (unusable_left ^ (hidden_right | against[..., 1].ravel())).reshape(n, s)
             # (The mean as np.mean takes it, the float sum divided by the count, without its overhead.)
             visible = np.add.reduce(seen if one_sided is None else seen | one_sided, axis=1, dtype=float) / s
             tip_seen = ~(tip_hidden[:, k // 2] | tip_crowded)
@@ -384,15 +389,17 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     if seen is not None:
         ok &= seen
     middle = 0.5 * (pos_l + pos_r)
-    if one_sided is not None and one_sided.any():
-        # One boundary predicted hidden: the seen one alone, the midpoint half a width inward.
+    if one_sided is not None and (one_sided & ~ok).any():
+        # One boundary hidden or against a farther link, and no edge pair: the other boundary
+        # alone (on its half of the normal), the midpoint half a predicted width inward.
         ok = ok.ravel()  # a view: one-sided rows are set in place
-        one = np.flatnonzero(one_sided)
-        left_seen = ~hidden_left[one]
+        one = np.flatnonzero(one_sided.ravel() & ~ok)
+        left_seen = ~unusable_left[one]
         side = np.where(left_seen, 1.0, -1.0)  # the seen edge's sign relative to the left edge's
         want = side * (0.0 if polarity is None else np.repeat(polarity, s)[one])
         grad = link_grad[one]
-        allow = ~link_hidden[one] & ((want[:, None] == 0) | (np.sign(grad) == want[:, None]))
+        allow = (~link_hidden[one] & ((unit < 0) == left_seen[:, None])
+                 & ((want[:, None] == 0) | (np.sign(grad) == want[:, None])))
         got, at, edge_sign = _nearest_edges(grad, unit, -side * hw[one], allow, threshold)
         ok[one] = got
         middle[one] = (at + side * hw[one]) * reach_rep[one]
@@ -413,6 +420,26 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     tip_point = tip_centre + (pos[2 * m:] * tip_reach)[:, None] * tip_direction
     tip_found = found[2 * m:] if tip_seen is None else found[2 * m:] & tip_seen
     return links, tip_found, tip_point
+
+
+def _against_farther(centres: np.ndarray, normal: np.ndarray, half_width: np.ndarray,
+                     occlusion: OcclusionMap) -> np.ndarray:
+    """Bool (n, s, 2): whether the image just beyond (`edge_band`) each normal's left and right
+    predicted boundary (normals at `centres` (n, s, 2), unit `normal` (n, 2), predicted half
+    widths (n,)) lies on a farther link this link overlaps: that boundary is one finger
+    against another, of either sign or none (a shaded limb before a brighter finger behind)."""
+    n, s = centres.shape[:2]
+    against = np.zeros((n, s, 2), dtype=bool)
+    far, near = occlusion.hidden, occlusion.occluder
+    if len(far) == 0:
+        return against
+    out = (half_width[near] + occlusion.config.edge_band)[:, None] * np.array([-1.0, 1.0])  # (p, 2)
+    points = centres[near][:, :, None, :] + out[:, None, :, None] * normal[near][:, None, None, :]  # (p, s, 2, 2)
+    a, ab = occlusion.start[far][:, None, None, :], (occlusion.end[far] - occlusion.start[far])[:, None, None, :]
+    t = np.clip(np.add.reduce((points - a) * ab, axis=3) / np.maximum(np.add.reduce(ab**2, axis=3), 1e-9), 0.0, 1.0)
+    distance = np.sqrt(np.add.reduce((points - a - t[..., None] * ab) ** 2, axis=3))
+    np.logical_or.at(against, near, distance < occlusion.radius[far][:, None, None])
+    return against
 
 
 def _search_margins(motion: np.ndarray, config: FeatureConfig) -> np.ndarray:
