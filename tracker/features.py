@@ -95,7 +95,10 @@ class FeatureConfig:
     normals count as visible). Without it a finger crossing another has its links measured
     on neither side of the crossing. A shaded link's edges lie 0.05-0.15 px inside its
     silhouette (measured widths run 0.1-0.3 px narrow), so such a midpoint lies that much
-    off the axis towards the unused side. The mouse rig uses it."""
+    off the axis towards the unused side. Only links predicted to overlap another take it:
+    the palm's mask, which hides one side of a proximal link on most frames, is left to the
+    edge pairs (taking it there too cost the mouse 1.39x the 1994 tracker on clean frames).
+    The mouse rig uses it."""
 
 
 @dataclass(frozen=True)
@@ -349,10 +352,15 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
             left = np.rint((1 - hw) * 0.5 * (k - 1)).astype(int)
             hidden_left, hidden_right = link_hidden[rows, left], link_hidden[rows, k - 1 - left]
             seen = ~(hidden_left | hidden_right).reshape(n, s)
-            if config.one_sided_links:
+            if config.one_sided_links and len(occlusion.hidden):
+                # Only links that overlap another: a boundary the palm's mask hides is left
+                # to the edge pairs (clean frames cost what they did).
                 against = _against_farther(centres, normal, half_width, occlusion)
                 unusable_left = hidden_left | against[..., 0].ravel()
                 one_sided = (unusable_left ^ (hidden_right | against[..., 1].ravel())).reshape(n, s)
+                crossing = np.zeros(n, dtype=bool)
+                crossing[occlusion.hidden] = crossing[occlusion.occluder] = True
+                one_sided &= crossing[:, None]
             # (The mean as np.mean takes it, the float sum divided by the count, without its overhead.)
             visible = np.add.reduce(seen if one_sided is None else seen | one_sided, axis=1, dtype=float) / s
             tip_seen = ~(tip_hidden[:, k // 2] | tip_crowded)
