@@ -38,13 +38,14 @@ def test_a_finger_the_image_does_not_show_is_not_verified() -> None:
 @pytest.mark.parametrize("refind", [False, True], ids=["fit alone", "fingers searched again"])
 def test_after_a_recovery_no_wrong_button_finger_moves_a_button(refind: bool) -> None:
     """The hand leaves the view or bad frames replace it, then comes back (`hard_cases.run_recovery`'s
-    cases, seeds 6 and 22): the fit alone finds the palm and index again but leaves the thumb (seed
-    6, after bad frames) or the little finger (seed 22, after the hand was out of view) more than
-    0.3 rad off (of recovery seeds 0-29, only seeds 6, 12 and 22 leave a button finger so). That
+    cases, seeds 6 and 22): the fit alone finds the palm and index again but leaves the little
+    finger (seed 22, after the hand was out of view) more than 0.3 rad off, and before one-sided
+    link normals (`FeatureConfig.one_sided_links`) the thumb too (seed 6, after bad frames; of
+    recovery seeds 0-29, only seeds 6, 12 and 22 left a button finger so). That
     finger is flagged on every frame it is wrong, so its button holds; the mapping changes no
     button while its finger is wrong; right fingers on verified frames stay verified.
     With the rig's search for such fingers (`TrackerConfig.refind_fingers`) they are found again:
-    few frames are left wrong (8 measured, against 49 without), and the same holds for those."""
+    few frames are left wrong (2 measured, against 13 without), and the same holds for those."""
     wrong = wrong_trusted = wrong_changes = right = right_flagged = 0
     for seed in (6, 22):
         for kind in hard_cases.RECOVERY_KINDS:
@@ -78,8 +79,9 @@ def test_after_a_recovery_no_wrong_button_finger_moves_a_button(refind: bool) ->
     if refind:
         assert wrong <= 10, wrong
     else:
-        # The thumb's 3 x 12 clean frames, the little finger's 12 (49 measured: one more frame > 0.1 rad).
-        assert wrong >= 40, wrong
+        # The little finger's 12 clean frames (13 measured: one more frame > 0.1 rad; 49 with the
+        # thumb's 3 x 12 before one-sided link normals).
+        assert wrong >= 12, wrong
     assert wrong_trusted == 0 and wrong_changes == 0, (wrong_trusted, wrong_changes)
     assert right >= 150 and right_flagged <= 0.02 * right, (right_flagged, right)
 
