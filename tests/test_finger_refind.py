@@ -15,7 +15,14 @@ from tracker import Tracker, TrackerConfig
 THUMB_LOST_SEED = 6
 """A recovery seed where the fit alone loses the thumb after bad frames (a scan of seeds 0-29,
 each kind: the fit alone leaves the thumb or little finger > 0.3 rad off on all 12 clean frames
-only on seed 6's bad frames, seed 12 and seed 22 out of view)."""
+only on seed 6's bad frames, seed 12 and seed 22 out of view). With one-sided link normals
+(`FeatureConfig.one_sided_links`) the fit alone finds that thumb again, so these tests run the
+fit without them."""
+
+
+def _two_sided(config: TrackerConfig) -> TrackerConfig:
+    """The rig's config with the edge-pair-only link detector the case was found with."""
+    return replace(config, features=replace(config.features, one_sided_links=False))
 
 
 def _thumb_after_bad_frames(refind: tuple[str, ...]) -> tuple[list[float], list[bool]]:
@@ -27,7 +34,7 @@ def _thumb_after_bad_frames(refind: tuple[str, ...]) -> tuple[list[float], list[
         case = hard_cases.bad_frames(rig, "blank", 20, 12, THUMB_LOST_SEED)
     finally:
         rig.close()
-    config = replace(rig.tracker_config, refind_fingers=refind)
+    config = replace(_two_sided(rig.tracker_config), refind_fingers=refind)
     trk = Tracker(rig.model, rig.cameras, case.truth[0], config)
     thumb = rig.model.state_index("thumb_abd")
     errors, verified = [], []
@@ -93,7 +100,7 @@ def test_the_found_fingers_jump_is_no_velocity() -> None:
         case = hard_cases.bad_frames(rig, "blank", 20, 12, THUMB_LOST_SEED)
     finally:
         rig.close()
-    trk = Tracker(rig.model, rig.cameras, case.truth[0], rig.tracker_config)
+    trk = Tracker(rig.model, rig.cameras, case.truth[0], _two_sided(rig.tracker_config))
     thumb = rig.model.state_index("thumb_abd")
     calls = []
     search = trk._refind_fingers

@@ -64,7 +64,9 @@ def test_occlusion_order_is_the_depth_order(crossing) -> None:
 
 def test_a_link_behind_another_is_masked_and_the_front_one_keeps_its_features(crossing) -> None:
     c = crossing
-    model, cfg = c["model"], c["trk"].config.features
+    # The edge-pair-only detector: one-sided normals (`FeatureConfig.one_sided_links`, the rig's)
+    # measure a hidden link's seen side (tests/test_one_sided_links.py).
+    model, cfg = c["model"], dataclasses.replace(c["trk"].config.features, one_sided_links=False)
     last = model.tip_link
     tip_dir = c["end"][last] - c["start"][last]
     tip_dir /= np.linalg.norm(tip_dir, axis=1)[:, None]

@@ -85,15 +85,19 @@ def test_an_index_bent_at_its_distal_limit_is_found_from_its_limits() -> None:
     bars"): the index's distal joint near its limit (0.86-0.88 rad), the middle one straight.
     The silhouette hardly changes with that joint and the edge fit does not move it: the search
     without the limits (`AcquireConfig.limit_fingers`) and the nudge leaves both 9-13 mm off
-    and lost. With the rig's settings both are within 2 mm within 5 frames."""
+    and lost (without the rig's one-sided link normals too, `FeatureConfig.one_sided_links`: with
+    them the search finds both within 0.6 mm without the limits). With the rig's settings both
+    are within 2 mm within 5 frames."""
     rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=9)  # its own: the noise draws as in the diagnosis
     try:
         poses = hard_cases.static_poses(rig, 16, seed=1313)
         images = [rig.render(q) for q in poses]  # in order, as `run_acquisition` draws the noise
         rows = {}
-        for name, acquire in (("rig", rig.tracker_config.acquire),
-                              ("before", replace(rig.tracker_config.acquire, limit_fingers=(), nudge_fingers=()))):
-            rig.tracker_config = replace(rig.tracker_config, acquire=acquire)
+        config = rig.tracker_config
+        before = replace(config, acquire=replace(config.acquire, limit_fingers=(), nudge_fingers=()),
+                         features=replace(config.features, one_sided_links=False))
+        for name, tried in (("rig", config), ("before", before)):
+            rig.tracker_config = tried
             rows[name] = [hard_cases.acquire_pose(rig, poses[k], "none", WITHIN_FRAMES, pose=k, images=images[k])
                           for k in (9, 15)]
     finally:

@@ -9,13 +9,19 @@ import numpy as np
 
 import digiteyes_env
 from digiteyes_env import hard_cases
-from tracker import Tracker
+from tracker import Tracker, TrackerConfig
 
 CROSSED_SEED = 140
 """The sensor seed of the one fresh rig of 52 (100-151; `hard_cases.bad_frames(rig, "noise", 20,
 8, seed=7)`) on which the index was not held within 2 mm after the bad frames: meanwhile the
 hand moved its index over its little finger, where neither its distal link nor its tip is
-measured, so its distal flexion is unobserved on every clean frame after the first."""
+measured, so its distal flexion is unobserved on every clean frame after the first. That holds
+for the edge-pair-only link detector; one-sided link normals (`FeatureConfig.one_sided_links`,
+the rig's) measure the distal link there, so the search's tests run the fit without them."""
+
+
+def _two_sided(config: TrackerConfig) -> TrackerConfig:
+    return replace(config, features=replace(config.features, one_sided_links=False))
 
 
 def _crossed_case() -> tuple[digiteyes_env.Rig, hard_cases.Case]:
@@ -27,7 +33,7 @@ def _tip_errors(search: bool) -> tuple[list[float], int | None]:
     """The index tip's height error (mm) on each clean frame, and the recovery frames."""
     rig, case = _crossed_case()
     try:
-        config = replace(rig.tracker_config, search_unobserved=search)
+        config = replace(_two_sided(rig.tracker_config), search_unobserved=search)
         trk = Tracker(rig.model, rig.cameras, case.truth[0], config)
         estimates = np.array([trk.update(images) for images in case.images])
     finally:
@@ -42,20 +48,25 @@ def test_the_index_over_the_little_finger_leaves_its_distal_flexion_unobserved()
     """At the true state of the clean frames after the first, the index's distal link (its far
     edge lies against the little finger: a shaded valley, not an edge pair) and its tip (its
     search lines enter the little finger's region) are not measured: no feature depends on its
-    distal flexion. (On the first clean frame, and before the bad frames, both are.)"""
+    distal flexion. (On the first clean frame, and before the bad frames, both are.) With the
+    rig's one-sided link normals the distal link is measured from its near edge on every one."""
     rig, case = _crossed_case()
     try:
-        trk = Tracker(rig.model, rig.cameras, case.truth[0], rig.tracker_config)
+        two_sided = Tracker(rig.model, rig.cameras, case.truth[0], _two_sided(rig.tracker_config))
+        one_sided = Tracker(rig.model, rig.cameras, case.truth[0], rig.tracker_config)
         distal = int(rig.model.tip_link[0])
-        measured = []
+        measured, from_one_side = [], []
         for k in range(24, len(case.images)):
-            found = trk.measure(trk.check_images(case.images[k]), case.truth[k], remember=False)[0][0]
+            found = two_sided.measure(two_sided.check_images(case.images[k]), case.truth[k], remember=False)[0][0]
             measured.append(distal in found.link_index or 0 in found.tip_chain)
-        first = trk.measure(trk.check_images(case.images[23]), case.truth[23], remember=False)[0][0]
+            found = one_sided.measure(one_sided.check_images(case.images[k]), case.truth[k], remember=False)[0][0]
+            from_one_side.append(distal in found.link_index)
+        first = two_sided.measure(two_sided.check_images(case.images[23]), case.truth[23], remember=False)[0][0]
     finally:
         rig.close()
     assert not any(measured), measured
     assert distal in first.link_index and 0 in first.tip_chain
+    assert all(from_one_side), from_one_side
 
 
 def test_the_unobserved_distal_flexion_is_searched_and_the_index_held() -> None:
