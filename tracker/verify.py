@@ -77,6 +77,10 @@ def _edge_turn(edge: int, face: int) -> float:
 _PERPENDICULAR = np.array([[0.0, 1.0], [-1.0, 0.0]], np.float32)
 """A unit direction (x, y) times this is its unit normal (-y, x)."""
 
+_OFF_MASK = -2e9
+"""A pad that puts a looked-up point beyond the silhouette mask (`Verifier._camera_constants`):
+image points lie far nearer (a camera in front of the hand projects it within ~1e7 pixels)."""
+
 
 @dataclass(frozen=True)
 class VerifyConfig:
@@ -168,6 +172,11 @@ class Verification:
     shows; the distal test would hold a right button whose fingertip the fit leaves a pixel or
     two short: RESULTS.md, "Per-finger confidence"). A decisive finger's reading rests on its
     fingertip too: its `finger_support`."""
+    decisive: float | None = field(default=None, compare=False, repr=False)
+    """`Verifier.decisive_support` of this evidence, where `Verifier.verify` made it (None: not
+    made here; computed when asked)."""
+    confidences: dict[str, float] | None = field(default=None, compare=False, repr=False)
+    """`finger_confidence`, where `Verifier.verify` made it (None: computed when asked)."""
 
     def finger_confidence(self) -> dict[str, float]:
         """Per finger where judged, the support of what is read of it (`reading_support`, else
@@ -175,6 +184,8 @@ class Verification:
         not verified by it (its button holds, `digiteyes_env.interface`). (It was the palm's
         support, "as sure as its hand"; a wrong finger fitted behind the palm or another finger
         then verified: RESULTS.md.)"""
+        if self.confidences is not None:  # (made in the verification's own loop: a copy)
+            return self.confidences.copy()
         judged, reading = self.finger_judged, self.reading_support
         if not reading:
             return {n: (s if judged[n] else 0.0) for n, s in self.finger_support.items()}
@@ -316,6 +327,7 @@ class Verifier:
             codes[:, position] = code
         assert codes.max() < 16
         self._codes = np.ascontiguousarray(codes.T)
+        self._codes_below: dict[int, np.ndarray] = {}  # `verify`'s codes less 16 x twice a threshold, by that
         # Per case of the faces turned to the camera (each axis: none, + or - face; case
         # 9 a_x + 3 a_y + a_z), which palm samples lie on a silhouette edge.
         self._palm_half = np.asarray(model.palm_half_extents, dtype=float)
@@ -334,7 +346,6 @@ class Verifier:
                 front = _EDGE_FACES[e][0] if facing[_EDGE_FACES[e][0]] else _EDGE_FACES[e][1]
                 # The face to the left of (dx, dy) in the image, v downwards, lies at -(-dy, dx).
                 self._outwards[case, e] = _edge_turn(e, front)
-        self._silhouette_rows = list(self._silhouette)  # (views made once)
         self._points = np.empty((r + m, 4))  # homogeneous world points of a state, shared by the cameras
         self._corner_points = self._points[-8:]
         # `palm_outline`: the palm samples' rows of the products, their points from the box's
@@ -395,7 +406,6 @@ class Verifier:
         basis = plane[r:]
         frame = np.empty((2, n_links + len(BOX_EDGES), 2), np.float32)
         normals = np.empty((n, 2), np.float32)
-        padded = np.empty((r + m, 2), np.float32)
         half = np.empty((r + m, 2), np.int32)
         coords = np.empty((len(self._offsets_out), n, 2), np.float32)  # as cv2.remap reads them
         lookup = np.empty((1, n, 2), np.float32)
@@ -419,6 +429,11 @@ class Verifier:
         outwards = -self._outwards if mirrors else self._outwards
         difference = np.repeat(self._segment_difference[None], len(outwards), axis=0)
         difference[:, n_links:] *= outwards[:, :, None]
+        # The lookup's pad per case of `_silhouette`: a palm sample off the case's silhouette is
+        # looked up far beyond the mask (its replicated border, 0: not shown), so the lookup alone
+        # says which samples are shown (the same lookup of every other sample).
+        half_pads = np.full((len(outwards), n, 2), 0.5 * pad, np.float32)
+        half_pads[:, n_link:][self._silhouette == 0] = 0.5 * _OFF_MASK
         return {"differences": list(difference),  # (views made once)
                 "inverse_depth": np.empty(m), "pixel_radius": pixel_radius,
                 "radius_column": pixel_radius[None, :n_links, None],
@@ -438,19 +453,20 @@ class Verifier:
                 "basis": basis, "uv": basis[:m], "radial": basis[m:].reshape(2, n_links, 2),
                 "frame": frame, "frame_flat": frame.reshape(-1, 2), "direction": frame[1], "normal": frame[0],
                 "link_frame": frame[:, :n_links], "edge_normal": frame[0, n_links:], "normals": normals,
-                "padded": padded, "half": half, "half_links": [half[a:b] for a, b in self._runs],
+                "half": half, "half_links": [half[a:b] for a, b in self._runs],
                 "half_palm": half[r + 2 * n_links:],
                 "coords": coords, "profile_map": coords[:-1].reshape(1, -1, 2), "outside": coords[-1],
-                "lookup": lookup, "lookup_row": lookup[0], "half_pad": np.full((n, 2), 0.5 * self._pad, np.float32),
+                "lookup": lookup, "lookup_row": lookup[0], "half_pads": list(half_pads),
+                "palm_half_pads": [pads[n_link:] for pads in half_pads],
                 "pad_times_4": np.full((r + m, 2), 4.0 * self._pad, np.float32),  # (`_draw_mask`)
                 "background_at": background_at, "shown": shown,
-                "shown_bool": shown.view(bool), "links_shown": shown[:n_link], "palm_shown": shown[n_link:],
+                "shown_bool": shown.view(bool), "links_shown": shown[:n_link],
                 "profiles": profiles, "deep_inside": rows[0], "on_outline": rows[self.config.reach],
                 "far_outside": rows[-1],
                 # Outwards the intensity drops (polarity +1): the edge strength is -dI/dt
                 # (`cv2.addWeighted`'s arguments, 16 times it).
                 "rise": (inner, 16.0, outer, -16.0) if self.config.polarity > 0 else (outer, 16.0, inner, -16.0),
-                "background": key[-2:], "key": key, "best": np.empty(n, np.int16),
+                "background": key[-2:], "key": key,
                 "low": np.empty(n, np.int16), "bright": np.empty(n, bool),
                 # `palm_outline`'s: the box edges' segment frames, the corners' pixels, and its
                 # own samples' normals, points, rows (outline, a pixel outwards, outside) and lookup.
@@ -468,8 +484,10 @@ class Verifier:
         homogeneous (r + m, 4)."""
         points = self._points
         # One gather of flat indices from the frames laid out depth-major, as `HandModel.forward`
-        # stores them (the transpose back is then a view; another layout is copied, the same numbers).
-        np.take(pose.frames.transpose(1, 0, 2, 3).reshape(-1), self._end_index, out=points[:-8])
+        # stores them (the transpose back is then a view, which `take` reads flat; another layout
+        # is copied, the same numbers). The indices are in range: "clip" only skips the checks'
+        # buffered output.
+        pose.frames.transpose(1, 0, 2, 3).take(self._end_index, out=points[:-8], mode="clip")
         np.matmul(self._palm_corners, pose.world_from_palm.T, out=self._corner_points)
         return points
 
@@ -515,11 +533,13 @@ class Verifier:
         np.multiply(self._offset_column, k["normals"], out=coords)
         coords += pts
         self._draw_mask(k)
-        cv2.scaleAdd(k["outside"], 0.5, k["half_pad"], k["lookup_row"])  # (x + pad) / 2: the same float32
+        # (x + pad) / 2 in float32 (one rounding, as x / 2 + pad / 2 is exact); off the mask for
+        # a palm sample off the silhouette. (`cv2.addWeighted`, as `_draw_mask`: the second call
+        # of an OpenCV function costs a third of the first's inside `Tracker.update`.)
+        cv2.addWeighted(k["outside"], 0.5, k["half_pads"][view_case], 1.0, 0.0, k["lookup_row"])
         cv2.remap(k["mask"], k["lookup"], None, cv2.INTER_NEAREST, k["background_at"], cv2.BORDER_REPLICATE)
         if not shown_links:
             k["links_shown"] *= shown_link[self._sample_link]
-        k["palm_shown"] *= self._silhouette_rows[view_case]
         return coords
 
     def palm_outlines(self, pose: HandPose) -> list[tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
@@ -548,20 +568,17 @@ class Verifier:
         np.matmul(edge_direction, _PERPENDICULAR, out=k["edge_normal"])  # outwards (`_segment_frames`)
         # The palm rows of `_outline`'s products: each sample's normal is its edge's, and its
         # point a combination of the corners' pixels (the same product of the same rows).
-        np.take(k["edge_normal"], self._edge_of_sample, axis=0, out=k["palm_normals"])
+        k["edge_normal"].take(self._edge_of_sample, axis=0, out=k["palm_normals"], mode="clip")  # (indices in range)
         pts = np.matmul(self._palm_weights, k["corners_uv"], out=k["palm_pts"])
         coords = k["palm_coords"]
         np.multiply(self._palm_offset_column, k["palm_normals"], out=coords)
         coords += pts
         self._draw_mask(k)
-        lookup = k["palm_lookup_row"]
-        np.add(coords[2], self._pad, out=lookup)
-        lookup *= 0.5
+        lookup = k["palm_lookup_row"]  # as `_outline`'s
+        cv2.addWeighted(coords[2], 0.5, k["palm_half_pads"][view_case], 1.0, 0.0, lookup)
         cv2.remap(k["mask"], k["palm_lookup"], None, cv2.INTER_NEAREST, k["palm_background_at"],
                   cv2.BORDER_REPLICATE)
-        shown = k["palm_shown_only"]
-        shown *= self._silhouette_rows[view_case]
-        return coords[0], coords[1], shown.view(bool)
+        return coords[0], coords[1], k["palm_shown_only"].view(bool)
 
     def _segment_frames(self, pose: HandPose, points: np.ndarray, camera: int) -> int | None:
         """The first steps of `_outline` and `palm_outline`: the projected points, the links'
@@ -606,12 +623,13 @@ class Verifier:
         up in this mask (cheap, and fine enough `outside_offset` pixels out), at its nearest
         pixel (`cv2.remap` rounds; the border replicated, clipped to the pad, which is not
         background)."""
-        mask, half, padded = k["mask"], k["half"], k["padded"]
+        mask, half = k["mask"], k["half"]
         k["inside"].fill(1)
         # The runs' points, the links' ends, the palm's corners: (x + pad) 4, half scale with 3
-        # fractional bits (cv2 `shift`), as one x 4 + 4 pad (the same float32: 4 is a power of 2).
-        cv2.scaleAdd(k["projected"], 4.0, k["pad_times_4"], padded)
-        np.rint(padded, out=half, casting="unsafe")  # rounded in float32, then whole numbers to int32
+        # fractional bits (cv2 `shift`), as one x 4 + 4 pad in float32 (one rounding: 4 is a power
+        # of 2), rounded to int32 (half to even, as np.rint): `cv2.addWeighted` works in float32
+        # for float32 images and rounds into an integer result, in one call.
+        cv2.addWeighted(k["projected"], 4.0, k["pad_times_4"], 1.0, 0.0, half, cv2.CV_32S)
         width = max(1, round(k["pixel_radius"].item(-1)))  # the links' mean pixel radius
         cv2.polylines(mask, k["half_links"], False, 0, width, cv2.LINE_8, 3)
         # The box's silhouette: the convex hull of its projected corners (one convex fill).
@@ -621,6 +639,8 @@ class Verifier:
     def decisive_support(self, evidence: Verification) -> float:
         """The smallest support among the judged decisive fingers of `evidence` (1 when none is
         judged): the fingers' part of its confidence (the rest is the palm's)."""
+        if evidence.decisive is not None:  # (made with it, in `verify`)
+            return evidence.decisive
         support, judged = evidence.finger_support, evidence.finger_judged
         return min([support[n] for n in self._decisive_names if judged[n]], default=1.0)
 
@@ -643,7 +663,9 @@ class Verifier:
             cv2.remap(image, k["profile_map"], None, cv2.INTER_LINEAR, k["profiles"], cv2.BORDER_REPLICATE)
             # The edge strength across the outline, here doubled (central differences without
             # the 0.5; the thresholds are doubled too), times 16 (whole numbers: one cv2 call,
-            # exact), the key's upper part.
+            # exact), the key's upper part. (Inside `Tracker.update` an OpenCV function the fit
+            # does not call costs 3-5 times what it costs called again: `_draw_mask` and the
+            # lookup call this one first.)
             key = k["key"]
             cv2.addWeighted(*k["rise"], 0.0, key, cv2.CV_16S)
             # Outside the outline: background, mostly flat.
@@ -656,12 +678,16 @@ class Verifier:
             noise = 1.4826 * (0.03125 * float(mag[half]))  # (0.5 / 16, exact: a power of 2)
             threshold = max(c.min_contrast, c.noise_factor * noise)
             # Supported: the strongest edge (strength 16 x key // 16, integer, at least twice the
-            # threshold; strengths are at most 255) lies near (odd key).
-            key += self._codes
-            best = np.maximum.reduce(key, axis=0, out=k["best"])
-            # That is, best - 16 x threshold is odd and not negative (its sign and lowest bit).
-            low = k["low"]
-            np.subtract(best, 16 * min(math.ceil(2.0 * threshold), 256), out=low)
+            # threshold; strengths are at most 255) lies near (odd key): the position codes are
+            # added less 16 x twice the threshold (the same for every sample: the codes less it,
+            # made once per threshold), so that the strongest key is odd and not negative (its
+            # sign and lowest bit).
+            below = 16 * min(math.ceil(2.0 * threshold), 256)
+            codes = self._codes_below.get(below)
+            if codes is None:
+                codes = self._codes_below[below] = self._codes - below  # (int16: |key| < 8192)
+            key += codes
+            low = np.maximum.reduce(key, axis=0, out=k["low"])
             np.bitwise_and(low, -32767, out=low)
             found = np.equal(low, 1, out=supported_bool)
             found &= k["shown_bool"]
@@ -689,8 +715,8 @@ class Verifier:
         palm_seen, palm_backed = seen[n_chains], backed[n_chains]
         palm = palm_backed / palm_seen if palm_seen > 0 else 0.0
         min_distal, min_finger, excused = c.min_distal_samples, c.min_finger_samples, c.covered_distal_excused
-        confidence, total_visible, total_supported = palm, palm_seen, palm_backed
-        finger_support, finger_judged, reading = {}, {}, {}
+        confidence, total_visible, total_supported, decisive_support = palm, palm_seen, palm_backed, 1.0
+        finger_support, finger_judged, reading, confidences = {}, {}, {}, {}
         for i, name, distal, decisive, read in self._chain_bins:
             v, s = seen[i], backed[i]
             total_visible += v
@@ -706,10 +732,15 @@ class Verifier:
             finger_judged[name] = judged = v >= min_finger
             if read:
                 reading[name] = whole
-            if decisive and judged and finger < confidence:
-                confidence = finger
+            # (`Verification.finger_confidence` and `decisive_support`, here in the same loop.)
+            confidences[name] = (whole if read else finger) if judged else 0.0
+            if decisive and judged:
+                if finger < confidence:
+                    confidence = finger
+                if finger < decisive_support:
+                    decisive_support = finger
         return Verification(
             confidence=confidence, support=_ratio(total_supported, total_visible), palm_support=palm,
             finger_support=finger_support, finger_judged=finger_judged, samples=int(total_visible),
-            reading_support=reading,
+            reading_support=reading, decisive=decisive_support, confidences=confidences,
         )
