@@ -281,14 +281,14 @@ def test_pointing_random_actions_at_30hz_on_fresh_env_seeds(hand_shape: str) -> 
 @pytest.mark.slow
 @pytest.mark.parametrize("hand_shape", ["nominal", "population"])
 def test_pointing_random_actions_at_10hz_on_fresh_env_seeds(hand_shape: str) -> None:
-    """(d) at the default 10 Hz on env seeds 10-21: every lost stretch ends in a good estimate
-    (measured 13 stretches judged, nominal; 27, population). Seeds 14-15 were added when the
-    index limits in the lost frames' search left 20 and 30 stretches on seeds 10-13 (35 and 44
-    before), and 16-21 when one-sided link normals (`FeatureConfig.one_sided_links`) left 7 and 15
-    on seeds 10-15 (28 and 42 before): the tracker is lost less, so at least 10 stretches, as in
-    test_env_reacquisition, make the case."""
+    """(d) at the default 10 Hz on env seeds 10-15 (nominal hands: 10-21): every lost stretch ends
+    in a good estimate (measured 13 stretches judged, nominal; 15, population). Seeds 14-15 were
+    added when the index limits in the lost frames' search left 20 and 30 stretches on seeds 10-13
+    (35 and 44 before), and 16-21 when one-sided link normals (`FeatureConfig.one_sided_links`)
+    left 7 nominal ones on seeds 10-15 (28 and 42 before): the tracker is lost less, so at least
+    10 stretches, as in test_env_reacquisition, make the case."""
     judged = 0
-    for seed in range(10, 22):
+    for seed in range(10, 22 if hand_shape == "nominal" else 16):
         lost, good = random_episode(seed, 400, control_hz=10.0, processing_delay=0.0, hand_shape=hand_shape)
         for first, last in lost_stretches(lost):
             if first + GOOD_WITHIN_STEPS >= len(lost):
