@@ -211,7 +211,7 @@ class TrackerConfig:
     def without_extensions(self) -> TrackerConfig:
         """These settings with the occlusion and fast-motion extensions off: no occlusion
         masks, no widened, repeated or polishing search, no finger searched again, no held-estimate check, no lost fit
-        given way to the last estimate, every state
+        given way to the last estimate, no link measured from one boundary, every state
         extrapolated, no width residuals, no palm edges, each tip centre a model radius back from its
         boundary (the tracker as the 1994 paper assumes: no occlusion, slow motion, the palm placed
         through the fingers). The benchmark's baseline."""
@@ -220,7 +220,7 @@ class TrackerConfig:
                        search_unobserved=False, keep_verified_last=False, wide_search_found=0.0,
                        observed_variance=float("inf"), width_weight=0.0, palm_edge_weight=0.0,
                        features=replace(self.features, motion_margin=0.0, pairs_where_overlapping=False,
-                                        tip_measured_radius=False))
+                                        tip_measured_radius=False, one_sided_links=False))
 
 
 @dataclass
