@@ -83,6 +83,23 @@ class FeatureConfig:
     back from its boundary lies that much short along the finger, and a single view, which
     sees the index's flexions nearly edge-on, trades them to match it. The mouse rig uses it
     (RESULTS.md, "The mouse rig's bars")."""
+    link_width_band: tuple[float, float] | None = None
+    """A link whose median measured width (over its accepted edge pairs) lies outside this band
+    of its predicted width is not found. Each pair passes `width_ratio` alone, but where a
+    finger is seen nearly end-on, or its edges merge with a wider neighbour's outline, every
+    pair is the same few pixels too wide or narrow and their midpoints sit a pixel or two to
+    one side: a line measured off the link. None: no test."""
+    link_width_spread: float | None = None
+    """Edge pairs whose width differs from their link's median measured width by more than
+    this fraction of it are dropped before the line fit. A link's own widths agree within the
+    staircase of its point-sampled boundary (~4% of a full-stereo finger); where one of its
+    boundaries runs into a neighbour's outline that pair is 10-20% wider or narrower and its
+    midpoint 1.5-3 px to one side. None: no test."""
+    link_width_near: float | None = None
+    """`link_width_spread` and `link_width_band` test only where another link's predicted image
+    comes within this many pixels of a link's predicted boundary (a pair whose either boundary
+    point does; a link with such a pair): there a neighbour's outline can merge with the
+    link's. None: they test every pair and link."""
     one_sided_links: bool = False
     """Measure a link from one boundary where the occlusion map makes its other unusable to
     the edge-pair test: hidden by a nearer link, or, on a nearer link, lying against the
@@ -414,6 +431,20 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
         left_sign[one] = side * np.sign(edge_sign)
         width[one] = np.nan
         ok = ok.reshape(n, s)
+    if config.link_width_band is not None or config.link_width_spread is not None:
+        widths = width.reshape(n, s)
+        paired = ok & np.isfinite(widths)  # (a one-sided midpoint has no width)
+        median = _median_widths(widths, paired)
+        tested = np.ones((n, s), dtype=bool)
+        if config.link_width_near is not None:
+            tested = (np.zeros((n, s), dtype=bool) if occlusion is None
+                      else _near_other_links(centres, normal, half_width, occlusion, config.link_width_near))
+        if config.link_width_spread is not None:
+            ok &= ~(paired & tested) | (np.abs(widths - median[:, None]) <= config.link_width_spread * median[:, None])
+        if config.link_width_band is not None:
+            ratio = median / (2 * half_width)
+            ok &= ~(np.isfinite(ratio) & np.logical_or.reduce(tested, axis=1))[:, None] | (
+                (ratio >= config.link_width_band[0]) & (ratio <= config.link_width_band[1]))[:, None]
     midpoints = centres + middle.reshape(n, s)[..., None] * normal[:, None, :]
     line_found, line_normal, rho, line_dir = _fit_lines(midpoints, ok, direction, config)
     if visible is None:
@@ -428,6 +459,32 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     tip_point = tip_centre + (pos[2 * m:] * tip_reach)[:, None] * tip_direction
     tip_found = found[2 * m:] if tip_seen is None else found[2 * m:] & tip_seen
     return links, tip_found, tip_point
+
+
+def _median_widths(width: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """Each link's median width (n,) over its `ok` pairs (width, ok: (n, s)); inf where none."""
+    count = np.add.reduce(ok, axis=1)
+    ordered = np.sort(np.where(ok, width, np.inf), axis=1)  # each link's accepted widths first
+    rows = np.arange(len(width))
+    return 0.5 * (ordered[rows, np.maximum(count - 1, 0) // 2] + ordered[rows, count // 2])
+
+
+def _near_other_links(centres: np.ndarray, normal: np.ndarray, half_width: np.ndarray, occlusion: OcclusionMap,
+                      gap: float) -> np.ndarray:
+    """Bool (n, s): whether the point `gap` pixels outside either predicted boundary of each
+    normal (normals at `centres` (n, s, 2), unit `normal` (n, 2), predicted half widths (n,))
+    lies in another link's predicted image (the occlusion map's capsules): a neighbour beside
+    the link, or its own next link bent towards that side (a straight finger's next link,
+    as wide, never reaches there)."""
+    n, s = centres.shape[:2]
+    out = (half_width + gap)[:, None, None, None] * np.array([-1.0, 1.0])[None, None, :, None]
+    points = (centres[:, :, None, :] + out * normal[:, None, None, :]).reshape(n * s * 2, 1, 2)
+    a, ab = occlusion.start[None], (occlusion.end - occlusion.start)[None]  # (1, n, 2)
+    t = np.clip(np.add.reduce((points - a) * ab, axis=2) / np.maximum(np.add.reduce(ab**2, axis=2), 1e-9), 0.0, 1.0)
+    inside = np.add.reduce((points - a - t[..., None] * ab) ** 2, axis=2) < occlusion.radius[None] ** 2
+    inside = inside.reshape(n, s * 2, n)
+    inside[np.arange(n), :, np.arange(n)] = False  # not its own capsule
+    return np.logical_or.reduce(inside.reshape(n, s, 2 * n), axis=2)
 
 
 def _against_farther(centres: np.ndarray, normal: np.ndarray, half_width: np.ndarray,
