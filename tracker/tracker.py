@@ -353,6 +353,11 @@ class Tracker:
         feat = self.config.features
         dense = int(np.ceil((feat.profile_points - 1) * (1 + feat.max_search_margin / feat.search_margin) / 2)) * 2 + 1
         self._wide_features = replace(feat, profile_points=dense)
+        # The search's refinements start from hypotheses whose fingers may lie anywhere, on a
+        # neighbour's edges or across two fingers: the pull of those edges is what brings a
+        # finger in, and the link width tests, which hold a fit near the truth to each link's
+        # own width, would drop it (`measure`'s `width_tests`).
+        self._refine_features = replace(feat, link_width_band=None, link_width_spread=None)
         fractions = np.asarray(self.config.link_points)
         self._link_fractions = np.tile(fractions, model.n_links)
         self._link_of_point = np.repeat(np.arange(model.n_links), len(fractions))
@@ -648,7 +653,7 @@ class Tracker:
         the free palm's quaternion is not kept tangent). The tracker's own state is left alone."""
         evidence = None
         for _ in range(passes):
-            measured, _ = self.measure(frames, q, search="near", remember=False)
+            measured, _ = self.measure(frames, q, search="near", remember=False, width_tests=False)
             if sum(len(m.link_index) + len(m.tip_chain) for m in measured) == 0:
                 break
             if states is None:
@@ -789,8 +794,8 @@ class Tracker:
         tip_visible = inside[n2:] & link_visible[model.tip_link]
         return start, end, link_hw, uv[n2:], tip_hw, link_visible, tip_visible
 
-    def measure(self, frames: list[np.ndarray], q: np.ndarray, search: str = "near", remember: bool = True
-                ) -> tuple[list[Measurements], int]:
+    def measure(self, frames: list[np.ndarray], q: np.ndarray, search: str = "near", remember: bool = True,
+                width_tests: bool = True) -> tuple[list[Measurements], int]:
         """Features measured around the prediction from state q in grey images (one per
         camera, as `check_images` returns them), and how many were predicted visible.
         `search`: "near" searches `FeatureConfig.search_margin` around each prediction;
@@ -798,8 +803,11 @@ class Tracker:
         (`FeatureConfig.motion_margin`; the prediction is remembered for the next frame);
         "wide" searches `FeatureConfig.max_search_margin` around every feature. `remember`:
         a "motion" search keeps its prediction for the next frame, and the largest image
-        motion in `_image_motion`."""
+        motion in `_image_motion`. `width_tests` False: a "near" search without the link width
+        tests (`FeatureConfig.link_width_band`, `link_width_spread`; the search's refinements)."""
         model, fcfg, ocfg = self.model, self.config.features, self.config.occlusion
+        if not width_tests:
+            fcfg = self._refine_features
         pose = model.forward(q)
         segments = model.link_segments(pose)
         points = np.concatenate([segments.reshape(-1, 3), model.tips(pose)])
