@@ -109,7 +109,10 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
                               # An index over its little finger has neither its distal link nor its
                               # tip measured: its distal flexion, unobserved, is searched when the
                               # index verifies below the polish (RESULTS.md, "The mouse rig's bars").
-                              search_unobserved=True)
+                              search_unobserved=True,
+                              # A step the index's thin features carry off what the image verified:
+                              # the fit lost gives way to its verified prediction (RESULTS.md).
+                              keep_verified_prediction=True)
 
 # The full hand's free palm may be turned any way: its search tries orientations over all 3-D
 # rotations, the fingers' curls on a grid, fits the predicted contour to the blob's outline and

@@ -160,6 +160,17 @@ class TrackerConfig:
     distal link's outline, leaves the thumb 8-12 mm off after one step from the true state
     (RESULTS.md, "The full-hand rigs' bars"). Off where one view verifies a held estimate far
     off in depth (full-mono: 36 mm)."""
+    keep_verified_prediction: bool = False
+    """A per-frame fit verified lost gives way to the state its first pass started from (the
+    last estimate extrapolated by `velocity_prediction`, or the held one, `hold_check_motion`)
+    where this image verifies that (at least `VerifyConfig.lost_below`; one more verification,
+    on such frames only; with `keep_verified_last` too, the more confident of the two). The
+    step's features can carry a state they fix only weakly off what the image's outline shows:
+    on the mouse, an index whose tip is not measured over its little finger has its distal
+    flexion set by one short line tilted half a pixel, and the step from a prediction the
+    image verifies at 1.0 (its tip 1.25 mm off) leaves the fingertip's outline 1.5-2 px off,
+    verified 0.56 (RESULTS.md, "The mouse's 24 motions"). The prediction, not the last estimate:
+    a hand in motion has moved on since that."""
     refind_every: int = 5
     """Frames before a finger that was searched for is searched for again (a finger the next
     frames' fit pulls off again is not searched on every frame)."""
@@ -185,7 +196,7 @@ class TrackerConfig:
                 raise ValueError(f"{name} must be a whole number >= {least}, got {value!r}")
         if not (isinstance(self.refind_fingers, tuple) and all(isinstance(n, str) for n in self.refind_fingers)):
             raise ValueError(f"refind_fingers must be a tuple of finger names, got {self.refind_fingers!r}")
-        for name in ("search_unobserved", "keep_verified_last"):
+        for name in ("search_unobserved", "keep_verified_last", "keep_verified_prediction"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         for name in ("wide_search_found", "polish_below"):
@@ -211,13 +222,14 @@ class TrackerConfig:
     def without_extensions(self) -> TrackerConfig:
         """These settings with the occlusion and fast-motion extensions off: no occlusion
         masks, no widened, repeated or polishing search, no finger searched again, no held-estimate check, no lost fit
-        given way to the last estimate, no link measured from one boundary, every state
+        given way to the last estimate or the prediction, no link measured from one boundary, every state
         extrapolated, no width residuals, no palm edges, each tip centre a model radius back from its
         boundary (the tracker as the 1994 paper assumes: no occlusion, slow motion, the palm placed
         through the fingers). The benchmark's baseline."""
         return replace(self, occlusion=replace(self.occlusion, enabled=False), refine_motion=float("inf"),
                        hold_check_motion=float("inf"), polish_below=0.0, refind_fingers=(),
-                       search_unobserved=False, keep_verified_last=False, wide_search_found=0.0,
+                       search_unobserved=False, keep_verified_last=False, keep_verified_prediction=False,
+                       wide_search_found=0.0,
                        observed_variance=float("inf"), width_weight=0.0, palm_edge_weight=0.0,
                        features=replace(self.features, motion_margin=0.0, pairs_where_overlapping=False,
                                         tip_measured_radius=False, one_sided_links=False))
@@ -341,6 +353,7 @@ class Tracker:
         self.q = model.start_state() if q0 is None else model.clip(q0)
         self._q_previous: np.ndarray | None = None
         self._observed = np.ones(model.n_states, dtype=bool)
+        self._fit_start: np.ndarray | None = None  # the state the last per-frame fit started from (`_fit`)
         self._last_prediction: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._polarity: dict[str, np.ndarray] = {}  # per camera, the last measured polarity of each link
         self._image_motion = 0.0  # largest image motion of a feature's prediction, last "motion" search
@@ -669,22 +682,30 @@ class Tracker:
 
     def _track(self, frames: list[np.ndarray]) -> tuple[np.ndarray, Verification]:
         """The per-frame fit from the last estimate (`fit`) and its verification; sets `report`.
-        With `TrackerConfig.keep_verified_last`, a fit verified lost gives way to the last
-        estimate where this image verifies that.
+        With `TrackerConfig.keep_verified_prediction` (`keep_verified_last`), a fit verified
+        lost gives way to the state it started from (the last estimate) where this image
+        verifies that.
 
         Malformed images raise ValueError; bad content (no hand, a hand out of view) keeps
         the last estimate where nothing is measured; `report.confidence` says how well the
         image supports the estimate and `report.lost` that it does not."""
+        cfg = self.config
         last = self.q  # (`_fit` replaces the estimate, never writes into it)
         q = self._fit(frames)
         report = self.report
         assert report is not None
         evidence = self.verifier.verify(frames, q)
-        lost_below = self.config.verify.lost_below
-        if self.config.keep_verified_last and evidence.confidence < lost_below and (q != last).any():
-            held = self.verifier.verify(frames, last)
-            if held.confidence >= lost_below:
-                q, evidence = last, held
+        lost_below = cfg.verify.lost_below
+        if evidence.confidence < lost_below:
+            held = [s for s, on in ((self._fit_start, cfg.keep_verified_prediction), (last, cfg.keep_verified_last))
+                    if on and s is not None and (q != s).any()]
+            kept = None
+            for state in held:  # (the prediction first: it wins a tie)
+                verified = self.verifier.verify(frames, state)
+                if verified.confidence >= lost_below and (kept is None or verified.confidence > kept[1].confidence):
+                    kept = (state, verified)
+            if kept is not None:
+                q, evidence = kept
                 self.q = q.copy()
         report.lost = evidence.confidence < lost_below
         report.confidence, report.finger_confidence = evidence.confidence, evidence.finger_confidence()
@@ -742,6 +763,7 @@ class Tracker:
                 steps += 1
             if refines < MAX_REFINEMENTS and moved > cfg.refine_motion:
                 passes, refines = max(passes, done + 1), refines + 1  # a large step: measure again around it
+        self._fit_start = predicted
         found = sum(links_found) + sum(tips_found)
         if found == 0:
             q = self.q.copy()  # nothing seen: keep the estimate rather than extrapolate it
