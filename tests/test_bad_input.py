@@ -311,7 +311,7 @@ def test_tracker_rejects_what_is_not_a_model_cameras_or_config(rigs) -> None:
     ("tip_weight", -1.0), ("refine_motion", np.nan), ("hold_check_motion", -np.inf), ("robust_residual", "3"),
     ("wide_search_found", 1.5), ("polish_below", -0.1), ("link_points", ()), ("link_points", (0.2, 1.2)),
     ("link_points", [0.2, 0.8]), ("features", None), ("verify", "strict"), ("acquire", True), ("occlusion", {}),
-    ("search_unobserved", 1), ("keep_verified_last", "yes"),
+    ("search_unobserved", 1), ("keep_verified_last", "yes"), ("keep_verified_prediction", 0),
 ])
 def test_tracker_config_rejects_bad_settings(field: str, bad: object) -> None:
     from tracker import TrackerConfig

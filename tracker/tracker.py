@@ -501,7 +501,9 @@ class Tracker:
         """Track one frame: returns the new state estimate, float64 (n_states,).
 
         Malformed images raise ValueError. The per-frame fit (`_track`) runs from the last
-        estimate and is verified (`report.confidence`); when the verification fails
+        estimate and is verified (`report.confidence`; a fit verified lost may give way to
+        the state it started from or the last estimate where the image verifies those,
+        `TrackerConfig.keep_verified_prediction`, `keep_verified_last`); when the verification fails
         (`report.lost`), or before the hand was ever found (``q0=None``), the global search
         (`tracker.acquire`) looks for the hand in the image alone and its result replaces the
         estimate when the image supports it better (`report.reacquired` when it clears
