@@ -5,6 +5,8 @@ area-reduced (exact anti-aliasing)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -116,3 +118,40 @@ def test_the_width_tests_near_another_link_only_where_its_image_is_predicted_bes
     # Its own next link, straight on and as wide, never reaches beside it: nothing is tested.
     next_link = (LINK[1], LINK[1] + (LINK[1] - LINK[0]))
     assert _line_error(wide, NEAR, others=[next_link])[0]
+
+
+@pytest.mark.slow
+def test_full_stereo_lines_at_the_truth_lie_on_their_links() -> None:
+    """Noise-free full-stereo images of random static poses (pose seeds 2024, 7) with the
+    features measured at the true state: with both width tests kept to where another link's
+    image lies beside the link (`link_width_near` 1 px; off on the rig: RESULTS.md), half as
+    many measured link lines or fewer lie more than 1 px off the true axis at the link points
+    (measured: 41 -> 19 of ~460; every pair and link tested, 17), and few lines are lost."""
+    import digiteyes_env
+    from digiteyes_env import hard_cases as hc
+    from tracker import Tracker
+
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=0.0, seed=9)
+    fcfg = rig.tracker_config.features
+    near = replace(rig.tracker_config, features=replace(fcfg, link_width_band=(0.9, 1.1), link_width_spread=0.1,
+                                                        link_width_near=1.0))
+    counts = {}
+    poses = [q for seed in (2024, 7) for q in hc.static_poses(rig, 20, seed)]
+    images = [rig.render(q) for q in poses]
+    rig.close()
+    for name, config in (("near", near), ("without", rig.tracker_config)):
+        off = total = 0
+        for q, image in zip(poses, images, strict=True):
+            trk = Tracker(rig.model, rig.cameras, q, config)
+            measured, _ = trk.measure(trk.check_images(image), q, search="near", remember=False)
+            segments = rig.model.link_segments(rig.model.forward(q))
+            for cam, m in zip(rig.cameras, measured, strict=True):
+                for j, link in enumerate(m.link_index):
+                    a, b = segments[link]
+                    uv = np.array([cam.project((1 - f) * a + f * b) for f in trk.config.link_points]).reshape(-1, 2)
+                    off += int(np.abs(uv @ m.normal[j] - m.rho[j]).max() > 1.0)
+                    total += 1
+        counts[name] = (off, total)
+    print(counts)
+    assert counts["near"][0] <= 0.5 * counts["without"][0]
+    assert counts["near"][1] >= 0.95 * counts["without"][1]  # few lines lost
