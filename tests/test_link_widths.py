@@ -120,7 +120,6 @@ def test_the_width_tests_near_another_link_only_where_its_image_is_predicted_bes
     assert _line_error(wide, NEAR, others=[next_link])[0]
 
 
-@pytest.mark.slow
 def test_full_stereo_lines_at_the_truth_lie_on_their_links() -> None:
     """Noise-free full-stereo images of random static poses (pose seeds 2024, 7) with the
     features measured at the true state: with both width tests kept to where another link's
