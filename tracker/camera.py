@@ -64,6 +64,9 @@ class Camera:
             raise ValueError("cam_from_world must be a finite rigid transform (a rotation and a translation, "
                              "last row 0 0 0 1)")
         object.__setattr__(self, "cam_from_world", pose)
+        # The intrinsics as the arrays a projection multiplies and adds (made once, not per call).
+        object.__setattr__(self, "_pixel_scale", np.array((self.alpha_u, self.alpha_v)))
+        object.__setattr__(self, "_principal_point", np.array((self.u0, self.v0)))
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -158,7 +161,7 @@ class Camera:
                     inv_z = np.where(z > 1e-9, 1.0 / z, np.nan)
             ideal = ideal * inv_z
         # Broadcast over both columns (one product and one sum, not a stack of two).
-        return ideal * (self.alpha_u, self.alpha_v) + (self.u0, self.v0)
+        return ideal * self._pixel_scale + self._principal_point
 
     def project(self, points: np.ndarray) -> np.ndarray:
         """Pixels (n, 2) of world points (n, 3); NaN rows for points behind the camera

@@ -589,8 +589,10 @@ def detect_palm_edges(images: Sequence[np.ndarray], profiles_at: np.ndarray, sho
     # and its joints 10 degrees over a smooth motion).
     best = peak.shape[1] - 1 - np.argmax(peak[:, ::-1], axis=1)
     ok = peak.any(axis=1) & visible
-    # The strengths before, at and after it (`inner` is `strength` one sample on).
-    left, centre, right = strength[np.arange(len(best))[:, None], best[:, None] + _THREE].T
+    # The strengths before, at and after it (`inner` is `strength` one sample on), gathered
+    # through their flat indices (the same entries as strength[row, best + 0..2], for less).
+    width = strength.shape[1]
+    left, centre, right = strength.reshape(-1)[(np.arange(0, len(best) * width, width) + best)[:, None] + _THREE].T
     curvature = left - 2 * centre + right
     # (np.clip as a minimum of a maximum: the same numbers, without np.clip's overhead.)
     shift = np.minimum(np.maximum(0.5 * (left - right) / np.where(curvature < 0, curvature, -1.0), -0.5), 0.5)

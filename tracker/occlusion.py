@@ -55,7 +55,7 @@ one bound per polygon edge (so a frame without overlaps pays little for the palm
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property, lru_cache
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -143,12 +143,6 @@ class OcclusionMap:
     whose samples beyond the joint in each other's image are masked (`OcclusionConfig.neighbours`;
     none: not masked)."""
 
-    @cached_property
-    def _palm_edges(self) -> tuple[np.ndarray, np.ndarray]:
-        """The palm polygon's edge lines (`_polygon_edges`), computed once per map."""
-        assert self.palm is not None
-        return _polygon_edges(self.palm)
-
     @property
     def masks(self) -> bool:
         """Some samples may be masked: links overlap, or the palm masks the proximal links."""
@@ -191,7 +185,7 @@ class OcclusionMap:
             near_palm = _rows_of(tuple(self.palm_links.tolist()), owner.dtype.str, owner.tobytes())
             if len(near_palm):
                 out[near_palm] = _line_within(points[near_palm, 0], points[near_palm, -1], points.shape[1],
-                                              self._palm_edges, band)
+                                              _polygon_edges(self.palm), band)
         if len(self.joined):
             self._beyond_joint(points, owner, band, out)
         n_pairs = len(self.hidden)
@@ -338,7 +332,7 @@ def _behind_palm_constants(model: HandModel) -> tuple[np.ndarray, np.ndarray, np
 
 
 def _links_behind_palm(model: HandModel, segments: np.ndarray, cam: Camera, palm_corners: np.ndarray) -> np.ndarray:
-    """Links (indices) with a point of their axis (`_BEHIND_FRACTIONS`) that the palm hides
+    """Bool (n_links,): the links with a point of their axis (`_BEHIND_FRACTIONS`) that the palm hides
     from the camera: the line of sight from the point to the camera crosses the palm's
     mid-plane inside the palm's rectangle, grown by the link's radius. A finger curled
     under the palm, or lying behind it, is seen only where it comes out beside the palm;
@@ -358,11 +352,11 @@ def _links_behind_palm(model: HandModel, segments: np.ndarray, cam: Camera, palm
     else:  # against the viewing direction, the same for every point
         towards = frame @ -rotation[2]
         if towards[0] == 0:  # the palm seen edge-on hides nothing
-            return np.zeros(0, dtype=int)
+            return np.zeros(model.n_links, dtype=bool)
         t, along = local[:, 0] * (-1.0 / towards[0]), towards[1:]
-    # (np.all, np.any and np.flatnonzero, without their wrappers.)
+    # (np.all and np.any, without their wrappers.)
     hidden = (t > 0) & np.logical_and.reduce(np.abs(local[:, 1:] + t[:, None] * along) <= reach, axis=1)
-    return np.nonzero(np.logical_or.reduce(hidden.reshape(len(_BEHIND_FRACTIONS), -1), axis=0))[0]
+    return np.logical_or.reduce(hidden.reshape(len(_BEHIND_FRACTIONS), -1), axis=0)
 
 
 _NO_LINKS, _NO_JOINED = np.zeros(0, dtype=int), np.zeros((0, 2), dtype=int)
@@ -393,13 +387,14 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
                 # A point the palm hides projects inside the palm's image grown by the link's
                 # radius: only when another link's box meets that is the 3-D test needed.
                 # (fmax skips NaN, a link behind a perspective camera, at a fifth of nanmax's cost.)
+                # (np.max, np.min and np.all are these reductions, without their wrappers.)
                 grow = float(np.fmax.reduce(reach, initial=0.0))
-                meets = ((lo <= corners.max(axis=0) + grow) & (hi >= corners.min(axis=0) - grow)).all(axis=1)
+                meets = np.logical_and.reduce((lo <= np.maximum.reduce(corners, axis=0) + grow)
+                                              & (hi >= np.minimum.reduce(corners, axis=0) - grow), axis=1)
                 meets[palm_links] = False
                 if meets.any():  # the union, sorted (np.union1d's result at a fraction of its cost)
-                    union = np.zeros(model.n_links, dtype=bool)
+                    union = _links_behind_palm(model, segments, cam, palm_corners)
                     union[palm_links] = True
-                    union[_links_behind_palm(model, segments, cam, palm_corners)] = True
                     palm_links = np.flatnonzero(union)
     # Bounding boxes first (all pairs at once), then the segment distances of the pairs
     # whose boxes meet.
@@ -415,7 +410,7 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     ci, cj = _closest_points_3d(segments[i, 0], segments[i, 1], segments[j, 0], segments[j, 1])
     link_radius = model.link_radius
     between = cj - ci
-    dist = np.sqrt((between**2).sum(axis=1))
+    dist = np.sqrt(np.add.reduce(between**2, axis=1))
     unit = between / np.maximum(dist, 1e-12)[:, None]
     # The separating plane: midway between the two capsules' surfaces along the unit.
     plane_point = ci + (link_radius[i] + 0.5 * (dist - link_radius[i] - link_radius[j]))[:, None] * unit
@@ -424,8 +419,8 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
         eye = -rotation.T @ translation
         towards_camera = eye[None, :] - plane_point
     else:
-        towards_camera = np.broadcast_to(-rotation[2], plane_point.shape)  # the camera looks along +z
-    j_nearer = (towards_camera * unit).sum(axis=1) > 0
+        towards_camera = -rotation[2]  # the camera looks along +z (broadcast over the pairs)
+    j_nearer = np.add.reduce(towards_camera * unit, axis=1) > 0
     # Axes that meet (interpenetrating links, dist ~ 0) give no plane: compare the depths of
     # the closest points instead.
     meet = dist < 1e-6

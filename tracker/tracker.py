@@ -1029,10 +1029,13 @@ class Tracker:
                 if width_jac is not None:
                     jac_parts.append(width_jac)
             if n_palm:
-                # Eq. 3 for the palm's silhouette edges: measured line against points on the box edge.
-                palm_normal = np.repeat(m.palm_normal, n_per_link, axis=0) * self.config.palm_edge_weight
-                res_parts.append(np.add.reduce(palm_normal * uv[n_feature:], axis=1)
-                                 - np.repeat(m.palm_rho, n_per_link) * self.config.palm_edge_weight)
+                # Eq. 3 for the palm's silhouette edges: measured line against points on the box edge
+                # (a weight of 1, full-stereo's, leaves them as they are: not multiplied).
+                palm_normal, palm_rho = m.palm_normal.repeat(n_per_link, axis=0), m.palm_rho.repeat(n_per_link)
+                palm_weight = self.config.palm_edge_weight
+                if palm_weight != 1.0:
+                    palm_normal, palm_rho = palm_normal * palm_weight, palm_rho * palm_weight
+                res_parts.append(np.add.reduce(palm_normal * uv[n_feature:], axis=1) - palm_rho)
                 if duv is not None:
                     jac_parts.append(np.einsum("na,nas->ns", palm_normal, duv[n_feature:]))
         residual = np.concatenate(res_parts)
