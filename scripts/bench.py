@@ -8,7 +8,8 @@ Sections:
            MuJoCo scene (one capsule, same settings) as the floor of what MuJoCo can do here.
   tracker  Tracker.update frames/s and accuracy on a pre-rendered smooth sequence of every rig
            (sigma = 2 noise), beside a peer that fits the same residuals to the same measured
-           features with scipy.optimize.least_squares ('trf', finite-difference Jacobian).
+           features with scipy.optimize.least_squares ('trf', finite-difference Jacobian),
+           timed in turn with it (a pass of the peer after each of the tracker's).
            Targets: mouse >= 1500 frames/s, full-stereo >= 300, >= 5x the peer at equal or
            better accuracy. Also timed, in turn on the same frames: the tracker without its
            occlusion and fast-motion extensions (the 1994 baseline; target: clean frames, free
@@ -237,21 +238,30 @@ def bench_tracker(seconds: float, seed: int) -> dict:
         if palm_edges:  # and without the palm's outline in the fit (its share)
             variants["no_palm_edges"] = replace(rig.tracker_config, palm_edge_weight=0.0)
         times = {k: np.zeros(len(images)) for k in variants}
-        repeats, start = 0, clock()
-        while repeats == 0 or clock() - start < 3 * seconds:
+        peer_seconds = np.zeros(PEER_FRAMES)
+        repeats, tracked = 0, 0.0
+        while repeats == 0 or tracked < 3 * seconds:
+            start = clock()
             runs = _tracks_side_by_side(model, cameras, truth[0], images, variants)
+            tracked += clock() - start
             for key, result in runs.items():
                 times[key] += result[1]
             estimate, _, lost = runs["default"]
+            # The peer is timed in turn with the tracker, one pass of its frames after each of the
+            # tracker's: both then see the same spells of machine load, and their ratio is the
+            # measurement (timed once, apart, the same code's ratio spanned 2.7-5.2x on a loaded
+            # machine). Deterministic, as the tracker: every pass gives the same estimates.
+            peer_estimate, peer_dt, nfev = _peer_timed(model, cameras, truth[0], images[:PEER_FRAMES],
+                                                       rig.tracker_config)
+            peer_seconds += peer_dt
             repeats += 1
         per_frame = times["default"] / repeats
         # Clean frames: no self-occlusion in the true state (finger_separation >= 0).
         clean = np.array([finger_separation(model, cameras, q) >= 0 for q in truth[1:]])
-        peer_estimate, peer_dt, nfev = _peer_timed(model, cameras, truth[0], images[:PEER_FRAMES], rig.tracker_config)
         head = slice(0, PEER_FRAMES)
         tracker_fps = len(images) / per_frame.sum()
         tracker_head_fps = PEER_FRAMES / per_frame[head].sum()
-        peer_fps = PEER_FRAMES / peer_dt.sum()
+        peer_fps = PEER_FRAMES * repeats / peer_seconds.sum()
         metric = PRIMARY_METRIC[model.palm]
         tracker_head = accuracy(model, truth[1:][head], estimate[head])
         peer_head = accuracy(model, truth[1:][head], peer_estimate)
