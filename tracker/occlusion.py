@@ -54,6 +54,7 @@ one bound per polygon edge (so a frame without overlaps pays little for the palm
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -448,17 +449,22 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
 
 def _polygon_edges(polygon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The outward unit normals (c, 2) and offsets (c,) of the edge lines of a convex polygon
-    (c, 2) (its vertices in order): a point p lies normal · p - offset beyond each line."""
-    after = np.concatenate((polygon[1:], polygon[:1]))
-    edge = after - polygon
-    # (Sums by np.add.reduce, as ndarray.sum takes them, without its wrapper: a frame's maps.)
-    area2 = np.add.reduce(polygon[:, 0] * after[:, 1] - after[:, 0] * polygon[:, 1])
-    normal = edge[:, ::-1] * (_TURN_RIGHT if area2 > 0 else _TURN_LEFT)  # outward
-    normal /= np.maximum(np.sqrt(np.add.reduce(normal**2, axis=1)), 1e-12)[:, None]
-    return normal, normal[:, 0] * polygon[:, 0] + normal[:, 1] * polygon[:, 1]
-
-
-_TURN_RIGHT, _TURN_LEFT = np.array([1.0, -1.0]), np.array([-1.0, 1.0])
+    (c, 2) (its vertices in order): a point p lies normal · p - offset beyond each line.
+    A hull's handful of vertices in Python floats: the same IEEE operations, per edge, as
+    numpy's on the arrays, at half the cost of a dozen small-array calls."""
+    points = polygon.tolist()
+    after = points[1:] + points[:1]
+    # The signed area's sign says which way the vertices turn (summed as np.add.reduce sums).
+    area2 = np.add.reduce(np.array([x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in zip(points, after, strict=True)]))
+    turn_x, turn_y = (1.0, -1.0) if area2 > 0 else (-1.0, 1.0)  # outward
+    normal, offset = [], []
+    for (x0, y0), (x1, y1) in zip(points, after, strict=True):
+        nx, ny = (y1 - y0) * turn_x, (x1 - x0) * turn_y
+        length = max(math.sqrt(nx * nx + ny * ny), 1e-12)
+        nx, ny = nx / length, ny / length
+        normal.append((nx, ny))
+        offset.append(nx * x0 + ny * y0)
+    return np.array(normal), np.array(offset)
 
 
 def _line_within(first: np.ndarray, last: np.ndarray, q: int, edges: tuple[np.ndarray, np.ndarray], band: float
