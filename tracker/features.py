@@ -26,6 +26,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from tracker.checks import integer, number
 from tracker.occlusion import OcclusionMap
 
 
@@ -116,6 +117,40 @@ class FeatureConfig:
     the palm's mask, which hides one side of a proximal link on most frames, is left to the
     edge pairs (taking it there too cost the mouse 1.39x the 1994 tracker on clean frames).
     The mouse rig uses it."""
+
+    def __post_init__(self) -> None:
+        for name, least in (("samples_per_link", 2), ("profile_points", 3), ("min_edge_pairs", 2)):
+            integer(name, getattr(self, name), minimum=least)
+        for name in ("search_margin", "max_line_rms", "max_angle_change"):
+            number(name, getattr(self, name), positive=True, infinite_ok=True)
+        for name in ("motion_margin", "motion_allowance", "max_search_margin", "min_contrast", "noise_factor",
+                     "min_link_pixels"):
+            number(name, getattr(self, name), minimum=0.0, infinite_ok=True)
+        for name in ("pairs_where_overlapping", "tip_measured_radius", "one_sided_links"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        _increasing_pair("axis_range", self.axis_range, 0.0, 1.0)
+        _increasing_pair("width_ratio", self.width_ratio, 0.0, float("inf"))
+        if self.link_width_band is not None:
+            _increasing_pair("link_width_band", self.link_width_band, 0.0, float("inf"))
+        if not (isinstance(self.tip_lateral, tuple) and self.tip_lateral):
+            raise ValueError(f"tip_lateral must be a non-empty tuple of fractions of the tip's radius, "
+                             f"got {self.tip_lateral!r}")
+        for value in self.tip_lateral:
+            number("tip_lateral", value)
+        if self.link_width_spread is not None:
+            number("link_width_spread", self.link_width_spread, positive=True)
+        if self.link_width_near is not None:
+            number("link_width_near", self.link_width_near, minimum=0.0)
+
+
+def _increasing_pair(what: str, value: object, low: float, high: float) -> None:
+    """ValueError unless `value` is a tuple (a, b) of numbers with low <= a < b <= high."""
+    if not (isinstance(value, tuple) and len(value) == 2):
+        raise ValueError(f"{what} must be a tuple (low, high), got {value!r}")
+    a, b = (number(what, v, infinite_ok=True) for v in value)
+    if not low <= a < b <= high:
+        raise ValueError(f"{what} must be (low, high) with {low:g} <= low < high <= {high:g}, got {value!r}")
 
 
 @dataclass(frozen=True)
