@@ -689,9 +689,9 @@ class Tracker:
 
     def _track(self, frames: list[np.ndarray]) -> tuple[np.ndarray, Verification]:
         """The per-frame fit from the last estimate (`fit`) and its verification; sets `report`.
-        With `TrackerConfig.keep_verified_prediction` (`keep_verified_last`), a fit verified
-        lost gives way to the state it started from (the last estimate) where this image
-        verifies that.
+        A fit verified lost gives way, where this image verifies them, to the state it started
+        from (the prediction, `TrackerConfig.keep_verified_prediction`) or to the last estimate
+        (`keep_verified_last`), the more confident of the two.
 
         Malformed images raise ValueError; bad content (no hand, a hand out of view) keeps
         the last estimate where nothing is measured; `report.confidence` says how well the
