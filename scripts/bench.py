@@ -169,11 +169,14 @@ def _tracks_side_by_side(model: HandModel, cameras: list[Camera], q0: np.ndarray
                          configs: dict[str, TrackerConfig]) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """`_track_timed` of each config, the trackers updated in turn on each frame: a load
     spike on a shared machine then falls on every variant alike, not on whichever ran alone
-    during it (the ratios between them are the measurement)."""
+    during it (the ratios between them are the measurement). The order turns by one each
+    frame, so that no variant always runs first, on caches the previous frame's last one left."""
     trackers = {key: Tracker(model, cameras, q0, config) for key, config in configs.items()}
     runs: dict[str, tuple[list, list, list]] = {key: ([], [], []) for key in configs}
-    for frame in images:
-        for key, trk in trackers.items():
+    keys = list(trackers)
+    for i, frame in enumerate(images):
+        for key in keys[i % len(keys):] + keys[:i % len(keys)]:
+            trk = trackers[key]
             estimates, seconds, lost = runs[key]
             start = clock()
             estimates.append(trk.update(frame))
