@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from tracker.checks import integer, number
-from tracker.occlusion import OcclusionMap
+from tracker.occlusion import OcclusionMap, point_segment_distance
 
 
 @dataclass(frozen=True)
@@ -513,11 +513,8 @@ def _near_other_links(centres: np.ndarray, normal: np.ndarray, half_width: np.nd
     as wide, never reaches there)."""
     n, s = centres.shape[:2]
     out = (half_width + gap)[:, None, None, None] * np.array([-1.0, 1.0])[None, None, :, None]
-    points = (centres[:, :, None, :] + out * normal[:, None, None, :]).reshape(n * s * 2, 1, 2)
-    a, ab = occlusion.start[None], (occlusion.end - occlusion.start)[None]  # (1, n, 2)
-    t = np.clip(np.add.reduce((points - a) * ab, axis=2) / np.maximum(np.add.reduce(ab**2, axis=2), 1e-9), 0.0, 1.0)
-    inside = np.add.reduce((points - a - t[..., None] * ab) ** 2, axis=2) < occlusion.radius[None] ** 2
-    inside = inside.reshape(n, s * 2, n)
+    points = (centres[:, :, None, :] + out * normal[:, None, None, :]).reshape(n, s * 2, 1, 2)
+    inside = point_segment_distance(points, occlusion.start, occlusion.end) < occlusion.radius  # (n, 2s, n)
     inside[np.arange(n), :, np.arange(n)] = False  # not its own capsule
     return np.logical_or.reduce(inside.reshape(n, s, 2 * n), axis=2)
 

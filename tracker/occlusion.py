@@ -216,17 +216,17 @@ class OcclusionMap:
             return out, crowded
         pair, rows, own, other, nearer = pair[near], rows[near], own[near], other[near], nearer[near]
         pts = points[rows]
-        d = _point_segment_distance(pts, other_start[near][:, None], other_end[near][:, None])
+        d = point_segment_distance(pts, other_start[near][:, None], other_end[near][:, None])
         r_other = self.radius[other][:, None]
         hit = nearer[:, None] & (d <= r_other + band)  # inside a nearer link's dilated region
         if self.config.outline or crowding:
             if own_distance is None:
-                d_own = _point_segment_distance(pts, self.start[own][:, None], self.end[own][:, None])
+                d_own = point_segment_distance(pts, self.start[own][:, None], self.end[own][:, None])
             else:
                 d_own = own_distance[rows]
                 unknown = np.isnan(d_own[:, 0])
                 if unknown.any():
-                    d_own[unknown] = _point_segment_distance(pts[unknown], self.start[own[unknown]][:, None],
+                    d_own[unknown] = point_segment_distance(pts[unknown], self.start[own[unknown]][:, None],
                                                              self.end[own[unknown]][:, None])
             r_own = self.radius[own][:, None]
             if self.config.outline:  # a farther link's outline beside this one, outside its own region
@@ -267,7 +267,7 @@ class OcclusionMap:
         pts = points[rows]
         rel = pts - joint[pair][:, None]
         t = (rel * axis[:, None]).sum(axis=2) / length2[beyond][:, None]
-        d = _point_segment_distance(pts, joint[pair][:, None], far[pair][:, None])
+        d = point_segment_distance(pts, joint[pair][:, None], far[pair][:, None])
         hit = (t > 0) & (d <= self.radius[other[pair]][:, None] + band)
         hit_pair, column = np.nonzero(hit)
         out[rows[hit_pair], column] = True
@@ -439,7 +439,7 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     return OcclusionMap(start, end, radius, hidden, occluder, model.tip_link, config, palm, palm_links, joined)
 
 
-def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distances from points p (..., 2) to segments a-b (..., 2), broadcasting."""
     dx, dy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
     px, py = p[..., 0] - a[..., 0], p[..., 1] - a[..., 1]
@@ -517,7 +517,7 @@ def _segment_distance_2d(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.
     seg0, seg1 = np.concatenate([b0, b0, a0, a0]), np.concatenate([b1, b1, a1, a1])
     d, p = seg1 - seg0, points - seg0
     dx, dy, px, py = d[:, 0], d[:, 1], p[:, 0], p[:, 1]
-    # `_point_segment_distance` of the points from the segments, on the differences made once.
+    # `point_segment_distance` of the points from the segments, on the differences made once.
     t = _unit_clip((px * dx + py * dy) / np.maximum(dx * dx + dy * dy, 1e-12))
     ends = np.minimum.reduce(np.hypot(px - t * dx, py - t * dy).reshape(4, -1), axis=0)
     side = (dx * py - dy * px).reshape(4, -1)  # which side of the other segment
