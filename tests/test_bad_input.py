@@ -334,6 +334,18 @@ def test_feature_config_rejects_bad_settings(field: str, bad: object) -> None:
         FeatureConfig(**{field: bad})
 
 
+@pytest.mark.parametrize("field, bad", [
+    ("enabled", 1), ("outline", "yes"), ("palm", None), ("behind_palm", 0), ("neighbours", 1.0),
+    ("interpenetrating", "no"), ("edge_band", -1.0), ("edge_band", np.nan), ("edge_band", np.inf), ("edge_band", "2"),
+    ("crowd_band", -0.5), ("crowd_band", np.nan), ("min_visible", 1.5), ("min_visible", np.nan), ("min_visible", True),
+])
+def test_occlusion_config_rejects_bad_settings(field: str, bad: object) -> None:
+    from tracker.occlusion import OcclusionConfig
+
+    with pytest.raises(ValueError, match=field):
+        OcclusionConfig(**{field: bad})
+
+
 def test_calibration_rejects_what_is_not_a_model_or_frames(rigs) -> None:
     r = rigs["mouse"]
     q0 = r.model.start_state()

@@ -62,6 +62,7 @@ import cv2
 import numpy as np
 
 from tracker.camera import Camera
+from tracker.checks import number
 from tracker.hand_model import HandModel
 
 
@@ -110,10 +111,13 @@ class OcclusionConfig:
     stabiliser and the other features carry its state."""
 
     def __post_init__(self) -> None:
-        if self.edge_band < 0:
-            raise ValueError(f"edge_band must be >= 0 pixels, got {self.edge_band}")
-        if not 0.0 <= self.min_visible <= 1.0:
-            raise ValueError(f"min_visible must be a fraction in [0, 1], got {self.min_visible}")
+        for name in ("enabled", "outline", "palm", "behind_palm", "neighbours", "interpenetrating"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        for name in ("edge_band", "crowd_band"):
+            number(name, getattr(self, name), minimum=0.0, unit="pixels")
+        if not 0.0 <= number("min_visible", self.min_visible) <= 1.0:
+            raise ValueError(f"min_visible must be a fraction within 0-1, got {self.min_visible!r}")
 
 
 @dataclass(frozen=True)
