@@ -242,6 +242,9 @@ def calibrate(model: HandModel, cameras: Sequence[Camera], frames: Sequence[Sequ
     q0 : the known start pose (frame 0).
     Returns the calibrated model, or on failure a copy of `model`; either carries the
     `CalibrationReport` as ``.calibration``. Malformed input raises ValueError."""
+    if config is not None and not isinstance(config, CalibrationConfig):
+        raise ValueError(f"config must be a CalibrationConfig (e.g. rig.calibration_config) or None, "
+                         f"got {type(config).__name__}")
     config = config or CalibrationConfig()
     cpu0 = time.process_time()
     _check_model(model)

@@ -157,6 +157,10 @@ class HandModel:
         limits = list(palm_limits) + [joint_limits[n] for n in names[len(palm_names) :]]
         self.lower = np.array([lo for lo, _ in limits], dtype=float)
         self.upper = np.array([hi for _, hi in limits], dtype=float)
+        # Read-only: the limits are the model's (clip, the tracker and the renderer share
+        # them); a caller's `m.lower[0] = ...` would silently change every one of them.
+        self.lower.flags.writeable = False
+        self.upper.flags.writeable = False
         self._start = np.array([start[n] for n in names], dtype=float)
         self.n_palm_states = len(palm_names)
 

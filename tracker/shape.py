@@ -153,6 +153,9 @@ def find_population(name: str | Population) -> Population:
 
 
 def _check_range(what: str, value: float, limits: tuple[float, float], unit: str = "") -> float:
+    # A string or a bool is a caller's mistake, not a measure: float("0.19") would pass it.
+    if isinstance(value, str | bytes | bool | np.bool_):
+        raise ValueError(f"{what} must be a number, got {value!r}")
     try:
         value = float(value)
     except (TypeError, ValueError) as err:
@@ -160,6 +163,26 @@ def _check_range(what: str, value: float, limits: tuple[float, float], unit: str
     if not (limits[0] <= value <= limits[1]):
         raise ValueError(f"{what} must be within {limits[0]:g}-{limits[1]:g}{unit}, got {value!r}")
     return value
+
+
+class _LinkScale(dict):
+    """A read-only dict of link factors (`HandShape.link_scale`): a dict to JSON, pickle and
+    `dict(...)`, but its items cannot change once the shape checked them."""
+
+    def _read_only(self, *args, **kwargs):
+        raise TypeError("HandShape.link_scale is read-only; make a new HandShape(link_scale=...)")
+
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = _read_only  # type: ignore[assignment]
+    __ior__ = _read_only  # type: ignore[assignment]
+
+    def __reduce__(self):
+        return (_LinkScale, (dict(self),))
+
+    def __copy__(self) -> _LinkScale:
+        return self
+
+    def __deepcopy__(self, memo: dict) -> _LinkScale:
+        return self
 
 
 @dataclass(frozen=True)
@@ -185,8 +208,10 @@ class HandShape:
             if name not in LINK_NAMES:
                 raise ValueError(f"unknown link {name!r} in link_scale; links are {LINK_NAMES}")
             scales[name] = _check_range(f"link_scale[{name!r}]", factor, LINK_SCALE_LIMITS)
-        # A plain dict (sorted, copied): it pickles and deep-copies, as envs and studies need.
-        object.__setattr__(self, "link_scale", dict(sorted(scales.items())))
+        # Sorted and copied, read-only like the rest of the frozen shape (a factor set later
+        # would skip the checks above and change the hash); it pickles and deep-copies, as
+        # envs and studies need.
+        object.__setattr__(self, "link_scale", _LinkScale(sorted(scales.items())))
 
     def __hash__(self) -> int:
         return hash((self.hand_length, self.hand_breadth, tuple(self.link_scale.items())))
