@@ -564,8 +564,12 @@ class Tracker:
             # Never found yet (q0=None): the search's best, even unaccepted, is a better estimate
             # than the start state, and the next frame's search starts from it (it stays lost).
             carry = found is not None and not self.acquired and found[1].confidence < acq.accept_above
-            if found is not None and (carry or (found[1].confidence > report.confidence and (
-                    self.acquired or found[1].confidence >= acq.accept_above))):
+            # Found before, the search must beat the per-frame fit; never found, an accepted result
+            # replaces the untracked estimate however well the image supports that (a hand at
+            # rest at the start state verifies it fully, yet only the search makes it found).
+            better = found is not None and (found[1].confidence > report.confidence if self.acquired
+                                            else found[1].confidence >= acq.accept_above)
+            if found is not None and (carry or better):
                 # Better supported than the per-frame fit (or, never found, the best so far): the
                 # new estimate, at rest, judged by the same rule (`lost_below`). Accepted
                 # (confidence at least `accept_above`): the hand is found again (`reacquired`);
