@@ -410,6 +410,7 @@ class MouseEnv(gym.Env):
             "t": self.t,
             "hand_true": self.hand.q.copy(),
             "hand_est": reading.hand_est.copy(),
+            "hand_captured": reading.hand_captured.copy(),
             "cursor": self._cursor.copy(),
             "cursor_true": self._cursor_true.copy(),
             "buttons": self._buttons.copy(),
@@ -528,7 +529,9 @@ reset begins with a calibration phase (unless ``calibrate=False``, which studies
 use): the user performs `tracker.calibration_motion` before the clock starts, the tracker
 fits the nominal hand to its images (`tracker.calibrate`) and tracks with the result.
 
-``info`` of every step: ``hand_true``, ``hand_est``, ``cursor``, ``cursor_true`` (the cursor a
+``info`` of every step: ``hand_true``, ``hand_est``, ``hand_captured`` (the true state at the
+capture of the frame behind ``hand_est``, ``capture_time``: between captures the estimate is
+older than ``hand_true``; its own error is against this), ``cursor``, ``cursor_true`` (the cursor a
 perfect sensor would give), ``buttons``, ``buttons_true``, ``tracker`` (the tracker's
 `tracker.FrameReport` as a dict: {report_fields}; with the ideal sensor
 `FrameReport.untracked`: nothing found, residual 0), ``lost``,

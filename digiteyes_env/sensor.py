@@ -67,6 +67,10 @@ class Reading:
     `FrameReport.untracked`)."""
     available_time: float = 0.0
     """When `hand_est` became available: capture_time + processing_delay (s)."""
+    hand_captured: np.ndarray | None = None
+    """The true state of the hand at `capture_time`: what `hand_est` estimates (for measuring
+    the sensor; nothing in the loop reads it). Between captures `hand_est` is older than the
+    hand, so its error against the current hand includes the hand's motion since."""
 
 
 class Sensor:
@@ -103,7 +107,8 @@ class Sensor:
         self._t0 = float(t0)
         self._captures = 0
         self._current = Reading(hand_est=self.model.clip(q0), capture_time=t0, fresh=True,
-                                diagnostics=FrameReport.untracked().as_dict(), available_time=t0)
+                                diagnostics=FrameReport.untracked().as_dict(), available_time=t0,
+                                hand_captured=np.array(q0, dtype=float))
         self._stale = None
         return self.observe(q0, t0)
 
@@ -117,10 +122,12 @@ class Sensor:
         (each with ``fresh`` True and its ``available_time``)."""
         eps = 1e-9
         while (captured := self.next_capture_time()) <= t + eps:
-            estimate, diagnostics = self._capture(np.asarray(path(captured), dtype=float))
+            q_true = np.array(path(captured), dtype=float)
+            estimate, diagnostics = self._capture(q_true)
             self._pending.append(Reading(hand_est=estimate, capture_time=captured, fresh=True,
                                          diagnostics=diagnostics,
-                                         available_time=captured + self.config.processing_delay))
+                                         available_time=captured + self.config.processing_delay,
+                                         hand_captured=q_true))
             self._captures += 1
         ready = []
         while self._pending and self._pending[0].available_time <= t + eps:
@@ -142,7 +149,8 @@ class Sensor:
         if self._stale is None:
             c = self._current
             self._stale = Reading(hand_est=c.hand_est, capture_time=c.capture_time, fresh=False,
-                                  diagnostics=c.diagnostics, available_time=c.available_time)
+                                  diagnostics=c.diagnostics, available_time=c.available_time,
+                                  hand_captured=c.hand_captured)
         return self._stale
 
     def _capture(self, q_true: np.ndarray) -> tuple[np.ndarray, dict]:

@@ -39,3 +39,28 @@ def test_no_start_state_finds_a_hand_resting_at_the_start_pose(mouse_rig, first:
     assert not reports[-1].lost and errors[-1] <= hard_cases.GOOD_MM, (errors, [r.lost for r in reports])
     assert sum(r.reacquired for r in reports) == 1
     assert errors[-1] < 0.8, errors  # tracked, not the start state left 1 mm off
+
+
+def test_info_gives_the_hand_the_estimate_is_of() -> None:
+    # At the default 60 Hz control a 30 Hz camera's estimate is a step old on every other step:
+    # measured against `hand_true` it carries the hand's motion since; `hand_captured` is the
+    # hand at its capture (the noiseless ideal sensor's estimate exactly).
+    import gymnasium as gym
+
+    env = gym.make("DigitEyes/Pointing-v0", sensor="ideal", camera_hz=30)
+    _, info = env.reset(seed=3)
+    np.testing.assert_array_equal(info["hand_captured"], info["hand_true"])
+    env.action_space.seed(3)
+    previous, stale = info["hand_true"], 0
+    for _ in range(20):
+        _, _, _, _, info = env.step(env.action_space.sample())
+        np.testing.assert_array_equal(info["hand_est"], info["hand_captured"])
+        if info["frame_fresh"]:
+            np.testing.assert_array_equal(info["hand_captured"], info["hand_true"])
+        else:
+            stale += 1
+            np.testing.assert_array_equal(info["hand_captured"], previous)
+            assert np.abs(info["hand_true"] - previous).max() > 0
+        previous = info["hand_true"]
+    env.close()
+    assert stale == 10
