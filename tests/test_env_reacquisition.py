@@ -26,11 +26,12 @@ def lost_stretches(lost: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1, strict=True))
 
 
-def random_episode(seed: int, steps: int, **env_kwargs) -> tuple[np.ndarray, np.ndarray]:
+def random_episode(seed: int, steps: int, truth: str = "hand_true", **env_kwargs) -> tuple[np.ndarray, np.ndarray]:
     """Lost flags and within-2-mm flags of each step of a uniformly random-action episode (at
     most `steps`: a pointing episode ends when its trials are done). The estimate is a state
     of the tracker's hand (`tracker_model`: calibrated at reset for ``hand_shape="population"``),
-    the truth of the user's (`model`)."""
+    the truth (`info[truth]`: the hand now, or ``"hand_captured"`` the hand the estimate is of)
+    of the user's (`model`)."""
     env = gym.make("DigitEyes/Pointing-v0", **env_kwargs)
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
@@ -40,7 +41,7 @@ def random_episode(seed: int, steps: int, **env_kwargs) -> tuple[np.ndarray, np.
         _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 8).astype(np.float32))
         assert np.isfinite(info["hand_est"]).all() and np.isfinite(info["tracker"]["confidence"])
         lost.append(info["lost"])
-        errors = hard_cases.errors(tracked, user, info["hand_est"], info["hand_true"])
+        errors = hard_cases.errors(tracked, user, info["hand_est"], info[truth])
         good.append(max(errors) <= hard_cases.GOOD_MM)
         if terminated or truncated:
             break
@@ -81,3 +82,15 @@ def test_random_actions_at_10hz_every_lost_stretch_ends_in_a_good_estimate() -> 
             judged += 1
     assert judged >= 10, judged
     print(f"10 Hz: {judged} lost stretches ended in a good estimate; {at_end} began in the episode's last steps")
+
+
+@pytest.mark.slow
+def test_random_actions_at_the_default_control_rate_and_30hz() -> None:
+    # `gym.make(..., camera_hz=30)` as it comes: 60 Hz control, so on every other step the
+    # estimate is a frame old and the hand has moved on (up to 33 mm a step at these speed
+    # ceilings); the tracker is judged against the hand it saw (`info["hand_captured"]`).
+    lost, good = (np.concatenate(x) for x in zip(*(random_episode(seed, 400, "hand_captured", camera_hz=30)
+                                                  for seed in (0, 1)), strict=True))
+    print(f"60 Hz control, 30 Hz camera: lost {lost.mean():.3f}, within 2 mm {good.mean():.3f}")
+    assert lost.mean() <= LOST_AT_MOST_30HZ
+    assert good.mean() >= WITHIN_2MM_AT_LEAST_30HZ
