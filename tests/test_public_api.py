@@ -3,10 +3,14 @@ audit of DESIGN.md's API block): what a caller cannot change or pass by mistake.
 
 import copy
 import pickle
+import warnings
 
+import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
 
+import digiteyes_env  # noqa: F401  (registers the env ids)
 from tracker import HandModel, HandShape, calibrate
 
 
@@ -45,3 +49,17 @@ def test_calibrate_refuses_a_config_of_the_wrong_type():
     model = HandModel.mouse()
     with pytest.raises(ValueError, match="CalibrationConfig"):
         calibrate(model, [], [], model.start_state(), config="mouse")
+
+
+def test_population_env_passes_gymnasiums_env_checker():
+    # info["calibration"] carried the calibration's measured CPU time, so the same seed's
+    # step infos differed and check_env's determinism check failed.
+    env = gym.make("DigitEyes/Pointing-v0", hand_shape="population")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # its render-mode notes; the assertions are what count
+            check_env(env.unwrapped, skip_render_check=True)
+        first = env.reset(seed=5)[1]["calibration"]
+        assert first["success"] and first == env.reset(seed=5)[1]["calibration"]
+    finally:
+        env.close()

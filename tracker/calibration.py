@@ -135,9 +135,12 @@ class CalibrationReport:
     the final normal equations: small where the images constrain the link."""
 
     def as_dict(self) -> dict:
+        """Plain numbers, for info dicts and JSON: what the inputs determine. `cpu_seconds` is
+        left out: a measured time differs from run to run, and an env's info of the same seed
+        must repeat (gymnasium's `check_env` compares them)."""
         return {"success": self.success, "reason": self.reason, "shape": self.shape.as_dict(),
                 "residual_rms": self.residual_rms, "found_fraction": self.found_fraction,
-                "gesture_match": self.gesture_match, "iterations": self.iterations, "cpu_seconds": self.cpu_seconds}
+                "gesture_match": self.gesture_match, "iterations": self.iterations}
 
 
 # ---------------------------------------------------------------------- the gesture
