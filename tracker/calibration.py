@@ -135,9 +135,12 @@ class CalibrationReport:
     the final normal equations: small where the images constrain the link."""
 
     def as_dict(self) -> dict:
+        """Plain numbers, for info dicts and JSON: what the inputs determine. `cpu_seconds` is
+        left out: a measured time differs from run to run, and an env's info of the same seed
+        must repeat (gymnasium's `check_env` compares them)."""
         return {"success": self.success, "reason": self.reason, "shape": self.shape.as_dict(),
                 "residual_rms": self.residual_rms, "found_fraction": self.found_fraction,
-                "gesture_match": self.gesture_match, "iterations": self.iterations, "cpu_seconds": self.cpu_seconds}
+                "gesture_match": self.gesture_match, "iterations": self.iterations}
 
 
 # ---------------------------------------------------------------------- the gesture
@@ -242,6 +245,9 @@ def calibrate(model: HandModel, cameras: Sequence[Camera], frames: Sequence[Sequ
     q0 : the known start pose (frame 0).
     Returns the calibrated model, or on failure a copy of `model`; either carries the
     `CalibrationReport` as ``.calibration``. Malformed input raises ValueError."""
+    if config is not None and not isinstance(config, CalibrationConfig):
+        raise ValueError(f"config must be a CalibrationConfig (e.g. rig.calibration_config) or None, "
+                         f"got {type(config).__name__}")
     config = config or CalibrationConfig()
     cpu0 = time.process_time()
     _check_model(model)
