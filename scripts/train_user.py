@@ -66,7 +66,7 @@ from agents.learned import (
 from agents.motor import HumanBody
 from agents.rollout import rollout
 from digiteyes_env import ENV_IDS
-from digiteyes_env.cli import env_id, field_docs, mapping_preset, out_dir, output_folder
+from digiteyes_env.cli import env_id, field_docs, mapping_preset, out_dir, output_folder, positive
 from digiteyes_env.envs import HAND_SHAPES
 from digiteyes_env.interface import MAPPING_PRESETS
 
@@ -220,6 +220,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=help_text)
         elif f.name == "resume":
             parser.add_argument(flag, type=str, default=None, metavar="PATH", help=help_text)
+        elif f.name in ("control_hz", "camera_hz"):  # refused here, not by the env after args.json is written
+            parser.add_argument(flag, type=positive, default=default, metavar="HZ", help=help_text)
         else:
             choices = {"algo": sorted(ALGOS), "sensor": ["ideal", "tracker"], "vec_env": ["dummy", "subproc"],
                        "hands": list(HAND_SHAPES)}
