@@ -66,7 +66,7 @@ from agents.learned import (
 from agents.motor import HumanBody
 from agents.rollout import rollout
 from digiteyes_env import ENV_IDS
-from digiteyes_env.cli import env_id, field_docs, mapping_preset, out_dir, output_folder, positive
+from digiteyes_env.cli import env_id, field_docs, mapping_preset, non_negative, out_dir, output_folder, positive
 from digiteyes_env.envs import HAND_SHAPES
 from digiteyes_env.interface import MAPPING_PRESETS
 
@@ -191,6 +191,8 @@ class Args:
     --action-repeat steps."""
     camera_hz: float = 10.0
     """Camera rate of the env (Hz; the paper's 10 by default)."""
+    processing_delay: float = 0.0
+    """Sensor latency of the env (s): every estimate acts at capture + this (a user trained under lag)."""
     threads: int = 1
     """Torch CPU threads (the machine is shared: keep it small)."""
     progress: bool = True
@@ -222,6 +224,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
             parser.add_argument(flag, type=str, default=None, metavar="PATH", help=help_text)
         elif f.name in ("control_hz", "camera_hz"):  # refused here, not by the env after args.json is written
             parser.add_argument(flag, type=positive, default=default, metavar="HZ", help=help_text)
+        elif f.name == "processing_delay":
+            parser.add_argument(flag, type=non_negative, default=default, metavar="S", help=help_text)
         else:
             choices = {"algo": sorted(ALGOS), "sensor": ["ideal", "tracker"], "vec_env": ["dummy", "subproc"],
                        "hands": list(HAND_SHAPES)}
@@ -320,7 +324,8 @@ def train(args: Args, out: Path) -> int:
                                closing_weight=args.closing_weight, closing_floor=args.closing_floor) \
         if "Pointing" in args.env else None  # other envs: their default task config
     env_kwargs = dict(sensor=args.sensor, task=task, mapping=args.mapping, control_hz=args.control_hz,
-                      camera_hz=args.camera_hz, hand_shape=args.hands, body=HumanBody() if args.body else None)
+                      camera_hz=args.camera_hz, processing_delay=args.processing_delay, hand_shape=args.hands,
+                      body=HumanBody() if args.body else None)
     user_config = LearnedUserConfig(relative_target=args.relative_target, click=args.click,
                                     proprioception=args.proprioception, efference_copy=args.efference_copy,
                                     action_repeat=args.action_repeat, action_power=args.action_power,
