@@ -60,6 +60,12 @@ not oversubscribe the cores and compute the same sums, and headless EGL renderin
 ATTEMPTS = 2
 """Tries per job: a job that raises is retried once, then reported."""
 
+UNSTARTABLE_WORKERS = (
+    "the local engine's worker processes died, twice, before any job ran. A script that starts a "
+    "study must do it under `if __name__ == \"__main__\":` (the workers are spawned and import the "
+    "script again), and a job must not end its process.")
+"""Raised when no worker of two fresh pools ran a job: nothing is lost, none had finished."""
+
 
 @dataclass(frozen=True)
 class Job:
@@ -291,6 +297,7 @@ def _run_local(jobs: Sequence[Job], workers: int, address: str | None) -> Iterab
     os.environ.update(_worker_environ())  # spawned workers inherit it before importing numpy
     attempts = {j.key: 0 for j in jobs}
     pending = list(jobs)
+    ran = False  # some job returned or raised in a worker: the workers can start
     try:
         while pending:
             pool = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=get_context("spawn"))
@@ -311,13 +318,18 @@ def _run_local(jobs: Sequence[Job], workers: int, address: str | None) -> Iterab
                         try:
                             result, seconds = fut.result()
                         except Exception as e:
+                            broken = isinstance(e, BrokenProcessPool)
+                            ran = ran or not broken
+                            if broken and not ran and attempts[job.key] >= ATTEMPTS:
+                                raise RuntimeError(UNSTARTABLE_WORKERS) from e
                             if attempts[job.key] >= ATTEMPTS:
                                 yield job, _error_text(e), attempts[job.key], 0.0
-                            elif isinstance(e, BrokenProcessPool):  # a worker died: retry in a new pool
+                            elif broken:  # a worker died: retry in a new pool
                                 pending.append(job)
                             else:
                                 submit(job)
                             continue
+                        ran = True
                         yield job, result, attempts[job.key], seconds
             finally:  # interrupted too: stop the workers now instead of finishing their jobs
                 # Taken before the shutdown, which drops the pool's table of its processes.

@@ -300,3 +300,18 @@ def test_a_json_rewrite_cut_short_leaves_the_last_complete_version(tmp_path: Pat
     write_json(path, {"rows": [1, 2, 3]})
     assert json.loads(path.read_text()) == {"rows": [1, 2, 3]}
     assert [p.name for p in tmp_path.iterdir()] == ["report.json"]  # the cut-short temporary replaced
+
+
+def test_a_script_starting_a_study_unguarded_gets_a_clear_error(tmp_path: Path) -> None:
+    # Spawned workers import the script again and die starting: before, every job was recorded
+    # in failures.csv and the study "finished"; the error now names the `__main__` guard.
+    script = tmp_path / "study.py"
+    script.write_text("from pathlib import Path\nfrom agents.engine import Job, run_jobs\n"
+                      "jobs = [Job(key=f'v={v}', fn='agents.engine:noop_job', kwargs={'value': v}) for v in range(2)]\n"
+                      f"run_jobs(jobs, Path({str(tmp_path / 'out')!r}), job_fields=('value',), workers=2, "
+                      "progress=False)\n")
+    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0
+    assert "RuntimeError" in proc.stderr and 'if __name__ == "__main__":' in proc.stderr, proc.stderr[-2000:]
+    assert not (tmp_path / "out" / "failures.csv").exists() or not read_table(tmp_path / "out" / "failures.csv")
