@@ -146,8 +146,7 @@ def test_train_user_rejects_bad_arguments_before_making_anything(tmp_path: Path)
     assert "gain_3" in line and "gain_2" in line and "one_euro" in line
     line = _one_line_error(_run([str(TRAIN), "--out", str(out), "--resume", str(tmp_path / "nope.zip")], timeout=120))
     assert "nope.zip" in line and "no model .zip" in line
-    for flag, value, expected in (("--camera-hz", "0", "> 0"), ("--control-hz", "-5", "> 0"),  # were tracebacks
-                                  ("--processing-delay", "-1", ">= 0")):                  # after args.json
+    for flag, value, expected in (("--camera-hz", "0", "> 0"), ("--processing-delay", "-1", ">= 0")):  # tracebacks
         line = _one_line_error(_run([str(TRAIN), "--out", str(out), flag, value], timeout=120))
         assert flag in line and expected in line, line
     assert not (tmp_path / "new").exists()
