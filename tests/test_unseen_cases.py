@@ -1,5 +1,6 @@
 """Cases an outside check meets that the bars' seeded cases do not: a tracker started with no
-state (``q0=None``) on a hand resting at the start pose, and bad content of every kind."""
+state (``q0=None``) on a hand resting at the start pose, and the env's estimate judged against
+the hand it is of when the control rate is above the camera's."""
 
 from __future__ import annotations
 
