@@ -584,7 +584,7 @@ def test_a_nudged_index_leaves_the_edge_fits_nearby_minimum() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("seed", "at_least"), [(2024, 18), (7, 15)])
+@pytest.mark.parametrize(("seed", "at_least"), [(2024, 18)])
 def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -> None:
     """Full-stereo, q0=None on 20 random static poses (palm turned anywhere): within 2 mm in
     5 frames (the bar is 19; not met). Measured with the fingertips' search (session 11,
@@ -592,8 +592,8 @@ def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -
     session 9's and 10's tracker, 17, 10 and 5 on session 8's; from the truth the tracker holds
     18 and 18 on 2024 and 7); held at one fewer, since a small change anywhere in the fit or the
     search moves single poses across 2 mm (the fingertips' search gained 4 poses over these and
-    the held-out 101 and 202, losing 2 on seed 7). Pose seed 11 (15) is measured in RESULTS.md,
-    not here: each set costs ~85 s of the suite's 10 minutes. A rig of its own: its
+    the held-out 101 and 202, losing 2 on seed 7). Pose seeds 7 (16) and 11 (15) are measured in
+    RESULTS.md, not here: each set costs ~85 s of the suite's 10 minutes. A rig of its own: its
     noise draws do not depend on which tests used the module's rig before."""
     rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
     try:
