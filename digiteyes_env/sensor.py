@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -65,12 +65,12 @@ class Reading:
     diagnostics: dict
     """The tracker's report of that frame (`tracker.FrameReport.as_dict`; without a tracker:
     `FrameReport.untracked`)."""
-    available_time: float = 0.0
-    """When `hand_est` became available: capture_time + processing_delay (s)."""
-    hand_captured: np.ndarray | None = None
+    hand_captured: np.ndarray
     """The true state of the hand at `capture_time`: what `hand_est` estimates (for measuring
     the sensor; nothing in the loop reads it). Between captures `hand_est` is older than the
     hand, so its error against the current hand includes the hand's motion since."""
+    available_time: float = 0.0
+    """When `hand_est` became available: capture_time + processing_delay (s)."""
 
 
 class Sensor:
@@ -147,10 +147,7 @@ class Sensor:
         """The latest available estimate, marked not fresh."""
         assert self._current is not None, "Sensor used before reset"
         if self._stale is None:
-            c = self._current
-            self._stale = Reading(hand_est=c.hand_est, capture_time=c.capture_time, fresh=False,
-                                  diagnostics=c.diagnostics, available_time=c.available_time,
-                                  hand_captured=c.hand_captured)
+            self._stale = replace(self._current, fresh=False)
         return self._stale
 
     def _capture(self, q_true: np.ndarray) -> tuple[np.ndarray, dict]:
