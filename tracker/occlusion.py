@@ -55,6 +55,7 @@ one bound per polygon edge (so a frame without overlaps pays little for the palm
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -307,6 +308,17 @@ def _pairs(model: HandModel) -> np.ndarray:
 
 
 @lru_cache(maxsize=8)
+def _camera_pairs(model: HandModel, n_cams: int) -> np.ndarray:
+    """`_pairs` of `n_cams` cameras' links one after another (n_cams n_links square): the pairs
+    within each camera's links (block diagonal)."""
+    if n_cams == 1:
+        return _pairs(model)
+    pairs = np.kron(np.eye(n_cams, dtype=bool), _pairs(model))
+    pairs.flags.writeable = False  # cached: shared by every call
+    return pairs
+
+
+@lru_cache(maxsize=8)
 def _proximal_links(model: HandModel) -> np.ndarray:
     """Each finger's link that joins the palm (its first)."""
     return np.array([np.flatnonzero(model.link_chain == c)[0] for c in range(len(model.chains))
@@ -336,32 +348,39 @@ def _behind_palm_constants(model: HandModel) -> tuple[np.ndarray, np.ndarray, np
     return np.array([4, 2, 1])[order], length, weights.reshape(-1, 2 * n), reach
 
 
-def _links_behind_palm(model: HandModel, segments: np.ndarray, cam: Camera, palm_corners: np.ndarray) -> np.ndarray:
-    """Bool (n_links,): the links with a point of their axis (`_BEHIND_FRACTIONS`) that the palm hides
-    from the camera: the line of sight from the point to the camera crosses the palm's
-    mid-plane inside the palm's rectangle, grown by the link's radius. A finger curled
-    under the palm, or lying behind it, is seen only where it comes out beside the palm;
-    its profiles that reach the palm's image hold the palm's outline, not the finger's edges."""
+def _links_behind_palm(model: HandModel, segments: np.ndarray, cams: Sequence[Camera], palm_corners: np.ndarray
+                       ) -> list[np.ndarray]:
+    """Per camera of `cams`, bool (n_links,): the links with a point of their axis
+    (`_BEHIND_FRACTIONS`) that the palm hides from the camera: the line of sight from the
+    point to the camera crosses the palm's mid-plane inside the palm's rectangle, grown by the
+    link's radius. A finger curled under the palm, or lying behind it, is seen only where it
+    comes out beside the palm; its profiles that reach the palm's image hold the palm's
+    outline, not the finger's edges. The points in the palm's frame are the same for every
+    camera, computed once."""
     corner, length, weights, reach = _behind_palm_constants(model)
     c = palm_corners
     frame = (c[corner] - c[0]) / length[:, None]  # rows: the palm's axes, the normal first
     points = weights @ segments.reshape(-1, 3)
     local = (points - 0.5 * (c[0] + c[7])) @ frame.T
-    rotation, translation = cam.cam_from_world[:3, :3], cam.cam_from_world[:3, 3]
-    # Along the line of sight p + t towards, the mid-plane is met at t = -height / rate;
-    # the palm hides p when that is on the way to the camera (t > 0), inside the rectangle.
-    if cam.is_perspective:  # towards the eye
-        towards = (-rotation.T @ translation - points) @ frame.T
-        t = -local[:, 0] / np.where(towards[:, 0] == 0, np.inf, towards[:, 0])
-        along = towards[:, 1:]
-    else:  # against the viewing direction, the same for every point
-        towards = frame @ -rotation[2]
-        if towards[0] == 0:  # the palm seen edge-on hides nothing
-            return np.zeros(model.n_links, dtype=bool)
-        t, along = local[:, 0] * (-1.0 / towards[0]), towards[1:]
-    # (np.all and np.any, without their wrappers.)
-    hidden = (t > 0) & np.logical_and.reduce(np.abs(local[:, 1:] + t[:, None] * along) <= reach, axis=1)
-    return np.logical_or.reduce(hidden.reshape(len(_BEHIND_FRACTIONS), -1), axis=0)
+    out = []
+    for cam in cams:
+        rotation, translation = cam.cam_from_world[:3, :3], cam.cam_from_world[:3, 3]
+        # Along the line of sight p + t towards, the mid-plane is met at t = -height / rate;
+        # the palm hides p when that is on the way to the camera (t > 0), inside the rectangle.
+        if cam.is_perspective:  # towards the eye
+            towards = (-rotation.T @ translation - points) @ frame.T
+            t = -local[:, 0] / np.where(towards[:, 0] == 0, np.inf, towards[:, 0])
+            along = towards[:, 1:]
+        else:  # against the viewing direction, the same for every point
+            towards = frame @ -rotation[2]
+            if towards[0] == 0:  # the palm seen edge-on hides nothing
+                out.append(np.zeros(model.n_links, dtype=bool))
+                continue
+            t, along = local[:, 0] * (-1.0 / towards[0]), towards[1:]
+        # (np.all and np.any, without their wrappers.)
+        hidden = (t > 0) & np.logical_and.reduce(np.abs(local[:, 1:] + t[:, None] * along) <= reach, axis=1)
+        out.append(np.logical_or.reduce(hidden.reshape(len(_BEHIND_FRACTIONS), -1), axis=0))
+    return out
 
 
 _NO_LINKS, _NO_JOINED = np.zeros(0, dtype=int), np.zeros((0, 2), dtype=int)
@@ -398,7 +417,7 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
                                               & (hi >= np.minimum.reduce(corners, axis=0) - grow), axis=1)
                 meets[palm_links] = False
                 if meets.any():  # the union, sorted (np.union1d's result at a fraction of its cost)
-                    union = _links_behind_palm(model, segments, cam, palm_corners)
+                    union = _links_behind_palm(model, segments, [cam], palm_corners)[0]
                     union[palm_links] = True
                     palm_links = np.flatnonzero(union)
     # Bounding boxes first (all pairs at once), then the segment distances of the pairs
@@ -441,6 +460,111 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
         both = dist < link_radius[i] + link_radius[j]
         hidden, occluder = np.concatenate([hidden, occluder[both]]), np.concatenate([occluder, hidden[both]])
     return OcclusionMap(start, end, radius, hidden, occluder, model.tip_link, config, palm, palm_links, joined)
+
+
+def predict_occlusions(model: HandModel, segments: np.ndarray, cams: Sequence[Camera], start: np.ndarray,
+                       end: np.ndarray, radius: np.ndarray, config: OcclusionConfig,
+                       palm_corners: np.ndarray | None = None) -> list[OcclusionMap]:
+    """`predict_occlusion` of every camera of `cams` at once, each camera's links one after
+    another: start, end (n_cams n_links, 2) and radius (n_cams n_links,). The cameras' pairs
+    are culled, measured and ordered in one set of array operations (a frame's few pairs cost
+    numpy calls, not arithmetic), the same maps as camera by camera. For several cameras: one
+    camera's `predict_occlusion` makes fewer calls."""
+    n_cams, n_links = len(cams), model.n_links
+    parts = [slice(c * n_links, (c + 1) * n_links) for c in range(n_cams)]  # each camera's links
+    reach = radius + 0.5 * config.edge_band
+    lo, hi = np.minimum(start, end) - reach[:, None], np.maximum(start, end) + reach[:, None]
+    proximal = _proximal_links(model)
+    joined = _joined(model) if config.neighbours else _NO_JOINED
+    palms: list[np.ndarray | None] = [None] * n_cams
+    palm_links = [proximal] * n_cams
+    if config.palm and palm_corners is not None:
+        behind = []  # the cameras that need the 3-D test of links behind the palm
+        for c, cam in enumerate(cams):
+            in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
+            if cam.is_perspective and not np.minimum.reduce(in_cam[:, 2]) > 1e-3:
+                continue
+            corners = cam.project_camera_points(in_cam).astype(np.float32)
+            palms[c] = cv2.convexHull(corners)[:, 0, :].astype(float)
+            if config.behind_palm:
+                # A point the palm hides projects inside the palm's image grown by the link's
+                # radius: only when another link's box meets that is the 3-D test needed.
+                # (fmax skips NaN, a link behind a perspective camera, at a fifth of nanmax's cost.)
+                # (np.max, np.min and np.all are these reductions, without their wrappers.)
+                part = parts[c]
+                grow = float(np.fmax.reduce(reach[part], initial=0.0))
+                meets = np.logical_and.reduce((lo[part] <= np.maximum.reduce(corners, axis=0) + grow)
+                                              & (hi[part] >= np.minimum.reduce(corners, axis=0) - grow), axis=1)
+                meets[proximal] = False
+                if meets.any():
+                    behind.append(c)
+        if behind:
+            for c, union in zip(behind, _links_behind_palm(model, segments, [cams[c] for c in behind], palm_corners),
+                                strict=True):
+                union[proximal] = True  # the union, sorted (np.union1d's result at a fraction of its cost)
+                palm_links[c] = np.flatnonzero(union)
+    # Bounding boxes first (all pairs of every camera at once: the pairs within each camera's
+    # links), then the segment distances of the pairs whose boxes meet.
+    below = (lo[:, None, 0] <= hi[None, :, 0]) & (lo[:, None, 1] <= hi[None, :, 1])  # box i starts before box j ends
+    flat_i, flat_j = np.nonzero(_camera_pairs(model, n_cams) & below & below.T)  # NaN (behind the camera): False
+    if len(flat_i):
+        gap = (_segment_distance_2d(start[flat_i], end[flat_i], start[flat_j], end[flat_j])
+               - radius[flat_i] - radius[flat_j] - config.edge_band)
+        overlap = gap < 0  # NaN (a point behind the camera) compares False
+        flat_i, flat_j = flat_i[overlap], flat_j[overlap]
+    if len(flat_i) == 0:  # the usual frame
+        return [OcclusionMap(start[part], end[part], radius[part], _NO_LINKS, _NO_LINKS, model.tip_link, config,
+                             palms[c], palm_links[c], joined) for c, part in enumerate(parts)]
+    cam_of = flat_i // n_links  # each pair's camera, and its links in that camera
+    i, j = flat_i - cam_of * n_links, flat_j - cam_of * n_links
+    ci, cj = _closest_points_3d(segments[i, 0], segments[i, 1], segments[j, 0], segments[j, 1])
+    link_radius = model.link_radius
+    between = cj - ci
+    dist = np.sqrt(np.add.reduce(between**2, axis=1))
+    unit = between / np.maximum(dist, 1e-12)[:, None]
+    # The separating plane: midway between the two capsules' surfaces along the unit.
+    plane_point = ci + (link_radius[i] + 0.5 * (dist - link_radius[i] - link_radius[j]))[:, None] * unit
+    # Towards each pair's camera: the eye (perspective) or against the view direction (the
+    # camera looks along +z, broadcast over the pairs).
+    towards = np.array([_towards_camera(c) for c in cams])[cam_of]
+    perspective = np.array([c.is_perspective for c in cams])[cam_of]
+    if perspective.any():
+        towards[perspective] -= plane_point[perspective]
+    j_nearer = np.add.reduce(towards * unit, axis=1) > 0
+    # Axes that meet (interpenetrating links, dist ~ 0) give no plane: compare the depths of
+    # the closest points instead.
+    meet = dist < 1e-6
+    if meet.any():
+        for c, cam in enumerate(cams):
+            here = meet & (cam_of == c)
+            if here.any():
+                rotation, translation = cam.cam_from_world[:3, :3], cam.cam_from_world[:3, 3]
+                depth_i = (ci[here] @ rotation.T + translation)[:, 2]
+                depth_j = (cj[here] @ rotation.T + translation)[:, 2]
+                j_nearer[here] = depth_j < depth_i
+    hidden = np.where(j_nearer, i, j)
+    occluder = np.where(j_nearer, j, i)
+    # Capsules that pass through each other have no separating plane, and either may be in
+    # front where their images overlap: each is hidden by the other there (the pair twice).
+    both = dist < link_radius[i] + link_radius[j] if config.interpenetrating else None
+    maps = []
+    for c, part in enumerate(parts):
+        mine = cam_of == c
+        hidden_c, occluder_c, both_c = hidden[mine], occluder[mine], None if both is None else both[mine]
+        if both_c is not None:
+            hidden_c, occluder_c = (np.concatenate([hidden_c, occluder_c[both_c]]),
+                                    np.concatenate([occluder_c, hidden_c[both_c]]))
+        maps.append(OcclusionMap(start[part], end[part], radius[part], hidden_c if len(hidden_c) else _NO_LINKS,
+                                 occluder_c if len(occluder_c) else _NO_LINKS, model.tip_link, config, palms[c],
+                                 palm_links[c], joined))
+    return maps
+
+
+def _towards_camera(cam: Camera) -> np.ndarray:
+    """A perspective camera's eye (world), or the way back along an orthographic camera's
+    viewing direction (it looks along its +z)."""
+    rotation, translation = cam.cam_from_world[:3, :3], cam.cam_from_world[:3, 3]
+    return -rotation.T @ translation if cam.is_perspective else -rotation[2]
 
 
 def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

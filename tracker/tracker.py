@@ -25,7 +25,7 @@ from tracker.acquire import AcquireConfig, Acquirer
 from tracker.camera import Camera
 from tracker.features import FeatureConfig, detect_features, detect_palm_edges
 from tracker.hand_model import BOX_EDGES, HandModel, HandPose
-from tracker.occlusion import OcclusionConfig, predict_occlusion
+from tracker.occlusion import OcclusionConfig, predict_occlusion, predict_occlusions
 from tracker.verify import Verification, Verifier, VerifyConfig
 
 PALM_CREASE_GAP = 3.0
@@ -843,8 +843,14 @@ class Tracker:
         last = model.tip_link
         measured, expected, image_motion = [], 0, 0.0
         link_images: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # per camera: link starts, ends, half widths
-        for cam, image in zip(self.cameras, frames, strict=True):
-            start, end, link_hw, tip_uv, tip_hw, link_visible, tip_visible = self._predict(points, cam)
+        predictions = [self._predict(points, cam) for cam in self.cameras]
+        occlusions = None  # several cameras: every camera's occlusion prediction in one pass
+        if ocfg.enabled and len(self.cameras) > 1:
+            occlusions = predict_occlusions(model, segments, self.cameras,
+                                            *(np.concatenate([p[k] for p in predictions]) for k in range(3)), ocfg,
+                                            palm_corners)
+        for c, (cam, image) in enumerate(zip(self.cameras, frames, strict=True)):
+            start, end, link_hw, tip_uv, tip_hw, link_visible, tip_visible = predictions[c]
             tip_dir = _unit(end[last] - start[last])
             motion = None
             if search == "wide":
@@ -861,8 +867,11 @@ class Tracker:
                     if motion is not None:  # (np.max is this reduction, without its wrapper)
                         image_motion = max(image_motion, float(np.maximum.reduce(motion[0], initial=0.0)),
                                            float(np.maximum.reduce(motion[1], initial=0.0)))
-            occlusion = predict_occlusion(model, segments, cam, start, end, link_hw, ocfg,
-                                          palm_corners) if ocfg.enabled else None
+            if occlusions is not None:
+                occlusion = occlusions[c]
+            else:
+                occlusion = predict_occlusion(model, segments, cam, start, end, link_hw, ocfg,
+                                              palm_corners) if ocfg.enabled else None
             polarity = self._polarity.setdefault(cam.name, np.zeros(model.n_links))
             links, tip_found, tip_point = detect_features(image, start, end, link_hw, tip_uv, tip_dir, tip_hw, fcfg,
                                                           occlusion, motion, polarity)
