@@ -356,31 +356,41 @@ def _links_behind_palm(model: HandModel, segments: np.ndarray, cams: Sequence[Ca
     link's radius. A finger curled under the palm, or lying behind it, is seen only where it
     comes out beside the palm; its profiles that reach the palm's image hold the palm's
     outline, not the finger's edges. The points in the palm's frame are the same for every
-    camera, computed once."""
+    camera, computed once; the orthographic cameras are tested together."""
     corner, length, weights, reach = _behind_palm_constants(model)
     c = palm_corners
     frame = (c[corner] - c[0]) / length[:, None]  # rows: the palm's axes, the normal first
     points = weights @ segments.reshape(-1, 3)
     local = (points - 0.5 * (c[0] + c[7])) @ frame.T
-    out = []
-    for cam in cams:
+    out: dict[int, np.ndarray] = {}  # by camera
+    # Along the line of sight p + t towards, the mid-plane is met at t = -height / rate;
+    # the palm hides p when that is on the way to the camera (t > 0), inside the rectangle.
+    views, directions = [], []  # the orthographic cameras, and the way back along each one's view
+    for k, cam in enumerate(cams):
         rotation, translation = cam.cam_from_world[:3, :3], cam.cam_from_world[:3, 3]
-        # Along the line of sight p + t towards, the mid-plane is met at t = -height / rate;
-        # the palm hides p when that is on the way to the camera (t > 0), inside the rectangle.
         if cam.is_perspective:  # towards the eye
             towards = (-rotation.T @ translation - points) @ frame.T
             t = -local[:, 0] / np.where(towards[:, 0] == 0, np.inf, towards[:, 0])
-            along = towards[:, 1:]
+            # (np.all and np.any, without their wrappers.)
+            hidden = (t > 0) & np.logical_and.reduce(np.abs(local[:, 1:] + t[:, None] * towards[:, 1:]) <= reach,
+                                                     axis=1)
+            out[k] = np.logical_or.reduce(hidden.reshape(len(_BEHIND_FRACTIONS), -1), axis=0)
         else:  # against the viewing direction, the same for every point
             towards = frame @ -rotation[2]
             if towards[0] == 0:  # the palm seen edge-on hides nothing
-                out.append(np.zeros(model.n_links, dtype=bool))
-                continue
-            t, along = local[:, 0] * (-1.0 / towards[0]), towards[1:]
-        # (np.all and np.any, without their wrappers.)
-        hidden = (t > 0) & np.logical_and.reduce(np.abs(local[:, 1:] + t[:, None] * along) <= reach, axis=1)
-        out.append(np.logical_or.reduce(hidden.reshape(len(_BEHIND_FRACTIONS), -1), axis=0))
-    return out
+                out[k] = np.zeros(model.n_links, dtype=bool)
+            else:
+                views.append(k)
+                directions.append(towards)
+    if views:
+        towards = np.array(directions)  # (v, 3): each camera's t below is its own numbers
+        t = local[:, 0] * (-1.0 / towards[:, :1])  # (v, points)
+        hidden = (t > 0) & np.logical_and.reduce(np.abs(local[:, 1:] + t[:, :, None] * towards[:, None, 1:])
+                                                 <= reach, axis=2)
+        for k, links in zip(views, np.logical_or.reduce(hidden.reshape(len(views), len(_BEHIND_FRACTIONS), -1),
+                                                        axis=1), strict=True):
+            out[k] = links
+    return [out[k] for k in range(len(cams))]
 
 
 _NO_LINKS, _NO_JOINED = np.zeros(0, dtype=int), np.zeros((0, 2), dtype=int)
@@ -479,30 +489,36 @@ def predict_occlusions(model: HandModel, segments: np.ndarray, cams: Sequence[Ca
     palms: list[np.ndarray | None] = [None] * n_cams
     palm_links = [proximal] * n_cams
     if config.palm and palm_corners is not None:
-        behind = []  # the cameras that need the 3-D test of links behind the palm
+        shown, shown_corners = [], []  # the cameras that see the whole box, and its corners' images
         for c, cam in enumerate(cams):
             in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
             if cam.is_perspective and not np.minimum.reduce(in_cam[:, 2]) > 1e-3:
                 continue
             corners = cam.project_camera_points(in_cam).astype(np.float32)
             palms[c] = cv2.convexHull(corners)[:, 0, :].astype(float)
-            if config.behind_palm:
-                # A point the palm hides projects inside the palm's image grown by the link's
-                # radius: only when another link's box meets that is the 3-D test needed.
-                # (fmax skips NaN, a link behind a perspective camera, at a fifth of nanmax's cost.)
-                # (np.max, np.min and np.all are these reductions, without their wrappers.)
-                part = parts[c]
-                grow = float(np.fmax.reduce(reach[part], initial=0.0))
-                meets = np.logical_and.reduce((lo[part] <= np.maximum.reduce(corners, axis=0) + grow)
-                                              & (hi[part] >= np.minimum.reduce(corners, axis=0) - grow), axis=1)
-                meets[proximal] = False
-                if meets.any():
-                    behind.append(c)
-        if behind:
-            for c, union in zip(behind, _links_behind_palm(model, segments, [cams[c] for c in behind], palm_corners),
-                                strict=True):
-                union[proximal] = True  # the union, sorted (np.union1d's result at a fraction of its cost)
-                palm_links[c] = np.flatnonzero(union)
+            shown.append(c)
+            shown_corners.append(corners)
+        if config.behind_palm and shown:
+            # A point the palm hides projects inside the palm's image grown by the link's
+            # radius: only when another link's box meets that is the 3-D test needed (every
+            # camera's boxes tested at once; the growth in the corners' float32, as
+            # `predict_occlusion` adds it).
+            # (fmax skips NaN, a link behind a perspective camera, at a fifth of nanmax's cost.)
+            # (np.max, np.min and np.all are these reductions, without their wrappers.)
+            corners = np.array(shown_corners)  # (v, 8, 2)
+            grow = np.fmax.reduce(reach.reshape(n_cams, n_links)[shown], axis=1, initial=0.0).astype(np.float32)
+            box_lo, box_hi = lo.reshape(n_cams, n_links, 2)[shown], hi.reshape(n_cams, n_links, 2)[shown]
+            meets = np.logical_and.reduce((box_lo <= (np.maximum.reduce(corners, axis=1) + grow[:, None])[:, None])
+                                          & (box_hi >= (np.minimum.reduce(corners, axis=1) - grow[:, None])[:, None]),
+                                          axis=2)
+            meets[:, proximal] = False
+            behind = [c for c, any_meets in zip(shown, np.logical_or.reduce(meets, axis=1).tolist(), strict=True)
+                      if any_meets]
+            if behind:
+                for c, union in zip(behind, _links_behind_palm(model, segments, [cams[c] for c in behind],
+                                                               palm_corners), strict=True):
+                    union[proximal] = True  # the union, sorted (np.union1d's result at a fraction of its cost)
+                    palm_links[c] = np.flatnonzero(union)
     # Bounding boxes first (all pairs of every camera at once: the pairs within each camera's
     # links), then the segment distances of the pairs whose boxes meet.
     below = (lo[:, None, 0] <= hi[None, :, 0]) & (lo[:, None, 1] <= hi[None, :, 1])  # box i starts before box j ends
@@ -515,7 +531,7 @@ def predict_occlusions(model: HandModel, segments: np.ndarray, cams: Sequence[Ca
     if len(flat_i) == 0:  # the usual frame
         return [OcclusionMap(start[part], end[part], radius[part], _NO_LINKS, _NO_LINKS, model.tip_link, config,
                              palms[c], palm_links[c], joined) for c, part in enumerate(parts)]
-    cam_of = flat_i // n_links  # each pair's camera, and its links in that camera
+    cam_of = flat_i // n_links  # each pair's camera (in order: `np.nonzero` goes row by row), its links there
     i, j = flat_i - cam_of * n_links, flat_j - cam_of * n_links
     ci, cj = _closest_points_3d(segments[i, 0], segments[i, 1], segments[j, 0], segments[j, 1])
     link_radius = model.link_radius
@@ -524,13 +540,13 @@ def predict_occlusions(model: HandModel, segments: np.ndarray, cams: Sequence[Ca
     unit = between / np.maximum(dist, 1e-12)[:, None]
     # The separating plane: midway between the two capsules' surfaces along the unit.
     plane_point = ci + (link_radius[i] + 0.5 * (dist - link_radius[i] - link_radius[j]))[:, None] * unit
-    # Towards each pair's camera: the eye (perspective) or against the view direction (the
-    # camera looks along +z, broadcast over the pairs).
-    towards = np.array([_towards_camera(c) for c in cams])[cam_of]
-    perspective = np.array([c.is_perspective for c in cams])[cam_of]
-    if perspective.any():
+    if any(cam.is_perspective for cam in cams):  # towards each pair's camera's eye, or against its view
+        towards = np.array([_towards_camera(c) for c in cams])[cam_of]
+        perspective = np.array([c.is_perspective for c in cams])[cam_of]
         towards[perspective] -= plane_point[perspective]
-    j_nearer = np.add.reduce(towards * unit, axis=1) > 0
+        j_nearer = np.add.reduce(towards * unit, axis=1) > 0
+    else:  # against each camera's viewing direction, its +z: the negated sum's sign, the same numbers
+        j_nearer = np.add.reduce(np.array([c.cam_from_world[2, :3] for c in cams])[cam_of] * unit, axis=1) < 0
     # Axes that meet (interpenetrating links, dist ~ 0) give no plane: compare the depths of
     # the closest points instead.
     meet = dist < 1e-6
@@ -547,16 +563,19 @@ def predict_occlusions(model: HandModel, segments: np.ndarray, cams: Sequence[Ca
     # Capsules that pass through each other have no separating plane, and either may be in
     # front where their images overlap: each is hidden by the other there (the pair twice).
     both = dist < link_radius[i] + link_radius[j] if config.interpenetrating else None
+    bounds = np.searchsorted(cam_of, np.arange(n_cams + 1)).tolist()  # each camera's pairs, one run
     maps = []
     for c, part in enumerate(parts):
-        mine = cam_of == c
-        hidden_c, occluder_c, both_c = hidden[mine], occluder[mine], None if both is None else both[mine]
-        if both_c is not None:
-            hidden_c, occluder_c = (np.concatenate([hidden_c, occluder_c[both_c]]),
-                                    np.concatenate([occluder_c, hidden_c[both_c]]))
-        maps.append(OcclusionMap(start[part], end[part], radius[part], hidden_c if len(hidden_c) else _NO_LINKS,
-                                 occluder_c if len(occluder_c) else _NO_LINKS, model.tip_link, config, palms[c],
-                                 palm_links[c], joined))
+        first, last = bounds[c], bounds[c + 1]
+        hidden_c, occluder_c = _NO_LINKS, _NO_LINKS
+        if last > first:
+            hidden_c, occluder_c = hidden[first:last], occluder[first:last]
+            if both is not None:
+                both_c = both[first:last]
+                hidden_c, occluder_c = (np.concatenate([hidden_c, occluder_c[both_c]]),
+                                        np.concatenate([occluder_c, hidden_c[both_c]]))
+        maps.append(OcclusionMap(start[part], end[part], radius[part], hidden_c, occluder_c, model.tip_link, config,
+                                 palms[c], palm_links[c], joined))
     return maps
 
 
@@ -663,10 +682,14 @@ def _closest_points_3d(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.nd
                        ) -> tuple[np.ndarray, np.ndarray]:
     """Closest points (n, 3) on segments p0-p1 and q0-q1 (n, 3) (Ericson, Real-Time
     Collision Detection, 5.1.9), vectorised. The five dot products are one Gram matrix per
-    pair (one call, not five)."""
+    pair (one call, not five). A frame's few pairs take the segments' parameters in Python
+    floats (`_FEW_PAIRS`): the same IEEE operations, without two dozen small-array calls."""
     d1, d2, r = p1 - p0, q1 - q0, p0 - q0
     vectors = np.array((d1, d2, r)).transpose(1, 0, 2)  # (n, 3 vectors, 3); np.stack costs 4x
     gram = vectors @ vectors.transpose(0, 2, 1)
+    if len(gram) <= _FEW_PAIRS:
+        s, t = np.array([_segment_parameters(*row[0], *row[1][1:]) for row in gram.tolist()]).reshape(-1, 2).T
+        return p0 + s[:, None] * d1, q0 + t[:, None] * d2
     a, b, c, e, f = gram[:, 0, 0], gram[:, 0, 1], gram[:, 0, 2], gram[:, 1, 1], gram[:, 1, 2]
     denom = a * e - b * b
     general = denom > 1e-18  # else parallel segments: any s, take 0
@@ -677,3 +700,21 @@ def _closest_points_3d(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.nd
     s = np.where(t < 0, _unit_clip(-c / a_safe), np.where(t > 1, _unit_clip((b - c) / a_safe), s))
     t = _unit_clip(t)
     return p0 + s[:, None] * d1, q0 + t[:, None] * d2
+
+
+_FEW_PAIRS = 6
+"""Up to this many segment pairs `_closest_points_3d` solves one by one in Python floats (a
+frame's usual one or two overlapping pairs: ~2 us a pair against ~15 us of numpy calls)."""
+
+
+def _segment_parameters(a: float, b: float, c: float, e: float, f: float) -> tuple[float, float]:
+    """`_closest_points_3d`'s parameters s, t of one pair from its Gram entries (d1·d1, d1·d2,
+    d1·r, d2·d2, d2·r), the vectorised branch's operations in the same order (finite
+    segments: no NaN to carry)."""
+    denom = a * e - b * b
+    s = min(max((b * f - c * e) / denom, 0.0), 1.0) if denom > 1e-18 else 0.0  # else parallel: take 0
+    t = (b * s + f) / max(e, 1e-18)
+    if t < 0 or t > 1:  # clamp t and recompute s for the clamped t
+        a_safe = max(a, 1e-18)
+        s = min(max((-c if t < 0 else b - c) / a_safe, 0.0), 1.0)
+    return s, min(max(t, 0.0), 1.0)
