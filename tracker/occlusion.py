@@ -506,8 +506,9 @@ def predict_occlusions(model: HandModel, segments: np.ndarray, cams: Sequence[Ca
             # (fmax skips NaN, a link behind a perspective camera, at a fifth of nanmax's cost.)
             # (np.max, np.min and np.all are these reductions, without their wrappers.)
             corners = np.array(shown_corners)  # (v, 8, 2)
-            grow = np.fmax.reduce(reach.reshape(n_cams, n_links)[shown], axis=1, initial=0.0).astype(np.float32)
-            box_lo, box_hi = lo.reshape(n_cams, n_links, 2)[shown], hi.reshape(n_cams, n_links, 2)[shown]
+            seen = slice(None) if len(shown) == n_cams else shown
+            grow = np.fmax.reduce(reach.reshape(n_cams, n_links)[seen], axis=1, initial=0.0).astype(np.float32)
+            box_lo, box_hi = lo.reshape(n_cams, n_links, 2)[seen], hi.reshape(n_cams, n_links, 2)[seen]
             meets = np.logical_and.reduce((box_lo <= (np.maximum.reduce(corners, axis=1) + grow[:, None])[:, None])
                                           & (box_hi >= (np.minimum.reduce(corners, axis=1) - grow[:, None])[:, None]),
                                           axis=2)
@@ -629,10 +630,11 @@ def _line_within(first: np.ndarray, last: np.ndarray, q: int, edges: tuple[np.nd
     a = first @ normal.T - (offset + band)  # (r, c)
     b = (last - first) @ normal.T
     b[b == 0] = -1e-300
-    bound = -a / b
+    # Edge-major copies: a reduction over the few edges runs ~3x faster along the first axis.
+    bound, b = np.ascontiguousarray((-a / b).T), np.ascontiguousarray(b.T)
     # (np.max and np.min are these reductions, without their wrappers' overhead.)
-    lo = np.maximum.reduce(bound, axis=1, where=b < 0, initial=-np.inf)
-    hi = np.minimum.reduce(bound, axis=1, where=b > 0, initial=np.inf)
+    lo = np.maximum.reduce(bound, axis=0, where=b < 0, initial=-np.inf)
+    hi = np.minimum.reduce(bound, axis=0, where=b > 0, initial=np.inf)
     u = _row_fractions(q)
     return (u >= lo[:, None]) & (u <= hi[:, None])
 
