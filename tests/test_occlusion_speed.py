@@ -20,9 +20,10 @@ from digiteyes_env.stress import (
     measure_overlap,
     speed_condition,
 )
-from tracker import Tracker
+from tracker import Camera, Tracker
+from tracker import occlusion as occlusion_module
 from tracker.features import detect_features
-from tracker.occlusion import OcclusionConfig, OcclusionMap, predict_occlusion
+from tracker.occlusion import OcclusionConfig, OcclusionMap, predict_occlusion, predict_occlusions
 
 
 @pytest.fixture(scope="module")
@@ -132,6 +133,64 @@ def test_one_pass_masks_equal_the_separate_ones(crossing) -> None:
         np.testing.assert_array_equal(occ.masked(points[r:r + 1], owner[r:r + 1])[0], masked[r])
         assert occ.crowded(points[r:r + 1], owner[r:r + 1])[0] == crowded[r]
     assert model.n_links == len(occ.radius)
+
+
+def test_every_cameras_occlusion_in_one_pass_equals_camera_by_camera() -> None:
+    # `predict_occlusions` (the rigs of several cameras) gives each camera the map
+    # `predict_occlusion` gives it alone, bit for bit: orthographic and perspective cameras,
+    # mixed, poses from the bench's smooth motion to random ones full of overlaps and fingers
+    # behind the palm, and the rule's switches.
+    rig = digiteyes_env.rig("full-stereo")
+    model = rig.model
+    perspective = [Camera.look_at("near", np.array([0.0, -0.05, 0.45]), np.zeros(3), width=640, height=480),
+                   Camera.look_at("side", np.array([0.25, 0.3, 0.3]), np.array([0.0, 0.02, 0.0]),
+                              width=640, height=480)]
+    camera_sets = [rig.cameras, perspective, [rig.cameras[0], perspective[0], rig.cameras[1]]]
+    configs = [OcclusionConfig(), OcclusionConfig(neighbours=True), OcclusionConfig(interpenetrating=False),
+               OcclusionConfig(behind_palm=False)]
+    trk = Tracker(model, rig.cameras, model.start_state(), rig.tracker_config)
+    rng = np.random.default_rng(3)
+    states = smooth_sequence(model, 40, seed=1, amplitude=0.16)
+    pairs = behind = 0
+    for trial in range(60):
+        q = model.clip(states[trial % len(states)] + rng.normal(size=model.n_states) * (0.05, 0.4, 1.0)[trial % 3])
+        pose = model.forward(q)
+        segments, corners = model.link_segments(pose), model.palm_corners(pose)
+        points = np.concatenate([segments.reshape(-1, 3), model.tips(pose)])
+        for cams in camera_sets:
+            predictions = [trk._predict(points, cam) for cam in cams]
+            links = [np.concatenate([p[k] for p in predictions]) for k in range(3)]
+            for config in configs:
+                together = predict_occlusions(model, segments, cams, *links, config, corners)
+                for cam, p, occ in zip(cams, predictions, together, strict=True):
+                    alone = predict_occlusion(model, segments, cam, p[0], p[1], p[2], config, corners)
+                    for name in ("start", "end", "radius", "hidden", "occluder", "palm", "palm_links", "joined"):
+                        np.testing.assert_array_equal(getattr(occ, name), getattr(alone, name), err_msg=name)
+                    pairs += len(alone.hidden)
+                    behind += len(alone.palm_links) > 5
+    assert pairs > 1000 and behind > 50, (pairs, behind)  # the cases were met
+
+
+def test_a_few_pairs_closest_points_equal_the_vectorised_ones(monkeypatch) -> None:
+    # `_closest_points_3d` solves a frame's few pairs in Python floats: the same numbers as
+    # its vectorised branch, parallel segments, points and nearly meeting axes included.
+    rng = np.random.default_rng(0)
+    for trial in range(600):
+        n = int(rng.integers(1, occlusion_module._FEW_PAIRS + 1))
+        p0, p1, q0, q1 = (rng.normal(size=(n, 3)) * 0.05 for _ in range(4))
+        kind = trial % 4
+        if kind == 1:
+            q1 = q0 + (p1 - p0) * rng.normal()  # parallel
+        elif kind == 2:
+            p1 = p0.copy()  # a point
+        elif kind == 3:
+            q0 = p0 + 1e-9 * rng.normal(size=(n, 3))  # axes that nearly meet
+        few = occlusion_module._closest_points_3d(p0, p1, q0, q1)
+        with monkeypatch.context() as m:
+            m.setattr(occlusion_module, "_FEW_PAIRS", 0)
+            vectorised = occlusion_module._closest_points_3d(p0, p1, q0, q1)
+        for a, b in zip(few, vectorised, strict=True):
+            np.testing.assert_array_equal(a, b)
 
 
 def test_the_thumbs_neighbouring_links_are_never_ordered() -> None:
