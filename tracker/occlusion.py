@@ -44,8 +44,9 @@ of every finger's proximal link that lie within `edge_band` of the palm box's im
 projected corners' convex hull) are masked too.
 
 Cost: candidate pairs are culled by their image bounding boxes (all pairs of a camera in one
-broadcast test), then by the distance between their projected axes; only the few
-overlapping pairs are ordered in 3D. The masks of a frame's link and tip profiles are one
+broadcast test; a rig of several cameras tests, measures and orders every camera's pairs
+together, `predict_occlusions`), then by the distance between their projected axes; only the
+few overlapping pairs are ordered in 3D. The masks of a frame's link and tip profiles are one
 pass (`OcclusionMap.row_masks`) over the rows of the links in an overlapping pair (those
 whose box misses the pair's other link's dilated box dropped before any distance) and of
 the proximal links; a proximal row meets the palm's polygon in one interval of its line,
