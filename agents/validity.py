@@ -1,14 +1,17 @@
 """The validity study of the simulated users: do they point like people?
 
 Runs the ISO 9241-411 style conditions of DigitEyes/Pointing-v0 (`tasks.PointingConfig`'s
-distances × radii) for each user, interface delay (``lags``) and camera rate, through
-`agents.motor.human_env` (every user has the same body and eyes), and compares what people
-do, as published, with what the users do:
+distances × radii) for each user, hand (``hands``: the env's ``hand_shape``), interface delay
+(``lags``) and camera rate, through `agents.motor.human_env` (every user has the same body and
+eyes), and compares what people do, as published, with what the users do. Each user × hand ×
+lag × camera is one job of `agents.engine.run_jobs` (local processes or Ray; the tables are the
+same on either, with any worker count), and:
 
-- ``trials.csv``: one row per trial (user, sensor, lag, camera_hz and the trial's columns),
-  appended as each condition finishes; a rerun into the same folder skips the conditions
-  already there (an interrupted study loses at most the condition it was in);
-- ``conditions.csv``: per user, lag and camera: throughput, mean MT, the Fitts fit MT = a +
+- ``trials.csv``: one row per trial (the job's key; user, sensor, hands, lag, camera_hz; the
+  trial's index in its job and its columns), appended as each condition finishes; a rerun into
+  the same folder skips the conditions already there (an interrupted study loses at most the
+  conditions it was in); ``jobs.csv``, ``timing.csv``, ``failures.csv`` as every study's;
+- ``conditions.csv``: per user, hands, lag and camera: throughput, mean MT, the Fitts fit MT = a +
   b·IDe over the condition means (R²), error and timeout rates, We/W (mean and range), peak
   palm speed, submovements;
 - ``validity.csv`` and ``validity.md``: those figures beside the published human ones
@@ -24,13 +27,14 @@ from __future__ import annotations
 
 import csv
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from agents.engine import Job, run_jobs
 from agents.study import user_label
 from tasks import PointingConfig, fitts_analysis
 from tasks.metrics import projected_endpoints
@@ -53,10 +57,14 @@ HUMAN_FIGURES: tuple[dict[str, str], ...] = (
 )
 """Published human figures the study compares with, by metric of `conditions.csv`."""
 
-TRIAL_COLUMNS = ("user", "sensor", "lag", "camera_hz", "episode", "index", "distance", "radius", "start",
-                 "target", "selection", "movement_time", "hit", "timeout", "submovements", "peak_palm_speed",
-                 "speed_profile")
-CONDITION_COLUMNS = ("user", "sensor", "lag", "camera_hz", "n_trials", "throughput_bits_s", "mean_mt_s",
+LABEL_COLUMNS = ("user", "sensor", "hands", "lag", "camera_hz")
+"""The condition columns at the front of every row."""
+TRIAL_FIELDS = ("episode", "index", "distance", "radius", "start", "target", "selection", "movement_time", "hit",
+                "timeout", "submovements", "peak_palm_speed", "speed_profile")
+"""A trial's own columns in ``trials.csv``, after the labels and its index."""
+TRIAL_COLUMNS = LABEL_COLUMNS + TRIAL_FIELDS
+"""The columns of a trial as `run_condition` returns it."""
+CONDITION_COLUMNS = ("user", "sensor", "hands", "lag", "camera_hz", "n_trials", "throughput_bits_s", "mean_mt_s",
                      "fitts_a_s", "fitts_b_s_per_bit", "fitts_r2", "error_rate", "timeout_rate", "we_over_w",
                      "we_over_w_min", "we_over_w_max", "peak_palm_speed_m_s", "submovements")
 
@@ -68,6 +76,9 @@ class ValidityConfig:
     users: tuple[str, ...] = ("scripted",)
     """User specs: "scripted" (`agents.human.HumanUser`) or "learned:PATH" (a model saved by
     scripts/train_user.py)."""
+    hands: tuple[str, ...] = ("nominal",)
+    """The users' hands, each an env ``hand_shape`` (`digiteyes_env.envs.HAND_SHAPES`: "nominal",
+    the preset hand; "population", a new ANSUR II hand every episode)."""
     lags: tuple[float, ...] = (0.0, 0.075, 0.225)
     """Interface processing delays (s)."""
     camera_hz: tuple[float, ...] = (10.0, 30.0, 60.0)
@@ -84,8 +95,13 @@ class ValidityConfig:
     """The ISO conditions (distances × radii) and trials per episode."""
 
     def __post_init__(self) -> None:
-        if not self.users or not self.lags or not self.camera_hz:
-            raise ValueError("ValidityConfig needs at least one user, lag and camera rate")
+        if not self.users or not self.hands or not self.lags or not self.camera_hz:
+            raise ValueError("ValidityConfig needs at least one user, hand, lag and camera rate")
+        from digiteyes_env.envs import HAND_SHAPES
+
+        for hands in self.hands:
+            if hands not in HAND_SHAPES:
+                raise ValueError(f"unknown hands {hands!r}: one of {HAND_SHAPES}")
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
         for user in self.users:
@@ -104,13 +120,14 @@ def make_user(spec: str, env: Any, seed: int) -> Any:
     return LearnedUser.load(spec.partition(":")[2], env=env)
 
 
-def run_condition(config: ValidityConfig, user_spec: str, lag: float, camera_hz: float) -> list[dict]:
-    """The trials of one user, lag and camera rate (rows of ``trials.csv``)."""
+def run_condition(config: ValidityConfig, user_spec: str, lag: float, camera_hz: float,
+                  hands: str = "nominal") -> list[dict]:
+    """The trials of one user, lag, camera rate and hand (`TRIAL_COLUMNS`)."""
     from agents.motor import human_env
     from agents.rollout import rollout
 
     env = human_env("DigitEyes/Pointing-v0", sensor=config.sensor, processing_delay=lag, camera_hz=camera_hz,
-                    control_hz=config.control_hz, task=config.pointing)
+                    control_hz=config.control_hz, task=config.pointing, hand_shape=hands)
     user = make_user(user_spec, env, config.seed)
     palm = [0, 1]  # palm_x, palm_z
     state: dict[str, Any] = {"last": None, "speeds": []}
@@ -124,7 +141,7 @@ def run_condition(config: ValidityConfig, user_spec: str, lag: float, camera_hz:
     rows = []
 
     def on_trial(trial: dict) -> None:
-        rows.append({"user": user_spec, "sensor": config.sensor, "lag": lag, "camera_hz": camera_hz,
+        rows.append({"user": user_spec, "sensor": config.sensor, "hands": hands, "lag": lag, "camera_hz": camera_hz,
                      "episode": trial["episode"], "index": trial["index"], "distance": trial["distance"],
                      "radius": trial["radius"], "start": trial["start"], "target": trial["target"],
                      "selection": trial["selection"], "movement_time": trial["movement_time"],
@@ -151,14 +168,14 @@ def normalised_profile(speeds: Sequence[float], samples: int = 21) -> np.ndarray
 
 
 def summarise(trials: Sequence[dict]) -> dict[str, Any]:
-    """The row of ``conditions.csv`` for one user, lag and camera's trials (independent of
+    """The row of ``conditions.csv`` for one user, hand, lag and camera's trials (independent of
     the env: recomputed from the trial rows alone)."""
     fitts = fitts_analysis(trials)
     ratios = [c.we / c.width for c in fitts.conditions if np.isfinite(c.we)]
     first = trials[0]
     subs = [t["submovements"] for t in trials if t["submovements"] not in (None, "")]
-    return {"user": first["user"], "sensor": first["sensor"], "lag": float(first["lag"]),
-            "camera_hz": float(first["camera_hz"]), "n_trials": len(trials),
+    return {"user": first["user"], "sensor": first["sensor"], "hands": first.get("hands", "nominal"),
+            "lag": float(first["lag"]), "camera_hz": float(first["camera_hz"]), "n_trials": len(trials),
             "throughput_bits_s": fitts.throughput,
             "mean_mt_s": float(np.mean([t["movement_time"] for t in trials])),
             "fitts_a_s": fitts.fit_effective.a, "fitts_b_s_per_bit": fitts.fit_effective.b,
@@ -175,8 +192,8 @@ def validity_table(conditions: Sequence[dict]) -> list[dict[str, Any]]:
     """Per user (at the lowest lag and the highest camera rate... its baseline, and 225 ms):
     each metric beside the published human figure."""
     table = []
-    for user in dict.fromkeys(c["user"] for c in conditions):
-        mine = [c for c in conditions if c["user"] == user]
+    for user, hands in dict.fromkeys((c["user"], c.get("hands", "nominal")) for c in conditions):
+        mine = [c for c in conditions if c["user"] == user and c.get("hands", "nominal") == hands]
         for camera in sorted({c["camera_hz"] for c in mine}):
             base = [c for c in mine if c["camera_hz"] == camera and c["lag"] == 0.0]
             if not base:
@@ -195,7 +212,8 @@ def validity_table(conditions: Sequence[dict]) -> list[dict[str, Any]]:
                     shown = f"{b['we_over_w']:.2f} ({b['we_over_w_min']:.2f}-{b['we_over_w_max']:.2f})"
                 else:
                     shown = f"{b[metric]:.3g}"
-                table.append({"user": user_label(user), "sensor": b["sensor"], "camera_hz": camera, "metric": metric,
+                table.append({"user": user_label(user), "sensor": b["sensor"], "hands": hands, "camera_hz": camera,
+                              "metric": metric,
                               "simulated": shown, "people": ref["people"], "source": ref["source"]})
     return table
 
@@ -229,45 +247,51 @@ def read_trials(path: Path) -> list[dict]:
         return [_parse(r) for r in csv.DictReader(f)]
 
 
-def _key(user: str, lag: float, camera: float) -> tuple[str, float, float]:
-    return (user, round(float(lag), 6), round(float(camera), 6))
+def _key(user: str, hands: str, lag: float, camera: float) -> tuple[str, str, float, float]:
+    return (user, hands, round(float(lag), 6), round(float(camera), 6))
 
 
-def run_study(config: ValidityConfig, out: Path, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Run every condition not yet in ``out/trials.csv``, then write the tables and plots."""
+def condition_job(config: ValidityConfig, user: str, hands: str, lag: float, camera_hz: float) -> dict[str, Any]:
+    """One condition as a job of `agents.engine.run_jobs`: its trial count and its trials."""
+    rows = run_condition(config, user, lag, camera_hz, hands)
+    return {"row": {"n_trials": len(rows)}, "trials": [{k: _cell(r[k]) for k in TRIAL_FIELDS} for r in rows]}
+
+
+def run_study(config: ValidityConfig, out: Path, *, engine: str = "local", workers: int = 1,
+              address: str | None = None, progress: bool = True) -> dict[str, Any]:
+    """Run every condition not yet in ``out`` (on `agents.engine.run_jobs`' engine: "local"
+    processes or "ray"; workers, address as there), then write the tables and plots."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "study.json").write_text(json.dumps(asdict(config), indent=2, default=str))
-    path = out / "trials.csv"
-    done = {_key(t["user"], t["lag"], t["camera_hz"]) for t in read_trials(path)}
+    jobs = []
     for user in config.users:
-        for lag in config.lags:
-            for camera in config.camera_hz:
-                if _key(user, lag, camera) in done:
-                    continue
-                if progress is not None:
-                    progress(f"{user}: lag {1000 * lag:.0f} ms, camera {camera:g} Hz")
-                rows = run_condition(config, user, lag, camera)
-                new = not path.exists()
-                with open(path, "a", newline="") as f:  # one condition at a time: interruptions lose one
-                    writer = csv.DictWriter(f, fieldnames=TRIAL_COLUMNS)
-                    if new:
-                        writer.writeheader()
-                    writer.writerows({k: _cell(v) for k, v in r.items()} for r in rows)
-    return write_report(read_trials(path), out)
+        for hands in config.hands:
+            for lag in config.lags:
+                for camera in config.camera_hz:
+                    labels = {"user": user, "sensor": config.sensor, "hands": hands, "lag": float(lag),
+                              "camera_hz": float(camera)}
+                    jobs.append(Job(key=f"{user_label(user)}_{hands}_lag{lag:g}_cam{camera:g}",
+                                    fn="agents.validity:condition_job", labels=labels,
+                                    kwargs={"config": config, "user": user, "hands": hands, "lag": float(lag),
+                                            "camera_hz": float(camera)}))
+    run_jobs(jobs, out, job_fields=("n_trials",), trial_fields=TRIAL_FIELDS, engine=engine, workers=workers,
+             address=address, progress=progress, desc="conditions")
+    return write_report(read_trials(out / "trials.csv"), out)
 
 
 def write_report(trials: Sequence[dict], out: Path) -> dict[str, Any]:
     """conditions.csv, validity.csv / .md and the plots, from the trial rows."""
     groups: dict[tuple, list[dict]] = {}
     for t in trials:
-        groups.setdefault(_key(t["user"], t["lag"], t["camera_hz"]), []).append(t)
+        groups.setdefault(_key(t["user"], t["hands"], t["lag"], t["camera_hz"]), []).append(t)
     conditions = [summarise(g) for _, g in sorted(groups.items())]
     _write_csv(out / "conditions.csv", CONDITION_COLUMNS, conditions)
     table = validity_table(conditions)
-    _write_csv(out / "validity.csv", ("user", "sensor", "camera_hz", "metric", "simulated", "people", "source"), table)
-    lines = ["| user | camera Hz | metric | simulated | people | source |", "|---|---|---|---|---|---|"]
-    lines += [f"| {r['user']} | {r['camera_hz']:g} | {r['metric']} | {r['simulated']} | {r['people']} | {r['source']} |"
-              for r in table]
+    _write_csv(out / "validity.csv", ("user", "sensor", "hands", "camera_hz", "metric", "simulated", "people",
+                                      "source"), table)
+    lines = ["| user | hands | camera Hz | metric | simulated | people | source |", "|---" * 7 + "|"]
+    lines += ["| " + " | ".join([r["user"], r["hands"], f"{r['camera_hz']:g}", r["metric"], r["simulated"],
+                                 r["people"], r["source"]]) + " |" for r in table]
     (out / "validity.md").write_text("\n".join(lines) + "\n")
     _plots(groups, out)
     return {"conditions": conditions, "validity": table}
@@ -280,20 +304,24 @@ def _write_csv(path: Path, columns: Sequence[str], rows: Sequence[dict]) -> None
         writer.writerows(rows)
 
 
+def _who(user: str, hands: str) -> str:
+    return user_label(user) + ("" if hands == "nominal" else f", {hands} hands")
+
+
 def _plots(groups: dict[tuple, list[dict]], out: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    users = list(dict.fromkeys(k[0] for k in groups))
-    cameras = sorted({k[2] for k in groups})
+    users = list(dict.fromkeys(k[:2] for k in groups))  # (user, hands)
+    cameras = sorted({k[3] for k in groups})
     camera = 10.0 if 10.0 in cameras else cameras[0]
     # MT against IDe, per lag.
     fig, axes = plt.subplots(1, len(users), figsize=(5 * len(users), 4), squeeze=False)
     for ax, user in zip(axes[0], users, strict=True):
-        for (u, lag, cam), trials in sorted(groups.items()):
-            if u != user or cam != camera:
+        for (*u, lag, cam), trials in sorted(groups.items()):
+            if tuple(u) != user or cam != camera:
                 continue
             fitts = fitts_analysis(trials)
             ide = [c.id_effective for c in fitts.conditions]
@@ -301,7 +329,7 @@ def _plots(groups: dict[tuple, list[dict]], out: Path) -> None:
             line = ax.plot(ide, mt, "o", label=f"lag {1000 * lag:.0f} ms (R² {fitts.fit_effective.r2:.2f})")[0]
             xs = np.linspace(0, max(ide) + 0.5, 10)
             ax.plot(xs, fitts.fit_effective.a + fitts.fit_effective.b * xs, "-", color=line.get_color())
-        ax.set(title=f"{user_label(user)}, camera {camera:g} Hz", xlabel="IDe (bits)", ylabel="MT (s)")
+        ax.set(title=f"{_who(*user)}, camera {camera:g} Hz", xlabel="IDe (bits)", ylabel="MT (s)")
         ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "mt_vs_ide.png", dpi=100)
@@ -309,7 +337,7 @@ def _plots(groups: dict[tuple, list[dict]], out: Path) -> None:
     # End points along / across the task axis, in target widths, for the baseline.
     fig, axes = plt.subplots(1, len(users), figsize=(5 * len(users), 4.5), squeeze=False)
     for ax, user in zip(axes[0], users, strict=True):
-        trials = groups.get(_key(user, 0.0, camera), [])
+        trials = groups.get(_key(*user, 0.0, camera), [])
         if trials:
             dx, _, _ = projected_endpoints(trials)
             width = np.array([2 * t["radius"] for t in trials])
@@ -322,7 +350,7 @@ def _plots(groups: dict[tuple, list[dict]], out: Path) -> None:
             ax.scatter(dx[hit] / width[hit], np.array(across)[hit] / width[hit], s=6, label="hit")
             ax.scatter(dx[~hit] / width[~hit], np.array(across)[~hit] / width[~hit], s=10, c="r", label="miss")
             ax.add_patch(plt.Circle((0, 0), 0.5, fill=False, color="k", label="target"))
-        ax.set(title=f"{user_label(user)}: end points (lag 0, {camera:g} Hz)", xlabel="along the task axis (W)",
+        ax.set(title=f"{_who(*user)}: end points (lag 0, {camera:g} Hz)", xlabel="along the task axis (W)",
                ylabel="off the axis (W)", aspect="equal")
         ax.legend(fontsize=8)
     fig.tight_layout()
@@ -331,11 +359,11 @@ def _plots(groups: dict[tuple, list[dict]], out: Path) -> None:
     # Speed profiles of one-submovement trials at the baseline, beside minimum jerk.
     fig, ax = plt.subplots(figsize=(5, 4))
     for user in users:
-        curves = [t["speed_profile"] for t in groups.get(_key(user, 0.0, camera), [])
+        curves = [t["speed_profile"] for t in groups.get(_key(*user, 0.0, camera), [])
                   if t["submovements"] == 1 and t["speed_profile"].size]
         if curves:
             ax.plot(np.linspace(0, 1, curves[0].size), np.mean(curves, axis=0),
-                    label=f"{user_label(user)} (n={len(curves)})")
+                    label=f"{_who(*user)} (n={len(curves)})")
     u = np.linspace(0, 1, 101)
     ax.plot(u, 16 * u**2 * (1 - u) ** 2, "k--", label="minimum jerk (Flash & Hogan 1985)")
     ax.set(xlabel="time / movement duration", ylabel="palm speed / peak",

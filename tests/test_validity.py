@@ -1,9 +1,13 @@
 """The validity study (agents.validity, scripts/validate_users.py): its tables from known
-trials, and a tiny study of the scripted and a learned user end to end, resumed."""
+trials, a tiny study of the scripted and a learned user end to end, resumed, and the study
+flags (hands, delays, engine and workers) with the same tables on one worker and two."""
 
 from __future__ import annotations
 
 import csv
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -73,3 +77,28 @@ def test_tiny_study_of_the_scripted_and_a_learned_user_resumes(tmp_path) -> None
         assert len(list(csv.DictReader(f))) == len(trials)
     with pytest.raises(ValueError, match="learned:PATH"):
         ValidityConfig(users=("nobody",))
+
+
+def test_hands_and_delays_on_two_workers_give_the_one_worker_tables(tmp_path) -> None:
+    """The study flags DESIGN promises every study script: --hands, --processing-delay,
+    --engine local --workers N; the tables are byte-identical on one worker and two."""
+    root = Path(__file__).resolve().parents[1]
+    outs = []
+    for workers in ("1", "2"):
+        out = tmp_path / f"w{workers}"
+        done = subprocess.run([sys.executable, str(root / "scripts" / "validate_users.py"), "--out", str(out),
+                               "--episodes", "1", "--processing-delay", "0,0.225", "--camera-hz", "60",
+                               "--hands", "nominal,population", "--engine", "local", "--workers", workers],
+                              cwd=root, capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr[-2000:]
+        outs.append(out)
+    for name in ("trials.csv", "jobs.csv", "conditions.csv", "validity.csv"):
+        assert (outs[0] / name).read_bytes() == (outs[1] / name).read_bytes(), name
+    trials = read_trials(outs[0] / "trials.csv")
+    assert {(t["hands"], t["lag"]) for t in trials} == {(h, lag) for h in ("nominal", "population")
+                                                          for lag in (0.0, 0.225)}
+    assert len(trials) == 4 * PointingConfig().trials_per_episode
+    with open(outs[0] / "validity.csv") as f:
+        assert {r["hands"] for r in csv.DictReader(f)} == {"nominal", "population"}
+    with pytest.raises(ValueError, match="unknown hands"):
+        ValidityConfig(hands=("giant",))
