@@ -149,6 +149,9 @@ class OcclusionMap:
     """(p, 2) neighbouring links of one finger, the first's end joined to the second's start,
     whose samples beyond the joint in each other's image are masked (`OcclusionConfig.neighbours`;
     none: not masked)."""
+    palm_pixels: np.ndarray | None = None
+    """(8, 2) the palm box's corners projected (pixels, `HandModel.palm_corners` order) where the
+    palm's image was predicted (`palm`); None: not projected."""
 
     @property
     def masks(self) -> bool:
@@ -411,12 +414,13 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     Links behind the camera never occlude (their projections are not finite)."""
     reach = radius + 0.5 * config.edge_band
     lo, hi = np.minimum(start, end) - reach[:, None], np.maximum(start, end) + reach[:, None]
-    palm, palm_links = None, _proximal_links(model)
+    palm, palm_links, pixels = None, _proximal_links(model), None
     joined = _joined(model) if config.neighbours else _NO_JOINED
     if config.palm and palm_corners is not None:
         in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
         if not cam.is_perspective or np.minimum.reduce(in_cam[:, 2]) > 1e-3:
-            corners = cam.project_camera_points(in_cam).astype(np.float32)
+            pixels = cam.project_camera_points(in_cam)
+            corners = pixels.astype(np.float32)
             palm = cv2.convexHull(corners)[:, 0, :].astype(float)
             if config.behind_palm:
                 # A point the palm hides projects inside the palm's image grown by the link's
@@ -436,12 +440,14 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     below = (lo[:, None, 0] <= hi[None, :, 0]) & (lo[:, None, 1] <= hi[None, :, 1])  # box i starts before box j ends
     i, j = np.nonzero(_pairs(model) & below & below.T)  # NaN (behind the camera) compares False
     if len(i) == 0:
-        return OcclusionMap(start, end, radius, _NO_LINKS, _NO_LINKS, model.tip_link, config, palm, palm_links, joined)
+        return OcclusionMap(start, end, radius, _NO_LINKS, _NO_LINKS, model.tip_link, config, palm, palm_links, joined,
+                            pixels)
     gap = _segment_distance_2d(start[i], end[i], start[j], end[j]) - radius[i] - radius[j] - config.edge_band
     overlap = gap < 0  # NaN (a point behind the camera) compares False
     i, j = i[overlap], j[overlap]
     if len(i) == 0:
-        return OcclusionMap(start, end, radius, _NO_LINKS, _NO_LINKS, model.tip_link, config, palm, palm_links, joined)
+        return OcclusionMap(start, end, radius, _NO_LINKS, _NO_LINKS, model.tip_link, config, palm, palm_links, joined,
+                            pixels)
     ci, cj = _closest_points_3d(segments[i, 0], segments[i, 1], segments[j, 0], segments[j, 1])
     link_radius = model.link_radius
     between = cj - ci
@@ -470,7 +476,8 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
         # front where their images overlap: each is hidden by the other there (the pair twice).
         both = dist < link_radius[i] + link_radius[j]
         hidden, occluder = np.concatenate([hidden, occluder[both]]), np.concatenate([occluder, hidden[both]])
-    return OcclusionMap(start, end, radius, hidden, occluder, model.tip_link, config, palm, palm_links, joined)
+    return OcclusionMap(start, end, radius, hidden, occluder, model.tip_link, config, palm, palm_links, joined,
+                            pixels)
 
 
 def predict_occlusions(model: HandModel, segments: np.ndarray, cams: Sequence[Camera], start: np.ndarray,
@@ -488,6 +495,7 @@ def predict_occlusions(model: HandModel, segments: np.ndarray, cams: Sequence[Ca
     proximal = _proximal_links(model)
     joined = _joined(model) if config.neighbours else _NO_JOINED
     palms: list[np.ndarray | None] = [None] * n_cams
+    pixels: list[np.ndarray | None] = [None] * n_cams  # the box's corners, projected
     palm_links = [proximal] * n_cams
     if config.palm and palm_corners is not None:
         shown, shown_corners = [], []  # the cameras that see the whole box, and its corners' images
@@ -495,7 +503,8 @@ def predict_occlusions(model: HandModel, segments: np.ndarray, cams: Sequence[Ca
             in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
             if cam.is_perspective and not np.minimum.reduce(in_cam[:, 2]) > 1e-3:
                 continue
-            corners = cam.project_camera_points(in_cam).astype(np.float32)
+            pixels[c] = cam.project_camera_points(in_cam)
+            corners = pixels[c].astype(np.float32)
             palms[c] = cv2.convexHull(corners)[:, 0, :].astype(float)
             shown.append(c)
             shown_corners.append(corners)
@@ -532,7 +541,7 @@ def predict_occlusions(model: HandModel, segments: np.ndarray, cams: Sequence[Ca
         flat_i, flat_j = flat_i[overlap], flat_j[overlap]
     if len(flat_i) == 0:  # the usual frame
         return [OcclusionMap(start[part], end[part], radius[part], _NO_LINKS, _NO_LINKS, model.tip_link, config,
-                             palms[c], palm_links[c], joined) for c, part in enumerate(parts)]
+                             palms[c], palm_links[c], joined, pixels[c]) for c, part in enumerate(parts)]
     cam_of = flat_i // n_links  # each pair's camera (in order: `np.nonzero` goes row by row), its links there
     i, j = flat_i - cam_of * n_links, flat_j - cam_of * n_links
     ci, cj = _closest_points_3d(segments[i, 0], segments[i, 1], segments[j, 0], segments[j, 1])
@@ -577,7 +586,7 @@ def predict_occlusions(model: HandModel, segments: np.ndarray, cams: Sequence[Ca
                 hidden_c, occluder_c = (np.concatenate([hidden_c, occluder_c[both_c]]),
                                         np.concatenate([occluder_c, hidden_c[both_c]]))
         maps.append(OcclusionMap(start[part], end[part], radius[part], hidden_c, occluder_c, model.tip_link, config,
-                                 palms[c], palm_links[c], joined))
+                                 palms[c], palm_links[c], joined, pixels[c]))
     return maps
 
 

@@ -14,6 +14,7 @@ The tracker sees only images, cameras, the model's geometry and the starting sta
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
@@ -25,7 +26,7 @@ from tracker.acquire import AcquireConfig, Acquirer
 from tracker.camera import Camera
 from tracker.features import FeatureConfig, detect_features, detect_palm_edges
 from tracker.hand_model import BOX_EDGES, HandModel, HandPose
-from tracker.occlusion import OcclusionConfig, predict_occlusion, predict_occlusions
+from tracker.occlusion import OcclusionConfig, OcclusionMap, predict_occlusion, predict_occlusions
 from tracker.verify import Verification, Verifier, VerifyConfig
 
 PALM_CREASE_GAP = 3.0
@@ -417,6 +418,13 @@ class Tracker:
             # `_measure_palm`'s distance limits per camera, palm sample and segment (links, box edges).
             self._palm_limit = np.empty((len(self.cameras), len(palm_clearance), model.n_links + len(BOX_EDGES)))
             self._palm_limit[:, :, model.n_links:] = palm_clearance
+            # `_measure_palm`'s buffers, per camera: the samples on the edge, a pixel outwards, shown;
+            # the box's projected corners; the segments' (links, then box edges) starts and axes (x
+            # row, y row). (Zeros: a camera without palm samples is still computed on, never read.)
+            n_cams, n_samples, n_segments = len(self.cameras), len(palm_clearance), model.n_links + len(BOX_EDGES)
+            self._palm_buffers = (np.zeros((n_cams, n_samples, 2)), np.zeros((n_cams, n_samples, 2)),
+                                  np.zeros((n_cams, n_samples), bool), np.zeros((n_cams, 8, 2)),
+                                  np.zeros((n_cams, 2, n_segments)), np.zeros((n_cams, 2, n_segments)))
             self._box_edge_start, self._box_edge_end = BOX_EDGES[:, 0].copy(), BOX_EDGES[:, 1].copy()
             self._palm_edge_points = np.concatenate([(1 - f) * box[BOX_EDGES[:, 0]] + f * box[BOX_EDGES[:, 1]]
                                                      for f in fractions], axis=1).reshape(-1, 3)
@@ -843,6 +851,7 @@ class Tracker:
         last = model.tip_link
         measured, expected, image_motion = [], 0, 0.0
         link_images: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # per camera: link starts, ends, half widths
+        occlusion_maps: list[OcclusionMap | None] = []  # per camera, for the palm edges
         predictions = [self._predict(points, cam) for cam in self.cameras]
         occlusions = None  # several cameras: every camera's occlusion prediction in one pass
         if ocfg.enabled and len(self.cameras) > 1:
@@ -872,6 +881,7 @@ class Tracker:
             else:
                 occlusion = predict_occlusion(model, segments, cam, start, end, link_hw, ocfg,
                                               palm_corners) if ocfg.enabled else None
+            occlusion_maps.append(occlusion)
             polarity = self._polarity.setdefault(cam.name, np.zeros(model.n_links))
             links, tip_found, tip_point = detect_features(image, start, end, link_hw, tip_uv, tip_dir, tip_hw, fcfg,
                                                           occlusion, motion, polarity)
@@ -911,7 +921,7 @@ class Tracker:
                                          tip_chain=np.nonzero(tip_ok)[0], tip_point=tip_point[tip_ok],
                                          width_change=width_change, tip_projection=projection))
         if self._palm_outline is not None:  # all cameras' palm edges in one vectorised pass
-            palm = self._measure_palm(frames, pose, link_images, palm_corners, fcfg)
+            palm = self._measure_palm(frames, pose, link_images, occlusion_maps, palm_corners, fcfg)
             for m, (edge, normal, rho) in zip(measured, palm, strict=True):
                 m.palm_edge, m.palm_normal, m.palm_rho = edge, normal, rho
         if search == "motion" and remember:
@@ -919,28 +929,28 @@ class Tracker:
         return measured, expected
 
     def _measure_palm(self, frames: list[np.ndarray], pose: HandPose,
-                      link_images: list[tuple[np.ndarray, np.ndarray, np.ndarray]], palm_corners: np.ndarray,
+                      link_images: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+                      occlusions: Sequence[OcclusionMap | None], palm_corners: np.ndarray,
                       fcfg: FeatureConfig) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """The palm's silhouette edges measured in every camera's image (`frames`) around their
         prediction from `pose` (`TrackerConfig.palm_edge_weight`), given per camera the links
-        predicted at start, end (n_links, 2) with half widths (pixels) (`link_images`) and the
-        box's corners `palm_corners` (8, 3, world): per camera, `Measurements`' palm fields
-        (edges, normals, offsets). The cameras are measured together, in one set of array
-        operations (a frame's few hundred samples cost numpy calls, not arithmetic)."""
+        predicted at start, end (n_links, 2) with half widths (pixels) (`link_images`), its
+        occlusion map or None (`occlusions`; where it has projected the box's corners they are
+        not projected again) and the box's corners `palm_corners` (8, 3, world): per camera,
+        `Measurements`' palm fields (edges, normals, offsets). The cameras are measured together,
+        in one set of array operations (a frame's few hundred samples cost numpy calls, not arithmetic)."""
         assert self._palm_outline is not None
         k, n_edges = self.config.palm_edge_samples, len(BOX_EDGES)
         n_cams, n_links = len(frames), self.model.n_links
-        on_edge = np.empty((n_cams, n_edges * k, 2))
-        outwards = np.empty((n_cams, n_edges * k, 2))
-        shown = np.empty((n_cams, n_edges * k), bool)
-        starts = np.empty((n_cams, n_links + n_edges, 2))
-        ends = np.empty((n_cams, n_links + n_edges, 2))
+        # (Buffers made once: each camera's entries are written below before they are read.)
+        on_edge, outwards, shown, corners, starts, axes = self._palm_buffers
         # Per camera, how far from each segment (the links, then the box edges) a palm sample
         # must lie: a link's half width plus the profile's reach; `PALM_CREASE_GAP` from the box
         # edges sharing no corner with its own (kept: only the links' part changes).
-        limit = self._palm_limit[:n_cams]
+        limit = self._palm_limit
         outlines = self._palm_outline.palm_outlines(pose)
-        for camera, ((start, end, link_hw), palm) in enumerate(zip(link_images, outlines, strict=True)):
+        for camera, ((start, end, link_hw), palm, occlusion) in enumerate(zip(link_images, outlines, occlusions,
+                                                                              strict=True)):
             # The outline's palm samples, k per box edge in `BOX_EDGES` order: the outline point,
             # the point a pixel outwards, which the image can show (none: part of the hand
             # behind the camera).
@@ -948,35 +958,38 @@ class Tracker:
                 shown[camera] = False
             else:
                 on_edge[camera], outwards[camera], shown[camera] = palm
-            corners = _project(self.cameras[camera], palm_corners, None)[0]
-            starts[camera, :n_links], starts[camera, n_links:] = start, corners[self._box_edge_start]
-            ends[camera, :n_links], ends[camera, n_links:] = end, corners[self._box_edge_end]
+            projected = None if occlusion is None else occlusion.palm_pixels
+            corners[camera] = _project(self.cameras[camera], palm_corners, None)[0] if projected is None else projected
+            starts[camera, :, :n_links] = start.T
+            np.subtract(end.T, start.T, out=axes[camera, :, :n_links])
             np.add(link_hw, self.config.palm_edge_reach, out=limit[camera, :, :n_links])
+        box_start = corners[:, self._box_edge_start].transpose(0, 2, 1)  # (n_cams, 2, n_edges)
+        starts[:, :, n_links:] = box_start
+        np.subtract(corners[:, self._box_edge_end].transpose(0, 2, 1), box_start, out=axes[:, :, n_links:])
         # Not where a finger's predicted image comes within the profile's reach (the outline's
         # visibility, background just outside, is a coarse mask, and a finger beside, over or
         # behind the edge has edges of its own), nor where another edge of the box sharing no
         # corner with this one (the crease beyond a face seen nearly edge-on) lies within
-        # `PALM_CREASE_GAP`, where the two steps merge: one distance test for both.
-        cam_of, sample_of = np.nonzero(shown)  # tested on the shown samples only
-        distance = _segment_distance(on_edge[cam_of, sample_of], starts[cam_of], ends[cam_of])
-        crowded = ~np.logical_and.reduce(distance > limit[cam_of, sample_of], axis=1)
-        shown[cam_of[crowded], sample_of[crowded]] = False
+        # `PALM_CREASE_GAP`, where the two steps merge: one distance test for both, of every
+        # sample (shown or not: broadcast, not gathered) from every segment of its camera.
+        shown &= np.logical_and.reduce(_segment_distances(on_edge, starts, axes) > limit, axis=2)
         # Measured: the edges with at least `min_edge_pairs` samples left (per camera and edge).
         shown = shown.reshape(n_cams, n_edges, k)
         cams, candidates = np.nonzero(np.add.reduce(shown, axis=2) >= fcfg.min_edge_pairs)
-        empty = (np.zeros(0, int), np.zeros((0, 2)), np.zeros(0))
         if not len(cams):
-            return [empty] * n_cams
+            return [_NO_PALM_EDGES] * n_cams
         # Profiles `palm_edge_reach` each way, a pixel apart.
         edge_at = on_edge.reshape(n_cams, n_edges, k, 2)[cams, candidates]
         outward_at = outwards.reshape(n_cams, n_edges, k, 2)[cams, candidates]
         at = edge_at[:, :, None, :] + self._palm_offsets * (outward_at - edge_at)[:, :, None, :]
         edges = detect_palm_edges(frames, at, shown[cams, candidates], self.config.verify.polarity, fcfg,
                                   image_of_edge=cams)
+        found = np.flatnonzero(edges.found)  # grouped by camera, as `cams`
+        bounds = np.searchsorted(cams[found], np.arange(n_cams + 1)).tolist()
         out = []
-        for camera in range(n_cams):
-            idx = np.flatnonzero(edges.found & (cams == camera))
-            out.append((candidates[idx], edges.normal[idx], edges.rho[idx]) if len(idx) else empty)
+        for lo, hi in itertools.pairwise(bounds):
+            idx = found[lo:hi]
+            out.append((candidates[idx], edges.normal[idx], edges.rho[idx]) if hi > lo else _NO_PALM_EDGES)
         return out
 
     def _tip_radius_shortfall(self, width: np.ndarray, half_width: np.ndarray, found: np.ndarray) -> np.ndarray:
@@ -1182,6 +1195,11 @@ class Tracker:
 
 _IDENTITY2 = np.eye(2)
 
+_NO_PALM_EDGES = (np.zeros(0, int), np.zeros((0, 2)), np.zeros(0))
+"""A camera's palm fields where no palm edge is measured (read-only: shared by every frame's)."""
+for _empty in _NO_PALM_EDGES:
+    _empty.flags.writeable = False
+
 
 def _project(cam: Camera, points: np.ndarray, dp_world: np.ndarray | None
              ) -> tuple[np.ndarray, np.ndarray | None]:
@@ -1210,16 +1228,23 @@ def _all_finite(values: np.ndarray) -> bool:
     return math.isfinite(np.add.reduce(values, axis=None)) or bool(np.isfinite(values).all())
 
 
-def _segment_distance(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
-    """Distances (n, m) of points (n, 2) from segments start -> end (n, m, 2): each point's own.
-    Written per coordinate: on a frame's few thousand pairs, 2.5x faster than with einsum."""
-    ax, ay = end[..., 0] - start[..., 0], end[..., 1] - start[..., 1]
-    ox, oy = points[:, None, 0] - start[..., 0], points[:, None, 1] - start[..., 1]
-    t = (ox * ax + oy * ay) / np.maximum(ax * ax + ay * ay, 1e-12)
-    np.clip(t, 0.0, 1.0, out=t)
+def _segment_distances(points: np.ndarray, start: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Distances (c, n, m) of points (c, n, 2) from segments (c, 2, m: x row, y row) from
+    `start` along `axis` (end - start), in each of c images: every point from every segment of
+    its own. Written per coordinate and broadcast (no gathers): on a frame's few thousand pairs,
+    2.5x faster than with einsum; the same arithmetic, entry by entry, as one pair at a time."""
+    ax, ay = axis[:, None, 0], axis[:, None, 1]  # (c, 1, m)
+    ox, oy = points[:, :, 0:1] - start[:, None, 0], points[:, :, 1:2] - start[:, None, 1]
+    t = ox * ax
+    t += oy * ay
+    t /= np.maximum(ax * ax + ay * ay, 1e-12)
+    np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)  # (np.clip, without its overhead)
     ox -= t * ax  # from the nearest point of each segment
     oy -= t * ay
-    return np.sqrt(ox * ox + oy * oy)
+    ox *= ox
+    oy *= oy
+    ox += oy
+    return np.sqrt(ox, out=ox)
 
 
 def _distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
