@@ -22,6 +22,7 @@ from digiteyes_env.stress import (
 )
 from tracker import Camera, Tracker
 from tracker import occlusion as occlusion_module
+from tracker import tracker as tracker_module
 from tracker.features import detect_features
 from tracker.occlusion import OcclusionConfig, OcclusionMap, predict_occlusion, predict_occlusions
 
@@ -151,7 +152,7 @@ def test_every_cameras_occlusion_in_one_pass_equals_camera_by_camera() -> None:
     trk = Tracker(model, rig.cameras, model.start_state(), rig.tracker_config)
     rng = np.random.default_rng(3)
     states = smooth_sequence(model, 40, seed=1, amplitude=0.16)
-    pairs = behind = 0
+    pairs = behind = projected = 0
     for trial in range(60):
         q = model.clip(states[trial % len(states)] + rng.normal(size=model.n_states) * (0.05, 0.4, 1.0)[trial % 3])
         pose = model.forward(q)
@@ -164,11 +165,18 @@ def test_every_cameras_occlusion_in_one_pass_equals_camera_by_camera() -> None:
                 together = predict_occlusions(model, segments, cams, *links, config, corners)
                 for cam, p, occ in zip(cams, predictions, together, strict=True):
                     alone = predict_occlusion(model, segments, cam, p[0], p[1], p[2], config, corners)
-                    for name in ("start", "end", "radius", "hidden", "occluder", "palm", "palm_links", "joined"):
+                    for name in ("start", "end", "radius", "hidden", "occluder", "palm", "palm_links", "joined",
+                                 "palm_pixels"):
                         np.testing.assert_array_equal(getattr(occ, name), getattr(alone, name), err_msg=name)
+                    # The box's corners as the tracker's palm edges would project them (it takes these),
+                    # where the palm's image is predicted (not: a corner behind the camera).
+                    assert (alone.palm_pixels is None) == (alone.palm is None)
+                    if alone.palm_pixels is not None:
+                        np.testing.assert_array_equal(alone.palm_pixels, tracker_module._project(cam, corners, None)[0])
+                        projected += 1
                     pairs += len(alone.hidden)
                     behind += len(alone.palm_links) > 5
-    assert pairs > 1000 and behind > 50, (pairs, behind)  # the cases were met
+    assert pairs > 1000 and behind > 50 and projected > 500, (pairs, behind, projected)  # the cases were met
 
 
 def test_a_few_pairs_closest_points_equal_the_vectorised_ones(monkeypatch) -> None:
