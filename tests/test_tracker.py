@@ -341,22 +341,20 @@ def test_fused_projection_equals_the_camera_model(rig_name: str) -> None:
 
 
 def test_palm_crowding_distances_are_each_points_from_each_segment_of_its_image() -> None:
-    """`_measure_palm`'s distances, broadcast over images (no gathers), are the plain
-    point-to-segment distances of each image's points from that image's segments, a segment of
-    no length (an edge seen end-on) included."""
+    """`_measure_palm`'s distances are the plain point-to-segment distances of each point from
+    the segments of its own image, a segment of no length (an edge seen end-on) included."""
     from tracker.occlusion import point_segment_distance
     from tracker.tracker import _segment_distances
 
     rng = np.random.default_rng(5)
-    points = rng.uniform(0, 200, size=(2, 40, 2))
+    points, image = rng.uniform(0, 200, size=(40, 2)), np.sort(rng.integers(0, 2, size=40))
     start, end = rng.uniform(0, 200, size=(2, 27, 2)), rng.uniform(0, 200, size=(2, 27, 2))
     end[:, 3] = start[:, 3]
-    distance = _segment_distances(points, start.transpose(0, 2, 1), (end - start).transpose(0, 2, 1))
-    assert distance.shape == (2, 40, 27)
-    for c in range(2):
-        expected = point_segment_distance(points[c][:, None], start[c][None], end[c][None])
-        np.testing.assert_allclose(distance[c], expected, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(distance[:, :, 3], np.linalg.norm(points - start[:, None, 3], axis=2), rtol=0, atol=1e-9)
+    distance = _segment_distances(points, image, start.transpose(0, 2, 1), (end - start).transpose(0, 2, 1))
+    assert distance.shape == (40, 27) and 0 < image.sum() < 40
+    expected = point_segment_distance(points[:, None], start[image], end[image])
+    np.testing.assert_allclose(distance, expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(distance[:, 3], np.linalg.norm(points - start[image, 3], axis=1), rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("rig_name", ["mouse", "full-stereo"])

@@ -420,11 +420,11 @@ class Tracker:
             self._palm_limit[:, :, model.n_links:] = palm_clearance
             # `_measure_palm`'s buffers, per camera: the samples on the edge, a pixel outwards, shown;
             # the box's projected corners; the segments' (links, then box edges) starts and axes (x
-            # row, y row). (Zeros: a camera without palm samples is still computed on, never read.)
+            # row, y row).
             n_cams, n_samples, n_segments = len(self.cameras), len(palm_clearance), model.n_links + len(BOX_EDGES)
-            self._palm_buffers = (np.zeros((n_cams, n_samples, 2)), np.zeros((n_cams, n_samples, 2)),
-                                  np.zeros((n_cams, n_samples), bool), np.zeros((n_cams, 8, 2)),
-                                  np.zeros((n_cams, 2, n_segments)), np.zeros((n_cams, 2, n_segments)))
+            self._palm_buffers = (np.empty((n_cams, n_samples, 2)), np.empty((n_cams, n_samples, 2)),
+                                  np.empty((n_cams, n_samples), bool), np.empty((n_cams, 8, 2)),
+                                  np.empty((n_cams, 2, n_segments)), np.empty((n_cams, 2, n_segments)))
             self._box_edge_start, self._box_edge_end = BOX_EDGES[:, 0].copy(), BOX_EDGES[:, 1].copy()
             self._palm_edge_points = np.concatenate([(1 - f) * box[BOX_EDGES[:, 0]] + f * box[BOX_EDGES[:, 1]]
                                                      for f in fractions], axis=1).reshape(-1, 3)
@@ -970,9 +970,11 @@ class Tracker:
         # visibility, background just outside, is a coarse mask, and a finger beside, over or
         # behind the edge has edges of its own), nor where another edge of the box sharing no
         # corner with this one (the crease beyond a face seen nearly edge-on) lies within
-        # `PALM_CREASE_GAP`, where the two steps merge: one distance test for both, of every
-        # sample (shown or not: broadcast, not gathered) from every segment of its camera.
-        shown &= np.logical_and.reduce(_segment_distances(on_edge, starts, axes) > limit, axis=2)
+        # `PALM_CREASE_GAP`, where the two steps merge: one distance test for both.
+        cam_of, sample_of = np.nonzero(shown)  # tested on the shown samples only
+        distance = _segment_distances(on_edge[cam_of, sample_of], cam_of, starts, axes)
+        crowded = ~np.logical_and.reduce(distance > limit[cam_of, sample_of], axis=1)
+        shown[cam_of[crowded], sample_of[crowded]] = False
         # Measured: the edges with at least `min_edge_pairs` samples left (per camera and edge).
         shown = shown.reshape(n_cams, n_edges, k)
         cams, candidates = np.nonzero(np.add.reduce(shown, axis=2) >= fcfg.min_edge_pairs)
@@ -1228,16 +1230,18 @@ def _all_finite(values: np.ndarray) -> bool:
     return math.isfinite(np.add.reduce(values, axis=None)) or bool(np.isfinite(values).all())
 
 
-def _segment_distances(points: np.ndarray, start: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    """Distances (c, n, m) of points (c, n, 2) from segments (c, 2, m: x row, y row) from
-    `start` along `axis` (end - start), in each of c images: every point from every segment of
-    its own. Written per coordinate and broadcast (no gathers): on a frame's few thousand pairs,
-    2.5x faster than with einsum; the same arithmetic, entry by entry, as one pair at a time."""
-    ax, ay = axis[:, None, 0], axis[:, None, 1]  # (c, 1, m)
-    ox, oy = points[:, :, 0:1] - start[:, None, 0], points[:, :, 1:2] - start[:, None, 1]
+def _segment_distances(points: np.ndarray, image: np.ndarray, start: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Distances (n, m) of points (n, 2) in images `image` (n,) from the m segments of their
+    own image, from `start` along `axis` (end - start), (c, 2, m: x row, y row) per image.
+    Written per coordinate: on a frame's few thousand pairs, 2.5x faster than with einsum
+    (and each segment's squared length taken once, not once per point)."""
+    ax, ay = axis[image, 0], axis[image, 1]
+    squared = axis[:, 0] * axis[:, 0]
+    squared += axis[:, 1] * axis[:, 1]
+    ox, oy = points[:, 0:1] - start[image, 0], points[:, 1:2] - start[image, 1]
     t = ox * ax
     t += oy * ay
-    t /= np.maximum(ax * ax + ay * ay, 1e-12)
+    t /= np.maximum(squared, 1e-12)[image]
     np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)  # (np.clip, without its overhead)
     ox -= t * ax  # from the nearest point of each segment
     oy -= t * ay
