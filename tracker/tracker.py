@@ -805,19 +805,22 @@ class Tracker:
         in_cam = points @ rotation_t + translation
         depth = in_cam[:, 2]
         in_front = depth > 1e-3
+        n2 = 2 * model.n_links
         if cam.is_perspective:
             scale = 1.0 / np.maximum(depth, 1e-3)  # points behind are flagged, not projected
-            uv = in_cam[:, :2] * scale[:, None]
+            ideal = in_cam[:, :2] * scale[:, None]
         else:
             scale = np.ones(len(points))
-            uv = in_cam[:, :2]
+            ideal = in_cam[:, :2]
         # Both columns at once (one product, one sum; one test of each bound).
-        uv = uv * pixel_scale + centre
+        uv = ideal * pixel_scale + centre
         inside = in_front & np.logical_and.reduce((uv >= margin) & (uv <= far_bound), axis=1)
-        n2 = 2 * model.n_links
         start, end = uv[0:n2:2], uv[1:n2:2]
         link_hw = link_scale * (scale[0:n2:2] + scale[1:n2:2])
         tip_hw = tip_scale * scale[n2:]
+        if cam.is_perspective:
+            tip_hw = _sphere_extent(tip_hw / pixel_scale[0], ideal[n2:], end[model.tip_link] - start[model.tip_link],
+                                    pixel_scale[0])
         link_visible = inside[0:n2:2] & inside[1:n2:2]
         tip_visible = inside[n2:] & link_visible[model.tip_link]
         return start, end, link_hw, uv[n2:], tip_hw, link_visible, tip_visible
@@ -1193,6 +1196,25 @@ def _project(cam: Camera, points: np.ndarray, dp_world: np.ndarray | None
         return uv, duv
     uv = in_cam[:, :2] * scale + (cam.u0, cam.v0)
     return uv, None if dp_cam is None else dp_cam[:, :2, :] * scale[None, :, None]
+
+
+def _sphere_extent(angle: np.ndarray, ideal: np.ndarray, direction: np.ndarray, alpha: float) -> np.ndarray:
+    """How far (pixels) the image of a sphere reaches from its centre's image along `direction`
+    (n, 2; pixels, any length) in a perspective camera of square pixels (`alpha` = alpha_u =
+    alpha_v): spheres of radius over depth `angle` (n,), centres at normalised image
+    coordinates `ideal` (n, 2: X/Z, Y/Z). The ray through the centre's image at distance t along
+    the direction touches the sphere where (p·C)² = |p|² (|C|² - R²); with s the centre's normalised
+    coordinates along the direction, g = 1 + |ideal|² and G = g - s² - angle², that is
+    t = alpha (s angle² + angle sqrt(s² angle² + G g)) / G. Off the optical axis a sphere's image is
+    an ellipse stretched away from the image centre, so along a finger pointing outwards it reaches
+    farther than alpha R / Z (by ~|s|² / 2 of it: 0.2-0.5 px on the mouse's tips near the image's
+    sides); on the axis it is alpha R / sqrt(Z² - R²)."""
+    length = np.sqrt(np.add.reduce(direction * direction, axis=1))
+    s = np.add.reduce(direction * ideal, axis=1) / np.maximum(length, 1e-9)
+    g = 1.0 + np.add.reduce(ideal * ideal, axis=1)
+    a2 = angle * angle
+    big_g = g - s * s - a2
+    return alpha * (s * a2 + angle * np.sqrt(s * s * a2 + big_g * g)) / big_g
 
 
 def _all_finite(values: np.ndarray) -> bool:
