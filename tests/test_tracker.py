@@ -457,10 +457,12 @@ def test_the_mouse_tip_is_one_measured_radius_back_from_its_boundary(rigs) -> No
     """A shaded finger's edges lie inside its silhouette (its measured widths fall ~0.4 px short
     of the model's): a tip centre one model radius back from its measured boundary lies short
     along the finger, which the mouse's single view trades against the index's flexions. One
-    measured radius back (`FeatureConfig.tip_measured_radius`, the mouse rig) it lies within a
-    tenth of a pixel. Noiseless renders at 100 random static poses (pose seed 11), the index
-    tip measured at the truth: median +0.02 px with it, -0.15 px without (seeds 2024 / 5:
-    +0.08 / +0.04 against -0.12 / -0.13)."""
+    measured radius back (`FeatureConfig.tip_measured_radius`, the mouse rig) it lies nearer.
+    Noiseless renders at 100 random static poses (pose seed 11), the index tip measured at the
+    truth: median -0.13 px with it, -0.33 px without (seeds 2024 / 5: -0.15 / -0.16 against
+    -0.33 / -0.34). (+0.02 and -0.15 while the tip's boundary was expected one projected radius
+    out: the tips near the image's sides, whose spheres' images reach farther, lay long and
+    offset the shading; `test_a_perspective_tip_lies_where_its_spheres_image_ends`.)"""
     from digiteyes_env import hard_cases
 
     rig = rigs["mouse"]
@@ -469,8 +471,90 @@ def test_the_mouse_tip_is_one_measured_radius_back_from_its_boundary(rigs) -> No
     poses = hard_cases.static_poses(rig, 100, seed=11)
     model_radius = dataclasses.replace(rig.tracker_config, features=dataclasses.replace(
         rig.tracker_config.features, tip_measured_radius=False))
-    assert abs(_index_tip_shortfall_px(rig, rig.tracker_config, poses)) <= 0.1
-    assert _index_tip_shortfall_px(rig, model_radius, poses) < -0.1
+    measured = _index_tip_shortfall_px(rig, rig.tracker_config, poses)
+    assert abs(measured) <= 0.16
+    assert measured - _index_tip_shortfall_px(rig, model_radius, poses) >= 0.15
+
+
+def _ray_sphere_extent(cam, centre: np.ndarray, radius: float, direction: np.ndarray) -> float:
+    """How far (pixels) from the image of `centre` along the image `direction` (unit) the pixels
+    whose rays meet the sphere reach: by bisection on the rays themselves."""
+    in_cam = cam.cam_from_world[:3, :3] @ centre + cam.cam_from_world[:3, 3]
+    start = cam.project(centre[None])[0]
+    low, high = 0.0, 100.0
+    for _ in range(60):
+        middle = 0.5 * (low + high)
+        u, v = start + middle * direction
+        ray = np.array([(u - cam.u0) / cam.alpha_u, (v - cam.v0) / cam.alpha_v, 1.0])
+        hits = np.linalg.norm(np.cross(in_cam, ray)) <= radius * np.linalg.norm(ray)
+        low, high = (middle, high) if hits else (low, middle)
+    return low
+
+
+def test_a_perspective_tip_lies_where_its_spheres_image_ends(rigs) -> None:
+    """Off a perspective camera's axis a fingertip's sphere projects as an ellipse stretched
+    away from the image centre, so along a finger pointing outwards its image reaches farther
+    than one projected radius (alpha r / Z): 0.3-0.5 px farther on a third of the mouse's random
+    poses. The tip's boundary is expected where the sphere's image ends along the finger
+    (`Tracker._predict`), which the rays that touch the sphere pin, and the tip measured at the
+    truth lies as far off whether its sphere's image is stretched or not. Noiseless renders,
+    pose seed 11, the index tip: median -0.10 px on the poses stretched more than 0.3 px, -0.18
+    px on those stretched less than 0.1 px (seeds 2024 / 5: -0.11 / -0.14 against -0.17 /
+    -0.17); one projected radius out the stretched ones lay +0.29 px long against -0.10 (seed
+    226's return in view, `hard_cases.out_of_view`: the index tip 0.8 px long, held 1.8-2.1 mm
+    off from the truth by the palm's turn against the index's flexion)."""
+    from digiteyes_env import hard_cases
+
+    rig = rigs["mouse"]
+    cam, model = rig.cameras[0], rig.model
+    trk = Tracker(model, rig.cameras, model.start_state(), rig.tracker_config)
+    offsets, stretched = [], []
+    for q in hard_cases.static_poses(rig, 100, seed=11):
+        pose = model.forward(q)
+        segments, tips = model.link_segments(pose), model.tips(pose)
+        _, _, _, tip_uv, tip_hw, _, _ = trk._predict(np.concatenate([segments.reshape(-1, 3), tips]), cam)
+        start, end = cam.project(segments[model.tip_link[0]])
+        direction = (end - start) / np.linalg.norm(end - start)
+        radius = model.link_radius[model.tip_link[0]]
+        extent = _ray_sphere_extent(cam, tips[0], radius, direction)
+        assert abs(tip_hw[0] - extent) <= 0.01  # the prediction is the sphere's image
+        measured = trk.measure(trk.check_images(rig.render(q)), q, remember=False)[0][0]
+        if 0 in measured.tip_chain:
+            tip = measured.tip_point[list(measured.tip_chain).index(0)]
+            offsets.append((tip - tip_uv[0]) @ direction)
+            depth = (cam.cam_from_world[:3, :3] @ tips[0] + cam.cam_from_world[:3, 3])[2]
+            stretched.append(extent - radius * cam.alpha_u / depth)
+    offsets, stretched = np.array(offsets), np.array(stretched)
+    assert len(offsets) >= 90 and (stretched > 0.3).sum() >= 15 and (stretched < 0.1).sum() >= 15
+    assert abs(np.median(offsets[stretched > 0.3]) - np.median(offsets[stretched < 0.1])) <= 0.15
+    # An orthographic view's spheres project as circles: one projected radius.
+    stereo = rigs["full-stereo"]
+    q = stereo.model.start_state()
+    pose = stereo.model.forward(q)
+    trk = Tracker(stereo.model, stereo.cameras, q, stereo.tracker_config)
+    tip_hw = trk._predict(np.concatenate([stereo.model.link_segments(pose).reshape(-1, 3),
+                                          stereo.model.tips(pose)]), stereo.cameras[0])[4]
+    assert np.allclose(tip_hw, stereo.model.link_radius[stereo.model.tip_link] * stereo.cameras[0].alpha_u)
+
+
+def test_the_mouse_holds_seed_226s_return_from_the_truth() -> None:
+    """Seed 226's return in view (`hard_cases.out_of_view`: the index raised, its tip near the
+    image's side) held from the true state: within 1 mm of index tip height every frame (0.15-0.5
+    mm); with the tip's boundary expected one projected radius out, the index tip measured 0.8
+    px long and the fit held the pose 1.8-2.1 mm off (palm_ry -0.014, index MCP +0.03 rad)."""
+    from digiteyes_env import hard_cases
+    from digiteyes_env.accuracy import NOISE_SIGMA
+
+    rig = digiteyes_env.rig("mouse", noise_sigma=NOISE_SIGMA, seed=20_226)
+    try:
+        rng = np.random.default_rng(226)
+        rng.normal(size=2)  # (the case's direction of leaving, drawn first)
+        q = hard_cases.respect_table(rig.model, rig.model.sample_state(rng, margin=0.05))
+        trk = Tracker(rig.model, rig.cameras, q, rig.tracker_config)
+        tips = [hard_cases.errors(rig.model, rig.model, trk.update(rig.render(q)), q)[0] for _ in range(6)]
+    finally:
+        rig.close()
+    assert max(tips) <= 1.0, tips
 
 
 def test_tip_radius_shortfall_is_each_fingers_median_of_its_measured_links(rigs) -> None:

@@ -5,8 +5,10 @@ searching along normals to the link's predicted image axis for two intensity edg
 opposite sign; the measured feature is the infinite line ``a u + b v - rho = 0`` with
 ``a² + b² = 1`` fitted to the edge-pair midpoints. A tip feature is the tip boundary found
 beyond the last link along its axis, turned into a measured tip-centre point by stepping
-back one projected radius. Features that are not found cleanly (no edge pair, low
-contrast, implausible width, off the image, a poor line fit) are rejected, never guessed.
+back as far as the tip's image reaches beyond its centre (the tracker's prediction: one
+projected radius, or under perspective where the sphere's off-axis image ends). Features
+that are not found cleanly (no edge pair, low contrast, implausible width, off the image, a
+poor line fit) are rejected, never guessed.
 
 The palm box's silhouette edges (`detect_palm_edges`, the full-hand rigs' fit) are single
 edges of the hand's polarity, the outermost along each profile, fitted as lines too.
@@ -331,7 +333,8 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
         predicted projected radius (pixels).
     tip_centre : (t, 2) predicted tip-centre pixels; tip_direction : (t, 2) unit image
         direction of the finger's last link, pointing out of the finger; tip_half_width :
-        (t,) projected tip radius (the boundary is expected that far beyond the centre).
+        (t,) how far beyond the centre the tip's boundary is expected along that direction
+        (its projected radius; the tracker gives a perspective view's sphere its image's reach).
     occlusion : the predicted occlusion of this image (`tracker.occlusion`; tips in chain
         order): samples inside a nearer link's region hold no edge; a normal whose predicted
         boundary is hidden measures nothing; a link hidden on more than `min_visible` of its

@@ -791,8 +791,10 @@ class Tracker:
     # ------------------------------------------------------------------ prediction and measurement
     def _predict(self, points: np.ndarray, cam: Camera) -> tuple[np.ndarray, ...]:
         """From world points (link end points interleaved, then tips): predicted link axes
-        (start, end), link half widths, tip pixels, tip half widths, and which links and tips
-        are predicted inside the image, in one camera."""
+        (start, end), link half widths, tip pixels, how far each tip's image reaches beyond its
+        centre's along the finger (its projected radius; under perspective where the sphere's
+        image ends, `_sphere_extent`), and which links and tips are predicted inside the image,
+        in one camera."""
         model = self.model
         constants = self._camera_constants.get(id(cam))
         if constants is None or constants[0] is not cam:  # the camera's own, made once
@@ -819,6 +821,9 @@ class Tracker:
         link_hw = link_scale * (scale[0:n2:2] + scale[1:n2:2])
         tip_hw = tip_scale * scale[n2:]
         if cam.is_perspective:
+            # Off the axis a sphere's image is an ellipse stretched away from the image centre:
+            # one projected radius out, a tip near the image's side was measured long (seed 226's
+            # index 0.8 px, which the fit traded against the palm's turn: 2 mm of tip height).
             tip_hw = _sphere_extent(tip_hw / pixel_scale[0], ideal[n2:], end[model.tip_link] - start[model.tip_link],
                                     pixel_scale[0])
         link_visible = inside[0:n2:2] & inside[1:n2:2]
