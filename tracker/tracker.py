@@ -1212,14 +1212,20 @@ def _sphere_extent(angle: np.ndarray, ideal: np.ndarray, direction: np.ndarray, 
     coordinates along the direction, g = 1 + |ideal|² and G = g - s² - angle², that is
     t = alpha (s angle² + angle sqrt(s² angle² + G g)) / G. Off the optical axis a sphere's image is
     an ellipse stretched away from the image centre, so along a finger pointing outwards it reaches
-    farther than alpha R / Z (by ~|s|² / 2 of it: 0.2-0.5 px on the mouse's tips near the image's
-    sides); on the axis it is alpha R / sqrt(Z² - R²)."""
-    length = np.sqrt(np.add.reduce(direction * direction, axis=1))
-    s = np.add.reduce(direction * ideal, axis=1) / np.maximum(length, 1e-9)
-    g = 1.0 + np.add.reduce(ideal * ideal, axis=1)
-    a2 = angle * angle
-    big_g = g - s * s - a2
-    return alpha * (s * a2 + angle * np.sqrt(s * s * a2 + big_g * g)) / big_g
+    farther than alpha R / Z (by ~s² / 2 of it: 0.3-0.5 px on a third of the mouse's random
+    poses); on the axis it is alpha R / sqrt(Z² - R²). In Python floats: a frame's 3-5 tips cost
+    a sixth of the numpy calls' time."""
+    out = []
+    for a, (x, y), (du, dv) in zip(angle.tolist(), ideal.tolist(), direction.tolist(), strict=True):
+        length = math.hypot(du, dv)
+        s = (du * x + dv * y) / length if length > 1e-9 else 0.0  # (a link seen end-on: no direction)
+        g = 1.0 + x * x + y * y
+        a2 = a * a
+        big_g = g - s * s - a2
+        # (G <= 0 only with the camera inside or at the sphere, or the centre behind it, clamped:
+        # such a tip is not in front, so not measured; its projected radius stands.)
+        out.append(alpha * (s * a2 + a * math.sqrt(s * s * a2 + big_g * g)) / big_g if big_g > 0 else alpha * a)
+    return np.array(out)
 
 
 def _all_finite(values: np.ndarray) -> bool:
