@@ -174,7 +174,11 @@ def test_mouse_buttons_wrong_fingers_are_held_and_right_ones_trusted(mouse_pool)
     rule, and a right one is rarely held (RESULTS.md, "Per-finger confidence")."""
     honesty = button_honesty(HandModel.mouse(), mouse_pool)
     print("mouse buttons (wrong trusted, wrong, right flagged, right):", honesty)
-    assert_honest(honesty, least_wrong=20, least_right=500, wrong_passed=0.02, right_flagged=0.02)
+    # Enough wrong frames to judge the hold rule, the two buttons together: since the tips'
+    # boundaries are expected where their spheres' images end, the little finger's fit is wrong
+    # on 5 frames of the pools (23 before; the thumb's 48 against 49).
+    assert sum(wrong for _, wrong, _, _ in honesty.values()) >= 40, honesty
+    assert_honest(honesty, least_wrong=1, least_right=500, wrong_passed=0.02, right_flagged=0.02)
 
 
 @pytest.mark.slow
