@@ -382,6 +382,9 @@ class Tracker:
         self._link_point_start = (chain_of_point, frame_of_point - 1)
         self._link_point_end = (chain_of_point, frame_of_point)
         self._tip_radius = model.link_radius[model.tip_link]
+        self._tip_radius_list = self._tip_radius.tolist()
+        # Rows of each tip's last link's start and end among `_predict`'s points (link ends interleaved).
+        self._tip_axis_rows = np.stack([2 * model.tip_link, 2 * model.tip_link + 1], axis=1).ravel()
         self._camera_constants: dict[int, tuple] = {}  # `_predict`'s, per camera (by identity)
         # Per chain, the indices of its links' width samples in a flattened (n_links, samples_per_link)
         # array, padded with the index of a NaN appended at the end (`_tip_radius_shortfall`).
@@ -819,13 +822,14 @@ class Tracker:
         inside = in_front & np.logical_and.reduce((uv >= margin) & (uv <= far_bound), axis=1)
         start, end = uv[0:n2:2], uv[1:n2:2]
         link_hw = link_scale * (scale[0:n2:2] + scale[1:n2:2])
-        tip_hw = tip_scale * scale[n2:]
         if cam.is_perspective:
             # Off the axis a sphere's image is an ellipse stretched away from the image centre:
             # one projected radius out, a tip near the image's side was measured long (seed 226's
             # index 0.8 px, which the fit traded against the palm's turn: 2 mm of tip height).
-            tip_hw = _sphere_extent(tip_hw / pixel_scale[0], ideal[n2:], end[model.tip_link] - start[model.tip_link],
-                                    pixel_scale[0])
+            tip_hw = _sphere_extent(self._tip_radius_list, scale[n2:], ideal[n2:], uv[self._tip_axis_rows],
+                                    cam.alpha_u)
+        else:
+            tip_hw = tip_scale * scale[n2:]
         link_visible = inside[0:n2:2] & inside[1:n2:2]
         tip_visible = inside[n2:] & link_visible[model.tip_link]
         return start, end, link_hw, uv[n2:], tip_hw, link_visible, tip_visible
@@ -1203,20 +1207,26 @@ def _project(cam: Camera, points: np.ndarray, dp_world: np.ndarray | None
     return uv, None if dp_cam is None else dp_cam[:, :2, :] * scale[None, :, None]
 
 
-def _sphere_extent(angle: np.ndarray, ideal: np.ndarray, direction: np.ndarray, alpha: float) -> np.ndarray:
-    """How far (pixels) the image of a sphere reaches from its centre's image along `direction`
-    (n, 2; pixels, any length) in a perspective camera of square pixels (`alpha` = alpha_u =
-    alpha_v): spheres of radius over depth `angle` (n,), centres at normalised image
-    coordinates `ideal` (n, 2: X/Z, Y/Z). The ray through the centre's image at distance t along
-    the direction touches the sphere where (p·C)² = |p|² (|C|² - R²); with s the centre's normalised
-    coordinates along the direction, g = 1 + |ideal|² and G = g - s² - angle², that is
-    t = alpha (s angle² + angle sqrt(s² angle² + G g)) / G. Off the optical axis a sphere's image is
-    an ellipse stretched away from the image centre, so along a finger pointing outwards it reaches
-    farther than alpha R / Z (by ~s² / 2 of it: 0.3-0.5 px on a third of the mouse's random
-    poses); on the axis it is alpha R / sqrt(Z² - R²). In Python floats: a frame's 3-5 tips cost
-    a sixth of the numpy calls' time."""
+def _sphere_extent(radius: list[float], inv_depth: np.ndarray, ideal: np.ndarray, axis_ends: np.ndarray,
+                   alpha: float) -> np.ndarray:
+    """How far (pixels) the image of each sphere reaches from its centre's image along its finger
+    in a perspective camera of square pixels (`alpha` = alpha_u = alpha_v, as `_predict` takes the
+    radii): spheres of radius R `radius` (n,), 1 / Z `inv_depth` (n,), centres at normalised image
+    coordinates `ideal` (n, 2: X/Z, Y/Z), the finger's direction that of its last link's image
+    axis, from `axis_ends` (2n, 2: each start, then its end, pixels). The ray through the centre's
+    image at distance t along the direction touches the sphere where (p·C)² = |p|² (|C|² - R²);
+    with A = R / Z, s the centre's normalised coordinates along the direction, g = 1 + |ideal|²
+    and G = g - s² - A², that is t = alpha (s A² + A sqrt(s² A² + G g)) / G. Off the optical axis
+    a sphere's image is an ellipse stretched away from the image centre, so along a finger
+    pointing outwards it reaches farther than alpha R / Z (by ~s² / 2 of it: 0.3-0.5 px on a third
+    of the mouse's random poses); on the axis it is alpha R / sqrt(Z² - R²). In Python floats: a
+    frame's 3-5 tips cost half the time of the numpy calls."""
     out = []
-    for a, (x, y), (du, dv) in zip(angle.tolist(), ideal.tolist(), direction.tolist(), strict=True):
+    ends = axis_ends.tolist()
+    for r, w, (x, y), (u0, v0), (u1, v1) in zip(radius, inv_depth.tolist(), ideal.tolist(), ends[0::2], ends[1::2],
+                                                strict=True):
+        a = r * w
+        du, dv = u1 - u0, v1 - v0
         length = math.hypot(du, dv)
         s = (du * x + dv * y) / length if length > 1e-9 else 0.0  # (a link seen end-on: no direction)
         g = 1.0 + x * x + y * y
