@@ -92,12 +92,15 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 # (`FeatureConfig.tip_measured_radius`): the shading bias of a tip's single edge is what the one
 # view traded against the index's flexions; (c) then holds 19 on every one of 62 pose sets (on 7
 # held-out sets 137 of 140 poses against 140: search noise, the fit from the truth gains there).
+# Their boundaries are expected where the tips' spheres' images end, stretched off the camera's
+# axis, not one projected radius out (`FeatureConfig.tip_sphere_extent`): a tip near the image's
+# side measured long was traded against the palm's turn (seed 226's return held 2 mm off).
 # Where the index crosses the little finger, a link with one boundary hidden, or against the
 # finger it crosses, is measured from its other boundary (`FeatureConfig.one_sided_links`).
 MOUSE_ACQUIRE = AcquireConfig(limit_fingers=("index",), nudge_fingers=("index",))
 MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31, motion_margin=2.5,
                                                      pairs_where_overlapping=True, tip_measured_radius=True,
-                                                     one_sided_links=True),
+                                                     tip_sphere_extent=True, one_sided_links=True),
                               verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7), polish_below=0.95,
                               occlusion=OcclusionConfig(behind_palm=False, interpenetrating=False),
                               acquire=MOUSE_ACQUIRE,

@@ -496,7 +496,7 @@ def test_a_perspective_tip_lies_where_its_spheres_image_ends(rigs) -> None:
     away from the image centre, so along a finger pointing outwards its image reaches farther
     than one projected radius (alpha r / Z): 0.3-0.5 px farther on a third of the mouse's random
     poses. The tip's boundary is expected where the sphere's image ends along the finger
-    (`Tracker._predict`), which the rays that touch the sphere pin, and the tip measured at the
+    (`FeatureConfig.tip_sphere_extent`), which the rays that touch the sphere pin, and the tip measured at the
     truth lies as far off whether its sphere's image is stretched or not. Noiseless renders,
     pose seed 11, the index tip: median -0.10 px on the poses stretched more than 0.3 px, -0.18
     px on those stretched less than 0.1 px (seeds 2024 / 5: -0.11 / -0.14 against -0.17 /
@@ -507,6 +507,8 @@ def test_a_perspective_tip_lies_where_its_spheres_image_ends(rigs) -> None:
 
     rig = rigs["mouse"]
     cam, model = rig.cameras[0], rig.model
+    assert rig.tracker_config.features.tip_sphere_extent
+    assert not rig.tracker_config.without_extensions().features.tip_sphere_extent
     trk = Tracker(model, rig.cameras, model.start_state(), rig.tracker_config)
     offsets, stretched = [], []
     for q in hard_cases.static_poses(rig, 100, seed=11):
@@ -527,11 +529,20 @@ def test_a_perspective_tip_lies_where_its_spheres_image_ends(rigs) -> None:
     offsets, stretched = np.array(offsets), np.array(stretched)
     assert len(offsets) >= 90 and (stretched > 0.3).sum() >= 15 and (stretched < 0.1).sum() >= 15
     assert abs(np.median(offsets[stretched > 0.3]) - np.median(offsets[stretched < 0.1])) <= 0.15
-    # An orthographic view's spheres project as circles: one projected radius.
+    # Without it (the 1994 tracker), and in an orthographic view whatever the setting (its spheres
+    # project as circles): one projected radius.
+    q = model.start_state()
+    pose = model.forward(q)
+    trk = Tracker(model, rig.cameras, q, rig.tracker_config.without_extensions())
+    tip_hw = trk._predict(np.concatenate([model.link_segments(pose).reshape(-1, 3), model.tips(pose)]), cam)[4]
+    depth = model.tips(pose) @ cam.cam_from_world[2, :3] + cam.cam_from_world[2, 3]
+    assert np.allclose(tip_hw, model.link_radius[model.tip_link] * cam.alpha_u / depth)
     stereo = rigs["full-stereo"]
     q = stereo.model.start_state()
     pose = stereo.model.forward(q)
-    trk = Tracker(stereo.model, stereo.cameras, q, stereo.tracker_config)
+    config = dataclasses.replace(stereo.tracker_config, features=dataclasses.replace(
+        stereo.tracker_config.features, tip_sphere_extent=True))
+    trk = Tracker(stereo.model, stereo.cameras, q, config)
     tip_hw = trk._predict(np.concatenate([stereo.model.link_segments(pose).reshape(-1, 3),
                                           stereo.model.tips(pose)]), stereo.cameras[0])[4]
     assert np.allclose(tip_hw, stereo.model.link_radius[stereo.model.tip_link] * stereo.cameras[0].alpha_u)

@@ -6,7 +6,8 @@ opposite sign; the measured feature is the infinite line ``a u + b v - rho = 0``
 ``a² + b² = 1`` fitted to the edge-pair midpoints. A tip feature is the tip boundary found
 beyond the last link along its axis, turned into a measured tip-centre point by stepping
 back as far as the tip's image reaches beyond its centre (the tracker's prediction: one
-projected radius, or under perspective where the sphere's off-axis image ends). Features
+projected radius, or in a perspective view where the sphere's off-axis image ends,
+`FeatureConfig.tip_sphere_extent`). Features
 that are not found cleanly (no edge pair, low contrast, implausible width, off the image, a
 poor line fit) are rejected, never guessed.
 
@@ -86,6 +87,18 @@ class FeatureConfig:
     back from its boundary lies that much short along the finger, and a single view, which
     sees the index's flexions nearly edge-on, trades them to match it. The mouse rig uses it
     (RESULTS.md, "The mouse rig's bars")."""
+    tip_sphere_extent: bool = False
+    """In a perspective view the tracker expects a tip's boundary where its sphere's image ends
+    along the finger rather than one projected radius (alpha r / Z) beyond its centre, and
+    steps the measured boundary back by that much. Off the optical axis a sphere's image is an
+    ellipse stretched away from the image centre, so a finger pointing outwards reaches farther
+    (0.3-0.5 px on a third of the mouse's random poses): one projected radius back, such a tip
+    lay long and the single view traded the palm's turn against the index's flexions (seed
+    226's return in view held 1.8-2.1 mm off from the truth; with it 0.15-0.5 mm). The mouse rig
+    uses it, with `tip_measured_radius`: without that, the tip's shading (its boundary ~0.35 px
+    inside the silhouette) is left uncorrected, which the stretch had partly offset (full-mono,
+    40 noiseless poses: its tips measured at the truth a median 0.37 px short, spread 0.24 px,
+    against 0.15 px and 0.32 px; its pools' good frames flagged 4.7% of 385 against 2.9% of 374)."""
     link_width_band: tuple[float, float] | None = None
     """A link whose median measured width (over its accepted edge pairs) lies outside this band
     of its predicted width is not found. Each pair passes `width_ratio` alone, but where a
@@ -128,7 +141,7 @@ class FeatureConfig:
         for name in ("motion_margin", "motion_allowance", "max_search_margin", "min_contrast", "noise_factor",
                      "min_link_pixels"):
             number(name, getattr(self, name), minimum=0.0, infinite_ok=True)
-        for name in ("pairs_where_overlapping", "tip_measured_radius", "one_sided_links"):
+        for name in ("pairs_where_overlapping", "tip_measured_radius", "tip_sphere_extent", "one_sided_links"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         _increasing_pair("axis_range", self.axis_range, 0.0, 1.0)
@@ -334,7 +347,7 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     tip_centre : (t, 2) predicted tip-centre pixels; tip_direction : (t, 2) unit image
         direction of the finger's last link, pointing out of the finger; tip_half_width :
         (t,) how far beyond the centre the tip's boundary is expected along that direction
-        (its projected radius; the tracker gives a perspective view's sphere its image's reach).
+        (its projected radius, or its sphere's image's reach, `FeatureConfig.tip_sphere_extent`).
     occlusion : the predicted occlusion of this image (`tracker.occlusion`; tips in chain
         order): samples inside a nearer link's region hold no edge; a normal whose predicted
         boundary is hidden measures nothing; a link hidden on more than `min_visible` of its

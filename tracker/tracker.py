@@ -223,8 +223,8 @@ class TrackerConfig:
         """These settings with the occlusion and fast-motion extensions off: no occlusion
         masks, no widened, repeated or polishing search, no finger searched again, no held-estimate check, no lost fit
         given way to the last estimate or the prediction, no link measured from one boundary, every state
-        extrapolated, no width residuals, no palm edges, each tip centre a model radius back from its
-        boundary (the tracker as the 1994 paper assumes: no occlusion, slow motion, the palm placed
+        extrapolated, no width residuals, no palm edges, each tip centre one projected model radius back
+        from its boundary (the tracker as the 1994 paper assumes: no occlusion, slow motion, the palm placed
         through the fingers). The benchmark's baseline."""
         return replace(self, occlusion=replace(self.occlusion, enabled=False), refine_motion=float("inf"),
                        hold_check_motion=float("inf"), polish_below=0.0, refind_fingers=(),
@@ -232,7 +232,7 @@ class TrackerConfig:
                        wide_search_found=0.0,
                        observed_variance=float("inf"), width_weight=0.0, palm_edge_weight=0.0,
                        features=replace(self.features, motion_margin=0.0, pairs_where_overlapping=False,
-                                        tip_measured_radius=False, one_sided_links=False))
+                                        tip_measured_radius=False, tip_sphere_extent=False, one_sided_links=False))
 
 
 @dataclass
@@ -795,9 +795,9 @@ class Tracker:
     def _predict(self, points: np.ndarray, cam: Camera) -> tuple[np.ndarray, ...]:
         """From world points (link end points interleaved, then tips): predicted link axes
         (start, end), link half widths, tip pixels, how far each tip's image reaches beyond its
-        centre's along the finger (its projected radius; under perspective where the sphere's
-        image ends, `_sphere_extent`), and which links and tips are predicted inside the image,
-        in one camera."""
+        centre's along the finger (its projected radius; in a perspective view where the sphere's
+        image ends, `FeatureConfig.tip_sphere_extent`), and which links and tips are predicted
+        inside the image, in one camera."""
         model = self.model
         constants = self._camera_constants.get(id(cam))
         if constants is None or constants[0] is not cam:  # the camera's own, made once
@@ -822,7 +822,7 @@ class Tracker:
         inside = in_front & np.logical_and.reduce((uv >= margin) & (uv <= far_bound), axis=1)
         start, end = uv[0:n2:2], uv[1:n2:2]
         link_hw = link_scale * (scale[0:n2:2] + scale[1:n2:2])
-        if cam.is_perspective:
+        if cam.is_perspective and self.config.features.tip_sphere_extent:
             # Off the axis a sphere's image is an ellipse stretched away from the image centre:
             # one projected radius out, a tip near the image's side was measured long (seed 226's
             # index 0.8 px, which the fit traded against the palm's turn: 2 mm of tip height).
