@@ -16,13 +16,15 @@ THUMB_LOST_SEED = 6
 """A recovery seed where the fit alone loses the thumb after bad frames (a scan of seeds 0-29,
 each kind: the fit alone leaves the thumb or little finger > 0.3 rad off on all 12 clean frames
 only on seed 6's bad frames, seed 12 and seed 22 out of view). With one-sided link normals
-(`FeatureConfig.one_sided_links`) the fit alone finds that thumb again, so these tests run the
-fit without them."""
+(`FeatureConfig.one_sided_links`), or with the tips' boundaries expected where their spheres'
+images end (`FeatureConfig.tip_sphere_extent`), the fit alone finds that thumb again, so these
+tests run the fit without them."""
 
 
 def _two_sided(config: TrackerConfig) -> TrackerConfig:
-    """The rig's config with the edge-pair-only link detector the case was found with."""
-    return replace(config, features=replace(config.features, one_sided_links=False))
+    """The rig's config with the detectors the case was found with: edge pairs only, and each
+    tip's boundary one projected radius out."""
+    return replace(config, features=replace(config.features, one_sided_links=False, tip_sphere_extent=False))
 
 
 def _thumb_after_bad_frames(refind: tuple[str, ...]) -> tuple[list[float], list[bool]]:

@@ -17,11 +17,14 @@ CROSSED_SEED = 140
 hand moved its index over its little finger, where neither its distal link nor its tip is
 measured, so its distal flexion is unobserved on every clean frame after the first. That holds
 for the edge-pair-only link detector; one-sided link normals (`FeatureConfig.one_sided_links`,
-the rig's) measure the distal link there, so the search's tests run the fit without them."""
+the rig's) measure the distal link there, so the search's tests run the fit without them. They
+also expect each tip's boundary one projected radius out, as when the case was found: with the
+rig's sphere extent (`FeatureConfig.tip_sphere_extent`) the global search places the hand 2.5 mm
+off on the first clean frame and the fit alone then holds the index within 1.6 mm."""
 
 
 def _two_sided(config: TrackerConfig) -> TrackerConfig:
-    return replace(config, features=replace(config.features, one_sided_links=False))
+    return replace(config, features=replace(config.features, one_sided_links=False, tip_sphere_extent=False))
 
 
 def _crossed_case() -> tuple[digiteyes_env.Rig, hard_cases.Case]:
