@@ -10,7 +10,6 @@ import pytest
 import digiteyes_env
 from digiteyes_env.motion import smooth_sequence
 from tracker import Tracker, TrackerConfig, Verification
-from tracker.tracker import MAX_REFINEMENTS
 
 FD_STEP = 1e-6
 JAC_TOLERANCE = 1e-5
@@ -318,7 +317,7 @@ def test_update_keeps_states_in_limits_and_unit_quaternion(rig_name: str, rigs) 
         if model.palm == "free":
             assert abs(np.linalg.norm(q[:4]) - 1.0) < 1e-12
         rep = trk.report
-        assert rep.iterations <= trk.config.iterations * (trk.config.detection_passes + MAX_REFINEMENTS)
+        assert rep.iterations <= trk.config.iterations * (trk.config.detection_passes + trk.config.max_refinements)
         assert rep.features_expected >= 0 and np.isfinite(rep.step_norm)
         assert len(rep.links_found) == len(r.cameras) == len(rep.tips_found)
 

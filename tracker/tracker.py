@@ -33,11 +33,6 @@ PALM_CREASE_GAP = 3.0
 projects this close (pixels): the two intensity steps merge (full-stereo's smooth motion: palm
 RMS 0.33 -> 0.24 mm with the outermost edge taken; 0.27 at 7 px)."""
 
-MAX_REFINEMENTS = 2
-"""Extra detection passes (each with `TrackerConfig.iterations` steps) a frame may take after
-large steps (`TrackerConfig.refine_motion`); a redone first pass (`wide_search_found`) takes
-no step of its own."""
-
 REFINE_CONVERGED = 0.1
 """A refinement of the global search (`Tracker._refine`) stops early once a step moves no
 feature by more than this (pixels): measuring again around it would find the same features."""
@@ -73,6 +68,14 @@ class TrackerConfig:
     """A second detection pass (measure again around the updated estimate, step again) runs
     when the first pass's step moved a feature by more than this (pixels): only fast motion
     pays for it."""
+    max_refinements: int = 2
+    """Extra detection passes (each with `iterations` steps) a frame may take after large
+    steps (`refine_motion`, `refine_settled`); a redone first pass (`wide_search_found`) takes
+    no step of its own."""
+    refine_settled: float = 3.0
+    """A frame already refined (its first step moved a feature more than `refine_motion`) is
+    measured again while its last step moved a feature by more than this (pixels), up to
+    `max_refinements` passes."""
     hold_check_motion: float = 8.0
     """When a feature's prediction moved more than this (pixels) since the last frame's, the
     held estimate (no extrapolation) is measured too and the one that finds more features
@@ -184,11 +187,12 @@ class TrackerConfig:
     def __post_init__(self) -> None:
         for name in ("iterations", "detection_passes", "polish_passes", "palm_edge_samples"):
             checks.integer(name, getattr(self, name), minimum=1)
+        checks.integer("max_refinements", self.max_refinements, minimum=0)
         for name in ("stabiliser_angle", "stabiliser_translation", "stabiliser_quaternion"):
             checks.number(name, getattr(self, name), positive=True)  # zero leaves an unseen state's step singular
         for name in ("velocity_prediction", "tip_weight"):
             checks.number(name, getattr(self, name), minimum=0)
-        for name in ("refine_motion", "hold_check_motion", "observed_variance", "robust_residual"):
+        for name in ("refine_motion", "refine_settled", "hold_check_motion", "observed_variance", "robust_residual"):
             checks.number(name, getattr(self, name), minimum=0, infinite_ok=True)  # inf: never (without_extensions)
         for name, least in (("refind_values", 2), ("refind_every", 1)):
             value = getattr(self, name)
@@ -772,7 +776,7 @@ class Tracker:
                 step_norm = float(np.sqrt(step @ step))
                 moved = max(moved, feature_motion)
                 steps += 1
-            if refines < MAX_REFINEMENTS and moved > cfg.refine_motion:
+            if refines < cfg.max_refinements and moved > (cfg.refine_settled if refines else cfg.refine_motion):
                 passes, refines = max(passes, done + 1), refines + 1  # a large step: measure again around it
         self._fit_start = predicted
         found = sum(links_found) + sum(tips_found)
