@@ -112,7 +112,13 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
                               search_unobserved=True,
                               # A step the index's thin features carry off what the image verified:
                               # the fit lost gives way to its verified prediction (RESULTS.md).
-                              keep_verified_prediction=True)
+                              keep_verified_prediction=True,
+                              # A step after fast motion stopped once it moved no feature by 3 px
+                              # was still moving: the index's flexions or the palm turn traded,
+                              # 5-11 mm off and verified 0.9-1.0. A refined frame is measured again
+                              # until its step moves no feature by 0.5 px, at most 6 extra passes
+                              # (slow frames take none; RESULTS.md, "The mouse on fresh seeds").
+                              max_refinements=6, refine_settled=0.5)
 
 # The full hand's free palm may be turned any way: its search tries orientations over all 3-D
 # rotations, the fingers' curls on a grid, fits the predicted contour to the blob's outline and
