@@ -38,14 +38,16 @@ def test_a_finger_the_image_does_not_show_is_not_verified() -> None:
 @pytest.mark.parametrize("refind", [False, True], ids=["fit alone", "fingers searched again"])
 def test_after_a_recovery_no_wrong_button_finger_moves_a_button(refind: bool) -> None:
     """The hand leaves the view or bad frames replace it, then comes back (`hard_cases.run_recovery`'s
-    cases, seeds 6 and 22): the fit alone finds the palm and index again but leaves the little
+    cases, seeds 6 and 22): the fit alone found the palm and index again but left the little
     finger (seed 22, after the hand was out of view) more than 0.3 rad off, and before one-sided
     link normals (`FeatureConfig.one_sided_links`) the thumb too (seed 6, after bad frames; of
     recovery seeds 0-29, only seeds 6, 12 and 22 left a button finger so). That
     finger is flagged on every frame it is wrong, so its button holds; the mapping changes no
     button while its finger is wrong; right fingers on verified frames stay verified.
     With the rig's search for such fingers (`TrackerConfig.refind_fingers`) they are found again:
-    few frames are left wrong (2 measured, against 13 without), and the same holds for those."""
+    few frames are left wrong (2 measured, against 13 without), and the same holds for those.
+    Since a refined frame is measured again until its step settles (`TrackerConfig.refine_settled`),
+    the fit alone finds the little finger again too (1 frame left wrong, either way)."""
     wrong = wrong_trusted = wrong_changes = right = right_flagged = 0
     for seed in (6, 22):
         for kind in hard_cases.RECOVERY_KINDS:
@@ -76,12 +78,9 @@ def test_after_a_recovery_no_wrong_button_finger_moves_a_button(refind: bool) ->
                         right += 1
                         right_flagged += finger in rep.unverified_fingers
                 last = buttons
-    if refind:
-        assert wrong <= 10, wrong
-    else:
-        # The little finger's 12 clean frames (13 measured: one more frame > 0.1 rad; 49 with the
-        # thumb's 3 x 12 before one-sided link normals).
-        assert wrong >= 12, wrong
+    # Before the refinement settled: the fit alone left the little finger's 12 clean frames wrong
+    # (13 measured: one more frame > 0.1 rad; 49 with the thumb's 3 x 12 before one-sided link normals).
+    assert wrong <= 10, wrong
     assert wrong_trusted == 0 and wrong_changes == 0, (wrong_trusted, wrong_changes)
     assert right >= 150 and right_flagged <= 0.02 * right, (right_flagged, right)
 
@@ -132,4 +131,6 @@ def test_pointing_random_actions_no_wrong_finger_moves_a_button() -> None:
     print(f"{len(readings)} readings: wrong-finger button changes shown {wrong_shown}, without the hold rule {unheld}")
     assert len(readings) >= 1500
     assert wrong_shown == 0
-    assert unheld >= 10
+    # (8 measured; 20 before a refined frame was measured until its step settled, which leaves
+    # fewer button fingers wrong to hold)
+    assert unheld >= 5
