@@ -29,11 +29,15 @@ def _crossed_case() -> tuple[digiteyes_env.Rig, hard_cases.Case]:
     return rig, hard_cases.bad_frames(rig, "noise", n_bad=20, n_after=8, seed=7)
 
 
-def _tip_errors(search: bool) -> tuple[list[float], int | None]:
-    """The index tip's height error (mm) on each clean frame, and the recovery frames."""
+def _tip_errors(search: bool, settled: bool = True) -> tuple[list[float], int | None]:
+    """The index tip's height error (mm) on each clean frame, and the recovery frames; not
+    `settled`: with the refinement that stopped once a step moved no feature by
+    `refine_motion` (2 extra passes at most, before `TrackerConfig.refine_settled`)."""
     rig, case = _crossed_case()
     try:
         config = replace(_two_sided(rig.tracker_config), search_unobserved=search)
+        if not settled:
+            config = replace(config, max_refinements=2, refine_settled=config.refine_motion)
         trk = Tracker(rig.model, rig.cameras, case.truth[0], config)
         estimates = np.array([trk.update(images) for images in case.images])
     finally:
@@ -72,8 +76,13 @@ def test_the_index_over_the_little_finger_leaves_its_distal_flexion_unobserved()
 def test_the_unobserved_distal_flexion_is_searched_and_the_index_held() -> None:
     """Measured: with the search the tip is within 1.4 mm on every clean frame (1.32 mm on the
     first, where the global search found the hand, then 0.2-0.9 mm); the fit alone holds the
-    distal flexion while the hand bends it, 1.1-2.4 mm off, never within 2 mm for 3 frames."""
+    distal flexion while the hand bends it, 1.1-2.4 mm off, never within 2 mm for 3 frames, where
+    each refined frame stopped once a step moved no feature by 3 px. Measured again until its
+    step settles (`TrackerConfig.refine_settled`, the rig's), the fit alone follows it too
+    (0.05-0.81 mm)."""
     tips, recovery = _tip_errors(search=True)
     assert recovery == 0 and max(tips) < 1.5, np.round(tips, 2)
-    tips, recovery = _tip_errors(search=False)
+    tips, recovery = _tip_errors(search=False, settled=False)
     assert recovery is None and max(tips) > 2.0, np.round(tips, 2)
+    tips, recovery = _tip_errors(search=False)
+    assert recovery == 0 and max(tips) < 1.5, np.round(tips, 2)
