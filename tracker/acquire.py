@@ -120,6 +120,19 @@ TIP_REACH = 0.004
 TIP_DISTAL = (0.1, 0.5, 0.9)
 """Starts of a finger's inverse kinematics: its last flexion at these fractions of its range."""
 
+SUPPORT_GRID = 4
+"""`AcquireConfig.support_search`: values of each of a finger's flexions on its grid (3 of an
+abduction, and of each state of a finger of more than 4)."""
+SUPPORT_STARTS = 6
+"""... of which those whose contour lies best on the outlines are each fitted and climbed."""
+SUPPORT_ALIGN_STEPS = 10
+"""Steps of a finger's own contour fit (`Acquirer._align_states`)."""
+SUPPORT_STEPS = (0.04, 0.02, 0.01)
+"""Steps (rad) of the coordinate climb of a finger's own support, coarse to fine (the true
+state's support peak is ~0.03 rad wide: RESULTS.md)."""
+SUPPORT_CLIMBS = 12
+"""At most this many improving rounds over the finger's states at each step."""
+
 
 @dataclass(frozen=True)
 class AcquireConfig:
@@ -274,6 +287,16 @@ class AcquireConfig:
     without, 15 / 14 / 13 on the held-out 101 / 202 / 303 against 13 / 14 / 15; the confidence
     pools' good frames flagged 3.6% against 4.8%; ~1.4x the CPU of a never-found search."""
 
+    support_search: bool = False
+    """After the fingertips' search (`tip_search`), a search left below `accept_above` has each
+    finger whose support is below `choice_enough` searched on its own verified support, the
+    palm and the other fingers held (`Acquirer.search_support`): the finger set to every state
+    of a grid over its joints (`SUPPORT_GRID`), the best supported (`SUPPORT_STARTS`) each
+    climbed coordinate by coordinate in steps of `SUPPORT_STEPS`, the climb its own outline
+    supports best kept where it supports the finger better than before. The edge fit cannot do
+    this where the detector finds none of the finger's features (a finger along a view, or
+    over the palm): refined, such a finger stays where it starts."""
+
     rank_by_overlap: bool = False
     """Results below `accept_above` are ranked by their silhouette's overlap with the blobs,
     and each hypothesis is a result as it stands as well as refined, not by confidence alone:
@@ -298,7 +321,8 @@ class AcquireConfig:
                 or self.contour_steps < 0 or min(grids) < 0 or 1 in grids):
             raise ValueError(f"AcquireConfig needs rotation_directions, contour_steps >= 0, rotation_rolls and "
                              f"rotation_candidates >= 1, curl_grid and fine_grid 0 or >= 2, got {self}")
-        for name in ("rank_by_overlap", "graft_fingers", "keep_verified_start", "tip_search", "far_every_ranking"):
+        for name in ("rank_by_overlap", "graft_fingers", "keep_verified_start", "tip_search", "far_every_ranking",
+                     "support_search"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"AcquireConfig.{name} must be True or False, got {getattr(self, name)!r}")
         if self.finger_choices and not self.fine_grid:
@@ -1115,6 +1139,8 @@ class Acquirer:
                 best = self.nudge(best, refine, verified)
             if cfg.tip_search and refine_states is not None and best[1].confidence < cfg.accept_above:
                 best = self.search_tips(best, blobs, refine, refine_states, verified)
+            if cfg.support_search and best[1].confidence < cfg.accept_above:
+                best = self.search_support(best, blobs, verify)
         elif best is not None and best[1].confidence < cfg.accept_above:
             # A lost per-frame estimate's search: the limits and the fingertips seen too, where
             # it found nothing accepted.
@@ -1122,6 +1148,8 @@ class Acquirer:
                 best = self.limits(best, refine, verified)
             if cfg.tip_search and refine_states is not None and best[1].confidence < cfg.accept_above:
                 best = self.search_tips(best, blobs, refine, refine_states, verified)
+            if cfg.support_search and best[1].confidence < cfg.accept_above:
+                best = self.search_support(best, blobs, verify)
         # Remembered only for a run that has not found the hand: an accepted result, or a lost
         # per-frame estimate's search, starts no continued run (the next search compares with it).
         never_found = (start is None or continued) and best is not None and best[1].confidence < cfg.accept_above
@@ -1275,6 +1303,103 @@ class Acquirer:
             if (whole[1].confidence, whole[1].support) > (best[1].confidence, best[1].support):
                 best = whole
         return best
+
+    def search_support(self, found: tuple[np.ndarray, Verification], blobs: list[Blob],
+                       verify: Callable[[np.ndarray], Verification]) -> tuple[np.ndarray, Verification]:
+        """`found` with each finger whose support is below `choice_enough` searched with the
+        palm and the other fingers held (`AcquireConfig.support_search`), coarse to fine: the
+        finger set to each state of a grid over its joints (`_support_grid`), ranked by the
+        contour's robust cost against the blobs' outlines (`_contour`), the `SUPPORT_STARTS`
+        best and its own state each pulled onto the outlines by that finger's contour fit
+        (`align` of its states alone, whose distance transform reaches further than the
+        verification's 1.5 px), then each climbed one state at a time by +-each of
+        `SUPPORT_STEPS` while that finger's verified support rises (its peak is ~0.03 rad
+        wide). Of the climbs that support the finger at least `choice_enough`, the one whose
+        contour lies best on the outlines is kept: the support alone also rises on wrong
+        states whose outline lies on other fingers' edges (a curled finger's outline drawn
+        inside the hand), while the blob's outline left with no finger near it says where the
+        finger is."""
+        model, cfg = self.model, self.config
+        best = found
+        for name, states in self._finger_states:
+            if best[1].finger_support[name] >= cfg.choice_enough or not best[1].finger_judged[name]:
+                continue
+            base = best[0]
+            graded = []
+            for values in self._support_grid(states):
+                trial = base.copy()
+                trial[states] = values
+                graded.append((self._contour_cost(trial, blobs), trial))
+            graded.sort(key=lambda g: g[0])
+            climbs = []
+            for start in [base] + [t for _, t in graded[:SUPPORT_STARTS]]:
+                here = self._align_states(start, states, blobs)
+                here_found = (here, verify(here))
+                for step in SUPPORT_STEPS:
+                    for _ in range(SUPPORT_CLIMBS):
+                        moved = False
+                        for state in states:
+                            for sign in (1.0, -1.0):
+                                other = here_found[0].copy()
+                                other[state] += sign * step
+                                other = model.clip(other)
+                                if other[state] == here_found[0][state]:
+                                    continue
+                                tried = (other, verify(other))
+                                if _finger_score(tried, name) > _finger_score(here_found, name):
+                                    here_found, moved = tried, True
+                        if not moved:
+                            break
+                if here_found[1].finger_support[name] >= cfg.choice_enough:
+                    climbs.append((self._contour_cost(here_found[0], blobs), here_found))
+            if climbs:
+                best = min(climbs, key=lambda c: c[0])[1]
+        return best
+
+    def _contour_cost(self, q: np.ndarray, blobs: list[Blob]) -> float:
+        """The contour fit's robust cost of q (`align`): the mean Cauchy loss at `contour_scale`."""
+        r, _ = self._contour(q, blobs, with_jacobian=False)
+        return float(np.log1p(r * r / self.config.contour_scale ** 2).sum()) / max(len(r), 1)
+
+    def _align_states(self, q: np.ndarray, states: np.ndarray, blobs: list[Blob]) -> np.ndarray:
+        """`align` of `states` alone, the rest of q held, for `SUPPORT_ALIGN_STEPS` steps."""
+        c2 = self.config.contour_scale ** 2
+        damping = 1e-2
+        r, jac = self._contour(q, blobs)
+        current = float(np.log1p(r * r / c2).sum()) / max(len(r), 1)
+        for _ in range(SUPPORT_ALIGN_STEPS):
+            if len(r) < len(states):
+                break
+            w = 1.0 / (1.0 + r * r / c2)
+            columns = jac[:, states]
+            normal = (columns * w[:, None]).T @ columns
+            diag = np.diag(normal).copy()
+            step = np.linalg.solve(normal + damping * np.diag(diag + 1e-6 * diag.mean() + 1e-12),
+                                   (columns * w[:, None]).T @ r)
+            trial = q.copy()
+            trial[states] -= step
+            trial = self.model.clip(trial)
+            r_new, _ = self._contour(trial, blobs, with_jacobian=False)
+            new = float(np.log1p(r_new * r_new / c2).sum()) / max(len(r_new), 1)
+            if new < current and len(r_new) >= 0.8 * len(r):
+                q, current = trial, new
+                r, jac = self._contour(q, blobs)
+                damping = max(damping / 3, 1e-4)
+            else:
+                damping *= 10
+                if damping > 1e3:
+                    break
+        return q
+
+    def _support_grid(self, states: np.ndarray) -> list[np.ndarray]:
+        """A grid over one finger's `states`: `SUPPORT_GRID` values of each, over 0.05-0.95
+        of its range (3 of an abduction)."""
+        model = self.model
+        axes = [np.linspace(model.lower[s] + 0.05 * (model.upper[s] - model.lower[s]),
+                            model.upper[s] - 0.05 * (model.upper[s] - model.lower[s]),
+                            3 if "abd" in model.state_names[s] or len(states) > 4 else SUPPORT_GRID)
+                for s in states]
+        return [np.array(values) for values in itertools.product(*axes)]
 
     def limits(self, found: tuple[np.ndarray, Verification], refine: Refine,
                verify: Callable[[np.ndarray], Verification]) -> tuple[np.ndarray, Verification]:
