@@ -387,6 +387,47 @@ def test_fingers_set_to_the_fingertips_the_views_show_come_back_with_the_palm_he
     assert sum(e <= 5.0 for e in found) >= 11 and all(raised), (np.round(found, 1), raised)
 
 
+def test_a_finger_searched_alone_on_the_outline_and_its_support_comes_back() -> None:
+    # Random full-hand poses with the index's flexions set far off (the rest true): its tip
+    # 48-102 mm off, the confidence <= 0.07. Searched alone with the palm held
+    # (`Acquirer.search_support`, full-stereo's `AcquireConfig.support_search`): a grid of the
+    # index's states ranked by the contour's fit to the blobs' outlines, the best pulled onto
+    # them by the index's own contour fit and climbed on its verified support, the climb whose
+    # contour fits best kept: 5 of the 6 tips come back within 1.4 mm (measured; the sixth 6
+    # mm) and the confidence rises on every pose. Refined by the edge fit instead, such a
+    # finger stays where it starts where its features are not found. A rig of its own: its
+    # noise draws do not depend on the tests before it.
+    rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
+    try:
+        model = rig.model
+        assert rig.tracker_config.acquire is not None and rig.tracker_config.acquire.support_search
+        index = model.chain_names.index("index")
+        off, found, raised = [], [], []
+        for truth in hard_cases.static_poses(rig, 6, seed=11):
+            trk = Tracker(model, rig.cameras, truth, rig.tracker_config)
+            frames = trk.check_images(rig.render(truth))
+            blobs = trk.acquirer.segment(frames)
+            assert blobs is not None
+            wrong = truth.copy()
+            flex = [model.state_index(f"index_{joint}") for joint in ("mcp", "pip", "dip")]
+            wrong[flex] = np.where(truth[flex] > 0.7, 0.15, 1.2)
+
+            def verify(q, trk=trk, frames=frames):
+                return trk.verifier.verify(frames, q)
+
+            before = (wrong, verify(wrong))
+            q, after = trk.acquirer.search_support(before, blobs, verify)
+            true_tip = model.tips(model.forward(truth))[index]
+            off.append(1000 * np.linalg.norm(model.tips(model.forward(wrong))[index] - true_tip))
+            found.append(1000 * np.linalg.norm(model.tips(model.forward(q))[index] - true_tip))
+            raised.append(after.confidence > before[1].confidence)
+            assert np.array_equal(q[:model.chain_states("index")[0]], truth[:model.chain_states("index")[0]])
+    finally:
+        rig.close()
+    assert min(off) > 40, off
+    assert sum(e <= 2.0 for e in found) >= 5 and all(raised), (np.round(found, 1), raised)
+
+
 def test_the_graft_takes_each_finger_from_the_state_that_supports_it(stereo_rig) -> None:
     # Two states of one palm (the truth's), each with one finger bent far off: the index in
     # one, the middle in the other, each confidence low. The graft takes each finger from the
@@ -615,7 +656,7 @@ def test_no_start_state_finds_random_full_hand_poses(seed: int, at_least: int) -
                                  {"explore_curls": (0.4,)}, {"part_area": 0.3}, {"graft_reach": -0.001},
                                  {"graft_turn": float("nan")}, {"nudge_step": 0.0}, {"nudge_fingers": (1,)},
                                  {"limit_fingers": ("index", 2)}, {"tip_search": 2}, {"graft_fingers": "yes"},
-                                 {"far_every_ranking": 1}])
+                                 {"far_every_ranking": 1}, {"support_search": 1}])
 def test_the_full_hand_search_settings_are_checked(bad: dict) -> None:
     with pytest.raises(ValueError, match="AcquireConfig"):
         AcquireConfig(**bad)

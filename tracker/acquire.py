@@ -289,13 +289,14 @@ class AcquireConfig:
 
     support_search: bool = False
     """After the fingertips' search (`tip_search`), a search left below `accept_above` has each
-    finger whose support is below `choice_enough` searched on its own verified support, the
-    palm and the other fingers held (`Acquirer.search_support`): the finger set to every state
-    of a grid over its joints (`SUPPORT_GRID`), the best supported (`SUPPORT_STARTS`) each
-    climbed coordinate by coordinate in steps of `SUPPORT_STEPS`, the climb its own outline
-    supports best kept where it supports the finger better than before. The edge fit cannot do
-    this where the detector finds none of the finger's features (a finger along a view, or
-    over the palm): refined, such a finger stays where it starts."""
+    finger whose support is below `choice_enough` searched alone, the palm and the other
+    fingers held, coarse to fine (`Acquirer.search_support`): a grid over its joints ranked by
+    the silhouette contour's fit to the blobs' outlines, the best pulled onto them by that
+    finger's own contour fit, each climbed on the finger's verified support in steps down to
+    0.01 rad; of the climbs that verify the finger at least `choice_enough`, the one whose
+    contour fits best is kept. The edge fit cannot do this where the detector finds none of
+    the finger's features (a finger along a view, or over the palm): refined, such a finger
+    stays where it starts; and the support alone also rises on wrong states (RESULTS.md)."""
 
     rank_by_overlap: bool = False
     """Results below `accept_above` are ranked by their silhouette's overlap with the blobs,
