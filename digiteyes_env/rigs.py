@@ -128,9 +128,10 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
 # once (`far_every_ranking`): the lost estimate tells nothing of its orientation. Alone it
 # flagged 5.1% of the pools' good frames (bar 5%): a recovered pool case has a thumb the per-frame
 # fit pulls 4-20 mm off even from the true state, which `keep_verified_last` below mends.
-# A finger still poorly supported after that is searched on its own, the palm held, coarse to
-# fine (`support_search`): a grid by the silhouette's contour, that finger's contour fit, a climb
-# of its verified support; the edge fit cannot move a finger whose features it does not find.
+# A hand never found whose search leaves a finger poorly supported has that finger searched on
+# its own, the palm held, coarse to fine (`support_search`): a grid by the silhouette's contour,
+# that finger's contour fit, a climb of its verified support (the edge fit cannot move a finger
+# whose features it does not find).
 FULL_ACQUIRE = AcquireConfig(rotation_directions=30, rotation_rolls=10, rotation_candidates=4, hypotheses=2,
                              curl_grid=4, fine_grid=5, contour_steps=30, rank_by_overlap=True, finger_choices=3,
                              choice_abductions=3, graft_fingers=True, explore_rounds=3,

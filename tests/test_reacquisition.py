@@ -568,11 +568,8 @@ def test_a_lost_fit_gives_way_to_the_last_estimate_the_image_still_verifies() ->
     try:
         case = hard_cases.out_of_view(rig, 10, 10, 16)
         back = [i for i in range(len(case.images)) if case.in_view[i]][2:]
-        # (The search's finger searched alone, `support_search`, also mends that thumb on a
-        # lost frame: off here, this is the per-frame path's rule.)
-        acquire = replace(rig.tracker_config.acquire, support_search=False)
         for keep in (False, True):
-            config = replace(rig.tracker_config, keep_verified_last=keep, acquire=acquire)
+            config = replace(rig.tracker_config, keep_verified_last=keep)
             errors, lost = [], []
             for i in back:
                 trk = Tracker(rig.model, rig.cameras, case.truth[i], config)

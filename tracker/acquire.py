@@ -288,7 +288,8 @@ class AcquireConfig:
     pools' good frames flagged 3.6% against 4.8%; ~1.4x the CPU of a never-found search."""
 
     support_search: bool = False
-    """After the fingertips' search (`tip_search`), a search left below `accept_above` has each
+    """After the fingertips' search (`tip_search`), a search of a hand never found (no start
+    state, or the last such search's result) left below `accept_above` has each
     finger whose support is below `choice_enough` searched alone, the palm and the other
     fingers held, coarse to fine (`Acquirer.search_support`): a grid over its joints ranked by
     the silhouette contour's fit to the blobs' outlines, the best pulled onto them by that
@@ -296,7 +297,9 @@ class AcquireConfig:
     0.01 rad; of the climbs that verify the finger at least `choice_enough`, the one whose
     contour fits best is kept. The edge fit cannot do this where the detector finds none of
     the finger's features (a finger along a view, or over the palm): refined, such a finger
-    stays where it starts; and the support alone also rises on wrong states (RESULTS.md)."""
+    stays where it starts; and the support alone also rises on wrong states (RESULTS.md). Not
+    on a lost per-frame estimate's search: there it left more states verified while wrong (the
+    hand back in view, full-stereo: 40 of 60 held-out runs within 5 frames against 44)."""
 
     rank_by_overlap: bool = False
     """Results below `accept_above` are ranked by their silhouette's overlap with the blobs,
@@ -1149,8 +1152,6 @@ class Acquirer:
                 best = self.limits(best, refine, verified)
             if cfg.tip_search and refine_states is not None and best[1].confidence < cfg.accept_above:
                 best = self.search_tips(best, blobs, refine, refine_states, verified)
-            if cfg.support_search and best[1].confidence < cfg.accept_above:
-                best = self.search_support(best, blobs, verify)
         # Remembered only for a run that has not found the hand: an accepted result, or a lost
         # per-frame estimate's search, starts no continued run (the next search compares with it).
         never_found = (start is None or continued) and best is not None and best[1].confidence < cfg.accept_above
