@@ -33,11 +33,6 @@ PALM_CREASE_GAP = 3.0
 projects this close (pixels): the two intensity steps merge (full-stereo's smooth motion: palm
 RMS 0.33 -> 0.24 mm with the outermost edge taken; 0.27 at 7 px)."""
 
-MAX_REFINEMENTS = 2
-"""Extra detection passes (each with `TrackerConfig.iterations` steps) a frame may take after
-large steps (`TrackerConfig.refine_motion`); a redone first pass (`wide_search_found`) takes
-no step of its own."""
-
 REFINE_CONVERGED = 0.1
 """A refinement of the global search (`Tracker._refine`) stops early once a step moves no
 feature by more than this (pixels): measuring again around it would find the same features."""
@@ -73,6 +68,14 @@ class TrackerConfig:
     """A second detection pass (measure again around the updated estimate, step again) runs
     when the first pass's step moved a feature by more than this (pixels): only fast motion
     pays for it."""
+    max_refinements: int = 2
+    """Extra detection passes (each with `iterations` steps) a frame may take after large
+    steps (`refine_motion`, `refine_settled`); a redone first pass (`wide_search_found`) takes
+    no step of its own."""
+    refine_settled: float = 3.0
+    """A frame already refined (its first step moved a feature more than `refine_motion`) is
+    measured again while its last step moved a feature by more than this (pixels), up to
+    `max_refinements` passes."""
     hold_check_motion: float = 8.0
     """When a feature's prediction moved more than this (pixels) since the last frame's, the
     held estimate (no extrapolation) is measured too and the one that finds more features
@@ -184,11 +187,12 @@ class TrackerConfig:
     def __post_init__(self) -> None:
         for name in ("iterations", "detection_passes", "polish_passes", "palm_edge_samples"):
             checks.integer(name, getattr(self, name), minimum=1)
+        checks.integer("max_refinements", self.max_refinements, minimum=0)
         for name in ("stabiliser_angle", "stabiliser_translation", "stabiliser_quaternion"):
             checks.number(name, getattr(self, name), positive=True)  # zero leaves an unseen state's step singular
         for name in ("velocity_prediction", "tip_weight"):
             checks.number(name, getattr(self, name), minimum=0)
-        for name in ("refine_motion", "hold_check_motion", "observed_variance", "robust_residual"):
+        for name in ("refine_motion", "refine_settled", "hold_check_motion", "observed_variance", "robust_residual"):
             checks.number(name, getattr(self, name), minimum=0, infinite_ok=True)  # inf: never (without_extensions)
         for name, least in (("refind_values", 2), ("refind_every", 1)):
             value = getattr(self, name)
@@ -223,8 +227,8 @@ class TrackerConfig:
         """These settings with the occlusion and fast-motion extensions off: no occlusion
         masks, no widened, repeated or polishing search, no finger searched again, no held-estimate check, no lost fit
         given way to the last estimate or the prediction, no link measured from one boundary, every state
-        extrapolated, no width residuals, no palm edges, each tip centre a model radius back from its
-        boundary (the tracker as the 1994 paper assumes: no occlusion, slow motion, the palm placed
+        extrapolated, no width residuals, no palm edges, each tip centre one projected model radius back
+        from its boundary (the tracker as the 1994 paper assumes: no occlusion, slow motion, the palm placed
         through the fingers). The benchmark's baseline."""
         return replace(self, occlusion=replace(self.occlusion, enabled=False), refine_motion=float("inf"),
                        hold_check_motion=float("inf"), polish_below=0.0, refind_fingers=(),
@@ -232,7 +236,7 @@ class TrackerConfig:
                        wide_search_found=0.0,
                        observed_variance=float("inf"), width_weight=0.0, palm_edge_weight=0.0,
                        features=replace(self.features, motion_margin=0.0, pairs_where_overlapping=False,
-                                        tip_measured_radius=False, one_sided_links=False))
+                                        tip_measured_radius=False, tip_sphere_extent=False, one_sided_links=False))
 
 
 @dataclass
@@ -382,6 +386,9 @@ class Tracker:
         self._link_point_start = (chain_of_point, frame_of_point - 1)
         self._link_point_end = (chain_of_point, frame_of_point)
         self._tip_radius = model.link_radius[model.tip_link]
+        self._tip_radius_list = self._tip_radius.tolist()
+        # Rows of each tip's last link's start and end among `_predict`'s points (link ends interleaved).
+        self._tip_axis_rows = np.stack([2 * model.tip_link, 2 * model.tip_link + 1], axis=1).ravel()
         self._camera_constants: dict[int, tuple] = {}  # `_predict`'s, per camera (by identity)
         # Per chain, the indices of its links' width samples in a flattened (n_links, samples_per_link)
         # array, padded with the index of a NaN appended at the end (`_tip_radius_shortfall`).
@@ -772,7 +779,7 @@ class Tracker:
                 step_norm = float(np.sqrt(step @ step))
                 moved = max(moved, feature_motion)
                 steps += 1
-            if refines < MAX_REFINEMENTS and moved > cfg.refine_motion:
+            if refines < cfg.max_refinements and moved > (cfg.refine_settled if refines else cfg.refine_motion):
                 passes, refines = max(passes, done + 1), refines + 1  # a large step: measure again around it
         self._fit_start = predicted
         found = sum(links_found) + sum(tips_found)
@@ -791,8 +798,10 @@ class Tracker:
     # ------------------------------------------------------------------ prediction and measurement
     def _predict(self, points: np.ndarray, cam: Camera) -> tuple[np.ndarray, ...]:
         """From world points (link end points interleaved, then tips): predicted link axes
-        (start, end), link half widths, tip pixels, tip half widths, and which links and tips
-        are predicted inside the image, in one camera."""
+        (start, end), link half widths, tip pixels, how far each tip's image reaches beyond its
+        centre's along the finger (its projected radius; in a perspective view where the sphere's
+        image ends, `FeatureConfig.tip_sphere_extent`), and which links and tips are predicted
+        inside the image, in one camera."""
         model = self.model
         constants = self._camera_constants.get(id(cam))
         if constants is None or constants[0] is not cam:  # the camera's own, made once
@@ -805,19 +814,26 @@ class Tracker:
         in_cam = points @ rotation_t + translation
         depth = in_cam[:, 2]
         in_front = depth > 1e-3
+        n2 = 2 * model.n_links
         if cam.is_perspective:
             scale = 1.0 / np.maximum(depth, 1e-3)  # points behind are flagged, not projected
-            uv = in_cam[:, :2] * scale[:, None]
+            ideal = in_cam[:, :2] * scale[:, None]
         else:
             scale = np.ones(len(points))
-            uv = in_cam[:, :2]
+            ideal = in_cam[:, :2]
         # Both columns at once (one product, one sum; one test of each bound).
-        uv = uv * pixel_scale + centre
+        uv = ideal * pixel_scale + centre
         inside = in_front & np.logical_and.reduce((uv >= margin) & (uv <= far_bound), axis=1)
-        n2 = 2 * model.n_links
         start, end = uv[0:n2:2], uv[1:n2:2]
         link_hw = link_scale * (scale[0:n2:2] + scale[1:n2:2])
-        tip_hw = tip_scale * scale[n2:]
+        if cam.is_perspective and self.config.features.tip_sphere_extent:
+            # Off the axis a sphere's image is an ellipse stretched away from the image centre:
+            # one projected radius out, a tip near the image's side was measured long (seed 226's
+            # index 0.8 px, which the fit traded against the palm's turn: 2 mm of tip height).
+            tip_hw = _sphere_extent(self._tip_radius_list, scale[n2:], ideal[n2:], uv[self._tip_axis_rows],
+                                    cam.alpha_u)
+        else:
+            tip_hw = tip_scale * scale[n2:]
         link_visible = inside[0:n2:2] & inside[1:n2:2]
         tip_visible = inside[n2:] & link_visible[model.tip_link]
         return start, end, link_hw, uv[n2:], tip_hw, link_visible, tip_visible
@@ -1202,6 +1218,37 @@ def _project(cam: Camera, points: np.ndarray, dp_world: np.ndarray | None
         return uv, duv
     uv = in_cam[:, :2] * scale + (cam.u0, cam.v0)
     return uv, None if dp_cam is None else dp_cam[:, :2, :] * scale[None, :, None]
+
+
+def _sphere_extent(radius: list[float], inv_depth: np.ndarray, ideal: np.ndarray, axis_ends: np.ndarray,
+                   alpha: float) -> np.ndarray:
+    """How far (pixels) the image of each sphere reaches from its centre's image along its finger
+    in a perspective camera of square pixels (`alpha` = alpha_u = alpha_v, as `_predict` takes the
+    radii): spheres of radius R `radius` (n,), 1 / Z `inv_depth` (n,), centres at normalised image
+    coordinates `ideal` (n, 2: X/Z, Y/Z), the finger's direction that of its last link's image
+    axis, from `axis_ends` (2n, 2: each start, then its end, pixels). The ray through the centre's
+    image at distance t along the direction touches the sphere where (p·C)² = |p|² (|C|² - R²);
+    with A = R / Z, s the centre's normalised coordinates along the direction, g = 1 + |ideal|²
+    and G = g - s² - A², that is t = alpha (s A² + A sqrt(s² A² + G g)) / G. Off the optical axis
+    a sphere's image is an ellipse stretched away from the image centre, so along a finger
+    pointing outwards it reaches farther than alpha R / Z (by ~s² / 2 of it: 0.3-0.5 px on a third
+    of the mouse's random poses); on the axis it is alpha R / sqrt(Z² - R²). In Python floats: a
+    frame's 3-5 tips cost half the time of the numpy calls."""
+    out = []
+    ends = axis_ends.tolist()
+    for r, w, (x, y), (u0, v0), (u1, v1) in zip(radius, inv_depth.tolist(), ideal.tolist(), ends[0::2], ends[1::2],
+                                                strict=True):
+        a = r * w
+        du, dv = u1 - u0, v1 - v0
+        length = math.hypot(du, dv)
+        s = (du * x + dv * y) / length if length > 1e-9 else 0.0  # (a link seen end-on: no direction)
+        g = 1.0 + x * x + y * y
+        a2 = a * a
+        big_g = g - s * s - a2
+        # (G <= 0 only with the camera inside or at the sphere, or the centre behind it, clamped:
+        # such a tip is not in front, so not measured; its projected radius stands.)
+        out.append(alpha * (s * a2 + a * math.sqrt(s * s * a2 + big_g * g)) / big_g if big_g > 0 else alpha * a)
+    return np.array(out)
 
 
 def _all_finite(values: np.ndarray) -> bool:
