@@ -347,6 +347,20 @@ def test_occlusion_config_rejects_bad_settings(field: str, bad: object) -> None:
         OcclusionConfig(**{field: bad})
 
 
+def test_a_verification_reach_too_wide_for_its_edge_code_is_a_clear_error(rigs) -> None:
+    """A reach of 6 tripped an `assert` deep in the verifier; reach 5 works."""
+    from dataclasses import replace
+
+    rig = rigs["mouse"]
+    for reach, works in ((5, True), (6, False)):
+        config = replace(rig.tracker_config, verify=replace(rig.tracker_config.verify, reach=reach))
+        if works:
+            Tracker(rig.model, rig.cameras, rig.model.start_state(), config)
+        else:
+            with pytest.raises(ValueError, match="smaller reach"):
+                Tracker(rig.model, rig.cameras, rig.model.start_state(), config)
+
+
 def test_calibration_rejects_what_is_not_a_model_or_frames(rigs) -> None:
     r = rigs["mouse"]
     q0 = r.model.start_state()

@@ -325,7 +325,10 @@ class Verifier:
         for position in reversed(range(self._near.shape[1])):
             code = code + 1 + (((code + 1) % 2 == 1) != self._near[:, position])
             codes[:, position] = code
-        assert codes.max() < 16
+        if codes.max() >= 16:  # the code must fit below the strengths' factor of 16
+            raise ValueError(f"VerifyConfig reach {c.reach} (tolerance {c.tolerance}, palm_tolerance "
+                             f"{c.palm_tolerance}) gives profiles too long for the verifier's edge code: "
+                             "take a smaller reach (5 or less with the default tolerances)")
         self._codes = np.ascontiguousarray(codes.T)
         self._codes_below: dict[int, np.ndarray] = {}  # `verify`'s codes less 16 x twice a threshold, by that
         # Per case of the faces turned to the camera (each axis: none, + or - face; case
