@@ -215,22 +215,26 @@ CALIBRATED_HANDS = {**{f"h{k}": HandShape.sample(np.random.default_rng(k)) for k
 """Hands of other sizes for (c): 8 drawn from the population (`HandShape.sample`), the two extremes."""
 
 
-SEARCH_SHORT = {("male p95", 101)}
+SEARCH_SHORT = {("h4", 202)}
 """Calibrated sets below 19 from no start state that hold 19 from the truth (measured: this one,
-18 against 20, since the tips' measured radius; none before)."""
+18 against 19, since the mouse's tips' sphere extent and settled refinement: its pose 2 ends
+2.33 mm off at confidence 1.0 from no start state, 1.37 mm from the truth; before them male p95
+101, 18 against 20, since the tips' measured radius; none before that)."""
 
 
 @pytest.mark.slow
 def test_no_start_state_with_calibrated_hands_holds_what_the_fit_holds() -> None:
     """(c) with 10 hands of other sizes, each tracked with its calibrated model, pose seeds
-    101-404 (40 sets of 20): measured 782 of 800 poses from no start state, 779 started at the
-    truth (772 and 773 before the tip's measured radius; 767 from no start state before session
-    10's index limits). 4 sets fall below 19 from no start state (h4 101, 404: 18, 18; h6 202:
-    17; male p95 101: 18), the first three below 19 from the truth too (17, 18, 17): the
-    calibrated model's fit, not the search. Male p95 101 holds 20 from the truth (19 before)
-    but 18 from no start state: its pose 16 ends 2.03 mm off at confidence 1.0, the search's
-    result with the distal flexion 0.085 rad high, which the fit moves back by ~0.004 rad a
-    frame (before the tip's measured radius: 5 sets below 19, h2 303: 17; h4 101, 202, 303: 18,
+    101-404 (40 sets of 20): measured 786 of 800 poses from no start state, 787 started at the
+    truth, since the mouse's tips' sphere extent and settled refinement (782 and 779 before them;
+    772 and 773 before the tip's measured radius; 767 from no start state before session 10's
+    index limits). 4 sets fall below 19 from no start state (h2 303, h4 101, h6 202: 18 each, 18
+    from the truth too, the calibrated model's fit, not the search; h4 202: 18 against 19 from
+    the truth). Before the sphere extent: h4 101, 404: 18, 18; h6 202: 17; male p95 101: 18, the
+    first three below 19 from the truth too (17, 18, 17); male p95 101 then held 20 from the
+    truth but 18 from no start state: its pose 16 ended 2.03 mm off at confidence 1.0, the
+    search's result with the distal flexion 0.085 rad high, which the fit moved back by ~0.004
+    rad a frame (before the tip's measured radius: 5 sets below 19, h2 303: 17; h4 101, 202, 303: 18,
     17, 16; h6 202: 18, each below 19 from the truth too, and every set holding 19 from the
     truth held 19 from no start state). Asserted: at least 780 in all, at most 4 sets below 19
     from no start state, and every set that holds 19 from the truth holds 19 from no start
