@@ -126,7 +126,7 @@ abduction, and of each state of a finger of more than 4)."""
 SUPPORT_STARTS = 6
 """... of which those whose contour lies best on the outlines are each fitted and climbed."""
 SUPPORT_ALIGN_STEPS = 10
-"""Steps of a finger's own contour fit (`Acquirer._align_states`)."""
+"""Steps of a finger's own contour fit (`Acquirer.align` of its states alone)."""
 SUPPORT_STEPS = (0.04, 0.02, 0.01)
 """Steps (rad) of the coordinate climb of a finger's own support, coarse to fine (the true
 state's support peak is ~0.03 rad wide: RESULTS.md)."""
@@ -1025,31 +1025,38 @@ class Acquirer:
         r = np.concatenate(res) if res else np.zeros(0)
         return r, (np.concatenate(jacs) if jacs else np.zeros((0, model.n_states))) if with_jacobian else None
 
-    def align(self, q: np.ndarray, blobs: list[Blob]) -> np.ndarray:
+    def align(self, q: np.ndarray, blobs: list[Blob], states: np.ndarray | None = None,
+              steps: int | None = None) -> np.ndarray:
         """q moved so that the model's predicted occluding contour lies on the blobs'
         outlines (`_contour`): robust damped Gauss-Newton (Cauchy weights at
         `contour_scale`), each step kept only where it lowers the robust cost. The distance
         transform pulls a contour from wherever it lies, so this attracts the model from much
         further than the edge fit's search window, but only to the outline: the edge fit
-        finishes the job (`search`)."""
+        finishes the job (`search`). `states`: only these move, the rest of q held (one
+        finger's, `search_support`); `steps`: at most this many (default `contour_steps`)."""
         c2 = self.config.contour_scale ** 2
         damping = 1e-2
-
-        def cost(r: np.ndarray) -> float:
-            return float(np.log1p(r * r / c2).sum()) / max(len(r), 1)
-
+        # A finger's columns may all vanish (its contour hidden): a floor keeps its step defined.
+        floor = 0.0 if states is None else 1e-12
         r, jac = self._contour(q, blobs)
-        current = cost(r)
-        for _ in range(self.config.contour_steps):
-            if len(r) < self.model.n_states:
+        current = self._robust_cost(r)
+        for _ in range(self.config.contour_steps if steps is None else steps):
+            if len(r) < (self.model.n_states if states is None else len(states)):
                 break
             w = 1.0 / (1.0 + r * r / c2)
-            normal = (jac * w[:, None]).T @ jac
+            columns = jac if states is None else jac[:, states]
+            normal = (columns * w[:, None]).T @ columns
             diag = np.diag(normal).copy()
-            step = np.linalg.solve(normal + damping * np.diag(diag + 1e-6 * diag.mean()) , (jac * w[:, None]).T @ r)
-            trial = self.model.clip(q - step)
+            step = np.linalg.solve(normal + damping * np.diag(diag + 1e-6 * diag.mean() + floor),
+                                   (columns * w[:, None]).T @ r)
+            if states is None:
+                trial = self.model.clip(q - step)
+            else:
+                trial = q.copy()
+                trial[states] -= step
+                trial = self.model.clip(trial)
             r_new, _ = self._contour(trial, blobs, with_jacobian=False)
-            new = cost(r_new)
+            new = self._robust_cost(r_new)
             if new < current and len(r_new) >= 0.8 * len(r):
                 q, current = trial, new
                 r, jac = self._contour(q, blobs)
@@ -1059,6 +1066,10 @@ class Acquirer:
                 if damping > 1e3:
                     break
         return q
+
+    def _robust_cost(self, r: np.ndarray) -> float:
+        """The contour fit's robust cost of residuals r (`align`): the mean Cauchy loss at `contour_scale`."""
+        return float(np.log1p(r * r / self.config.contour_scale ** 2).sum()) / max(len(r), 1)
 
     # ------------------------------------------------------------------ search
     def search(self, frames: Sequence[np.ndarray], refine: Refine, verify: Callable[[np.ndarray], Verification],
@@ -1335,7 +1346,7 @@ class Acquirer:
             graded.sort(key=lambda g: g[0])
             climbs = []
             for start in [base] + [t for _, t in graded[:SUPPORT_STARTS]]:
-                here = self._align_states(start, states, blobs)
+                here = self.align(start, blobs, states, SUPPORT_ALIGN_STEPS)
                 here_found = (here, verify(here))
                 for step in SUPPORT_STEPS:
                     for _ in range(SUPPORT_CLIMBS):
@@ -1360,38 +1371,7 @@ class Acquirer:
 
     def _contour_cost(self, q: np.ndarray, blobs: list[Blob]) -> float:
         """The contour fit's robust cost of q (`align`): the mean Cauchy loss at `contour_scale`."""
-        r, _ = self._contour(q, blobs, with_jacobian=False)
-        return float(np.log1p(r * r / self.config.contour_scale ** 2).sum()) / max(len(r), 1)
-
-    def _align_states(self, q: np.ndarray, states: np.ndarray, blobs: list[Blob]) -> np.ndarray:
-        """`align` of `states` alone, the rest of q held, for `SUPPORT_ALIGN_STEPS` steps."""
-        c2 = self.config.contour_scale ** 2
-        damping = 1e-2
-        r, jac = self._contour(q, blobs)
-        current = float(np.log1p(r * r / c2).sum()) / max(len(r), 1)
-        for _ in range(SUPPORT_ALIGN_STEPS):
-            if len(r) < len(states):
-                break
-            w = 1.0 / (1.0 + r * r / c2)
-            columns = jac[:, states]
-            normal = (columns * w[:, None]).T @ columns
-            diag = np.diag(normal).copy()
-            step = np.linalg.solve(normal + damping * np.diag(diag + 1e-6 * diag.mean() + 1e-12),
-                                   (columns * w[:, None]).T @ r)
-            trial = q.copy()
-            trial[states] -= step
-            trial = self.model.clip(trial)
-            r_new, _ = self._contour(trial, blobs, with_jacobian=False)
-            new = float(np.log1p(r_new * r_new / c2).sum()) / max(len(r_new), 1)
-            if new < current and len(r_new) >= 0.8 * len(r):
-                q, current = trial, new
-                r, jac = self._contour(q, blobs)
-                damping = max(damping / 3, 1e-4)
-            else:
-                damping *= 10
-                if damping > 1e3:
-                    break
-        return q
+        return self._robust_cost(self._contour(q, blobs, with_jacobian=False)[0])
 
     def _support_grid(self, states: np.ndarray) -> list[np.ndarray]:
         """A grid over one finger's `states`: `SUPPORT_GRID` values of each, over 0.05-0.95

@@ -448,13 +448,8 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     if len(i) == 0:
         return OcclusionMap(start, end, radius, _NO_LINKS, _NO_LINKS, model.tip_link, config, palm, palm_links, joined,
                             pixels)
-    ci, cj = _closest_points_3d(segments[i, 0], segments[i, 1], segments[j, 0], segments[j, 1])
     link_radius = model.link_radius
-    between = cj - ci
-    dist = np.sqrt(np.add.reduce(between**2, axis=1))
-    unit = between / np.maximum(dist, 1e-12)[:, None]
-    # The separating plane: midway between the two capsules' surfaces along the unit.
-    plane_point = ci + (link_radius[i] + 0.5 * (dist - link_radius[i] - link_radius[j]))[:, None] * unit
+    ci, cj, dist, unit, plane_point = _separating_planes(segments, i, j, link_radius)
     rotation, translation = cam.cam_from_world[:3, :3], cam.cam_from_world[:3, 3]
     if cam.is_perspective:
         eye = -rotation.T @ translation
@@ -544,13 +539,8 @@ def predict_occlusions(model: HandModel, segments: np.ndarray, cams: Sequence[Ca
                              palms[c], palm_links[c], joined, pixels[c]) for c, part in enumerate(parts)]
     cam_of = flat_i // n_links  # each pair's camera (in order: `np.nonzero` goes row by row), its links there
     i, j = flat_i - cam_of * n_links, flat_j - cam_of * n_links
-    ci, cj = _closest_points_3d(segments[i, 0], segments[i, 1], segments[j, 0], segments[j, 1])
     link_radius = model.link_radius
-    between = cj - ci
-    dist = np.sqrt(np.add.reduce(between**2, axis=1))
-    unit = between / np.maximum(dist, 1e-12)[:, None]
-    # The separating plane: midway between the two capsules' surfaces along the unit.
-    plane_point = ci + (link_radius[i] + 0.5 * (dist - link_radius[i] - link_radius[j]))[:, None] * unit
+    ci, cj, dist, unit, plane_point = _separating_planes(segments, i, j, link_radius)
     if any(cam.is_perspective for cam in cams):  # towards each pair's camera's eye, or against its view
         towards = np.array([_towards_camera(c) for c in cams])[cam_of]
         perspective = np.array([c.is_perspective for c in cams])[cam_of]
@@ -688,6 +678,20 @@ def _unit_clip(x: np.ndarray) -> np.ndarray:
     """x clamped to [0, 1] (NaN stays NaN): np.clip's result at about half its overhead on
     the few-element arrays of one frame's pairs."""
     return np.minimum(np.maximum(x, 0.0), 1.0)
+
+
+def _separating_planes(segments: np.ndarray, i: np.ndarray, j: np.ndarray,
+                       link_radius: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Per pair of links (i, j) with axes `segments` (n_links, 2, 3): the closest points of the
+    two axes ci, cj (m, 3), their distance (m,), the unit vector from ci to cj (m, 3), and a
+    point of the plane that separates the two capsules (m, 3): midway between their surfaces
+    along that unit."""
+    ci, cj = _closest_points_3d(segments[i, 0], segments[i, 1], segments[j, 0], segments[j, 1])
+    between = cj - ci
+    dist = np.sqrt(np.add.reduce(between**2, axis=1))
+    unit = between / np.maximum(dist, 1e-12)[:, None]
+    plane_point = ci + (link_radius[i] + 0.5 * (dist - link_radius[i] - link_radius[j]))[:, None] * unit
+    return ci, cj, dist, unit, plane_point
 
 
 def _closest_points_3d(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
