@@ -68,8 +68,8 @@ def test_random_actions_at_30hz_lose_few_steps_and_are_found_at_the_end() -> Non
 @pytest.mark.slow
 def test_random_actions_at_10hz_every_lost_stretch_ends_in_a_good_estimate() -> None:
     judged = at_end = 0
-    # 12 lost stretches judged on these seeds since the settled refinement (seed 2 never lost; 21
-    # of 21 on seeds 0-9); the count asserted below keeps the test from passing on no losses.
+    # 12 lost stretches judged on these seeds since the settled refinement (seed 2 never lost; 19
+    # of 19 on seeds 0-9); the count asserted below keeps the test from passing on no losses.
     for seed in (0, 1, 2, 3, 5):
         lost, good = random_episode(seed, 400, control_hz=10.0, processing_delay=0.0)  # the default 10 Hz camera
         for first, last in lost_stretches(lost):
