@@ -480,7 +480,7 @@ class Acquirer:
         n, cam = self.model.n_links, self.cameras[camera]
         rot_t, trans, scale, centre, radius = self._projection[camera]
         in_cam = points @ rot_t + trans
-        mask = np.zeros_like(self._buffers[camera]) if base is None else base.copy()
+        mask = np.zeros(self._buffers[camera].shape, np.uint8) if base is None else base.copy()
         if cam.is_perspective:
             depth = in_cam[:, 2]
             if not depth.min() > 1e-3:  # part of the hand behind the camera (or NaN): nothing drawn
@@ -792,20 +792,80 @@ class Acquirer:
     def _finger_overlaps(self, q: np.ndarray, blobs: list[Blob], flex: np.ndarray, links: list[int],
                          values: list[np.ndarray]) -> np.ndarray:
         """The overlap with the blobs of q with one finger's states `flex` set to each of
-        `values`. Only the finger moves, so only its links are drawn, over the rest of the
-        hand drawn once."""
+        `values`. Only the finger moves, so only its links are posed (for all values at once,
+        `HandModel.chain_link_segments`) and drawn, over the rest of the hand drawn once, and
+        counted in the box they cover (`_finger_counts`)."""
         model = self.model
         pose = model.forward(q)
         others = [k for k in range(model.n_links) if k not in links]
-        points = np.concatenate([model.link_segments(pose).reshape(-1, 3), model.palm_corners(pose)])
-        rest = [self._draw(points, c, others) for c in range(len(self.cameras))]
-        out = np.empty(len(values))
-        trial = q.copy()
-        for i, value in enumerate(values):
-            trial[flex] = value
-            ends = model.link_segments(model.forward(trial)).reshape(-1, 3)
-            out[i] = _overlap([self._draw(ends, c, links, rest[c]) for c in range(len(self.cameras))], blobs)
-        return out
+        segments = model.link_segments(pose)
+        points = np.concatenate([segments.reshape(-1, 3), model.palm_corners(pose)])
+        trials = np.repeat(segments[None], len(values), axis=0)  # (values, n_links, 2, 3)
+        trials[:, links] = model.chain_link_segments(q, int(model.link_chain[links[0]]), flex, np.array(values))
+        inter, union = np.zeros(len(values), int), np.zeros(len(values), int)
+        for c, blob in enumerate(blobs):
+            both, drawn = self._finger_counts(trials.reshape(len(values), -1, 3), c, links,
+                                              self._draw(points, c, others), blob.mask)
+            inter += both
+            union += drawn + blob.area - both
+        return np.array([i / u if u else 0.0 for i, u in zip(inter.tolist(), union.tolist(), strict=True)])
+
+    def _finger_counts(self, trials: np.ndarray, camera: int, links: list[int], rest: np.ndarray,
+                       mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For each trial's posed link ends (m, 2 n_links, 3), the pixels of its silhouette in a
+        camera, the links `links` drawn over `rest` (`_draw` with a base: the same operations,
+        batched), that are in `mask`, and all of them. A trial's links that lie well inside the
+        image are drawn in the box they cover alone, the counts of `rest` corrected there: the
+        same pixels, since OpenCV draws a shape moved by whole pixels moved where no border
+        clips it."""
+        n, cam = self.model.n_links, self.cameras[camera]
+        rot_t, trans, scale, centre, radius = self._projection[camera]
+        in_cam = trials @ rot_t + trans
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            if cam.is_perspective:
+                depth = in_cam[..., 2]
+                drawn = depth.min(axis=1) > 1e-3  # else nothing drawn (part of the hand behind the camera)
+                inv = 1.0 / depth
+                uv = in_cam[..., :2] * inv[..., None] * scale + centre
+                radius = radius * (inv[:, 0:2 * n:2] + inv[:, 1:2 * n:2])
+            else:
+                drawn = np.ones(len(trials), bool)
+                uv = in_cam[..., :2] * scale + centre
+                radius = np.broadcast_to(radius, (len(trials), n))
+            drawn &= np.abs(uv).max(axis=(1, 2)) <= 1e5  # also catches NaN
+            uv = np.where(drawn[:, None, None], uv, 0.0)
+            fixed = np.round(uv * 4).astype(np.int32)  # half scale with 3 fractional bits
+            thickness = np.maximum(np.round(np.where(drawn[:, None], radius, 1.0)), 1).astype(int)
+        ends = fixed[:, : 2 * n].reshape(len(trials), n, 4)[:, links]
+        thickness = thickness[:, links]
+        # The box the links cover: their ends' pixels, widened by a line's width and more.
+        u, v = ends[..., 0::2] >> 3, ends[..., 1::2] >> 3
+        pad = thickness.max(axis=1) + 2
+        x0, x1 = u.min(axis=(1, 2)) - pad, u.max(axis=(1, 2)) + pad + 1
+        y0, y1 = v.min(axis=(1, 2)) - pad, v.max(axis=(1, 2)) + pad + 1
+        h, w = rest.shape
+        boxed = (x0 >= 0) & (y0 >= 0) & (x1 <= w) & (y1 <= h)
+        rest_both, rest_drawn = int(np.count_nonzero(rest & mask)), int(np.count_nonzero(rest))
+        both, count = np.full(len(trials), rest_both), np.full(len(trials), rest_drawn)
+        for i in np.flatnonzero(drawn).tolist():
+            lines = zip(ends[i].tolist(), thickness[i].tolist(), strict=True)
+            if boxed[i]:
+                bx, by = int(x0[i]), int(y0[i])
+                box = (slice(by, int(y1[i])), slice(bx, int(x1[i])))
+                under = rest[box]
+                sil = under.copy()
+                ox, oy = 8 * bx, 8 * by
+                for (u0, v0, u1, v1), t in lines:
+                    cv2.line(sil, (u0 - ox, v0 - oy), (u1 - ox, v1 - oy), 1, t, cv2.LINE_8, 3)
+                added = sil ^ under
+                both[i] += np.count_nonzero(added & mask[box])
+                count[i] += np.count_nonzero(added)
+            else:
+                sil = rest.copy()
+                for (u0, v0, u1, v1), t in lines:
+                    cv2.line(sil, (u0, v0), (u1, v1), 1, t, cv2.LINE_8, 3)
+                both[i], count[i] = np.count_nonzero(sil & mask), np.count_nonzero(sil)
+        return both, count
 
     def choose_fingers(self, q: np.ndarray, blobs: list[Blob], refine: Refine,
                        verify: Callable[[np.ndarray], Verification]) -> tuple[np.ndarray, Verification]:
@@ -1002,7 +1062,16 @@ class Acquirer:
             # model holds curled) pulls one there.
             outline = blob.outline
             assert outline is not None  # set with the distance
-            nearest = np.argmin(((outline[:, None] - kept_uv[None]) ** 2).sum(axis=2), axis=1) if len(kept_uv) else None
+            nearest = None
+            if len(kept_uv):
+                # Squared distances (outline, kept): the sum of the two squares, as the sum over
+                # a last axis of two, but in contiguous passes (a tenth of its cost).
+                du = np.subtract.outer(outline[:, 0], kept_uv[:, 0])
+                dv = np.subtract.outer(outline[:, 1], kept_uv[:, 1])
+                du *= du
+                dv *= dv
+                du += dv
+                nearest = np.argmin(du, axis=1)
             if nearest is not None:
                 res.append(((kept_uv[nearest] - outline) * kept_normal[nearest]).sum(axis=1))
             if duv is None:

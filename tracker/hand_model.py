@@ -34,7 +34,6 @@ import numpy as np
 
 from tracker import checks
 from tracker.rotations import (
-    matrix_from_quaternion,
     matrix_from_quaternion_derivatives,
     rot_x,
     rot_y,
@@ -319,10 +318,13 @@ class HandModel:
     def world_from_palm(self, q: np.ndarray) -> np.ndarray:
         """Palm pose (4, 4) of state q."""
         if self.palm == "free":
-            pose = np.eye(4)
-            pose[:3, :3] = matrix_from_quaternion(q[:4])
-            pose[:3, 3] = q[4:7]
-            return pose
+            # `matrix_from_quaternion`'s formula in Python floats (the same IEEE operations as on
+            # numpy's scalars, at a fifth of their cost: the search poses ~3,000 palms a frame).
+            w, x, y, z, tx, ty, tz = q[:7].tolist()
+            return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y), tx],
+                             [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x), ty],
+                             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y), tz],
+                             [0.0, 0.0, 0.0, 1.0]])
         c, s = np.cos(q[2]), np.sin(q[2])  # rot_y(q[2]) and the table translation, in one go
         pose = _IDENTITY4.copy()  # filled in place: a third of the cost of a nested-list array
         pose[0, 0] = pose[2, 2] = c
@@ -363,6 +365,31 @@ class HandModel:
             del self._poses[next(iter(self._poses))]  # the oldest
         self._poses[key] = pose
         return pose
+
+    def chain_link_segments(self, q: np.ndarray, chain: int, states: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """End points of chain `chain`'s links (`link_segments`' rows of that chain, in order)
+        for q with its states `states` (the chain's own) set to each row of `values` (m,
+        len(states)): shape (m, links of the chain, 2, 3), to the bit `forward`'s of each such
+        state (the same operations, batched over the values instead of the chains), without the
+        other chains: a search tries many values of one finger."""
+        m = len(values)
+        state = self._state_of_joint[chain]  # per depth: the state driving the joint, or -1
+        theta = np.repeat(self._theta0_by_depth[:, chain, None], m, axis=1)  # (depth, m)
+        trials = np.repeat(q[None], m, axis=0)
+        trials[:, states] = values
+        actuated = state >= 0
+        theta[actuated] += trials[:, state[actuated]].T
+        ct, st = np.cos(theta), np.sin(theta)
+        steps = np.repeat(self._step_template[:, chain, None], m, axis=1)  # (depth, m, 4, 4)
+        ca, sa, a, neg_ca, neg_sa = (x[:, chain, None] for x in self._twists_by_depth)
+        steps[..., 0, 0], steps[..., 0, 1], steps[..., 0, 2], steps[..., 0, 3] = ct, st * neg_ca, st * sa, a * ct
+        steps[..., 1, 0], steps[..., 1, 1], steps[..., 1, 2], steps[..., 1, 3] = st, ct * ca, ct * neg_sa, a * st
+        frames = np.empty((self.max_joints + 1, m, 4, 4))
+        frames[0] = self.world_from_palm(q) @ self._palm_from_base[chain]
+        for j in range(self.max_joints):
+            np.matmul(frames[j], steps[j], out=frames[j + 1])
+        links = self.link_chain == chain
+        return frames[self._link_frame_pairs[links], :, :3, 3].transpose(2, 0, 1, 3)
 
     def link_segments(self, pose: HandPose) -> np.ndarray:
         """End points of every link's central axis, shape (n_links, 2, 3)."""
