@@ -1339,16 +1339,13 @@ class Acquirer:
         trial = q.copy()
         last = states[-1]
         trial[last] = model.lower[last] + distal * (model.upper[last] - model.lower[last])
-        chain, frame = np.array([c]), np.array([model.tip_frame[c]])
         for _ in range(TIP_STEPS):
-            pose = model.forward(trial)
-            tip = model.tips(pose)[c]
-            columns = model.point_jacobian(trial, pose, chain, frame, tip[None])[0][:, states]
+            tip, columns = model.chain_tip(trial, c)  # the finger alone: its tip and Jacobian
             trial = trial.copy()
             trial[states] -= np.linalg.solve(columns.T @ columns + TIP_DAMPING * np.eye(len(states)),
                                              columns.T @ (tip - target))
             trial = model.clip(trial)
-        return trial, float(np.linalg.norm(model.tips(model.forward(trial))[c] - target))
+        return trial, float(np.linalg.norm(model.chain_tip(trial, c)[0] - target))
 
     def search_tips(self, found: tuple[np.ndarray, Verification], blobs: list[Blob], refine: Refine,
                     refine_states: RefineStates, verify: Callable[[np.ndarray], Verification]

@@ -370,8 +370,26 @@ class HandModel:
         """End points of chain `chain`'s links (`link_segments`' rows of that chain, in order)
         for q with its states `states` (the chain's own) set to each row of `values` (m,
         len(states)): shape (m, links of the chain, 2, 3), to the bit `forward`'s of each such
-        state (the same operations, batched over the values instead of the chains), without the
-        other chains: a search tries many values of one finger."""
+        state, without the other chains: a search tries many values of one finger."""
+        frames = self._chain_frames(q, chain, states, values)
+        return frames[self._link_frame_pairs[self.link_chain == chain], :, :3, 3].transpose(2, 0, 1, 3)
+
+    def chain_tip(self, q: np.ndarray, chain: int) -> tuple[np.ndarray, np.ndarray]:
+        """Chain `chain`'s fingertip centre (3,) at state q and its Jacobian (3, the chain's
+        states, in `chain_states` order): to the bit `tips(forward(q))[chain]` and those columns
+        of `point_jacobian` at it, without the other chains (a finger's inverse kinematics)."""
+        joints = np.flatnonzero(self._state_of_joint[chain] >= 0)  # the actuated joints, in order
+        states = self._state_of_joint[chain, joints]
+        frames = self._chain_frames(q, chain, states, q[states][None])[:, 0]
+        tip = frames[self.tip_frame[chain], :3, 3]
+        # (The transpose of a (states, 3) array: the layout of `point_jacobian`'s columns, which the
+        # products of their normal equations follow to the bit.)
+        return tip, _cross(frames[joints, :3, 2], tip - frames[joints, :3, 3]).T
+
+    def _chain_frames(self, q: np.ndarray, chain: int, states: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """`forward`'s frames of chain `chain` alone, (max_joints + 1, m, 4, 4), for q with its
+        states `states` set to each row of `values` (m, len(states)): the same operations,
+        batched over the values instead of the chains."""
         m = len(values)
         state = self._state_of_joint[chain]  # per depth: the state driving the joint, or -1
         theta = np.repeat(self._theta0_by_depth[:, chain, None], m, axis=1)  # (depth, m)
@@ -388,8 +406,7 @@ class HandModel:
         frames[0] = self.world_from_palm(q) @ self._palm_from_base[chain]
         for j in range(self.max_joints):
             np.matmul(frames[j], steps[j], out=frames[j + 1])
-        links = self.link_chain == chain
-        return frames[self._link_frame_pairs[links], :, :3, 3].transpose(2, 0, 1, 3)
+        return frames
 
     def link_segments(self, pose: HandPose) -> np.ndarray:
         """End points of every link's central axis, shape (n_links, 2, 3)."""
