@@ -802,16 +802,16 @@ class Acquirer:
         points = np.concatenate([segments.reshape(-1, 3), model.palm_corners(pose)])
         trials = np.repeat(segments[None], len(values), axis=0)  # (values, n_links, 2, 3)
         trials[:, links] = model.chain_link_segments(q, int(model.link_chain[links[0]]), flex, np.array(values))
-        inter, union = np.zeros(len(values), int), np.zeros(len(values), int)
+        inter, union = [0] * len(values), [0] * len(values)
         for c, blob in enumerate(blobs):
             both, drawn = self._finger_counts(trials.reshape(len(values), -1, 3), c, links,
                                               self._draw(points, c, others), blob.mask)
-            inter += both
-            union += drawn + blob.area - both
-        return np.array([i / u if u else 0.0 for i, u in zip(inter.tolist(), union.tolist(), strict=True)])
+            inter = [i + b for i, b in zip(inter, both, strict=True)]
+            union = [u + d + blob.area - b for u, d, b in zip(union, drawn, both, strict=True)]
+        return np.array([i / u if u else 0.0 for i, u in zip(inter, union, strict=True)])
 
     def _finger_counts(self, trials: np.ndarray, camera: int, links: list[int], rest: np.ndarray,
-                       mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                       mask: np.ndarray) -> tuple[list[int], list[int]]:
         """For each trial's posed link ends (m, 2 n_links, 3), the pixels of its silhouette in a
         camera, the links `links` drawn over `rest` (`_draw` with a base: the same operations,
         batched), that are in `mask`, and all of them. A trial's links that lie well inside the
@@ -846,23 +846,23 @@ class Acquirer:
         h, w = rest.shape
         boxed = (x0 >= 0) & (y0 >= 0) & (x1 <= w) & (y1 <= h)
         rest_both, rest_drawn = int(np.count_nonzero(rest & mask)), int(np.count_nonzero(rest))
-        both, count = np.full(len(trials), rest_both), np.full(len(trials), rest_drawn)
-        for i in np.flatnonzero(drawn).tolist():
-            lines = zip(ends[i].tolist(), thickness[i].tolist(), strict=True)
-            if boxed[i]:
-                bx, by = int(x0[i]), int(y0[i])
-                box = (slice(by, int(y1[i])), slice(bx, int(x1[i])))
+        both, count = [rest_both] * len(trials), [rest_drawn] * len(trials)
+        for i, lines, thick, left, top, right, bottom, in_box in zip(
+                np.flatnonzero(drawn).tolist(), ends[drawn].tolist(), thickness[drawn].tolist(), x0[drawn].tolist(),
+                y0[drawn].tolist(), x1[drawn].tolist(), y1[drawn].tolist(), boxed[drawn].tolist(), strict=True):
+            if in_box:
+                box = (slice(top, bottom), slice(left, right))
                 under = rest[box]
                 sil = under.copy()
-                ox, oy = 8 * bx, 8 * by
-                for (u0, v0, u1, v1), t in lines:
+                ox, oy = 8 * left, 8 * top
+                for (u0, v0, u1, v1), t in zip(lines, thick, strict=True):
                     cv2.line(sil, (u0 - ox, v0 - oy), (u1 - ox, v1 - oy), 1, t, cv2.LINE_8, 3)
                 added = sil ^ under
                 both[i] += np.count_nonzero(added & mask[box])
                 count[i] += np.count_nonzero(added)
             else:
                 sil = rest.copy()
-                for (u0, v0, u1, v1), t in lines:
+                for (u0, v0, u1, v1), t in zip(lines, thick, strict=True):
                     cv2.line(sil, (u0, v0), (u1, v1), 1, t, cv2.LINE_8, 3)
                 both[i], count[i] = np.count_nonzero(sil & mask), np.count_nonzero(sil)
         return both, count
