@@ -103,6 +103,11 @@ POOL_KEPT = 64
 """Verified states of the last search kept for the next one's graft (`Acquirer.graft`),
 where it continues from the last one's result."""
 
+CONTOUR_FRACTIONS = np.linspace(0.1, 0.9, 5)
+"""Where along each link's axis the contour fit's side points lie (`Acquirer._contour`)."""
+PALM_SIDE_FRACTIONS = np.linspace(0.15, 0.85, 4)
+"""... and where along each side of the palm box's image outline."""
+
 OUTLINE_STEP = 3
 """A blob's outline is kept every this many of its (half-resolution) pixels (`Blob.outline`)."""
 
@@ -996,26 +1001,28 @@ class Acquirer:
         covers (not on its silhouette's outline) or outside the image are left out. And
         their Jacobians (n, n_states): the distance's gradient times the pixel Jacobian of
         the point (paper eq. 7-10; the side offset of a link's image is taken as rigid)."""
+        r, jacobian = self._contour_lazily(q, blobs)
+        return r, jacobian() if with_jacobian else None
+
+    def _contour_lazily(self, q: np.ndarray, blobs: list[Blob]) -> tuple[np.ndarray, Callable[[], np.ndarray]]:
+        """`_contour`'s residuals, and a function that makes their Jacobians: the contour fit
+        asks for those of the steps it keeps alone."""
         model = self.model
         pose = model.forward(q)
         ends = model.link_segments(pose)
-        fractions = np.linspace(0.1, 0.9, 5)
+        fractions = CONTOUR_FRACTIONS
         axis_points = (ends[:, :1] + fractions[None, :, None] * (ends[:, 1:] - ends[:, :1])).reshape(-1, 3)
         corners = model.palm_corners(pose)
         n_axis = len(axis_points)
-        chain = np.concatenate([np.repeat(model.link_chain, len(fractions)), np.arange(len(model.chains)),
-                                np.zeros(8, int)])
-        frame = np.concatenate([np.repeat(model.link_frame, len(fractions)), model.tip_frame, np.zeros(8, int)])
         points = np.concatenate([axis_points, model.tips(pose), corners])
-        dp = model.point_jacobian(q, pose, chain, frame, points) if with_jacobian else None
         radius = np.concatenate([np.repeat(model.link_radius, len(fractions)), model.link_radius[model.tip_link]])
-        res, jacs = [], []
+        n_tips = len(model.chains)
+        res, kept = [], []
         for cam, sil, blob in zip(self.cameras, self.silhouettes(q), blobs, strict=True):
             in_cam = cam.to_camera(points)
             if not in_cam[:, 2].min() > 1e-3 and cam.is_perspective:
                 continue
             uv = cam.project_camera_points(in_cam)
-            duv = None if dp is None else cam.pixel_jacobian(in_cam, dp)
             scale = cam.alpha_u / in_cam[:, 2] if cam.is_perspective else np.full(len(points), cam.alpha_u)
             # Link sides: the axis point moved by the link's image radius across its image direction.
             link_uv = uv[:n_axis].reshape(model.n_links, len(fractions), 2)
@@ -1024,19 +1031,20 @@ class Acquirer:
             normal = np.stack([-along[:, 1], along[:, 0]], axis=1)
             rho = (radius[:n_axis] * scale[:n_axis]).reshape(model.n_links, len(fractions), 1)
             sides = [link_uv + rho * normal[:, None], link_uv - rho * normal[:, None]]
-            outward = [np.broadcast_to(sign * normal[:, None], link_uv.shape) for sign in (1.0, -1.0)]
-            tip_uv = uv[n_axis:n_axis + len(model.chains)]
+            # Each side's outward normal, its link's normal (and negated) for each of its points.
+            outward = np.repeat(normal, len(fractions), axis=0)
+            tip_uv = uv[n_axis:n_axis + n_tips]
             tip_dir = along[model.tip_link]
-            tip_rho = radius[n_axis:, None] * scale[n_axis:n_axis + len(model.chains), None]
+            tip_rho = radius[n_axis:, None] * scale[n_axis:n_axis + n_tips, None]
             samples = [s.reshape(-1, 2) for s in sides] + [tip_uv + tip_rho * tip_dir]
-            normals = [o.reshape(-1, 2) for o in outward] + [tip_dir]
-            carriers = [np.arange(n_axis), np.arange(n_axis), n_axis + np.arange(len(model.chains))]
+            normals = [outward, -outward, tip_dir]
+            carriers = [np.arange(n_axis), np.arange(n_axis), n_axis + np.arange(n_tips)]
             # The palm box's image outline: its corners' convex hull, sampled along each side.
             corner_uv = uv[-8:]
             hull = cv2.convexHull(corner_uv.astype(np.float32), returnPoints=False).ravel()
             if len(hull) >= 3:
-                a, b = hull, np.roll(hull, -1)
-                s = np.linspace(0.15, 0.85, 4)
+                a, b = hull, np.concatenate([hull[1:], hull[:1]])
+                s = PALM_SIDE_FRACTIONS
                 samples.append((corner_uv[a][:, None] * (1 - s)[None, :, None]
                                 + corner_uv[b][:, None] * s[None, :, None]).reshape(-1, 2))
                 side = corner_uv[b] - corner_uv[a]
@@ -1072,27 +1080,34 @@ class Acquirer:
                 dv *= dv
                 du += dv
                 nearest = np.argmin(du, axis=1)
-            if nearest is not None:
                 res.append(((kept_uv[nearest] - outline) * kept_normal[nearest]).sum(axis=1))
-            if duv is None:
-                continue
-            grad = np.stack([_bilinear(grad_u, half), _bilinear(grad_v, half)], axis=1)
-            rows = []
-            for carrier in carriers:
-                if carrier.ndim == 1:
-                    rows.append(duv[carrier])
-                else:  # palm outline samples: interpolated between their corners
-                    first_corner = n_axis + len(model.chains)
-                    ja, jb = duv[first_corner + carrier[:, 0]], duv[first_corner + carrier[:, 1]]
-                    s = np.linspace(0.15, 0.85, 4)
-                    rows.append((ja[:, None] * (1 - s)[None, :, None, None] + jb[:, None] * s[None, :, None, None])
-                                .reshape(-1, 2, model.n_states))
-            sample_jac = np.concatenate(rows)[keep]
-            jacs.append(np.einsum("na,nas->ns", grad, sample_jac))
-            if nearest is not None:
-                jacs.append(np.einsum("na,nas->ns", kept_normal[nearest], sample_jac[nearest]))
-        r = np.concatenate(res) if res else np.zeros(0)
-        return r, (np.concatenate(jacs) if jacs else np.zeros((0, model.n_states))) if with_jacobian else None
+            kept.append((cam, in_cam, carriers, keep, half, nearest, kept_normal, grad_u, grad_v))
+
+        def jacobian() -> np.ndarray:
+            chain = np.concatenate([np.repeat(model.link_chain, len(fractions)), np.arange(n_tips), np.zeros(8, int)])
+            frame = np.concatenate([np.repeat(model.link_frame, len(fractions)), model.tip_frame, np.zeros(8, int)])
+            dp = model.point_jacobian(q, pose, chain, frame, points)
+            jacs = []
+            for cam, in_cam, carriers, keep, half, nearest, kept_normal, grad_u, grad_v in kept:
+                duv = cam.pixel_jacobian(in_cam, dp)
+                grad = np.stack([_bilinear(grad_u, half), _bilinear(grad_v, half)], axis=1)
+                rows = []
+                for carrier in carriers:
+                    if carrier.ndim == 1:
+                        rows.append(duv[carrier])
+                    else:  # palm outline samples: interpolated between their corners
+                        first_corner = n_axis + n_tips
+                        ja, jb = duv[first_corner + carrier[:, 0]], duv[first_corner + carrier[:, 1]]
+                        s = PALM_SIDE_FRACTIONS
+                        rows.append((ja[:, None] * (1 - s)[None, :, None, None] + jb[:, None] * s[None, :, None, None])
+                                    .reshape(-1, 2, model.n_states))
+                sample_jac = np.concatenate(rows)[keep]
+                jacs.append(np.einsum("na,nas->ns", grad, sample_jac))
+                if nearest is not None:
+                    jacs.append(np.einsum("na,nas->ns", kept_normal[nearest], sample_jac[nearest]))
+            return np.concatenate(jacs) if jacs else np.zeros((0, model.n_states))
+
+        return np.concatenate(res) if res else np.zeros(0), jacobian
 
     def align(self, q: np.ndarray, blobs: list[Blob], states: np.ndarray | None = None,
               steps: int | None = None) -> np.ndarray:
@@ -1124,11 +1139,11 @@ class Acquirer:
                 trial = q.copy()
                 trial[states] -= step
                 trial = self.model.clip(trial)
-            r_new, _ = self._contour(trial, blobs, with_jacobian=False)
+            r_new, jacobian = self._contour_lazily(trial, blobs)
             new = self._robust_cost(r_new)
             if new < current and len(r_new) >= 0.8 * len(r):
                 q, current = trial, new
-                r, jac = self._contour(q, blobs)
+                r, jac = r_new, jacobian()
                 damping = max(damping / 3, 1e-4)
             else:
                 damping *= 10
