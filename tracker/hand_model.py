@@ -207,6 +207,7 @@ class HandModel:
         self._step_template[..., 2, 3], self._step_template[..., 3, 3] = self._d.T, 1.0
         self._poses: dict[bytes, HandPose] = {}  # the last FORWARD_CACHE_SIZE results, by state bytes
         self._joint_terms_cache: dict[tuple, tuple[np.ndarray, ...]] = {}  # `_joint_terms`, by its arrays
+        self._chain_constants: dict[int, tuple[np.ndarray, ...]] = {}  # `chain_tip`'s, by chain
         self._jacobian_templates: dict[int, np.ndarray] = {}  # `point_jacobian`'s, by its number of points
         self.link_chain = np.array(link_chain)
         """Chain index of each link, shape (n_links,)."""
@@ -377,10 +378,25 @@ class HandModel:
     def chain_tip(self, q: np.ndarray, chain: int) -> tuple[np.ndarray, np.ndarray]:
         """Chain `chain`'s fingertip centre (3,) at state q and its Jacobian (3, the chain's
         states, in `chain_states` order): to the bit `tips(forward(q))[chain]` and those columns
-        of `point_jacobian` at it, without the other chains (a finger's inverse kinematics)."""
-        joints = np.flatnonzero(self._state_of_joint[chain] >= 0)  # the actuated joints, in order
-        states = self._state_of_joint[chain, joints]
-        frames = self._chain_frames(q, chain, states, q[states][None])[:, 0]
+        of `point_jacobian` at it (the same operations), without the other chains (a finger's
+        inverse kinematics)."""
+        constants = self._chain_constants.get(chain)
+        if constants is None:
+            joints = np.flatnonzero(self._state_of_joint[chain] >= 0)  # the actuated joints, in order
+            constants = (joints, self._state_of_joint[chain, joints], self._theta0_by_depth[:, chain].copy(),
+                         self._step_template[:, chain].copy(), *(x[:, chain].copy() for x in self._twists_by_depth))
+            self._chain_constants[chain] = constants
+        joints, states, theta0, template, ca, sa, a, neg_ca, neg_sa = constants
+        theta = theta0.copy()
+        theta[joints] += q[states]
+        ct, st = np.cos(theta), np.sin(theta)
+        steps = template.copy()
+        steps[:, 0, 0], steps[:, 0, 1], steps[:, 0, 2], steps[:, 0, 3] = ct, st * neg_ca, st * sa, a * ct
+        steps[:, 1, 0], steps[:, 1, 1], steps[:, 1, 2], steps[:, 1, 3] = st, ct * ca, ct * neg_sa, a * st
+        frames = np.empty((self.max_joints + 1, 4, 4))
+        np.matmul(self.world_from_palm(q), self._palm_from_base[chain], out=frames[0])
+        for j in range(self.max_joints):
+            np.matmul(frames[j], steps[j], out=frames[j + 1])
         tip = frames[self.tip_frame[chain], :3, 3]
         # (The transpose of a (states, 3) array: the layout of `point_jacobian`'s columns, which the
         # products of their normal equations follow to the bit.)
