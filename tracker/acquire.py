@@ -411,6 +411,7 @@ class Acquirer:
                              np.array([c.alpha_u, c.alpha_v]), np.array([c.u0, c.v0]),
                              model.link_radius * c.alpha_u * (0.5 if c.is_perspective else 1.0))
                             for c in self.cameras]
+        self._thickness = [np.maximum(np.round(p[4]), 1).astype(int).tolist() for p in self._projection]
         self._recent: dict[bytes, list[np.ndarray]] = {}
         self._n_palm = 3 if model.palm == "table" else 7  # the palm's states come first
         self._in_palm: dict[bytes, np.ndarray] = {}
@@ -498,13 +499,15 @@ class Acquirer:
         if not np.abs(uv).max() <= 1e5:  # also catches NaN
             return mask
         fixed = np.round(uv * 4).astype(np.int32)  # half scale with 3 fractional bits
-        thickness = np.maximum(np.round(radius), 1).astype(int)  # half the diameter at half scale
+        # Half the diameter at half scale (an orthographic view's the same for every state, made once).
+        thickness = np.maximum(np.round(radius), 1).astype(int).tolist() if cam.is_perspective else (
+            self._thickness[camera])
         # One cv2.line per link: the same pixels as a two-point open polyline, with less
         # conversion work per call (plain Python ints).
         ends = fixed[: 2 * n].reshape(n, 4)
         if links is not None:
-            ends, thickness = ends[links], thickness[links]
-        for (u0, v0, u1, v1), t in zip(ends.tolist(), thickness.tolist(), strict=True):
+            ends, thickness = ends[links], [thickness[k] for k in links]
+        for (u0, v0, u1, v1), t in zip(ends.tolist(), thickness, strict=True):
             cv2.line(mask, (u0, v0), (u1, v1), 1, t, cv2.LINE_8, 3)
         if base is None:
             cv2.fillConvexPoly(mask, cv2.convexHull(fixed[2 * n:]), 1, cv2.LINE_8, 3)
