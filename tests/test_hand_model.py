@@ -317,3 +317,28 @@ def test_chain_states_name_each_fingers_states_base_to_tip() -> None:
     assert [mouse.state_names[i] for i in mouse.chain_states("thumb")] == ["thumb_abd"]
     with pytest.raises(ValueError, match="unknown finger"):
         mouse.chain_states("ring")
+
+
+def test_one_fingers_kinematics_are_forwards_to_the_bit(model: HandModel, rng: np.random.Generator) -> None:
+    """`chain_link_segments` (a finger's links for many values of its states) and `chain_tip`
+    (its tip and the tip's Jacobian) are `forward`'s and `point_jacobian`'s numbers exactly,
+    down to the layout the tip search's normal equations read: the search relies on it to
+    stay bit for bit what it was."""
+    for _ in range(20):
+        q = model.sample_state(rng)
+        for c, name in enumerate(model.chain_names):
+            states = np.array(model.chain_states(name), int)
+            values = np.array([model.sample_state(rng)[states] for _ in range(5)])
+            links = np.flatnonzero(model.link_chain == c)
+            segments = model.chain_link_segments(q, c, states, values)
+            for value, got in zip(values, segments, strict=True):
+                trial = q.copy()
+                trial[states] = value
+                np.testing.assert_array_equal(got, model.link_segments(model.forward(trial))[links])
+            pose = model.forward(q)
+            tip = model.tips(pose)[c]
+            columns = model.point_jacobian(q, pose, np.array([c]), np.array([model.tip_frame[c]]), tip[None])[0]
+            got_tip, got_columns = model.chain_tip(q, c)
+            np.testing.assert_array_equal(got_tip, tip)
+            np.testing.assert_array_equal(got_columns, columns[:, states])
+            assert got_columns.strides == columns[:, states].strides

@@ -238,6 +238,30 @@ def test_the_rotation_grid_covers_every_3d_rotation() -> None:
     assert np.degrees(max(nearest)) < 31 and np.degrees(np.median(nearest)) < 20, np.degrees(np.median(nearest))
 
 
+def test_a_fingers_overlaps_are_those_of_its_whole_silhouettes(stereo_rig) -> None:
+    # `Acquirer._finger_overlaps` poses one finger for all its values at once and counts the
+    # pixels it adds in the box it covers: each overlap is exactly that of the whole hand drawn
+    # with that value (the search relies on it to stay bit for bit what it was), also with the
+    # hand partly off the image (the box then the image's) or for a random state anywhere.
+    model, rng = stereo_rig.model, np.random.default_rng(4)
+    acquirer = Acquirer(model, stereo_rig.cameras, stereo_rig.tracker_config.acquire)
+    truth = hard_cases.static_poses(stereo_rig, 1, seed=11)[0]
+    blobs = acquirer.segment([np.ascontiguousarray(im) for im in stereo_rig.render(truth)])
+    assert blobs is not None
+    edge = truth.copy()
+    edge[4] += 0.12  # part of the hand out of view
+    for q in (truth, model.clip(edge), model.sample_state(rng)):
+        for flex, links, values in acquirer._curls + [(f, k, v[::5]) for f, k, v in acquirer._choices[:2]]:
+            overlaps = acquirer._finger_overlaps(q, blobs, flex, links, values)
+            for value, overlap in zip(values, overlaps, strict=True):
+                trial = q.copy()
+                trial[flex] = value
+                pose = model.forward(trial)
+                points = np.concatenate([model.link_segments(pose).reshape(-1, 3), model.palm_corners(pose)])
+                whole = [acquirer._draw(points, c) for c in range(len(stereo_rig.cameras))]
+                assert overlap == _overlap(whole, blobs)
+
+
 def test_the_free_palm_is_placed_on_the_blobs_and_the_contour_fit_pulls_it_in(stereo_rig) -> None:
     # Random full-hand poses: the palm moved 42 mm off is placed (two orthographic views: the
     # centroids triangulated, one step) so that the predicted silhouette's centroid comes within
