@@ -320,7 +320,7 @@ class HandModel:
         """Palm pose (4, 4) of state q."""
         if self.palm == "free":
             # `matrix_from_quaternion`'s formula in Python floats (the same IEEE operations as on
-            # numpy's scalars, at a fifth of their cost: the search poses ~3,000 palms a frame).
+            # numpy's scalars, at a fifth of their cost: a global search poses ~3,000 palms).
             w, x, y, z, tx, ty, tz = q[:7].tolist()
             return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y), tx],
                              [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x), ty],
