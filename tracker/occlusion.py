@@ -610,9 +610,9 @@ def _polygon_edges(polygon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         nx, ny = (y1 - y0) * turn_x, (x1 - x0) * turn_y
         length = max(math.sqrt(nx * nx + ny * ny), 1e-12)
         nx, ny = nx / length, ny / length
-        normal.append((nx, ny))
+        normal += (nx, ny)  # (flat: one array of floats is made faster than one of pairs)
         offset.append(nx * x0 + ny * y0)
-    return np.array(normal), np.array(offset)
+    return np.array(normal).reshape(-1, 2), np.array(offset)
 
 
 def _line_within(first: np.ndarray, last: np.ndarray, q: int, edges: tuple[np.ndarray, np.ndarray], band: float
@@ -626,12 +626,15 @@ def _line_within(first: np.ndarray, last: np.ndarray, q: int, edges: tuple[np.nd
     # Along the row first + u (last - first), u = sample / (q - 1): normal . p - offset - band
     # = a + u b <= 0 for every edge. A row parallel to an edge line (b = 0) is taken as barely
     # descending: its lower bound -a / b is then at most 0 (every sample) for a <= 0 and huge
-    # (no sample) for a > 0, as the line's own test says.
-    a = first @ normal.T - (offset + band)  # (r, c)
-    b = (last - first) @ normal.T
-    b[b == 0] = -1e-300
-    # Edge-major copies: a reduction over the few edges runs ~3x faster along the first axis.
-    bound, b = np.ascontiguousarray((-a / b).T), np.ascontiguousarray(b.T)
+    # (no sample) for a > 0, as the line's own test says. Edge-major (c, r): a reduction over
+    # the few edges runs ~3x faster along the first axis, and the products come out that way
+    # (the same numbers as the row-major products transposed); -a is taken as (offset + band)
+    # less the product, the same number as the negated difference.
+    minus_a = (offset + band)[:, None] - normal @ first.T  # (c, r)
+    b = normal @ (last - first).T
+    if not b.all():
+        b[b == 0] = -1e-300
+    bound = minus_a / b
     # (np.max and np.min are these reductions, without their wrappers' overhead.)
     lo = np.maximum.reduce(bound, axis=0, where=b < 0, initial=-np.inf)
     hi = np.minimum.reduce(bound, axis=0, where=b > 0, initial=np.inf)

@@ -391,16 +391,9 @@ class Tracker:
         # Rows of each tip's last link's start and end among `_predict`'s points (link ends interleaved).
         self._tip_axis_rows = np.stack([2 * model.tip_link, 2 * model.tip_link + 1], axis=1).ravel()
         self._camera_constants: dict[int, tuple] = {}  # `_predict`'s, per camera (by identity)
-        # Per chain, the indices of its links' width samples in a flattened (n_links, samples_per_link)
-        # array, padded with the index of a NaN appended at the end (`_tip_radius_shortfall`).
-        per_link = self.config.features.samples_per_link
-        samples = [np.flatnonzero(np.repeat(model.link_chain == c, per_link)) for c in range(len(model.chains))]
-        widest = max(len(x) for x in samples)
-        self._chain_samples = np.array([np.pad(x, (0, widest - len(x)), constant_values=model.n_links * per_link)
-                                        for x in samples])
-        self._chain_rows = np.arange(len(model.chains))
-        # The flattened widths' shortfalls, written in place each frame, and that NaN after them.
-        self._shortfall_samples = np.full(model.n_links * per_link + 1, np.nan)
+        # Per chain, its links and the link that carries its tip (`_tip_radius_shortfall`).
+        self._chain_links = [(np.flatnonzero(model.link_chain == c).tolist(), int(model.tip_link[c]))
+                             for c in range(len(model.chains))]
         # Residual points: link-axis points, then the tips; the DH frame that carries each.
         self._point_chain = np.concatenate([model.link_chain[self._link_of_point], np.arange(len(model.chains))])
         self._point_frame = np.concatenate([model.link_frame[self._link_of_point], model.tip_frame])
@@ -1016,17 +1009,18 @@ class Tracker:
         widths (n_links, samples_per_link; NaN where none) of its links with a measured line
         (`found`), of the predicted half width `half_width` (n_links,) less half the measured
         width. 0 (the model's radius) for a finger whose last link has no measured line (its
-        widths may be another finger's) or with fewer than `min_edge_pairs` widths."""
-        samples = self._shortfall_samples
-        shortfall = samples[:-1].reshape(width.shape)
-        np.subtract(half_width[:, None], 0.5 * width, out=shortfall)
-        shortfall[~found] = np.nan  # not measured
-        per_chain = np.sort(samples[self._chain_samples], axis=1)  # each chain's, NaNs last
-        count = np.add.reduce(np.isfinite(per_chain), axis=1)
-        rows = self._chain_rows
-        low, high = per_chain[rows, np.maximum(count - 1, 0) // 2], per_chain[rows, count // 2 - (count == 0)]
-        ok = (count >= self.config.features.min_edge_pairs) & found[self.model.tip_link]
-        return np.where(ok, 0.5 * (low + high), 0.0)
+        widths may be another finger's) or with fewer than `min_edge_pairs` widths.
+        In Python floats: a frame's few dozen widths cost less than the numpy calls of a sort
+        and gathers (the same IEEE differences, the median of the same sorted values)."""
+        shortfall = (half_width[:, None] - 0.5 * width).tolist()
+        measured = found.tolist()
+        least = self.config.features.min_edge_pairs
+        out = []
+        for links, tip in self._chain_links:
+            values = sorted([x for i in links if measured[i] for x in shortfall[i] if x == x]) if measured[tip] else []
+            n = len(values)  # (x == x: not NaN, not measured)
+            out.append(0.5 * (values[(n - 1) // 2] + values[n // 2]) if n >= least else 0.0)
+        return np.array(out)
 
     def _width_change(self, width: np.ndarray, fcfg: FeatureConfig) -> np.ndarray:
         """Measured change (n,) of link widths (n, samples_per_link; NaN where not measured)
