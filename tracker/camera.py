@@ -163,6 +163,15 @@ class Camera:
         # Broadcast over both columns (one product and one sum, not a stack of two).
         return ideal * self._pixel_scale + self._principal_point
 
+    def project_in_front(self, p_in_cam: np.ndarray) -> np.ndarray:
+        """`project_camera_points` of camera-frame points (n, 3) known to lie in front of the
+        camera (perspective: every Z > 1e-9, which the caller has tested): the same pixels (n, 2),
+        without the test."""
+        ideal = p_in_cam[:, :2]
+        if self.is_perspective:
+            ideal = ideal * (1.0 / p_in_cam[:, 2:3])
+        return ideal * self._pixel_scale + self._principal_point
+
     def project(self, points: np.ndarray) -> np.ndarray:
         """Pixels (n, 2) of world points (n, 3); NaN rows for points behind the camera
         (`in_front` tells which), never a silent wrong projection."""

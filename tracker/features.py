@@ -417,7 +417,7 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
             tip_crowded = np.logical_or.reduce(crowded_rows[m:].reshape(t, n_lat), axis=1)
             # (On booleans a > b is a & ~b: allowed where not hidden, in one call.)
             allowed = allowed > np.concatenate([link_hidden, link_hidden, tip_hidden])
-            left = np.rint((1 - hw) * 0.5 * (k - 1)).astype(int)
+            left = np.rint((1 - hw) * (0.5 * (k - 1))).astype(int)  # (the same products: 0.5 scales exactly)
             hidden_left, hidden_right = link_hidden[rows, left], link_hidden[rows, k - 1 - left]
             seen = ~(hidden_left | hidden_right).reshape(n, s)
             if config.one_sided_links and len(occlusion.hidden):

@@ -419,7 +419,7 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     if config.palm and palm_corners is not None:
         in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
         if not cam.is_perspective or np.minimum.reduce(in_cam[:, 2]) > 1e-3:
-            pixels = cam.project_camera_points(in_cam)
+            pixels = cam.project_in_front(in_cam)
             corners = pixels.astype(np.float32)
             palm = cv2.convexHull(corners)[:, 0, :].astype(float)
             if config.behind_palm:
@@ -498,7 +498,7 @@ def predict_occlusions(model: HandModel, segments: np.ndarray, cams: Sequence[Ca
             in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
             if cam.is_perspective and not np.minimum.reduce(in_cam[:, 2]) > 1e-3:
                 continue
-            pixels[c] = cam.project_camera_points(in_cam)
+            pixels[c] = cam.project_in_front(in_cam)
             corners = pixels[c].astype(np.float32)
             palms[c] = cv2.convexHull(corners)[:, 0, :].astype(float)
             shown.append(c)
