@@ -74,6 +74,27 @@ def _edge_turn(edge: int, face: int) -> float:
     return float(np.sign(np.cross(BOX_CORNERS[b] - BOX_CORNERS[a], inward) @ outward))
 
 
+def _palm_cases() -> tuple[np.ndarray, np.ndarray]:
+    """Per case of the palm box's faces turned to the camera (each axis: none, + or - face; case
+    9 a_x + 3 a_y + a_z): which box edges lie on its silhouette, uint8 (27, 12), and the sign
+    of each such edge's image normal (-dy, dx) of its direction (dx, dy) that points outwards,
+    away from its face turned to the camera, for a camera that does not mirror the image,
+    float32 (27, 12) (1 elsewhere). The same for every model: computed once."""
+    on_silhouette = np.zeros((27, len(BOX_EDGES)), np.uint8)
+    outwards = np.ones((27, len(BOX_EDGES)), np.float32)
+    for case in range(27):
+        axes = (case // 9, case // 3 % 3, case % 3)
+        facing = np.array([axes[k] == (1 if s > 0 else 2) for k in range(3) for s in (-1, 1)])
+        on_silhouette[case] = facing[_EDGE_FACES[:, 0]] != facing[_EDGE_FACES[:, 1]]
+        for e in np.flatnonzero(on_silhouette[case]):
+            front = _EDGE_FACES[e][0] if facing[_EDGE_FACES[e][0]] else _EDGE_FACES[e][1]
+            # The face to the left of (dx, dy) in the image, v downwards, lies at -(-dy, dx).
+            outwards[case, e] = _edge_turn(e, front)
+    return on_silhouette, outwards
+
+
+_PALM_CASES = _palm_cases()
+
 _PERPENDICULAR = np.array([[0.0, 1.0], [-1.0, 0.0]], np.float32)
 """A unit direction (x, y) times this is its unit normal (-y, x)."""
 
@@ -331,24 +352,11 @@ class Verifier:
                              "take a smaller reach (5 or less with the default tolerances)")
         self._codes = np.ascontiguousarray(codes.T)
         self._codes_below: dict[int, np.ndarray] = {}  # `verify`'s codes less 16 x twice a threshold, by that
-        # Per case of the faces turned to the camera (each axis: none, + or - face; case
-        # 9 a_x + 3 a_y + a_z), which palm samples lie on a silhouette edge.
         self._palm_half = np.asarray(model.palm_half_extents, dtype=float)
-        # Outwards from a silhouette edge, in the image, is away from its face turned to the
-        # camera, which (seen from outside, as the camera sees it) lies to one side of the edge's
-        # direction: tabled per case too, as the sign of the edge's normal (-dy, dx) of its
-        # direction (dx, dy), for a camera that does not mirror the image (`_camera_constants`).
-        self._silhouette = np.zeros((27, len(self._edge_of_sample)), np.uint8)
-        self._outwards = np.ones((27, len(BOX_EDGES)), np.float32)
-        for case in range(27):
-            axes = (case // 9, case // 3 % 3, case % 3)
-            facing = np.array([axes[k] == (1 if s > 0 else 2) for k in range(3) for s in (-1, 1)])
-            on_silhouette = facing[_EDGE_FACES[:, 0]] != facing[_EDGE_FACES[:, 1]]
-            self._silhouette[case] = on_silhouette[self._edge_of_sample]
-            for e in np.flatnonzero(on_silhouette):
-                front = _EDGE_FACES[e][0] if facing[_EDGE_FACES[e][0]] else _EDGE_FACES[e][1]
-                # The face to the left of (dx, dy) in the image, v downwards, lies at -(-dy, dx).
-                self._outwards[case, e] = _edge_turn(e, front)
+        # Per case of the faces turned to the camera (`_palm_cases`): which palm samples lie on a
+        # silhouette edge, and which way is outwards from each edge (`_camera_constants`).
+        on_silhouette, self._outwards = _PALM_CASES
+        self._silhouette = on_silhouette[:, self._edge_of_sample]
         self._points = np.empty((r + m, 4))  # homogeneous world points of a state, shared by the cameras
         self._corner_points = self._points[-8:]
         # `palm_outline`: the palm samples' rows of the products, their points from the box's
