@@ -67,6 +67,8 @@ def test_project_matches_eq4(projection: str, rng: np.random.Generator) -> None:
         np.testing.assert_allclose(uv, expected, rtol=0, atol=1e-9)
         np.testing.assert_allclose(uv, p_bar @ cam.intrinsics.T, rtol=0, atol=1e-9)
         np.testing.assert_allclose(cam.project_camera_points(p), expected, rtol=0, atol=1e-9)
+        # Points known to lie in front: the same pixels without the depth test, bit for bit.
+        np.testing.assert_array_equal(cam.project_in_front(p), cam.project_camera_points(p))
         assert np.all(cam.in_front(world))
     assert cam.intrinsics.shape == (2, 3)
     # A single point (3,) is accepted as one row.
