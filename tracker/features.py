@@ -220,6 +220,14 @@ def _search_masks(n_link_rows: int, n_tips: int, n_points: int) -> np.ndarray:
 
 
 @lru_cache(maxsize=16)
+def _unmasked_tips(n_tips: int, n_points: int) -> np.ndarray:
+    """All False (n_tips, n_points): no tip sample hidden (cached: the same every frame)."""
+    none = np.zeros((n_tips, n_points), dtype=bool)
+    none.flags.writeable = False  # cached: shared by every call
+    return none
+
+
+@lru_cache(maxsize=16)
 def _row_owners(n: int, s: int, tip_link: tuple[int, ...], n_lat: int) -> tuple[np.ndarray, np.ndarray]:
     """Which link owns each row of `detect_features`' stacked profiles (`s` normals of each of
     `n` links, then `n_lat` lines of each tip, carried by the links `tip_link`), and the link
@@ -413,8 +421,15 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
         hidden, crowded_rows = occlusion.row_masks(coords, owner, own_distance)
         if hidden.any() or crowded_rows.any():  # else every sample stays seen
             link_hidden = hidden[:m]
-            tip_hidden = np.logical_or.reduce(hidden[m:].reshape(t, n_lat, k), axis=1)
-            tip_crowded = np.logical_or.reduce(crowded_rows[m:].reshape(t, n_lat), axis=1)
+            tip_rows_hidden, tip_rows_crowded = hidden[m:], crowded_rows[m:]
+            # A tip line touched by no mask (the usual frame: the palm masks the proximal links
+            # only) leaves its tip seen: tested first, as one reduction each.
+            tips_masked = tip_rows_hidden.any() or tip_rows_crowded.any()
+            if tips_masked:
+                tip_hidden = np.logical_or.reduce(tip_rows_hidden.reshape(t, n_lat, k), axis=1)
+                tip_crowded = np.logical_or.reduce(tip_rows_crowded.reshape(t, n_lat), axis=1)
+            else:
+                tip_hidden = _unmasked_tips(t, k)
             # (On booleans a > b is a & ~b: allowed where not hidden, in one call.)
             allowed = allowed > np.concatenate([link_hidden, link_hidden, tip_hidden])
             left = np.rint((1 - hw) * (0.5 * (k - 1))).astype(int)  # (the same products: 0.5 scales exactly)
@@ -431,7 +446,8 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
                 one_sided &= crossing[:, None]
             # (The mean as np.mean takes it, the float sum divided by the count, without its overhead.)
             visible = np.add.reduce(seen if one_sided is None else seen | one_sided, axis=1, dtype=float) / s
-            tip_seen = ~(tip_hidden[:, k // 2] | tip_crowded)
+            if tips_masked:  # (else every tip is seen: None, as without a mask)
+                tip_seen = ~(tip_hidden[:, k // 2] | tip_crowded)
     threshold = _edge_threshold(gradient, config)
     expected = np.concatenate([-hw, hw, np.zeros(t)])
     # The edge-pair test where the search was widened, and where the occlusion map predicts
