@@ -78,7 +78,7 @@ MINIMUM_JERK_PEAK = 1.875
 
 @dataclass(frozen=True)
 class HumanUserConfig:
-    """The scripted person's decision making (seconds, radians); the body is `HumanBody`."""
+    """The simulated person's decision making (seconds, radians); the body is `HumanBody`."""
 
     body: HumanBody = field(default_factory=HumanBody)
     """The body the user has and knows (its visual delay and its noise): the same one the env
@@ -116,9 +116,15 @@ class HumanUserConfig:
 
     def __post_init__(self) -> None:
         for name in ("decision_interval", "min_submovement", "click_press_time", "click_release_time",
-                     "click_overshoot", "click_retry"):
+                     "click_overshoot", "click_retry", "thumb_hold_time", "seen_speed_window"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"HumanUserConfig.{name} must be > 0, got {getattr(self, name)}")
+        if not isinstance(self.body, HumanBody):
+            raise ValueError(f"HumanUserConfig.body must be an agents.motor.HumanBody, got {self.body!r}")
+        if not 0 <= self.adaptation_rate <= 1:
+            raise ValueError(f"HumanUserConfig.adaptation_rate must be in [0, 1], got {self.adaptation_rate}")
+        if not self.max_adapted_delay >= 0:
+            raise ValueError(f"HumanUserConfig.max_adapted_delay must be >= 0, got {self.max_adapted_delay}")
         if not self.timing_weber >= 0:
             raise ValueError(f"HumanUserConfig.timing_weber must be >= 0, got {self.timing_weber}")
         if not 0 < self.click_confidence < 1:

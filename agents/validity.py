@@ -73,9 +73,9 @@ CONDITION_COLUMNS = ("user", "sensor", "hands", "lag", "camera_hz", "n_trials", 
 class ValidityConfig:
     """What the validity study runs."""
 
-    users: tuple[str, ...] = ("scripted",)
-    """User specs: "scripted" (`agents.human.HumanUser`) or "learned:PATH" (a model saved by
-    scripts/train_user.py)."""
+    users: tuple[str, ...] = ("human",)
+    """User specs: "human" (`agents.human.HumanUser`, the human motor model) or "learned:PATH" (a
+    model saved by scripts/train_user.py)."""
     hands: tuple[str, ...] = ("nominal",)
     """The users' hands, each an env ``hand_shape`` (`digiteyes_env.envs.HAND_SHAPES`: "nominal",
     the preset hand; "population", a new ANSUR II hand every episode)."""
@@ -105,13 +105,16 @@ class ValidityConfig:
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
         for user in self.users:
-            if user != "scripted" and not user.startswith("learned:"):
-                raise ValueError(f"unknown user {user!r}: 'scripted' or 'learned:PATH'")
+            if user == "scripted":  # this study's old name for the human motor model, not agents.ScriptedUser
+                raise ValueError("user 'scripted' is now 'human' (agents.human.HumanUser); "
+                                 "'scripted' means agents.ScriptedUser, which this study does not run")
+            if user != "human" and not user.startswith("learned:"):
+                raise ValueError(f"unknown user {user!r}: 'human' or 'learned:PATH'")
 
 
 def make_user(spec: str, env: Any, seed: int) -> Any:
     """The user of a spec in an env made by `agents.motor.human_env`."""
-    if spec == "scripted":
+    if spec == "human":
         from agents.human import HumanUser
 
         return HumanUser(env, seed=seed)

@@ -43,6 +43,15 @@ class ButtonConfig:
     direction: float = 1.0
     """+1: pressed by increasing the state; -1: by decreasing it."""
 
+    def __post_init__(self) -> None:
+        checks.number("press", self.press)
+        checks.number("release", self.release)
+        if self.direction not in (1.0, -1.0):
+            raise ValueError(f"direction must be +1 or -1, got {self.direction!r}")
+        if not self.direction * self.release < self.direction * self.press:  # else the button chatters
+            raise ValueError(f"release {self.release} must lie before press {self.press} in direction "
+                             f"{self.direction:+g} (the hysteresis band)")
+
 
 THUMB_BUTTON = ButtonConfig("thumb_abd", press=0.45, release=0.30, direction=1.0)
 """Button 0 ("select"): the thumb abducted away from the hand (start state 0)."""
@@ -74,7 +83,9 @@ class ScalingConfig:
     hold, and a button whose finger is unverified holds. False: the estimate goes through
     whatever the confidence (the ideal sensor's behaviour; a study of raw tracking)."""
     thumb: ButtonConfig = THUMB_BUTTON
+    """Button 0 ("select"): the thumb's abduction (`THUMB_BUTTON`)."""
     little: ButtonConfig = LITTLE_BUTTON
+    """Button 1: the little finger's abduction (`LITTLE_BUTTON`)."""
     workspace: Workspace = DEFAULT_WORKSPACE
     """Cursor space; the cursor is clipped to it."""
 

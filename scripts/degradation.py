@@ -54,7 +54,16 @@ from digiteyes_env.accuracy import (
     NOISE_SIGMAS,
     run_condition,
 )
-from digiteyes_env.cli import choice, comma_separated, out_dir, output_folder, rig_name, rng_seed
+from digiteyes_env.cli import (
+    choice,
+    comma_separated,
+    non_negative,
+    out_dir,
+    output_folder,
+    positive,
+    rig_name,
+    rng_seed,
+)
 from digiteyes_env.hard_cases import (
     ACQUISITION_FIELDS,
     RECOVERY_FIELDS,
@@ -191,17 +200,19 @@ def main() -> None:
                         default=",".join(digiteyes_env.RIG_NAMES), help="comma-separated rigs (default: %(default)s)")
     parser.add_argument("--frames", type=int, default=200, help="tracked frames per condition (default: %(default)s)")
     parser.add_argument("--seed", type=rng_seed, default=0, help="seed of the motion and the sensor noise")
-    parser.add_argument("--sigmas", type=comma_separated(float), default=",".join(f"{v:g}" for v in NOISE_SIGMAS),
+    parser.add_argument("--sigmas", type=comma_separated(non_negative),
+                        default=",".join(f"{v:g}" for v in NOISE_SIGMAS),
                         help="noise sweep, grey levels (default: %(default)s)")
     parser.add_argument("--steps", type=comma_separated(int), default=",".join(map(str, MOTION_STEPS)),
                         help=f"motion sweep: take every k-th frame of one trajectory, at sigma {MOTION_SIGMA:g} "
                         "(default: %(default)s)")
     parser.add_argument("--sweeps", type=comma_separated(lambda v: choice(v, SWEEPS, "sweep")),
                         default=",".join(SWEEPS), help="sweeps to run (default: %(default)s)")
-    parser.add_argument("--camera-hz", type=comma_separated(float),
+    parser.add_argument("--camera-hz", type=comma_separated(positive),
                         default=",".join(f"{v:g}" for v in CAMERA_RATES),
                         help="speed sweep: camera rates, Hz (default: %(default)s)")
-    parser.add_argument("--speeds", type=comma_separated(float), default=",".join(f"{v:g}" for v in HAND_SPEEDS),
+    parser.add_argument("--speeds", type=comma_separated(positive),
+                        default=",".join(f"{v:g}" for v in HAND_SPEEDS),
                         help="speed sweep: peak palm speeds, m/s (default: %(default)s)")
     parser.add_argument("--recovery", type=int, default=10,
                         help="recovery runs per kind and rig (seeds seed .. seed + N - 1; 0: skip; "
@@ -212,12 +223,10 @@ def main() -> None:
     args = parser.parse_args()
     if args.recovery < 0 or args.acquisition < 0:
         parser.error("--recovery and --acquisition must be >= 0")
-    if min(args.camera_hz) <= 0 or min(args.speeds) <= 0:
-        parser.error("--camera-hz and --speeds must be > 0")
     if args.frames < 2:
         parser.error("--frames must be at least 2")
-    if min(args.steps) < 1 or min(args.sigmas) < 0:
-        parser.error("--steps must be >= 1 and --sigmas >= 0")
+    if min(args.steps) < 1:
+        parser.error("--steps must be >= 1")
     with output_folder(args.out):  # a run that fails before writing leaves no folder
         conditions = [(name, "noise", sigma, 1) for name in args.rigs for sigma in args.sigmas
                       if "noise" in args.sweeps]
@@ -234,9 +243,8 @@ def main() -> None:
             _, interrupted = run_speed(args)
             if interrupted:
                 raise SystemExit(130)
-        if not conditions:  # the speed sweep alone
-            return
-        sweep(args, conditions, run, config)
+        if conditions:  # not with the speed sweep alone; the recovery and acquisition follow either way
+            sweep(args, conditions, run, config)
         if args.recovery:
             recover(args, config)
         if args.acquisition:

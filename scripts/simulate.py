@@ -44,6 +44,7 @@ import digiteyes_env  # noqa: F401  (registers the envs)
 from agents.rollout import rollout
 from agents.study import check_user, make_pointing_env, make_user
 from digiteyes_env.cli import (
+    comma_separated,
     exit_on_interrupt,
     hand_shape,
     mapping_preset,
@@ -60,16 +61,6 @@ from tasks.metrics import THROUGHPUT_NEEDS, throughput_text
 from tasks.records import TRIAL_ROW_FIELDS, json_ready, trial_row
 
 
-def _floats(text: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from e
-    if not values or any(not v > 0 for v in values):
-        raise argparse.ArgumentTypeError(f"expected positive numbers, got {text!r}")
-    return values
-
-
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     defaults = PointingConfig()
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -82,9 +73,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help="tracker: render and track the hand (the paper's loop); ideal: the true state")
     parser.add_argument("--trials", type=int, default=54,
                         help=f"trials to run in all; {THROUGHPUT_NEEDS} (default 54)")
-    parser.add_argument("--distances", type=_floats, default=defaults.distances,
+    parser.add_argument("--distances", type=comma_separated(positive), default=defaults.distances,
                         help="target distances D, display m, comma-separated (default %(default)s)")
-    parser.add_argument("--radii", type=_floats, default=defaults.radii,
+    parser.add_argument("--radii", type=comma_separated(positive), default=defaults.radii,
                         help="target radii, display m, comma-separated; W = 2 r (default %(default)s)")
     parser.add_argument("--trials-per-episode", type=int, default=None,
                         help="trials per env episode (default: one block of every condition)")
@@ -122,7 +113,7 @@ def run_trials(args: argparse.Namespace, out: Path) -> tuple[list[dict], dict]:
     to trials.csv as it finishes."""
     conditions = len(args.distances) * len(args.radii)
     per_episode = args.trials_per_episode or min(args.trials, conditions)
-    task = PointingConfig(distances=args.distances, radii=args.radii, trials_per_episode=per_episode,
+    task = PointingConfig(distances=tuple(args.distances), radii=tuple(args.radii), trials_per_episode=per_episode,
                           max_trial_time=args.max_trial_time)
     env = make_pointing_env(args.user_spec, sensor=args.sensor, mapping=args.mapping, task=task,
                             processing_delay=args.processing_delay, image_noise=args.image_noise,

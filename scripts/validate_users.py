@@ -5,9 +5,9 @@
     python scripts/validate_users.py --out out/validity --learned runs/user/model.zip
     python scripts/validate_users.py --out /tmp/v --processing-delay 0,0.225 --hands nominal,population --workers 2
 
-For the scripted user (`agents.human.HumanUser`, the human motor model) and, with --learned,
-a learned one, every hand (--hands) × interface delay (--processing-delay, s; --lags is the
-same) × camera rate (--camera-hz), the ISO conditions of DigitEyes/Pointing-v0
+For the human motor model (`agents.human.HumanUser`, user "human" in the tables) and, with
+--learned, a learned one, every hand (--hands) × interface delay (--processing-delay, s; --lags
+is the same) × camera rate (--camera-hz), the ISO conditions of DigitEyes/Pointing-v0
 (`agents.validity`, whose docstring lists the files written under --out: trials.csv,
 conditions.csv, validity.csv / .md, mt_vs_ide.png, endpoints.png, speed_profiles.png). Each
 condition is a job on --engine (local processes, --workers of them, or Ray); a rerun into the
@@ -17,37 +17,31 @@ same folder continues an interrupted one.
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 from agents.engine import ENGINES
 from agents.validity import ValidityConfig, run_study
-from digiteyes_env.cli import comma_separated, exit_on_interrupt, hand_shape, out_dir, positive, rng_seed
-
-
-def _floats(text: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from e
-    if not values or not all(math.isfinite(v) and v >= 0 for v in values):
-        raise argparse.ArgumentTypeError(f"expected finite non-negative numbers, got {text!r}")
-    return values
+from digiteyes_env.cli import comma_separated, exit_on_interrupt, hand_shape, non_negative, out_dir, positive, rng_seed
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=out_dir, required=True, help="output folder (created)")
-    parser.add_argument("--processing-delay", "--lags", dest="lags", type=_floats, default=(0.0, 0.075, 0.225),
+    parser.add_argument("--processing-delay", "--lags", dest="lags", type=comma_separated(non_negative),
+                        default=(0.0, 0.075, 0.225),
                         help="interface processing delays (s), comma-separated")
-    parser.add_argument("--camera-hz", type=_floats, default=(10.0, 30.0, 60.0), help="camera rates (Hz)")
+    parser.add_argument("--camera-hz", type=comma_separated(positive), default=(10.0, 30.0, 60.0),
+                        help="camera rates (Hz), comma-separated")
     parser.add_argument("--control-hz", type=positive, default=60.0, help="control and display rate (Hz)")
     parser.add_argument("--hands", type=comma_separated(hand_shape), default=["nominal"],
                         help="users' hands: nominal and/or population (a new ANSUR II hand each episode)")
-    parser.add_argument("--sensor", choices=("ideal", "tracker"), default="ideal")
+    parser.add_argument("--sensor", choices=("ideal", "tracker"), default="ideal",
+                        help="ideal: the true hand state (plus the env's sensor noise; default); "
+                             "tracker: the DigitEyes tracker estimates the hand from the camera image")
     parser.add_argument("--episodes", type=int, default=30, help="episodes of 18 trials per condition")
     parser.add_argument("--learned", type=Path, default=None, help="also a learned user (model.zip)")
-    parser.add_argument("--seed", type=rng_seed, default=0)
+    parser.add_argument("--seed", type=rng_seed, default=0,
+                        help="env episodes are seeded seed, seed + 1, ...; the user's own noise with seed")
     parser.add_argument("--engine", choices=ENGINES, default="local", help="local processes or Ray")
     parser.add_argument("--workers", type=int, default=1, help="worker processes, or CPUs of a local Ray")
     parser.add_argument("--address", default=None, help="ray engine: an existing cluster's address")
@@ -56,12 +50,11 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--learned {args.learned}: no such file")
     if args.workers < 1:
         parser.error("--workers must be >= 1")
-    if not args.control_hz > 0 or 0.0 in args.camera_hz:
-        parser.error("--control-hz and --camera-hz must be > 0")
-    users = ("scripted",) + ((f"learned:{args.learned}",) if args.learned else ())
+    users = ("human",) + ((f"learned:{args.learned}",) if args.learned else ())
     try:
-        config = ValidityConfig(users=users, hands=tuple(args.hands), lags=args.lags, camera_hz=args.camera_hz,
-                                sensor=args.sensor, control_hz=args.control_hz, episodes=args.episodes, seed=args.seed)
+        config = ValidityConfig(users=users, hands=tuple(args.hands), lags=tuple(args.lags),
+                                camera_hz=tuple(args.camera_hz), sensor=args.sensor, control_hz=args.control_hz,
+                                episodes=args.episodes, seed=args.seed)
     except ValueError as e:
         parser.error(str(e))
     report = run_study(config, args.out, engine=args.engine, workers=args.workers, address=args.address)

@@ -455,3 +455,33 @@ def test_scaling_config_rejects_what_would_make_a_nan_or_crashing_cursor(kwargs:
 
     with pytest.raises(ValueError, match=match):
         ScalingConfig(**kwargs)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(press=0.3, release=0.45), "hysteresis band"),  # inverted: the button chattered at 0.4
+    (dict(press=0.45, release=0.45), "hysteresis band"),
+    (dict(press=-0.40, release=-0.28), "hysteresis band"),  # the little finger's band read as +1
+    (dict(press=0.45, release=0.30, direction=0.0), "direction"), (dict(press=np.nan, release=0.30), "press"),
+    (dict(press=0.45, release=np.inf), "release"), (dict(press="high", release=0.30), "press"),
+])
+def test_button_config_rejects_a_band_that_would_chatter_or_never_press(kwargs: dict, match: str) -> None:
+    from digiteyes_env.interface import ButtonConfig
+
+    with pytest.raises(ValueError, match=match):
+        ButtonConfig("thumb_abd", **kwargs)
+    ButtonConfig("little_abd", press=-0.40, release=-0.28, direction=-1.0)  # the same band the other way is one
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(thumb_hold_time=0.0), "thumb_hold_time"),  # divided by it: an inf/NaN thumb command
+    (dict(seen_speed_window=-1.0), "seen_speed_window"), (dict(seen_speed_window=np.nan), "seen_speed_window"),
+    (dict(adaptation_rate=5.0), "adaptation_rate"), (dict(adaptation_rate=-1.0), "adaptation_rate"),
+    (dict(adaptation_rate=np.nan), "adaptation_rate"), (dict(max_adapted_delay=-1.0), "max_adapted_delay"),
+    (dict(body="x"), "HumanBody"),
+])
+def test_human_user_config_rejects_bad_settings(kwargs: dict, match: str) -> None:
+    from agents.human import HumanUserConfig
+
+    with pytest.raises(ValueError, match=match):
+        HumanUserConfig(**kwargs)
+    HumanUserConfig(adaptation_rate=0.0, max_adapted_delay=0.0)  # the ends of the ranges are settings

@@ -136,7 +136,8 @@ def test_simulate_says_why_throughput_is_missing_and_checks_its_arguments(tmp_pa
     assert f"TP n/a ({THROUGHPUT_NEEDS})" in result.stdout
     assert THROUGHPUT_NEEDS in " ".join(run_script("simulate.py", "--help").stdout.split())
     for args, words in ((["--mapping", "gain_3"], "choose from plain, one_euro, gain_0.5, gain_2"),
-                        (["--user", "learned", "--model", str(tmp_path / "none.zip")], "train_user.py")):
+                        (["--user", "learned", "--model", str(tmp_path / "none.zip")], "train_user.py"),
+                        (["--radii", "0.01,inf"], "--radii: expected a finite number > 0, got 'inf'")):
         out = tmp_path / "never"
         result = run_script("simulate.py", "--out", str(out), *args, check=False)
         assert result.returncode == 2 and words in result.stderr.splitlines()[-1], result.stderr

@@ -71,10 +71,21 @@ def test_tracker_accuracy_interrupted_keeps_finished_motions(tmp_path: Path) -> 
     assert len(report["rows"]) >= len(rows) - 1  # the JSON follows the CSV row by row
 
 
+@pytest.mark.parametrize("flag, value, expected", [("--sigmas", "0,nan", ">= 0"), ("--camera-hz", "10,inf", "> 0"),
+                                                   ("--speeds", "0", "> 0")])
+def test_degradation_refuses_bad_numbers_before_any_output(tmp_path: Path, flag: str, value: str,
+                                                           expected: str) -> None:
+    """--sigmas nan and --camera-hz inf ran (the later min(...) checks do not see NaN)."""
+    out = tmp_path / "never"
+    result = run_script("degradation.py", "--out", str(out), flag, value, check=False)
+    assert result.returncode == 2 and f"{flag}: expected a finite number {expected}" in result.stderr, result.stderr
+    assert not out.exists()
+
+
 def test_degradation_tiny(tmp_path: Path) -> None:
     out = tmp_path / "deg"
     run_script("degradation.py", "--out", str(out), "--rigs", "mouse", "--frames", "20", "--sigmas", "0,40",
-               "--steps", "1,4", "--recovery", "1", "--acquisition", "3")
+               "--steps", "1,4", "--sweeps", "noise,motion", "--recovery", "0", "--acquisition", "0")
     rows = read_csv(out / "degradation.csv")
     assert [(r["sweep"], float(r["noise_sigma"]), int(r["motion_step"])) for r in rows] == [
         ("noise", 0.0, 1), ("noise", 40.0, 1), ("motion", 2.0, 1), ("motion", 2.0, 4)]
@@ -85,6 +96,15 @@ def test_degradation_tiny(tmp_path: Path) -> None:
     assert float(fast["true_max_joint_step_deg"]) > 3 * float(slow["true_max_joint_step_deg"])
     assert (out / "noise.png").stat().st_size > 1000 and (out / "motion.png").stat().st_size > 1000
     assert len(json.loads((out / "degradation.json").read_text())["rows"]) == 4
+    assert not any((out / name).exists() for name in ("speed.csv", "recovery.csv", "acquisition.csv"))
+    # The speed sweep alone (it skipped the recovery and acquisition asked for): 0.45 m/s at 10 Hz
+    # is a 45 mm step, tracked over a few frames; 100 m/s is not generated.
+    out = tmp_path / "speed"
+    run_script("degradation.py", "--out", str(out), "--rigs", "mouse", "--sweeps", "speed", "--camera-hz", "10",
+               "--speeds", "0.45,100", "--recovery", "1", "--acquisition", "3")
+    speed = read_csv(out / "speed.csv")
+    assert [(float(r["palm_speed_m_s"]), int(r["frames"]) > 0) for r in speed] == [(0.45, True), (100.0, False)]
+    assert not (out / "degradation.csv").exists()
     # The recovery times: one run per kind; the distribution in the JSON.
     recovery = read_csv(out / "recovery.csv")
     assert [r["kind"] for r in recovery] == ["out_of_view", "blank", "white", "noise"]

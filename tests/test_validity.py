@@ -1,5 +1,5 @@
 """The validity study (agents.validity, scripts/validate_users.py): its tables from known
-trials, a tiny study of the scripted and a learned user end to end, resumed, and the study
+trials, a tiny study of the human and a learned user end to end, resumed, and the study
 flags (hands, delays, engine and workers) with the same tables on one worker and two."""
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def test_summary_and_table_from_known_trials() -> None:
     assert all(r["people"] and r["source"] for r in table)
 
 
-def test_tiny_study_of_the_scripted_and_a_learned_user_resumes(tmp_path) -> None:
+def test_tiny_study_of_the_human_and_a_learned_user_resumes(tmp_path) -> None:
     """Both users through the study (two lags, one camera, one short episode each): the
     tables hold both, a rerun into the same folder adds no trial."""
     torch.set_num_threads(1)
@@ -59,16 +59,16 @@ def test_tiny_study_of_the_scripted_and_a_learned_user_resumes(tmp_path) -> None
     attach_view(model, venv.get_attr("view", [0])[0])
     LearnedUser(model).save(tmp_path / "user" / "model.zip")
     spec = "learned:" + str(tmp_path / "user" / "model.zip")
-    config = ValidityConfig(users=("scripted", spec), lags=(0.0, 0.225), camera_hz=(60.0,), episodes=1,
+    config = ValidityConfig(users=("human", spec), lags=(0.0, 0.225), camera_hz=(60.0,), episodes=1,
                             pointing=PointingConfig(trials_per_episode=3, max_trial_time=1.0))
     out = tmp_path / "study"
     report = run_study(config, out)
     trials = read_trials(out / "trials.csv")
-    assert {t["user"] for t in trials} == {"scripted", spec}
+    assert {t["user"] for t in trials} == {"human", spec}
     assert len(trials) == 2 * 2 * 3
-    assert {(c["user"], c["lag"]) for c in report["conditions"]} == {(u, lag) for u in ("scripted", spec)
+    assert {(c["user"], c["lag"]) for c in report["conditions"]} == {(u, lag) for u in ("human", spec)
                                                                      for lag in (0.0, 0.225)}
-    assert {r["user"] for r in report["validity"]} == {"scripted", "learned:user"}  # the run folder names it
+    assert {r["user"] for r in report["validity"]} == {"human", "learned:user"}  # the run folder names it
     for name in ("validity.md", "validity.csv", "conditions.csv", "mt_vs_ide.png", "endpoints.png",
                  "speed_profiles.png"):
         assert (out / name).stat().st_size > 100
@@ -77,6 +77,20 @@ def test_tiny_study_of_the_scripted_and_a_learned_user_resumes(tmp_path) -> None
         assert len(list(csv.DictReader(f))) == len(trials)
     with pytest.raises(ValueError, match="learned:PATH"):
         ValidityConfig(users=("nobody",))
+
+
+def test_the_human_motor_model_is_human_and_bad_delays_are_refused(tmp_path) -> None:
+    """The study called `agents.human.HumanUser` "scripted", the name of `agents.ScriptedUser`
+    elsewhere: the old spelling is an error saying so, not an alias."""
+    assert ValidityConfig().users == ("human",)
+    with pytest.raises(ValueError, match="'scripted' is now 'human'"):
+        ValidityConfig(users=("scripted",))
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "never"
+    done = subprocess.run([sys.executable, str(root / "scripts" / "validate_users.py"), "--out", str(out),
+                           "--processing-delay", "0,nan"], cwd=root, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "expected a finite number >= 0, got 'nan'" in done.stderr, done.stderr
+    assert not out.exists()
 
 
 def test_hands_and_delays_on_two_workers_give_the_one_worker_tables(tmp_path) -> None:
