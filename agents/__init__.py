@@ -1,5 +1,6 @@
-"""Simulated users of the 3D mouse: scripted reaches (minimum jerk, motor noise, corrective
-submovements, clicks), the paper's four-phase script, and learned users (stable-baselines3)."""
+"""Simulated users of the 3D mouse: the human motor model (`agents.human.HumanUser`, the
+default user of the studies and scripts), scripted reaches (`ScriptedUser`: sensor-paced,
+for tracker studies), the paper's four-phase script, and learned users (stable-baselines3)."""
 
 from agents.base import RandomUser, User
 from agents.paper import PaperUser, paper_motion

@@ -2,7 +2,7 @@
 
 A `LearnedUser` wraps a trained model (and the observation normaliser it was trained
 with, when there was one) behind the `agents.base.User` protocol, so scripts can swap it
-for a scripted user::
+for any other user (`agents.human.HumanUser`, `agents.ScriptedUser`)::
 
     user = LearnedUser.load("runs/ppo/model.zip")   # finds runs/ppo/vecnormalize.pkl too
     obs, info = env.reset(seed=0)
@@ -18,8 +18,8 @@ the physiological ranges (`TRACKER_SAFE_SPEED` for tracker fine-tuning) through 
 command (fine control near rest); and clicks as one brief ballistic thumb program triggered
 by the policy's thumb channel. Without the last,
 PPO settles on never clicking (the thumb must travel 0.45 rad with consistent sign for several
-steps, which exploration does not find). The body is the scripted user's: ``make_env(...,
-body=HumanBody())`` gives the env the person's hand (signal-dependent force noise, tremor) and
+steps, which exploration does not find). The body is the human user's (`agents.human`):
+``make_env(..., body=HumanBody())`` gives the env the person's hand (signal-dependent force noise, tremor) and
 eyes (the visual delay, `agents.motor.VisualDelay`).
 
 The rest are the pieces `scripts/train_user.py` builds its training on: `make_env` (one
@@ -138,7 +138,7 @@ class LearnedUserConfig:
     """Thumb abduction a click goes to (rad)."""
     click_speed: float = 6.0
     """Thumb speed of a click (rad/s): 0.6 rad in 0.1 s, the keystroke-level model's button
-    press (Card, Moran & Newell 1980), as the scripted user's."""
+    press (Card, Moran & Newell 1980), as the human user's (`agents.human`)."""
     proprioception: bool = False
     """Whether the policy reads the own hand's exact state (the ``hand_*`` entries). A person
     does not: proprioceptive position sense is ~1 cm imprecise at the hand (van Beers, Sittig
@@ -146,7 +146,7 @@ class LearnedUserConfig:
     through the interface's gains, wider than most targets; exact joint angles would also let
     the policy read the cursor undelayed and bypass the eyes' `HumanBody.visual_delay`. So by
     default it sees the display (delayed) and its own recent commands (`efference_copy`),
-    what the scripted user's Smith predictor uses (`agents.human`). The click program still
+    what the human user's Smith predictor uses (`agents.human`). The click program still
     feels the thumb (it runs below the policy)."""
     efference_copy: int = 6
     """The policy's last this many decisions (its moving channels, [-1, 1]) among its inputs:

@@ -12,8 +12,8 @@ literature (sources on each field), none tuned to the tracker:
 
 ``human_env(env_id, body, **env_kwargs)`` makes an env with that hand behind that delay, for any
 user. `endpoint_spread` is the body's speed–accuracy trade-off in closed form: the standard
-deviation of where a minimum-jerk movement ends under this noise, which the scripted user
-knows as a practised person knows their own body.
+deviation of where a minimum-jerk movement ends under this noise, which the human user
+(`agents.human`) knows as a practised person knows their own body.
 """
 
 from __future__ import annotations
@@ -47,7 +47,12 @@ class HumanBody:
     motor_noise_time: float = 0.04
     """Correlation time of the force noise (s): motor-unit fluctuations reach the limb through
     the muscles' low-pass activation dynamics (~40 ms time constants in Harris & Wolpert's
-    arm model)."""
+    arm model): one stage's time constant, where `HandSimConfig.motor_noise_time`'s default
+    (80 ms) is the integral correlation time of both cascaded stages. The body keeps the one
+    stage, the value `force_noise` was calibrated with; what it matches is the published
+    spread, and the calibration absorbs the choice at 0.3 s: with 80 ms, force_noise 0.131
+    gives the same 8.2%, and the spread grows more slowly with speed (14.9% / 3.8% / 2.0%
+    at 0.15 / 0.6 / 1.0 s instead of 17.4% / 3.3% / 1.6%; `endpoint_spread`)."""
     tremor_translation: float = 20e-6
     """Palm tremor, rms displacement per axis (m): physiological hand tremor peaks near 0.01 g
     at its dominant frequency (normative study of 97 people, Wade, Gresty & Findley 1982,

@@ -168,6 +168,12 @@ class ScriptedUser:
     """A scripted user (see the module docstring) for DigitEyes/Pointing-v0 and
     DigitEyes/SphereManipulation-v0 (on DigitEyes/Free-v0 it holds the hand still).
 
+    A sensor-paced driver for tracker studies, not a model of people: its parameters
+    (`ScriptedUserConfig`: reaction and movement times, planning and perception noise, the
+    acceptance margin) are not from the literature, and its speed limits are set by what the
+    tracker follows at the camera rate. The model of people pointing, with published
+    parameters, is `agents.human.HumanUser`.
+
     env: the (wrapped) env it acts in, read once for the layout of its observation, the
     interface mapping's gains and button thresholds, the hand model, the hand's maximum
     speeds, the time step and (sphere task) the sizes of the sphere and the goal, which the

@@ -48,9 +48,14 @@ class HandSimConfig:
     the command): each state's velocity is multiplied by (1 + n(t)), n an Ornstein-Uhlenbeck
     process of standard deviation `motor_noise`, independent per state. 0: none."""
     motor_noise_time: float = 0.08
-    """Correlation time of that noise (s): the motor command reaches the limb through the
-    muscles' low-pass dynamics (two ~40 ms stages in Harris & Wolpert's arm model), so its
-    fluctuations last tens of milliseconds, whatever the control rate."""
+    """Correlation time of that noise and of `force_noise` (s): the motor command reaches the
+    limb through the muscles' low-pass dynamics (two cascaded ~40 ms stages in Harris &
+    Wolpert's arm model), so its fluctuations last tens of milliseconds, whatever the control
+    rate. One Ornstein-Uhlenbeck process stands for both stages here: white noise through two
+    cascaded τ = 40 ms stages has an integral correlation time of 2τ = 80 ms, the correlation
+    time of the one process with the same low-frequency power. `agents.motor.HumanBody` sets
+    its own, one stage's 40 ms, the value its `force_noise` is calibrated with (why the two
+    differ: its docstring), so this default acts only on a hand whose noise is set here."""
     force_noise: float = 0.0
     """Signal-dependent noise of the motor command's force (Harris & Wolpert 1998: the noise
     is on the command, the force, and grows with it): every change of a state's commanded

@@ -214,10 +214,11 @@ def parse_args(argv: list[str] | None = None) -> Args:
                                 help=docs["out"])
         elif f.name == "env":
             parser.add_argument(flag, type=env_id, default=default, metavar="ID",
-                                help=f"{docs['env']}: {', '.join(ENV_IDS)} (default: {default})")
+                                help=f"{docs['env'].rstrip('.')}: {', '.join(ENV_IDS)} (default: {default})")
         elif f.name == "mapping":
             parser.add_argument(flag, type=mapping_preset, default=default, metavar="NAME",
-                                help=f"{docs['mapping']}: {', '.join(MAPPING_PRESETS)} (default: {default})")
+                                help=f"{docs['mapping'].rstrip('.')}: {', '.join(MAPPING_PRESETS)} "
+                                     f"(default: {default})")
         elif isinstance(default, bool):
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=help_text)
         elif f.name == "resume":
