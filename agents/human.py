@@ -98,16 +98,33 @@ class HumanUserConfig:
     """And back to rest (s): the model's button release."""
     click_overshoot: float = 0.15
     """How far past the select button's press threshold the thumb abducts (rad): a press is
-    made to be felt, not to graze the threshold."""
+    made to be felt, not to graze the threshold. A setting of the simulation, not a measured
+    human parameter (we found no study of thumb-abduction clicks): with the preset's 0.45 rad
+    threshold the stroke goes to 0.6 rad, and 0.15 rad is about one standard deviation of
+    that stroke's end point in the 0.1 s press (`HumanBody.endpoint_spread(0.1)`: 25% of the
+    0.6 rad)."""
     thumb_hold_time: float = 0.1
     """Time constant (s) of holding the thumb at rest between clicks by proprioception: the
     long-latency stretch reflex acts within 50-100 ms (Matthews 1991, Trends Neurosci. 14:87)."""
     click_retry: float = 1.0
-    """If no new target appears this long after a click, the user decides again (s)."""
+    """If no new target appears this long after a click, the user decides again (s). A setting
+    of the simulation, not a measured human parameter: about twice the longest a registered
+    click takes to show in the validity study (the 0.1 s press, a 10 Hz camera's 0.1 s, the
+    0.225 s interface delay and the 0.1 s visual delay), so such a click is not retried."""
     max_adapted_delay: float = 0.5
-    """Longest interface delay the user's forward model can adapt to (s)."""
+    """Longest interface delay the user's forward model can adapt to (s): the range its delay
+    estimate searches. People adapt to constant feedback delays of 200-300 ms (Foulkes &
+    Miall 2000, Exp. Brain Res. 131:101: 200 and 300 ms in manual tracking; Cunningham,
+    Billock & Tsou 2001, Psychol. Sci. 12:532: 235 ms; Rohde, van Dam & Ernst 2014, J. Vis.
+    14(3):4: 200 ms); we found no published ceiling. 0.5 s is a setting of the simulation, above
+    those and above the validity study's largest interface delay (0.225 s, plus up to a 10 Hz
+    camera's 0.1 s), so it does not bind there."""
     adaptation_rate: float = 0.5
-    """Weight of each trial's delay estimate in the adapted delay (the rest is the old one)."""
+    """Weight of each trial's delay estimate in the adapted delay (the rest is the old one). A
+    setting of the simulation, not a measured human parameter: the studies of delay
+    adaptation report it over minutes of exposure (the references of `max_adapted_delay`),
+    not as a weight per trial. At 0.5 the first estimate's weight is 3% after five trials, so
+    the model adapts within a few trials (seconds), faster than those studies report."""
     click_confidence: float = 0.96
     """The user clicks once it believes the cursor ends inside the target with at least this
     probability, given the spread of the movement it has not seen yet: people aim at ~4%

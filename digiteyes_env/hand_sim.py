@@ -27,7 +27,12 @@ DEFAULT_MAX_SPEED = {
 Physiological ceilings, not typical speeds (a user model chooses its own speed): fast aimed
 hand movements of 10-30 cm in 140-200 ms (Schmidt, Zelaznik, Hawkins, Frank & Quinn 1979,
 Psychol. Rev. 86:415) average up to ~2 m/s; planar reaches of 20-40 cm peak at 0.5-1.5 m/s
-(Flash & Hogan 1985, J. Neurosci. 5:1688). Forearm rotation: same order as the finger joints."""
+(Flash & Hogan 1985, J. Neurosci. 5:1688). Those are reaches in the plane of the table;
+``palm_y`` (lifting the hand) gets the same 2 m/s, a setting of the simulation, not a
+measured ceiling. ``palm_ry`` (the hand turning about the vertical on the table) has no
+published ceiling we found: 10 rad/s is a setting, of the same order as the finger joints'
+`FINGER_MAX_SPEED`, well above the few rad/s the user models use (they choose their own speed,
+so the ceiling only scales an action of ±1)."""
 FINGER_MAX_SPEED = 15.0
 """rad/s for finger joints: fast pinch movements move the finger and thumb joints through their
 excursion in ~100 ms with bell-shaped velocity profiles (Darling, Cole & Abbs 1988, Exp. Brain
