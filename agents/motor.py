@@ -1,4 +1,4 @@
-"""The simulated person's body and senses, shared by every user model (scripted and learned).
+"""The simulated person's body and senses, shared by the human motor model (`agents.human`) and learned users.
 
 A `HumanBody` is what a person brings to the 3D mouse, each figure from the motor-control
 literature (sources on each field), none tuned to the tracker:

@@ -127,7 +127,7 @@ class Args:
     env's physiological ceilings."""
     body: bool = True
     """Give the user the person's body and eyes (agents.motor.HumanBody: force noise, tremor, 100 ms
-    visual delay), the scripted human model's."""
+    visual delay), the human user's (agents.human)."""
     click: bool = True
     """The policy's thumb channel triggers a ballistic click (agents.learned.LearnedUserConfig.click)."""
     proprioception: bool = False
