@@ -608,3 +608,39 @@ def test_tip_radius_shortfall_is_each_fingers_median_of_its_measured_links(rigs)
     few = np.full((model.n_links, s), np.nan)
     few[index[-1], :3] = 15.0  # fewer than min_edge_pairs widths
     assert trk._tip_radius_shortfall(few, half_width, np.ones(model.n_links, dtype=bool))[0] == 0.0
+
+
+@pytest.mark.parametrize("rig_name", ["mouse", "full-stereo"])
+def test_a_mirrored_camera_tracks_as_the_unmirrored_one(rig_name: str, rigs) -> None:
+    """A camera with alpha_u < 0 (a mirrored image, which `Camera` accepts) sees the same hand at
+    the same size: the tracker predicts the same widths and tip extents (mirrored in u), and on a
+    short smooth motion, its images mirrored, tracks what the unmirrored tracker tracks (it used
+    to take the signed alpha as a length: negative half widths, an IndexError in the edge search)."""
+    rig = rigs[rig_name]
+    model = rig.model
+    mirrored = [dataclasses.replace(cam, alpha_u=-cam.alpha_u, u0=cam.width - 1 - cam.u0) for cam in rig.cameras]
+    states = smooth_sequence(model, 20, seed=3)
+    plain = Tracker(model, rig.cameras, states[0], rig.tracker_config)
+    mirror = Tracker(model, mirrored, states[0], rig.tracker_config)
+    pose = model.forward(states[5])
+    points = np.concatenate([model.link_segments(pose).reshape(-1, 3), model.tips(pose)])
+    for cam, flipped in zip(rig.cameras, mirrored, strict=True):
+        expected, got = plain._predict(points, cam), mirror._predict(points, flipped)
+        np.testing.assert_allclose(got[2], expected[2], rtol=1e-9)  # link half widths
+        np.testing.assert_allclose(got[4], expected[4], rtol=1e-9)  # tip extents
+        np.testing.assert_allclose(cam.width - 1 - got[3][:, 0], expected[3][:, 0], atol=1e-9)
+    errors = {"plain": [], "mirrored": []}
+    for q in states:
+        images = rig.render(q)
+        truth = np.stack(list(model.fingertips(q).values()))
+        for name, trk, views in (("plain", plain, images),
+                                 ("mirrored", mirror, [np.ascontiguousarray(image[:, ::-1]) for image in images])):
+            estimate = trk.update(views)
+            assert not trk.report.lost, (name, trk.report.confidence)
+            errors[name].append(1000 * np.linalg.norm(np.stack(list(model.fingertips(estimate).values())) - truth,
+                                                      axis=1).max())
+    plain_mm, mirrored_mm = np.array(errors["plain"]), np.array(errors["mirrored"])
+    # mm: the fits differ where the renderer's pixels do (measured: full-stereo worst 1.80 / 1.64,
+    # means 0.66 / 0.60; the mouse alike).
+    assert mirrored_mm.max() <= plain_mm.max() + 0.5 and mirrored_mm.mean() <= plain_mm.mean() + 0.2, (
+        plain_mm.round(2), mirrored_mm.round(2))

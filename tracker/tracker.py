@@ -810,8 +810,10 @@ class Tracker:
             constants = self._camera_constants[id(cam)] = (
                 cam, cam.cam_from_world[:3, :3].T, cam.cam_from_world[:3, 3], np.array([cam.alpha_u, cam.alpha_v]),
                 np.array([cam.u0, cam.v0]), margin, np.array([cam.width - 1 - margin, cam.height - 1 - margin]),
-                model.link_radius * cam.alpha_u * 0.5, self._tip_radius * cam.alpha_u)
-        _, rotation_t, translation, pixel_scale, centre, margin, far_bound, link_scale, tip_scale = constants
+                # Lengths in pixels are |alpha|: a negative alpha mirrors the image, not the hand's size.
+                model.link_radius * abs(cam.alpha_u) * 0.5, self._tip_radius * abs(cam.alpha_u),
+                (math.copysign(1.0, cam.alpha_u), math.copysign(1.0, cam.alpha_v)))
+        _, rotation_t, translation, pixel_scale, centre, margin, far_bound, link_scale, tip_scale, signs = constants
         in_cam = points @ rotation_t + translation
         depth = in_cam[:, 2]
         in_front = depth > 1e-3
@@ -832,7 +834,7 @@ class Tracker:
             # one projected radius out, a tip near the image's side was measured long (seed 226's
             # index 0.8 px, which the fit traded against the palm's turn: 2 mm of tip height).
             tip_hw = _sphere_extent(self._tip_radius_list, scale[n2:], ideal[n2:], uv[self._tip_axis_rows],
-                                    cam.alpha_u)
+                                    abs(cam.alpha_u), signs)
         else:
             tip_hw = tip_scale * scale[n2:]
         link_visible = inside[0:n2:2] & inside[1:n2:2]
@@ -1139,7 +1141,7 @@ class Tracker:
         last link points `ends` (2k, 3: the first points, then the last), with the points'
         depths (2k,) and 2 r alpha (k,)."""
         depth = ends @ cam.cam_from_world[2, :3] + cam.cam_from_world[2, 3]
-        scale = 2 * self.model.link_radius[links] * cam.alpha_u
+        scale = 2 * self.model.link_radius[links] * abs(cam.alpha_u)
         k = len(links)
         return scale * (1 / depth[k:] - 1 / depth[:k]), depth, scale
 
@@ -1235,12 +1237,13 @@ def _project(cam: Camera, points: np.ndarray, dp_world: np.ndarray | None
 
 
 def _sphere_extent(radius: list[float], inv_depth: np.ndarray, ideal: np.ndarray, axis_ends: np.ndarray,
-                   alpha: float) -> np.ndarray:
+                   alpha: float, signs: tuple[float, float] = (1.0, 1.0)) -> np.ndarray:
     """How far (pixels) the image of each sphere reaches from its centre's image along its finger
     in a perspective camera of square pixels (`alpha` = alpha_u = alpha_v, as `_predict` takes the
     radii): spheres of radius R `radius` (n,), 1 / Z `inv_depth` (n,), centres at normalised image
     coordinates `ideal` (n, 2: X/Z, Y/Z), the finger's direction that of its last link's image
-    axis, from `axis_ends` (2n, 2: each start, then its end, pixels). The ray through the centre's
+    axis, from `axis_ends` (2n, 2: each start, then its end, pixels; `signs` those of alpha_u and
+    alpha_v, -1 where the image is mirrored, turn it into the normalised image's). The ray through the centre's
     image at distance t along the direction touches the sphere where (p·C)² = |p|² (|C|² - R²);
     with A = R / Z, s the centre's normalised coordinates along the direction, g = 1 + |ideal|²
     and G = g - s² - A², that is t = alpha (s A² + A sqrt(s² A² + G g)) / G. Off the optical axis
@@ -1253,7 +1256,7 @@ def _sphere_extent(radius: list[float], inv_depth: np.ndarray, ideal: np.ndarray
     for r, w, (x, y), (u0, v0), (u1, v1) in zip(radius, inv_depth.tolist(), ideal.tolist(), ends[0::2], ends[1::2],
                                                 strict=True):
         a = r * w
-        du, dv = u1 - u0, v1 - v0
+        du, dv = (u1 - u0) * signs[0], (v1 - v0) * signs[1]
         length = math.hypot(du, dv)
         s = (du * x + dv * y) / length if length > 1e-9 else 0.0  # (a link seen end-on: no direction)
         g = 1.0 + x * x + y * y

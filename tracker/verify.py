@@ -94,6 +94,8 @@ def _palm_cases() -> tuple[np.ndarray, np.ndarray]:
 
 
 _PALM_CASES = _palm_cases()
+for _table in _PALM_CASES:  # shared by every Verifier
+    _table.flags.writeable = False
 
 _PERPENDICULAR = np.array([[0.0, 1.0], [-1.0, 0.0]], np.float32)
 """A unit direction (x, y) times this is its unit normal (-y, x)."""
@@ -401,7 +403,7 @@ class Verifier:
         n_links, n = self.model.n_links, len(self._weights)
         # Each link's radius in pixels, r alpha / 2 times the sum of its ends' inverse depths,
         # and last their mean (the mask's line width), as one product with the inverse depths.
-        link_radius = self.model.link_radius * (0.5 * cam.alpha_u)
+        link_radius = self.model.link_radius * (0.5 * abs(cam.alpha_u))  # a mirror keeps sizes
         radius = np.zeros((self._n_points, n_links + 1))
         ends = np.arange(2 * n_links)
         radius[ends, ends // 2] = np.repeat(link_radius, 2)
