@@ -304,7 +304,8 @@ def asset_path(name: str) -> str:
 
 
 def write_assets() -> list[str]:
-    """Regenerate the shipped MJCF scenes from the hand models (tests check they are current)."""
+    """Regenerate the shipped MJCF scenes from the hand models and the rigs' cameras (run after a change
+    to either; `tests/test_mjcf_render.py` checks they are current)."""
     from digiteyes_env.mjcf import hand_mjcf
 
     paths = []

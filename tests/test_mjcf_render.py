@@ -306,3 +306,27 @@ def test_render_image_size_option(rig_name: str, width: int, height: int, rigs) 
         big, small = rigs[rig_name].cameras[0], r.cameras[0]
         tips = np.array(list(r.model.fingertips(r.model.start_state()).values()))
         np.testing.assert_allclose(small.project(tips), (big.project(tips) + 0.5) / 2 - 0.5, atol=1e-9)
+
+
+def _same_xml(a: ET.Element, b: ET.Element, where: str = "") -> None:
+    """Two MJCF trees alike: tags, attribute names, text values equal; numbers within 1e-9."""
+    here = f"{where}/{a.tag}[{a.get('name', '')}]"
+    assert a.tag == b.tag and a.attrib.keys() == b.attrib.keys(), here
+    for key, value in a.attrib.items():
+        try:
+            np.testing.assert_allclose(np.array(value.split(), float), np.array(b.attrib[key].split(), float),
+                                       rtol=0.0, atol=1e-9, err_msg=f"{here} {key}")
+        except ValueError:  # not numbers
+            assert value == b.attrib[key], (here, key)
+    assert len(a) == len(b), here
+    for x, y in zip(a, b, strict=True):
+        _same_xml(x, y, here)
+
+
+@pytest.mark.parametrize("rig_name", digiteyes_env.RIG_NAMES)
+def test_the_shipped_scenes_are_the_models_scenes(rig_name: str, rigs) -> None:
+    """The MJCF files shipped for MuJoCo's viewer (`digiteyes_env.asset_path`) are what the hand
+    model and the rig's cameras generate today (`write_assets` regenerates them)."""
+    rig = rigs[rig_name]
+    shipped = ET.parse(digiteyes_env.rigs.asset_path(rig_name)).getroot()
+    _same_xml(shipped, ET.fromstring(hand_mjcf(rig.model, rig.cameras)))
