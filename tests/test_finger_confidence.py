@@ -47,7 +47,9 @@ def test_after_a_recovery_no_wrong_button_finger_moves_a_button(refind: bool) ->
     With the rig's search for such fingers (`TrackerConfig.refind_fingers`) they are found again:
     few frames are left wrong (2 measured, against 13 without), and the same holds for those.
     Since a refined frame is measured again until its step settles (`TrackerConfig.refine_settled`),
-    the fit alone finds the little finger again too (1 frame left wrong, either way)."""
+    the fit alone finds the little finger again too (1 frame left wrong, either way), so the fit
+    alone runs with the refinement before it (2 passes at most, `refine_motion`): its wrong little
+    finger is the case the flags and the hold rule must keep out."""
     wrong = wrong_trusted = wrong_changes = right = right_flagged = 0
     for seed in (6, 22):
         for kind in hard_cases.RECOVERY_KINDS:
@@ -59,7 +61,9 @@ def test_after_a_recovery_no_wrong_button_finger_moves_a_button(refind: bool) ->
                 rig.close()
             model = rig.model
             states = [model.state_index(f"{f}_abd") for f in BUTTON_FINGERS]
-            config = rig.tracker_config if refind else replace(rig.tracker_config, refind_fingers=())
+            base = rig.tracker_config
+            config = base if refind else replace(base, refind_fingers=(), max_refinements=2,
+                                                  refine_settled=base.refine_motion)
             trk = Tracker(model, rig.cameras, case.truth[0], config)
             mapping = ScalingMapping(model)
             last = None
@@ -78,9 +82,12 @@ def test_after_a_recovery_no_wrong_button_finger_moves_a_button(refind: bool) ->
                         right += 1
                         right_flagged += finger in rep.unverified_fingers
                 last = buttons
-    # Before the refinement settled: the fit alone left the little finger's 12 clean frames wrong
-    # (13 measured: one more frame > 0.1 rad; 49 with the thumb's 3 x 12 before one-sided link normals).
-    assert wrong <= 10, wrong
+    if refind:
+        assert wrong <= 10, wrong
+    else:
+        # The little finger's 12 clean frames (13 measured: one more frame > 0.1 rad; 49 with the
+        # thumb's 3 x 12 before one-sided link normals).
+        assert wrong >= 12, wrong
     assert wrong_trusted == 0 and wrong_changes == 0, (wrong_trusted, wrong_changes)
     assert right >= 150 and right_flagged <= 0.02 * right, (right_flagged, right)
 

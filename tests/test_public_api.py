@@ -1,5 +1,5 @@
 """The public API's promises on malformed input and immutability (found by an outside-style
-audit of DESIGN.md's API block): what a caller cannot change or pass by mistake."""
+audit of the README's public API): what a caller cannot change or pass by mistake."""
 
 import copy
 import pickle

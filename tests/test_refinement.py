@@ -7,7 +7,6 @@ from __future__ import annotations
 import dataclasses
 
 import gymnasium as gym
-import numpy as np
 
 import digiteyes_env
 from digiteyes_env import hard_cases
@@ -56,5 +55,5 @@ def test_slow_frames_take_no_refinement() -> None:
     for _ in range(3):
         trk.update(image)
         assert trk.report is not None and trk.report.iterations == 1 and not trk.report.lost
-    np.testing.assert_allclose(trk.q, q, atol=0.02)
+    assert max(hard_cases.errors(rig.model, rig.model, trk.q, q)) < 1.0  # mm: index tip height, palm
     rig.close()
