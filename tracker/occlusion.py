@@ -405,7 +405,9 @@ _NO_LINKS.flags.writeable = _NO_JOINED.flags.writeable = False
 def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start: np.ndarray, end: np.ndarray,
                       radius: np.ndarray, config: OcclusionConfig, palm_corners: np.ndarray | None = None
                       ) -> OcclusionMap:
-    """The occlusion map of one camera.
+    """The occlusion map of one camera. `predict_occlusions` is the same rule for several cameras
+    in one pass: a change here is made there too (`tests/test_occlusion_speed.py` holds the two
+    bit for bit).
 
     segments : (n_links, 2, 3) world end points of every link's axis (`HandModel.link_segments`).
     start, end : (n_links, 2) their projections (pixels); radius : (n_links,) projected radii.
