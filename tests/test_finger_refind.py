@@ -21,7 +21,7 @@ images end (`FeatureConfig.tip_sphere_extent`), the fit alone finds that thumb a
 tests run the fit without them."""
 
 
-def _two_sided(config: TrackerConfig) -> TrackerConfig:
+def _as_found(config: TrackerConfig) -> TrackerConfig:
     """The rig's config with the detectors the case was found with: edge pairs only, and each
     tip's boundary one projected radius out."""
     return replace(config, features=replace(config.features, one_sided_links=False, tip_sphere_extent=False))
@@ -36,7 +36,7 @@ def _thumb_after_bad_frames(refind: tuple[str, ...]) -> tuple[list[float], list[
         case = hard_cases.bad_frames(rig, "blank", 20, 12, THUMB_LOST_SEED)
     finally:
         rig.close()
-    config = replace(_two_sided(rig.tracker_config), refind_fingers=refind)
+    config = replace(_as_found(rig.tracker_config), refind_fingers=refind)
     trk = Tracker(rig.model, rig.cameras, case.truth[0], config)
     thumb = rig.model.state_index("thumb_abd")
     errors, verified = [], []
@@ -102,7 +102,7 @@ def test_the_found_fingers_jump_is_no_velocity() -> None:
         case = hard_cases.bad_frames(rig, "blank", 20, 12, THUMB_LOST_SEED)
     finally:
         rig.close()
-    trk = Tracker(rig.model, rig.cameras, case.truth[0], _two_sided(rig.tracker_config))
+    trk = Tracker(rig.model, rig.cameras, case.truth[0], _as_found(rig.tracker_config))
     thumb = rig.model.state_index("thumb_abd")
     calls = []
     search = trk._refind_fingers

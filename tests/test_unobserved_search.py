@@ -23,7 +23,7 @@ rig's sphere extent (`FeatureConfig.tip_sphere_extent`) the global search places
 off on the first clean frame and the fit alone then holds the index within 1.6 mm."""
 
 
-def _two_sided(config: TrackerConfig) -> TrackerConfig:
+def _as_found(config: TrackerConfig) -> TrackerConfig:
     return replace(config, features=replace(config.features, one_sided_links=False, tip_sphere_extent=False))
 
 
@@ -38,7 +38,7 @@ def _tip_errors(search: bool, settled: bool = True) -> tuple[list[float], int | 
     `refine_motion` (2 extra passes at most, before `TrackerConfig.refine_settled`)."""
     rig, case = _crossed_case()
     try:
-        config = replace(_two_sided(rig.tracker_config), search_unobserved=search)
+        config = replace(_as_found(rig.tracker_config), search_unobserved=search)
         if not settled:
             config = replace(config, max_refinements=2, refine_settled=config.refine_motion)
         trk = Tracker(rig.model, rig.cameras, case.truth[0], config)
@@ -59,7 +59,7 @@ def test_the_index_over_the_little_finger_leaves_its_distal_flexion_unobserved()
     rig's one-sided link normals the distal link is measured from its near edge on every one."""
     rig, case = _crossed_case()
     try:
-        two_sided = Tracker(rig.model, rig.cameras, case.truth[0], _two_sided(rig.tracker_config))
+        two_sided = Tracker(rig.model, rig.cameras, case.truth[0], _as_found(rig.tracker_config))
         one_sided = Tracker(rig.model, rig.cameras, case.truth[0], rig.tracker_config)
         distal = int(rig.model.tip_link[0])
         measured, from_one_side = [], []
