@@ -196,15 +196,16 @@ def test_no_start_state_on_fresh_pose_seeds() -> None:
     The tip's measured radius (session 11, tuned on 808, 5353 and 8282) took out its tip bias:
     4 of those 6 poses now hold."""
     counts, misses = {}, {}
-    for seed in FRESH_POSE_SEEDS:
-        rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=9)  # a rig per seed: the noise as measured
-        try:
+    rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=9)
+    try:
+        for seed in FRESH_POSE_SEEDS:
+            rig.renderer.reseed(9)  # each set's noise from sensor seed 9, as a rig of its own: as measured
             rows = hard_cases.run_acquisition(rig, hard_cases.static_poses(rig, 20, seed), start="none",
                                               frames=WITHIN_FRAMES)
-        finally:
-            rig.close()
-        counts[seed] = sum(r["good"] for r in rows)
-        misses[seed] = [(r["pose"], round(r["tip_mm"], 1), round(r["palm_mm"], 1)) for r in rows if not r["good"]]
+            counts[seed] = sum(r["good"] for r in rows)
+            misses[seed] = [(r["pose"], round(r["tip_mm"], 1), round(r["palm_mm"], 1)) for r in rows if not r["good"]]
+    finally:
+        rig.close()
     short = {seed: misses[seed] for seed, n in counts.items() if n < 19}
     print(f"(c) fresh pose seeds: {sum(counts.values())} of {20 * len(counts)}; below 19: {short}")
     assert len(short) <= SHORT_SETS and min(counts.values()) >= 18, short
@@ -245,21 +246,18 @@ def test_no_start_state_with_calibrated_hands_holds_what_the_fit_holds() -> None
         rig = user_rig(shape)
         try:
             model = hard_cases.calibrated_model(rig)
-        finally:
-            rig.close()
-        for seed in (101, 202, 303, 404):
-            counts = {}
-            for start in ("none", "truth"):
-                rig = user_rig(shape)
-                try:
+            for seed in (101, 202, 303, 404):
+                counts = {}
+                for start in ("none", "truth"):
+                    rig.renderer.reseed(9)  # each run's noise from sensor seed 9, as a rig of its own
                     rows = hard_cases.run_acquisition(rig, hard_cases.static_poses(rig, 20, seed), start=start,
                                                       frames=WITHIN_FRAMES, model=model)
-                finally:
-                    rig.close()
-                counts[start] = sum(r["good"] for r in rows)
-            found, truth_held = found + counts["none"], truth_held + counts["truth"]
-            if counts["none"] < 19:
-                short.append((name, seed, counts))
+                    counts[start] = sum(r["good"] for r in rows)
+                found, truth_held = found + counts["none"], truth_held + counts["truth"]
+                if counts["none"] < 19:
+                    short.append((name, seed, counts))
+        finally:
+            rig.close()
     print(f"(c) calibrated hands: {found} of 800 from no start state, {truth_held} from the truth; short {short}")
     assert found >= 780 and len(short) <= 4, (found, truth_held, short)
     search_short = {(name, seed) for name, seed, counts in short if counts["truth"] >= 19}
