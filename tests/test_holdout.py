@@ -182,7 +182,8 @@ measured radius, `FeatureConfig.tip_measured_radius`)."""
 @pytest.mark.slow
 def test_no_start_state_on_fresh_pose_seeds() -> None:
     """(c) on 62 pose seeds: at least 19 of 20 on all but `SHORT_SETS`, 18 on those, and at
-    least 1,218 of 1,240 poses (measured 1,222, no set below 19; 1,221 with 808, 5353 and 8282
+    least 1,218 of 1,240 poses (measured 1,229 since session 16's tips' sphere extent and settled
+    refinement; 1,222 before them, no set below 19 either way; 1,221 with 808, 5353 and 8282
     at 18 before the tip's measured radius; before session 10's index limits 8 sets fell
     below 19: 808, 1313, 2222, 4343, 5252, 5353, 7878, 8282).
 
