@@ -27,7 +27,12 @@ DEFAULT_MAX_SPEED = {
 Physiological ceilings, not typical speeds (a user model chooses its own speed): fast aimed
 hand movements of 10-30 cm in 140-200 ms (Schmidt, Zelaznik, Hawkins, Frank & Quinn 1979,
 Psychol. Rev. 86:415) average up to ~2 m/s; planar reaches of 20-40 cm peak at 0.5-1.5 m/s
-(Flash & Hogan 1985, J. Neurosci. 5:1688). Forearm rotation: same order as the finger joints."""
+(Flash & Hogan 1985, J. Neurosci. 5:1688). Those are reaches in the plane of the table;
+``palm_y`` (lifting the hand) gets the same 2 m/s, a setting of the simulation, not a
+measured ceiling. ``palm_ry`` (the hand turning about the vertical on the table) has no
+published ceiling we found: 10 rad/s is a setting, of the same order as the finger joints'
+`FINGER_MAX_SPEED`, well above the few rad/s the user models use (they choose their own speed,
+so the ceiling only scales an action of ±1)."""
 FINGER_MAX_SPEED = 15.0
 """rad/s for finger joints: fast pinch movements move the finger and thumb joints through their
 excursion in ~100 ms with bell-shaped velocity profiles (Darling, Cole & Abbs 1988, Exp. Brain
@@ -48,9 +53,14 @@ class HandSimConfig:
     the command): each state's velocity is multiplied by (1 + n(t)), n an Ornstein-Uhlenbeck
     process of standard deviation `motor_noise`, independent per state. 0: none."""
     motor_noise_time: float = 0.08
-    """Correlation time of that noise (s): the motor command reaches the limb through the
-    muscles' low-pass dynamics (two ~40 ms stages in Harris & Wolpert's arm model), so its
-    fluctuations last tens of milliseconds, whatever the control rate."""
+    """Correlation time of that noise and of `force_noise` (s): the motor command reaches the
+    limb through the muscles' low-pass dynamics (two cascaded ~40 ms stages in Harris &
+    Wolpert's arm model), so its fluctuations last tens of milliseconds, whatever the control
+    rate. One Ornstein-Uhlenbeck process stands for both stages here: white noise through two
+    cascaded τ = 40 ms stages has an integral correlation time of 2τ = 80 ms, the correlation
+    time of the one process with the same low-frequency power. `agents.motor.HumanBody` sets
+    its own, one stage's 40 ms, the value its `force_noise` is calibrated with (why the two
+    differ: its docstring), so this default acts only on a hand whose noise is set here."""
     force_noise: float = 0.0
     """Signal-dependent noise of the motor command's force (Harris & Wolpert 1998: the noise
     is on the command, the force, and grows with it): every change of a state's commanded

@@ -127,7 +127,7 @@ class Args:
     env's physiological ceilings."""
     body: bool = True
     """Give the user the person's body and eyes (agents.motor.HumanBody: force noise, tremor, 100 ms
-    visual delay), the scripted human model's."""
+    visual delay), the human user's (agents.human)."""
     click: bool = True
     """The policy's thumb channel triggers a ballistic click (agents.learned.LearnedUserConfig.click)."""
     proprioception: bool = False
@@ -214,10 +214,11 @@ def parse_args(argv: list[str] | None = None) -> Args:
                                 help=docs["out"])
         elif f.name == "env":
             parser.add_argument(flag, type=env_id, default=default, metavar="ID",
-                                help=f"{docs['env']}: {', '.join(ENV_IDS)} (default: {default})")
+                                help=f"{docs['env'].rstrip('.')}: {', '.join(ENV_IDS)} (default: {default})")
         elif f.name == "mapping":
             parser.add_argument(flag, type=mapping_preset, default=default, metavar="NAME",
-                                help=f"{docs['mapping']}: {', '.join(MAPPING_PRESETS)} (default: {default})")
+                                help=f"{docs['mapping'].rstrip('.')}: {', '.join(MAPPING_PRESETS)} "
+                                     f"(default: {default})")
         elif isinstance(default, bool):
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=help_text)
         elif f.name == "resume":
