@@ -103,6 +103,11 @@ POOL_KEPT = 64
 """Verified states of the last search kept for the next one's graft (`Acquirer.graft`),
 where it continues from the last one's result."""
 
+CONTOUR_FRACTIONS = np.linspace(0.1, 0.9, 5)
+"""Where along each link's axis the contour fit's side points lie (`Acquirer._contour`)."""
+PALM_SIDE_FRACTIONS = np.linspace(0.15, 0.85, 4)
+"""... and where along each side of the palm box's image outline."""
+
 OUTLINE_STEP = 3
 """A blob's outline is kept every this many of its (half-resolution) pixels (`Blob.outline`)."""
 
@@ -406,6 +411,7 @@ class Acquirer:
                              np.array([c.alpha_u, c.alpha_v]), np.array([c.u0, c.v0]),
                              model.link_radius * c.alpha_u * (0.5 if c.is_perspective else 1.0))
                             for c in self.cameras]
+        self._thickness = [np.maximum(np.round(p[4]), 1).astype(int).tolist() for p in self._projection]
         self._recent: dict[bytes, list[np.ndarray]] = {}
         self._n_palm = 3 if model.palm == "table" else 7  # the palm's states come first
         self._in_palm: dict[bytes, np.ndarray] = {}
@@ -480,7 +486,7 @@ class Acquirer:
         n, cam = self.model.n_links, self.cameras[camera]
         rot_t, trans, scale, centre, radius = self._projection[camera]
         in_cam = points @ rot_t + trans
-        mask = np.zeros_like(self._buffers[camera]) if base is None else base.copy()
+        mask = np.zeros(self._buffers[camera].shape, np.uint8) if base is None else base.copy()
         if cam.is_perspective:
             depth = in_cam[:, 2]
             if not depth.min() > 1e-3:  # part of the hand behind the camera (or NaN): nothing drawn
@@ -493,13 +499,15 @@ class Acquirer:
         if not np.abs(uv).max() <= 1e5:  # also catches NaN
             return mask
         fixed = np.round(uv * 4).astype(np.int32)  # half scale with 3 fractional bits
-        thickness = np.maximum(np.round(radius), 1).astype(int)  # half the diameter at half scale
+        # Half the diameter at half scale (an orthographic view's the same for every state, made once).
+        thickness = np.maximum(np.round(radius), 1).astype(int).tolist() if cam.is_perspective else (
+            self._thickness[camera])
         # One cv2.line per link: the same pixels as a two-point open polyline, with less
         # conversion work per call (plain Python ints).
         ends = fixed[: 2 * n].reshape(n, 4)
         if links is not None:
-            ends, thickness = ends[links], thickness[links]
-        for (u0, v0, u1, v1), t in zip(ends.tolist(), thickness.tolist(), strict=True):
+            ends, thickness = ends[links], [thickness[k] for k in links]
+        for (u0, v0, u1, v1), t in zip(ends.tolist(), thickness, strict=True):
             cv2.line(mask, (u0, v0), (u1, v1), 1, t, cv2.LINE_8, 3)
         if base is None:
             cv2.fillConvexPoly(mask, cv2.convexHull(fixed[2 * n:]), 1, cv2.LINE_8, 3)
@@ -792,20 +800,80 @@ class Acquirer:
     def _finger_overlaps(self, q: np.ndarray, blobs: list[Blob], flex: np.ndarray, links: list[int],
                          values: list[np.ndarray]) -> np.ndarray:
         """The overlap with the blobs of q with one finger's states `flex` set to each of
-        `values`. Only the finger moves, so only its links are drawn, over the rest of the
-        hand drawn once."""
+        `values`. Only the finger moves, so only its links are posed (for all values at once,
+        `HandModel.chain_link_segments`) and drawn, over the rest of the hand drawn once, and
+        counted in the box they cover (`_finger_counts`)."""
         model = self.model
         pose = model.forward(q)
         others = [k for k in range(model.n_links) if k not in links]
-        points = np.concatenate([model.link_segments(pose).reshape(-1, 3), model.palm_corners(pose)])
-        rest = [self._draw(points, c, others) for c in range(len(self.cameras))]
-        out = np.empty(len(values))
-        trial = q.copy()
-        for i, value in enumerate(values):
-            trial[flex] = value
-            ends = model.link_segments(model.forward(trial)).reshape(-1, 3)
-            out[i] = _overlap([self._draw(ends, c, links, rest[c]) for c in range(len(self.cameras))], blobs)
-        return out
+        segments = model.link_segments(pose)
+        points = np.concatenate([segments.reshape(-1, 3), model.palm_corners(pose)])
+        trials = np.repeat(segments[None], len(values), axis=0)  # (values, n_links, 2, 3)
+        trials[:, links] = model.chain_link_segments(q, int(model.link_chain[links[0]]), flex, np.array(values))
+        inter, union = [0] * len(values), [0] * len(values)
+        for c, blob in enumerate(blobs):
+            both, drawn = self._finger_counts(trials.reshape(len(values), -1, 3), c, links,
+                                              self._draw(points, c, others), blob.mask)
+            inter = [i + b for i, b in zip(inter, both, strict=True)]
+            union = [u + d + blob.area - b for u, d, b in zip(union, drawn, both, strict=True)]
+        return np.array([i / u if u else 0.0 for i, u in zip(inter, union, strict=True)])
+
+    def _finger_counts(self, trials: np.ndarray, camera: int, links: list[int], rest: np.ndarray,
+                       mask: np.ndarray) -> tuple[list[int], list[int]]:
+        """For each trial's posed link ends (m, 2 n_links, 3), the pixels of its silhouette in a
+        camera, the links `links` drawn over `rest` (`_draw` with a base: the same operations,
+        batched), that are in `mask`, and all of them. A trial's links that lie well inside the
+        image are drawn in the box they cover alone, the counts of `rest` corrected there: the
+        same pixels, since OpenCV draws a shape moved by whole pixels moved where no border
+        clips it."""
+        n, cam = self.model.n_links, self.cameras[camera]
+        rot_t, trans, scale, centre, radius = self._projection[camera]
+        in_cam = trials @ rot_t + trans
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            if cam.is_perspective:
+                depth = in_cam[..., 2]
+                drawn = depth.min(axis=1) > 1e-3  # else nothing drawn (part of the hand behind the camera)
+                inv = 1.0 / depth
+                uv = in_cam[..., :2] * inv[..., None] * scale + centre
+                radius = radius * (inv[:, 0:2 * n:2] + inv[:, 1:2 * n:2])
+            else:
+                drawn = np.ones(len(trials), bool)
+                uv = in_cam[..., :2] * scale + centre
+                radius = np.broadcast_to(radius, (len(trials), n))
+            drawn &= np.abs(uv).max(axis=(1, 2)) <= 1e5  # also catches NaN
+            uv = np.where(drawn[:, None, None], uv, 0.0)
+            fixed = np.round(uv * 4).astype(np.int32)  # half scale with 3 fractional bits
+            thickness = np.maximum(np.round(np.where(drawn[:, None], radius, 1.0)), 1).astype(int)
+        ends = fixed[:, : 2 * n].reshape(len(trials), n, 4)[:, links]
+        thickness = thickness[:, links]
+        # The box the links cover: their ends' pixels, widened by a line's width and more.
+        u, v = ends[..., 0::2] >> 3, ends[..., 1::2] >> 3
+        pad = thickness.max(axis=1) + 2
+        x0, x1 = u.min(axis=(1, 2)) - pad, u.max(axis=(1, 2)) + pad + 1
+        y0, y1 = v.min(axis=(1, 2)) - pad, v.max(axis=(1, 2)) + pad + 1
+        h, w = rest.shape
+        boxed = (x0 >= 0) & (y0 >= 0) & (x1 <= w) & (y1 <= h)
+        rest_both, rest_drawn = int(np.count_nonzero(rest & mask)), int(np.count_nonzero(rest))
+        both, count = [rest_both] * len(trials), [rest_drawn] * len(trials)
+        for i, lines, thick, left, top, right, bottom, in_box in zip(
+                np.flatnonzero(drawn).tolist(), ends[drawn].tolist(), thickness[drawn].tolist(), x0[drawn].tolist(),
+                y0[drawn].tolist(), x1[drawn].tolist(), y1[drawn].tolist(), boxed[drawn].tolist(), strict=True):
+            if in_box:
+                box = (slice(top, bottom), slice(left, right))
+                under = rest[box]
+                sil = under.copy()
+                ox, oy = 8 * left, 8 * top
+                for (u0, v0, u1, v1), t in zip(lines, thick, strict=True):
+                    cv2.line(sil, (u0 - ox, v0 - oy), (u1 - ox, v1 - oy), 1, t, cv2.LINE_8, 3)
+                added = sil ^ under
+                both[i] += np.count_nonzero(added & mask[box])
+                count[i] += np.count_nonzero(added)
+            else:
+                sil = rest.copy()
+                for (u0, v0, u1, v1), t in zip(lines, thick, strict=True):
+                    cv2.line(sil, (u0, v0), (u1, v1), 1, t, cv2.LINE_8, 3)
+                both[i], count[i] = np.count_nonzero(sil & mask), np.count_nonzero(sil)
+        return both, count
 
     def choose_fingers(self, q: np.ndarray, blobs: list[Blob], refine: Refine,
                        verify: Callable[[np.ndarray], Verification]) -> tuple[np.ndarray, Verification]:
@@ -936,26 +1004,28 @@ class Acquirer:
         covers (not on its silhouette's outline) or outside the image are left out. And
         their Jacobians (n, n_states): the distance's gradient times the pixel Jacobian of
         the point (paper eq. 7-10; the side offset of a link's image is taken as rigid)."""
+        r, jacobian = self._contour_lazily(q, blobs)
+        return r, jacobian() if with_jacobian else None
+
+    def _contour_lazily(self, q: np.ndarray, blobs: list[Blob]) -> tuple[np.ndarray, Callable[[], np.ndarray]]:
+        """`_contour`'s residuals, and a function that makes their Jacobians: the contour fit
+        asks for those of the steps it keeps alone."""
         model = self.model
         pose = model.forward(q)
         ends = model.link_segments(pose)
-        fractions = np.linspace(0.1, 0.9, 5)
+        fractions = CONTOUR_FRACTIONS
         axis_points = (ends[:, :1] + fractions[None, :, None] * (ends[:, 1:] - ends[:, :1])).reshape(-1, 3)
         corners = model.palm_corners(pose)
         n_axis = len(axis_points)
-        chain = np.concatenate([np.repeat(model.link_chain, len(fractions)), np.arange(len(model.chains)),
-                                np.zeros(8, int)])
-        frame = np.concatenate([np.repeat(model.link_frame, len(fractions)), model.tip_frame, np.zeros(8, int)])
         points = np.concatenate([axis_points, model.tips(pose), corners])
-        dp = model.point_jacobian(q, pose, chain, frame, points) if with_jacobian else None
         radius = np.concatenate([np.repeat(model.link_radius, len(fractions)), model.link_radius[model.tip_link]])
-        res, jacs = [], []
+        n_tips = len(model.chains)
+        res, kept = [], []
         for cam, sil, blob in zip(self.cameras, self.silhouettes(q), blobs, strict=True):
             in_cam = cam.to_camera(points)
             if not in_cam[:, 2].min() > 1e-3 and cam.is_perspective:
                 continue
             uv = cam.project_camera_points(in_cam)
-            duv = None if dp is None else cam.pixel_jacobian(in_cam, dp)
             scale = cam.alpha_u / in_cam[:, 2] if cam.is_perspective else np.full(len(points), cam.alpha_u)
             # Link sides: the axis point moved by the link's image radius across its image direction.
             link_uv = uv[:n_axis].reshape(model.n_links, len(fractions), 2)
@@ -964,19 +1034,20 @@ class Acquirer:
             normal = np.stack([-along[:, 1], along[:, 0]], axis=1)
             rho = (radius[:n_axis] * scale[:n_axis]).reshape(model.n_links, len(fractions), 1)
             sides = [link_uv + rho * normal[:, None], link_uv - rho * normal[:, None]]
-            outward = [np.broadcast_to(sign * normal[:, None], link_uv.shape) for sign in (1.0, -1.0)]
-            tip_uv = uv[n_axis:n_axis + len(model.chains)]
+            # Each side's outward normal, its link's normal (and negated) for each of its points.
+            outward = np.repeat(normal, len(fractions), axis=0)
+            tip_uv = uv[n_axis:n_axis + n_tips]
             tip_dir = along[model.tip_link]
-            tip_rho = radius[n_axis:, None] * scale[n_axis:n_axis + len(model.chains), None]
+            tip_rho = radius[n_axis:, None] * scale[n_axis:n_axis + n_tips, None]
             samples = [s.reshape(-1, 2) for s in sides] + [tip_uv + tip_rho * tip_dir]
-            normals = [o.reshape(-1, 2) for o in outward] + [tip_dir]
-            carriers = [np.arange(n_axis), np.arange(n_axis), n_axis + np.arange(len(model.chains))]
+            normals = [outward, -outward, tip_dir]
+            carriers = [np.arange(n_axis), np.arange(n_axis), n_axis + np.arange(n_tips)]
             # The palm box's image outline: its corners' convex hull, sampled along each side.
             corner_uv = uv[-8:]
             hull = cv2.convexHull(corner_uv.astype(np.float32), returnPoints=False).ravel()
             if len(hull) >= 3:
-                a, b = hull, np.roll(hull, -1)
-                s = np.linspace(0.15, 0.85, 4)
+                a, b = hull, np.concatenate([hull[1:], hull[:1]])
+                s = PALM_SIDE_FRACTIONS
                 samples.append((corner_uv[a][:, None] * (1 - s)[None, :, None]
                                 + corner_uv[b][:, None] * s[None, :, None]).reshape(-1, 2))
                 side = corner_uv[b] - corner_uv[a]
@@ -1002,28 +1073,44 @@ class Acquirer:
             # model holds curled) pulls one there.
             outline = blob.outline
             assert outline is not None  # set with the distance
-            nearest = np.argmin(((outline[:, None] - kept_uv[None]) ** 2).sum(axis=2), axis=1) if len(kept_uv) else None
-            if nearest is not None:
+            nearest = None
+            if len(kept_uv):
+                # Squared distances (outline, kept): the sum of the two squares, as the sum over
+                # a last axis of two, but in contiguous passes (a tenth of its cost).
+                du = np.subtract.outer(outline[:, 0], kept_uv[:, 0])
+                dv = np.subtract.outer(outline[:, 1], kept_uv[:, 1])
+                du *= du
+                dv *= dv
+                du += dv
+                nearest = np.argmin(du, axis=1)
                 res.append(((kept_uv[nearest] - outline) * kept_normal[nearest]).sum(axis=1))
-            if duv is None:
-                continue
-            grad = np.stack([_bilinear(grad_u, half), _bilinear(grad_v, half)], axis=1)
-            rows = []
-            for carrier in carriers:
-                if carrier.ndim == 1:
-                    rows.append(duv[carrier])
-                else:  # palm outline samples: interpolated between their corners
-                    first_corner = n_axis + len(model.chains)
-                    ja, jb = duv[first_corner + carrier[:, 0]], duv[first_corner + carrier[:, 1]]
-                    s = np.linspace(0.15, 0.85, 4)
-                    rows.append((ja[:, None] * (1 - s)[None, :, None, None] + jb[:, None] * s[None, :, None, None])
-                                .reshape(-1, 2, model.n_states))
-            sample_jac = np.concatenate(rows)[keep]
-            jacs.append(np.einsum("na,nas->ns", grad, sample_jac))
-            if nearest is not None:
-                jacs.append(np.einsum("na,nas->ns", kept_normal[nearest], sample_jac[nearest]))
-        r = np.concatenate(res) if res else np.zeros(0)
-        return r, (np.concatenate(jacs) if jacs else np.zeros((0, model.n_states))) if with_jacobian else None
+            kept.append((cam, in_cam, carriers, keep, half, nearest, kept_normal, grad_u, grad_v))
+
+        def jacobian() -> np.ndarray:
+            chain = np.concatenate([np.repeat(model.link_chain, len(fractions)), np.arange(n_tips), np.zeros(8, int)])
+            frame = np.concatenate([np.repeat(model.link_frame, len(fractions)), model.tip_frame, np.zeros(8, int)])
+            dp = model.point_jacobian(q, pose, chain, frame, points)
+            jacs = []
+            for cam, in_cam, carriers, keep, half, nearest, kept_normal, grad_u, grad_v in kept:
+                duv = cam.pixel_jacobian(in_cam, dp)
+                grad = np.stack([_bilinear(grad_u, half), _bilinear(grad_v, half)], axis=1)
+                rows = []
+                for carrier in carriers:
+                    if carrier.ndim == 1:
+                        rows.append(duv[carrier])
+                    else:  # palm outline samples: interpolated between their corners
+                        first_corner = n_axis + n_tips
+                        ja, jb = duv[first_corner + carrier[:, 0]], duv[first_corner + carrier[:, 1]]
+                        s = PALM_SIDE_FRACTIONS
+                        rows.append((ja[:, None] * (1 - s)[None, :, None, None] + jb[:, None] * s[None, :, None, None])
+                                    .reshape(-1, 2, model.n_states))
+                sample_jac = np.concatenate(rows)[keep]
+                jacs.append(np.einsum("na,nas->ns", grad, sample_jac))
+                if nearest is not None:
+                    jacs.append(np.einsum("na,nas->ns", kept_normal[nearest], sample_jac[nearest]))
+            return np.concatenate(jacs) if jacs else np.zeros((0, model.n_states))
+
+        return np.concatenate(res) if res else np.zeros(0), jacobian
 
     def align(self, q: np.ndarray, blobs: list[Blob], states: np.ndarray | None = None,
               steps: int | None = None) -> np.ndarray:
@@ -1055,11 +1142,11 @@ class Acquirer:
                 trial = q.copy()
                 trial[states] -= step
                 trial = self.model.clip(trial)
-            r_new, _ = self._contour(trial, blobs, with_jacobian=False)
+            r_new, jacobian = self._contour_lazily(trial, blobs)
             new = self._robust_cost(r_new)
             if new < current and len(r_new) >= 0.8 * len(r):
                 q, current = trial, new
-                r, jac = self._contour(q, blobs)
+                r, jac = r_new, jacobian()
                 damping = max(damping / 3, 1e-4)
             else:
                 damping *= 10
@@ -1270,16 +1357,13 @@ class Acquirer:
         trial = q.copy()
         last = states[-1]
         trial[last] = model.lower[last] + distal * (model.upper[last] - model.lower[last])
-        chain, frame = np.array([c]), np.array([model.tip_frame[c]])
         for _ in range(TIP_STEPS):
-            pose = model.forward(trial)
-            tip = model.tips(pose)[c]
-            columns = model.point_jacobian(trial, pose, chain, frame, tip[None])[0][:, states]
+            tip, columns = model.chain_tip(trial, c)  # the finger alone: its tip and Jacobian
             trial = trial.copy()
             trial[states] -= np.linalg.solve(columns.T @ columns + TIP_DAMPING * np.eye(len(states)),
                                              columns.T @ (tip - target))
             trial = model.clip(trial)
-        return trial, float(np.linalg.norm(model.tips(model.forward(trial))[c] - target))
+        return trial, float(np.linalg.norm(model.chain_tip(trial, c)[0] - target))
 
     def search_tips(self, found: tuple[np.ndarray, Verification], blobs: list[Blob], refine: Refine,
                     refine_states: RefineStates, verify: Callable[[np.ndarray], Verification]

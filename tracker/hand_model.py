@@ -34,7 +34,6 @@ import numpy as np
 
 from tracker import checks
 from tracker.rotations import (
-    matrix_from_quaternion,
     matrix_from_quaternion_derivatives,
     rot_x,
     rot_y,
@@ -208,6 +207,7 @@ class HandModel:
         self._step_template[..., 2, 3], self._step_template[..., 3, 3] = self._d.T, 1.0
         self._poses: dict[bytes, HandPose] = {}  # the last FORWARD_CACHE_SIZE results, by state bytes
         self._joint_terms_cache: dict[tuple, tuple[np.ndarray, ...]] = {}  # `_joint_terms`, by its arrays
+        self._chain_constants: dict[int, tuple[np.ndarray, ...]] = {}  # `chain_tip`'s, by chain
         self._jacobian_templates: dict[int, np.ndarray] = {}  # `point_jacobian`'s, by its number of points
         self.link_chain = np.array(link_chain)
         """Chain index of each link, shape (n_links,)."""
@@ -319,10 +319,13 @@ class HandModel:
     def world_from_palm(self, q: np.ndarray) -> np.ndarray:
         """Palm pose (4, 4) of state q."""
         if self.palm == "free":
-            pose = np.eye(4)
-            pose[:3, :3] = matrix_from_quaternion(q[:4])
-            pose[:3, 3] = q[4:7]
-            return pose
+            # `matrix_from_quaternion`'s formula in Python floats (the same IEEE operations as on
+            # numpy's scalars, at a fifth of their cost: a global search poses ~3,000 palms).
+            w, x, y, z, tx, ty, tz = q[:7].tolist()
+            return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y), tx],
+                             [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x), ty],
+                             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y), tz],
+                             [0.0, 0.0, 0.0, 1.0]])
         c, s = np.cos(q[2]), np.sin(q[2])  # rot_y(q[2]) and the table translation, in one go
         pose = _IDENTITY4.copy()  # filled in place: a third of the cost of a nested-list array
         pose[0, 0] = pose[2, 2] = c
@@ -363,6 +366,63 @@ class HandModel:
             del self._poses[next(iter(self._poses))]  # the oldest
         self._poses[key] = pose
         return pose
+
+    def chain_link_segments(self, q: np.ndarray, chain: int, states: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """End points of chain `chain`'s links (`link_segments`' rows of that chain, in order)
+        for q with its states `states` (the chain's own) set to each row of `values` (m,
+        len(states)): shape (m, links of the chain, 2, 3), to the bit `forward`'s of each such
+        state, without the other chains: a search tries many values of one finger."""
+        frames = self._chain_frames(q, chain, states, values)
+        return frames[self._link_frame_pairs[self.link_chain == chain], :, :3, 3].transpose(2, 0, 1, 3)
+
+    def chain_tip(self, q: np.ndarray, chain: int) -> tuple[np.ndarray, np.ndarray]:
+        """Chain `chain`'s fingertip centre (3,) at state q and its Jacobian (3, the chain's
+        states, in `chain_states` order): to the bit `tips(forward(q))[chain]` and those columns
+        of `point_jacobian` at it (the same operations), without the other chains (a finger's
+        inverse kinematics)."""
+        constants = self._chain_constants.get(chain)
+        if constants is None:
+            joints = np.flatnonzero(self._state_of_joint[chain] >= 0)  # the actuated joints, in order
+            constants = (joints, self._state_of_joint[chain, joints], self._theta0_by_depth[:, chain].copy(),
+                         self._step_template[:, chain].copy(), *(x[:, chain].copy() for x in self._twists_by_depth))
+            self._chain_constants[chain] = constants
+        joints, states, theta0, template, ca, sa, a, neg_ca, neg_sa = constants
+        theta = theta0.copy()
+        theta[joints] += q[states]
+        ct, st = np.cos(theta), np.sin(theta)
+        steps = template.copy()
+        steps[:, 0, 0], steps[:, 0, 1], steps[:, 0, 2], steps[:, 0, 3] = ct, st * neg_ca, st * sa, a * ct
+        steps[:, 1, 0], steps[:, 1, 1], steps[:, 1, 2], steps[:, 1, 3] = st, ct * ca, ct * neg_sa, a * st
+        frames = np.empty((self.max_joints + 1, 4, 4))
+        np.matmul(self.world_from_palm(q), self._palm_from_base[chain], out=frames[0])
+        for j in range(self.max_joints):
+            np.matmul(frames[j], steps[j], out=frames[j + 1])
+        tip = frames[self.tip_frame[chain], :3, 3]
+        # (The transpose of a (states, 3) array: the layout of `point_jacobian`'s columns, which the
+        # products of their normal equations follow to the bit.)
+        return tip, _cross(frames[joints, :3, 2], tip - frames[joints, :3, 3]).T
+
+    def _chain_frames(self, q: np.ndarray, chain: int, states: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """`forward`'s frames of chain `chain` alone, (max_joints + 1, m, 4, 4), for q with its
+        states `states` set to each row of `values` (m, len(states)): the same operations,
+        batched over the values instead of the chains."""
+        m = len(values)
+        state = self._state_of_joint[chain]  # per depth: the state driving the joint, or -1
+        theta = np.repeat(self._theta0_by_depth[:, chain, None], m, axis=1)  # (depth, m)
+        trials = np.repeat(q[None], m, axis=0)
+        trials[:, states] = values
+        actuated = state >= 0
+        theta[actuated] += trials[:, state[actuated]].T
+        ct, st = np.cos(theta), np.sin(theta)
+        steps = np.repeat(self._step_template[:, chain, None], m, axis=1)  # (depth, m, 4, 4)
+        ca, sa, a, neg_ca, neg_sa = (x[:, chain, None] for x in self._twists_by_depth)
+        steps[..., 0, 0], steps[..., 0, 1], steps[..., 0, 2], steps[..., 0, 3] = ct, st * neg_ca, st * sa, a * ct
+        steps[..., 1, 0], steps[..., 1, 1], steps[..., 1, 2], steps[..., 1, 3] = st, ct * ca, ct * neg_sa, a * st
+        frames = np.empty((self.max_joints + 1, m, 4, 4))
+        frames[0] = self.world_from_palm(q) @ self._palm_from_base[chain]
+        for j in range(self.max_joints):
+            np.matmul(frames[j], steps[j], out=frames[j + 1])
+        return frames
 
     def link_segments(self, pose: HandPose) -> np.ndarray:
         """End points of every link's central axis, shape (n_links, 2, 3)."""
