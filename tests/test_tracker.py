@@ -644,3 +644,24 @@ def test_a_mirrored_camera_tracks_as_the_unmirrored_one(rig_name: str, rigs) -> 
     # means 0.66 / 0.60; the mouse alike).
     assert mirrored_mm.max() <= plain_mm.max() + 0.5 and mirrored_mm.mean() <= plain_mm.mean() + 0.2, (
         plain_mm.round(2), mirrored_mm.round(2))
+
+
+def test_a_mirrored_camera_finds_the_hand_with_no_start_state(rigs) -> None:
+    """The global search (`q0=None`) through a mirrored camera draws its silhouettes at the hand's
+    size too: on the mouse's first static poses of pose seed 5, it finds what the unmirrored
+    search finds, within 2 mm (index tip height and palm) in 5 frames."""
+    from digiteyes_env import hard_cases
+
+    rig = rigs["mouse"]
+    model = rig.model
+    mirrored = [dataclasses.replace(cam, alpha_u=-cam.alpha_u, u0=cam.width - 1 - cam.u0) for cam in rig.cameras]
+    found = {"plain": 0, "mirrored": 0}
+    for q in hard_cases.static_poses(rig, 4, seed=5):
+        images = rig.render(q)
+        for name, cams, views in (("plain", rig.cameras, images),
+                                  ("mirrored", mirrored, [np.ascontiguousarray(image[:, ::-1]) for image in images])):
+            trk = Tracker(model, cams, None, rig.tracker_config)
+            for _ in range(5):
+                estimate = trk.update(views)
+            found[name] += max(hard_cases.errors(model, model, estimate, q)) <= hard_cases.GOOD_MM
+    assert found["plain"] >= 3 and found["mirrored"] >= found["plain"], found

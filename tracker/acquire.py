@@ -409,7 +409,7 @@ class Acquirer:
         # perspective camera's is divided by the link's depth).
         self._projection = [(c.cam_from_world[:3, :3].T.copy(), c.cam_from_world[:3, 3].copy(),
                              np.array([c.alpha_u, c.alpha_v]), np.array([c.u0, c.v0]),
-                             model.link_radius * c.alpha_u * (0.5 if c.is_perspective else 1.0))
+                             model.link_radius * abs(c.alpha_u) * (0.5 if c.is_perspective else 1.0))
                             for c in self.cameras]
         self._thickness = [np.maximum(np.round(p[4]), 1).astype(int).tolist() for p in self._projection]
         self._recent: dict[bytes, list[np.ndarray]] = {}
@@ -1026,7 +1026,8 @@ class Acquirer:
             if not in_cam[:, 2].min() > 1e-3 and cam.is_perspective:
                 continue
             uv = cam.project_camera_points(in_cam)
-            scale = cam.alpha_u / in_cam[:, 2] if cam.is_perspective else np.full(len(points), cam.alpha_u)
+            size = abs(cam.alpha_u)  # pixels per metre at unit depth (a mirrored image keeps sizes)
+            scale = size / in_cam[:, 2] if cam.is_perspective else np.full(len(points), size)
             # Link sides: the axis point moved by the link's image radius across its image direction.
             link_uv = uv[:n_axis].reshape(model.n_links, len(fractions), 2)
             seg_uv = cam.project(ends.reshape(-1, 3)).reshape(model.n_links, 2, 2)
