@@ -328,6 +328,25 @@ def test_no_start_state_keeps_its_best_search_result_while_lost() -> None:
     assert trk.report.confidence == trk.verifier.verify(frames, kept).confidence
 
 
+def _index_flexions(model) -> list[int]:
+    return [model.state_index(f"index_{joint}") for joint in ("mcp", "pip", "dip")]
+
+
+def _index_set_far_off(rig):
+    """Per static pose of pose seed 11 (6 poses, in order): (truth, a tracker started there, its
+    checked images, the blobs, the truth with the index's flexions set far off: 0.15 rad where
+    the true one is above 0.7, else 1.2)."""
+    flex = _index_flexions(rig.model)
+    for truth in hard_cases.static_poses(rig, 6, seed=11):
+        trk = Tracker(rig.model, rig.cameras, truth, rig.tracker_config)
+        frames = trk.check_images(rig.render(truth))
+        blobs = trk.acquirer.segment(frames)
+        assert blobs is not None
+        wrong = truth.copy()
+        wrong[flex] = np.where(truth[flex] > 0.7, 0.15, 1.2)
+        yield truth, trk, frames, blobs, wrong
+
+
 def test_the_edges_choose_a_finger_the_silhouettes_cannot() -> None:
     # Random full-hand poses with the index finger's flexions set far off (the rest true): the
     # edge fit from there alone leaves the index > 0.8 rad off on every pose (measured
@@ -338,15 +357,9 @@ def test_the_edges_choose_a_finger_the_silhouettes_cannot() -> None:
     rig = digiteyes_env.rig("full-stereo", noise_sigma=2.0, seed=9)
     try:
         model = rig.model
-        flex = [model.state_index(f"index_{joint}") for joint in ("mcp", "pip", "dip")]
+        flex = _index_flexions(model)
         alone, chosen = [], []
-        for truth in hard_cases.static_poses(rig, 6, seed=11):
-            trk = Tracker(model, rig.cameras, truth, rig.tracker_config)
-            frames = trk.check_images(rig.render(truth))
-            blobs = trk.acquirer.segment(frames)
-            assert blobs is not None
-            wrong = truth.copy()
-            wrong[flex] = np.where(truth[flex] > 0.7, 0.15, 1.2)
+        for truth, trk, frames, blobs, wrong in _index_set_far_off(rig):
 
             def refine(q, enough, trk=trk, frames=frames):
                 return trk._refine(frames, q, trk.acquirer.config.refine_passes, enough)
@@ -427,14 +440,7 @@ def test_a_finger_searched_alone_on_the_outline_and_its_support_comes_back() -> 
         assert rig.tracker_config.acquire is not None and rig.tracker_config.acquire.support_search
         index = model.chain_names.index("index")
         off, found, raised = [], [], []
-        for truth in hard_cases.static_poses(rig, 6, seed=11):
-            trk = Tracker(model, rig.cameras, truth, rig.tracker_config)
-            frames = trk.check_images(rig.render(truth))
-            blobs = trk.acquirer.segment(frames)
-            assert blobs is not None
-            wrong = truth.copy()
-            flex = [model.state_index(f"index_{joint}") for joint in ("mcp", "pip", "dip")]
-            wrong[flex] = np.where(truth[flex] > 0.7, 0.15, 1.2)
+        for truth, trk, frames, blobs, wrong in _index_set_far_off(rig):
 
             def verify(q, trk=trk, frames=frames):
                 return trk.verifier.verify(frames, q)
