@@ -485,3 +485,43 @@ def test_human_user_config_rejects_bad_settings(kwargs: dict, match: str) -> Non
     with pytest.raises(ValueError, match=match):
         HumanUserConfig(**kwargs)
     HumanUserConfig(adaptation_rate=0.0, max_adapted_delay=0.0)  # the ends of the ranges are settings
+
+
+# ---------------------------------------------------------------------- session 19: fuzzed as a new user would
+@pytest.mark.parametrize("field, bad", [
+    ("global_steps", 1.5), ("steps", np.nan), ("steps", "3"), ("steps_per_measurement", True),  # 1.5: a TypeError
+    ("feature_sd", "1"), ("feature_sd", np.inf), ("min_feature_sd", np.inf),  # inf: a NaN fit
+    ("min_found", np.nan), ("min_found", 2.0), ("min_found", -1.0), ("max_residual_rms", np.nan),  # NaN: never fails
+    ("max_residual_rms", -1.0), ("min_gesture_match", np.nan), ("min_gesture_match", 5.0),
+    ("tracker", "x"), ("tracker", {}),  # failed only in `calibrate`, as a Tracker's config
+])
+def test_calibration_config_rejects_bad_settings(field: str, bad: object) -> None:
+    from tracker import CalibrationConfig
+
+    with pytest.raises(ValueError, match=field):
+        CalibrationConfig(**{field: bad})
+    CalibrationConfig(link_prior_sd=np.inf, max_step=np.inf, max_residual_rms=np.inf)  # no prior, region, test
+
+
+def test_calibration_on_images_with_no_hand_fails_without_a_nan(rigs) -> None:
+    """Blank frames: the report said residual_rms NaN (an env's info then never equals itself)."""
+    r = rigs["mouse"]
+    for image in (np.zeros((240, 320), np.uint8), np.full((240, 320), 255, np.uint8)):
+        out = calibrate(r.model, r.cameras, [[image]] * 10, r.model.start_state(), r.calibration_config)
+        report = out.calibration
+        assert not report.success and "features were found" in report.reason
+        assert report.residual_rms == np.inf and report.found_fraction == 0.0
+        assert not any(isinstance(v, float) and np.isnan(v) for v in report.as_dict().values())
+        assert np.isfinite(report.states).all() and out.shape == r.model.shape
+
+
+def test_camera_name_must_be_a_non_empty_string() -> None:
+    good = dict(name="c", width=320, height=240, alpha_u=300.0, alpha_v=300.0, u0=159.5, v0=119.5,
+                cam_from_world=np.eye(4))
+    for bad in (None, 5, ""):  # None, 5: AttributeError in the MJCF writer; "": "camera does not exist"
+        with pytest.raises(ValueError, match="camera name"):
+            Camera(**{**good, "name": bad})
+        with pytest.raises(ValueError, match="camera name"):
+            Camera.look_at(bad, (0.3, 0.3, 0.0), (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="image size"):  # a TypeError from the focal length
+        Camera.look_at("c", (0.3, 0.3, 0.0), (0.0, 0.0, 0.0), width="320")

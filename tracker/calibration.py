@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from tracker import checks
 from tracker.camera import Camera
 from tracker.hand_model import HandModel
 from tracker.rotations import quaternion_from_axis_angle
@@ -95,17 +96,27 @@ class CalibrationConfig:
     """Feature settings (and state damping, `TrackerConfig.stabiliser_*`); None: the defaults."""
 
     def __post_init__(self) -> None:
-        if self.global_steps < 0 or self.steps < 1 or self.steps_per_measurement < 1:
-            raise ValueError(f"global_steps must be >= 0, steps and steps_per_measurement >= 1; got "
-                             f"{self.global_steps}, {self.steps}, {self.steps_per_measurement}")
-        if self.feature_sd is not None and not self.feature_sd > 0:
-            raise ValueError(f"feature_sd must be > 0 or None, got {self.feature_sd}")
-        for name in ("link_prior_sd", "min_feature_sd", "max_step"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        # Each checked here, not where it is used: a float step count failed at the first list
+        # repetition, a NaN threshold passed every fit (or none), a NaN count never stopped.
+        checks.integer("global_steps", self.global_steps, minimum=0)
+        checks.integer("steps", self.steps, minimum=1)
+        checks.integer("steps_per_measurement", self.steps_per_measurement, minimum=1)
+        if self.feature_sd is not None:
+            checks.number("feature_sd", self.feature_sd, positive=True, unit="pixels")
+        checks.number("min_feature_sd", self.min_feature_sd, positive=True, unit="pixels")
+        # Infinity is a setting here: no prior on the links, no trust region, no residual test.
+        checks.number("link_prior_sd", self.link_prior_sd, positive=True, infinite_ok=True)
+        checks.number("max_step", self.max_step, positive=True, infinite_ok=True)
+        checks.number("max_residual_rms", self.max_residual_rms, positive=True, unit="pixels", infinite_ok=True)
+        if not 0 <= checks.number("min_found", self.min_found) <= 1:  # a fraction
+            raise ValueError(f"min_found must be within 0-1, got {self.min_found!r}")
+        if not -1 <= checks.number("min_gesture_match", self.min_gesture_match) <= 1:  # a cosine
+            raise ValueError(f"min_gesture_match must be within -1-1, got {self.min_gesture_match!r}")
         find_population(self.population)
         if self.groups not in LINK_GROUPINGS:
             raise ValueError(f"groups must be one of {LINK_GROUPINGS}, got {self.groups!r}")
+        if self.tracker is not None and not isinstance(self.tracker, TrackerConfig):
+            raise ValueError(f"tracker must be a TrackerConfig or None, got {type(self.tracker).__name__}")
 
 
 @dataclass
@@ -119,7 +130,8 @@ class CalibrationReport:
     shape: HandShape
     """The estimated shape (also on failure, for diagnosis; the returned model is then nominal)."""
     residual_rms: float
-    """RMS of the final residuals over all frames (pixels)."""
+    """RMS of the final residuals over all frames (pixels); inf when no feature was measured
+    in any frame (images with no hand), never NaN."""
     found_fraction: float
     """Features found in the last measurement over all features of all frames."""
     gesture_match: float
@@ -287,7 +299,7 @@ def calibrate(model: HandModel, cameras: Sequence[Camera], frames: Sequence[Sequ
     phi = np.zeros(len(prior_mean))  # log factors relative to `model`
     states = gesture.copy()
     states[0] = q0
-    found_fraction, residual_rms, iterations = 0.0, float("nan"), 0
+    found_fraction, residual_rms, iterations = 0.0, float("inf"), 0
     link_sd = np.full(n_links, np.inf)
     # The schedule: (unknowns free, measure before the step), then a last measurement only.
     free_globals = np.arange(len(phi)) < g
@@ -332,8 +344,8 @@ def calibrate(model: HandModel, cameras: Sequence[Camera], frames: Sequence[Sequ
             g_shape -= b.T @ a_inv_g
             blocks[-1] = (a_inv_b, a_inv_g)
         found_fraction = n_found / (len(measured_all) * len(cameras) * (n_links + len(model.chains)))
-        if n_res == 0:
-            residual_rms = float("nan")
+        if n_res == 0:  # nothing measured in any frame (no hand in the images): no fit at all
+            residual_rms = float("inf")
             break
         residual_rms = float(np.sqrt(sq_sum / n_res))
         feature_sd = config.feature_sd or max(residual_rms, config.min_feature_sd)

@@ -42,6 +42,10 @@ class Camera:
     """"perspective" (P̄ = [X/Z, Y/Z, 1]) or "orthographic" (P̄ = [X, Y, 1])."""
 
     def __post_init__(self) -> None:
+        # The name is how MuJoCo finds the camera and how a tracker keeps each camera's state:
+        # None or a number failed deep in the MJCF writer, "" in MuJoCo.
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"camera name must be a non-empty string, got {self.name!r}")
         if self.projection not in PROJECTIONS:
             raise ValueError(f"projection must be one of {PROJECTIONS}, got {self.projection!r}")
         size = (self.width, self.height)
@@ -88,6 +92,9 @@ class Camera:
         fovy : vertical field of view (rad), perspective cameras.
         view_height : height of the viewed region (m), orthographic cameras.
         """
+        if not all(isinstance(n, numbers.Integral) and not isinstance(n, bool) for n in (width, height)):
+            # Checked before the focal length is computed from them ("320" raised a TypeError there).
+            raise ValueError(f"image size must be positive integers, got {width!r}x{height!r}")
         eye, target, up = (np.asarray(v, dtype=float) for v in (eye, target, up))
         if any(v.shape != (3,) or not np.isfinite(v).all() for v in (eye, target, up)):
             raise ValueError(f"eye, target and up must be finite points (3,), got {eye}, {target}, {up}")
