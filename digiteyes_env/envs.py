@@ -171,8 +171,10 @@ class MouseEnv(gym.Env):
         checks.number("control_hz", control_hz, positive=True, unit="Hz")
         if not (isinstance(image_size, tuple | list) and len(image_size) == 2):
             raise ValueError(f"image_size must be a (width, height) pair of pixels, got {image_size!r}")
-        if max_episode_time is not None and not max_episode_time > 0:
-            raise ValueError(f"max_episode_time must be > 0 s or None, got {max_episode_time}")
+        if max_episode_time is not None:  # infinite: never truncated
+            checks.number("max_episode_time", max_episode_time, positive=True, unit="s (or None)", infinite_ok=True)
+        if not isinstance(calibrate, bool | np.bool_):  # "no" would have been true
+            raise ValueError(f"calibrate must be True or False, got {calibrate!r}")
         self.render_mode = render_mode
         self.observation_mode = observation
         self.control_hz = float(control_hz)
@@ -293,6 +295,7 @@ class MouseEnv(gym.Env):
         (s), a number or a (low, high) pair drawn uniformly from the env's seeded RNG after
         every other stream (so those are unchanged); a reset without it restores the
         constructor's delay. It is not in the observation (`info["processing_delay"]` says it)."""
+        checks.seed("seed", seed)  # gymnasium's own error for 1.5 or -1 is no ValueError
         super().reset(seed=seed)
         rng = self.np_random
         self._motor_rng = np.random.default_rng(rng.integers(2**63))
@@ -326,6 +329,9 @@ class MouseEnv(gym.Env):
         return self._observation(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        action = np.asarray(action)
+        if action.dtype.kind == "c":  # float64 would drop the imaginary part with only a warning
+            raise ValueError(f"action must be real numbers, got dtype {action.dtype}")
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape} "

@@ -92,19 +92,30 @@ class HandSimulation:
     the limits)."""
 
     def __init__(self, model: HandModel, config: HandSimConfig | None = None) -> None:
+        if not isinstance(model, HandModel):
+            raise ValueError(f"model must be a tracker.HandModel, got {type(model).__name__}")
+        if config is not None and not isinstance(config, HandSimConfig):  # {} was taken for the default
+            raise ValueError(f"config must be a HandSimConfig or None, got {type(config).__name__}")
         self.model = model
         self.config = config or HandSimConfig()
         c = self.config
-        if c.force_noise < 0 or not c.force_noise_decay > 0:
-            raise ValueError(f"force_noise must be >= 0 and force_noise_decay > 0 s, got {c.force_noise}, "
-                             f"{c.force_noise_decay}")
-        if c.motor_noise < 0 or not c.motor_noise_time > 0:
-            raise ValueError(f"motor_noise must be >= 0 and motor_noise_time > 0 s, got {c.motor_noise}, "
-                             f"{c.motor_noise_time}")
-        if c.tremor_translation < 0 or c.tremor_angle < 0 or not 0 < c.tremor_band[0] <= c.tremor_band[1]:
-            raise ValueError(f"tremor amplitudes must be >= 0 and the band 0 < low <= high Hz, got "
-                             f"{c.tremor_translation}, {c.tremor_angle}, {c.tremor_band}")
+        # A NaN noise or tremor passed the old `< 0` tests and made the hand state NaN.
+        checks.number("force_noise", c.force_noise, minimum=0)
+        checks.number("force_noise_decay", c.force_noise_decay, positive=True, unit="s")
+        checks.number("motor_noise", c.motor_noise, minimum=0)
+        checks.number("motor_noise_time", c.motor_noise_time, positive=True, unit="s")
+        checks.number("tremor_translation", c.tremor_translation, minimum=0, unit="m")
+        checks.number("tremor_angle", c.tremor_angle, minimum=0, unit="rad")
+        band = c.tremor_band
+        if not (isinstance(band, tuple | list) and len(band) == 2) or not (
+                0 < checks.number("tremor_band", band[0], unit="Hz") <= checks.number("tremor_band", band[1])):
+            raise ValueError(f"tremor_band must be a (low, high) pair with 0 < low <= high Hz, got {band!r}")
         speeds = dict(c.max_speed)
+        # A misspelt state would be silently left at the finger speed; the defaults name the
+        # palm states of both hands, so those are known to every model.
+        unknown = sorted(set(speeds) - set(model.state_names) - set(DEFAULT_MAX_SPEED))
+        if unknown:
+            raise ValueError(f"max_speed names unknown state(s) {unknown}; states are {model.state_names}")
         for name, speed in {**speeds, "finger_max_speed": c.finger_max_speed}.items():
             checks.number(f"max speed of {name}", speed, positive=True, unit="m/s or rad/s")
         self.max_speed = np.array([speeds.get(n, c.finger_max_speed) for n in model.state_names])

@@ -21,6 +21,7 @@ Cursor space is the display's (tasks.Workspace): the ground y = 0, y up, the box
 
 from __future__ import annotations
 
+import math
 from collections.abc import Collection
 from dataclasses import dataclass, field, replace
 
@@ -44,6 +45,8 @@ class ButtonConfig:
     """+1: pressed by increasing the state; -1: by decreasing it."""
 
     def __post_init__(self) -> None:
+        if not isinstance(self.state, str):
+            raise ValueError(f"state must be the name of a hand state (\"thumb_abd\"), got {self.state!r}")
         checks.number("press", self.press)
         checks.number("release", self.release)
         if self.direction not in (1.0, -1.0):
@@ -103,6 +106,18 @@ class ScalingConfig:
         for name, kind in (("thumb", ButtonConfig), ("little", ButtonConfig), ("workspace", Workspace)):
             if not isinstance(getattr(self, name), kind):
                 raise ValueError(f"{name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
+        if not isinstance(self.hold_when_lost, bool | np.bool_):  # "no" would have been true
+            raise ValueError(f"hold_when_lost must be True or False, got {self.hold_when_lost!r}")
+        if self.coupling:
+            try:
+                coupling = np.asarray(self.coupling, dtype=float)
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"coupling must be 3 × 3 numbers, got {self.coupling!r}") from err
+            if coupling.shape != (3, 3) or not np.isfinite(coupling).all():
+                raise ValueError(f"coupling must be 3 × 3 finite numbers, got {self.coupling!r}")
+            # The inverse mapping undoes it through (I + C)⁻¹: a singular one has no inverse.
+            if np.linalg.cond(np.eye(3) + coupling) > 1e12:
+                raise ValueError(f"coupling C must leave I + C invertible (the inverse mapping), got {self.coupling!r}")
 
 
 class Hysteresis:
@@ -129,6 +144,10 @@ class ScalingMapping:
     """The paper's plain mapping: palm (x, z) -> pole base, index tip height -> cursor height."""
 
     def __init__(self, model: HandModel, config: ScalingConfig | None = None) -> None:
+        if not isinstance(model, HandModel):
+            raise ValueError(f"model must be a tracker.HandModel (HandModel.mouse()), got {type(model).__name__}")
+        if config is not None and not isinstance(config, ScalingConfig):
+            raise ValueError(f"config must be a ScalingConfig or None, got {type(config).__name__}")
         if model.palm != "table":
             raise ValueError(f"the 3D-mouse mapping needs the table-palm 'mouse' hand model, got {model.name!r}")
         self.model = model
@@ -141,9 +160,7 @@ class ScalingMapping:
         self._button_states = (model.state_index(c.thumb.state), model.state_index(c.little.state))
         self._low, self._high = (np.asarray(b) for b in c.workspace.bounds())
         self._centre = c.workspace.centre
-        self._coupling = np.asarray(c.coupling, dtype=float) if c.coupling else None
-        if self._coupling is not None and self._coupling.shape != (3, 3):
-            raise ValueError(f"coupling must be 3 × 3, got shape {self._coupling.shape}")
+        self._coupling = np.asarray(c.coupling, dtype=float) if c.coupling else None  # checked by ScalingConfig
         coupling = np.zeros((3, 3)) if self._coupling is None else self._coupling
         self._uncouple = np.linalg.inv(np.eye(3) + coupling)
         self._mcp, self._pip, self._dip = (model.state_index(n) for n in ("index_mcp", "index_pip", "index_dip"))
@@ -186,11 +203,15 @@ class ScalingMapping:
     def hand_displacement(self, d_cursor: np.ndarray) -> np.ndarray:
         """(d palm_x, d tip height, d palm_z) in hand metres that move the (unclipped) cursor
         by d_cursor (3,): through (I + C)⁻¹ and the gains."""
-        return (self._uncouple @ np.asarray(d_cursor, dtype=float)) / self.gains
+        d_cursor = np.asarray(d_cursor, dtype=float)
+        if d_cursor.shape != (3,):
+            raise ValueError(f"a cursor displacement must have shape (3,) (x, y, z), got {d_cursor.shape}")
+        return (self._uncouple @ d_cursor) / self.gains
 
     def mcp_for_height(self, q: np.ndarray, height: float) -> float:
         """The index_mcp that puts the fingertip at `height` (m), the other states as in q;
         clamped to the joint's range when the height is out of reach."""
+        checks.number("height", height, unit="m")  # np.interp turned NaN into a NaN joint angle
         grid, heights = self._height_table(q)
         # np.interp needs increasing abscissae: read the table backwards.
         return float(np.interp(height, heights[::-1], grid[::-1]))
@@ -283,14 +304,21 @@ class OneEuroConfig:
     d_cutoff: float = 1.0
     """Cutoff of the speed estimate (Hz)."""
 
+    def __post_init__(self) -> None:
+        # NaN passed the filter's old `<= 0` tests and made every cursor NaN; so did an
+        # infinite beta at rest (inf × 0).
+        checks.number("min_cutoff", self.min_cutoff, positive=True, unit="Hz")
+        checks.number("beta", self.beta, minimum=0)
+        checks.number("d_cutoff", self.d_cutoff, positive=True, unit="Hz")
+
 
 class OneEuroFilter:
     """1€ filter over a vector signal sampled at arbitrary times."""
 
     def __init__(self, config: OneEuroConfig | None = None) -> None:
-        self.config = config or OneEuroConfig()
-        if self.config.min_cutoff <= 0 or self.config.d_cutoff <= 0 or self.config.beta < 0:
-            raise ValueError(f"1€ filter needs min_cutoff, d_cutoff > 0 and beta >= 0, got {self.config}")
+        if config is not None and not isinstance(config, OneEuroConfig):
+            raise ValueError(f"config must be a OneEuroConfig or None, got {type(config).__name__}")
+        self.config = config or OneEuroConfig()  # its settings checked by OneEuroConfig
         self.reset()
 
     def reset(self) -> None:
@@ -304,6 +332,8 @@ class OneEuroFilter:
         return 1.0 / (1.0 + tau / dt)
 
     def __call__(self, x: np.ndarray, t: float) -> np.ndarray:
+        if not math.isfinite(t):  # a NaN time step would make this and every later output NaN
+            raise ValueError(f"the 1€ filter needs a finite time t (s), got {t!r}")
         x = np.asarray(x, dtype=float)
         if self._x is None or self._dx is None or t <= self._t:
             if self._x is None or self._dx is None:
@@ -363,6 +393,12 @@ class MappingConfig:
     one_euro: OneEuroConfig | None = None
     """None: the paper's plain mapping; else the cursor is 1€-filtered."""
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.scaling, ScalingConfig):
+            raise ValueError(f"scaling must be a ScalingConfig, got {type(self.scaling).__name__}")
+        if self.one_euro is not None and not isinstance(self.one_euro, OneEuroConfig):
+            raise ValueError(f"one_euro must be a OneEuroConfig or None, got {type(self.one_euro).__name__}")
+
 
 def make_mapping(model: HandModel, config: MappingConfig | str | None = None) -> ScalingMapping | FilteredMapping:
     """A fresh mapping object from a config or a preset name (see MAPPING_PRESETS)."""
@@ -370,6 +406,9 @@ def make_mapping(model: HandModel, config: MappingConfig | str | None = None) ->
         if config not in MAPPING_PRESETS:
             raise ValueError(f"unknown mapping {config!r}; presets are {sorted(MAPPING_PRESETS)}")
         config = MAPPING_PRESETS[config]
+    if config is not None and not isinstance(config, MappingConfig):  # {} was taken for "plain"
+        raise ValueError(f"mapping must be a preset name {sorted(MAPPING_PRESETS)}, a MappingConfig or None, "
+                         f"got {type(config).__name__}")
     config = config or MappingConfig()
     base = ScalingMapping(model, config.scaling)
     return base if config.one_euro is None else FilteredMapping(base, OneEuroFilter(config.one_euro))

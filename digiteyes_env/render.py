@@ -47,6 +47,15 @@ class HandRenderer:
     ) -> None:
         noise_sigma = checks.number("noise_sigma", noise_sigma, minimum=0, unit="grey levels")
         seed = checks.seed("seed", seed)
+        if not isinstance(model, HandModel):
+            raise ValueError(f"model must be a tracker.HandModel, got {type(model).__name__}")
+        if isinstance(cameras, Camera):
+            cameras = [cameras]
+        if not isinstance(cameras, list | tuple) or not cameras or not all(isinstance(c, Camera) for c in cameras):
+            raise ValueError(f"cameras must be a non-empty list of tracker.Camera, got {cameras!r:.80}")
+        names = [c.name for c in cameras]
+        if len(set(names)) != len(names):  # MuJoCo finds each by its name
+            raise ValueError(f"camera names must be distinct, got {names}")
         sizes = {(c.width, c.height) for c in cameras}
         if len(sizes) != 1:
             raise ValueError(f"all cameras of a renderer must share one image size, got {sorted(sizes)}")
@@ -106,6 +115,10 @@ class HandRenderer:
             try:
                 self._gl = mujoco.Renderer(self.mj_model, height=self.height, width=self.width)
             except Exception as err:  # mujoco raises several types for a missing GL
+                if "framebuffer" in str(err):  # a working GL that cannot hold an image this large
+                    raise ValueError(f"image size {self.width}x{self.height} is larger than OpenGL "
+                                     f"(MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}) renders offscreen here: "
+                                     "render smaller images") from err
                 raise RuntimeError(GL_HELP.format(backend=os.environ.get("MUJOCO_GL"))) from err
         return self._gl
 

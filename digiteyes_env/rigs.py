@@ -258,7 +258,7 @@ class Rig:
 def native_size(name: str) -> tuple[int, int]:
     """The image size (width, height) rig `name` renders by default: 320x240 for "mouse",
     640x480 for the full-hand rigs."""
-    if name not in _RIGS:
+    if not isinstance(name, str) or name not in _RIGS:  # a list raised "unhashable type"
         raise ValueError(f"unknown rig {name!r}; choose one of {RIG_NAMES}")
     return _RIGS[name][3]  # (width, height)
 

@@ -525,3 +525,147 @@ def test_camera_name_must_be_a_non_empty_string() -> None:
             Camera.look_at(bad, (0.3, 0.3, 0.0), (0.0, 0.0, 0.0))
     with pytest.raises(ValueError, match="image size"):  # a TypeError from the focal length
         Camera.look_at("c", (0.3, 0.3, 0.0), (0.0, 0.0, 0.0), width="320")
+
+
+def test_renderer_rejects_what_it_cannot_render() -> None:
+    m = HandModel.mouse()
+    cam = digiteyes_env.rig("mouse").cameras[0]
+    with pytest.raises(ValueError, match="HandModel"):
+        HandRenderer("mouse", [cam])  # an AttributeError in the MJCF writer
+    for bad in ([], None, ["mouse_cam"]):  # []: "must share one image size, got []"
+        with pytest.raises(ValueError, match="Camera"):
+            HandRenderer(m, bad)
+    other = Camera.look_at(cam.name, (0.0, 0.3, 0.3), (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="distinct"):  # MuJoCo's "XML Error: repeated name"
+        HandRenderer(m, [cam, other])
+
+
+def test_an_image_too_large_for_the_gl_says_so() -> None:
+    """16385 px is beyond this machine's GL framebuffer: the message said to install EGL."""
+    r = digiteyes_env.rig("mouse", width=16385, height=16)
+    with pytest.raises(ValueError, match="image size 16385x16 is larger than OpenGL"):
+        r.render(r.model.start_state())
+    r.close()
+
+
+def test_unknown_rig_of_any_type_raises() -> None:
+    for bad in (["mouse"], {"mouse": 1}):  # "unhashable type"
+        with pytest.raises(ValueError, match="unknown rig"):
+            digiteyes_env.rig(bad)
+
+
+def test_mapping_objects_reject_what_they_are_not_given() -> None:
+    from digiteyes_env.interface import (
+        MappingConfig,
+        OneEuroFilter,
+        ScalingConfig,
+        ScalingMapping,
+        make_mapping,
+    )
+
+    m = HandModel.mouse()
+    for bad in ("mouse", None, HandModel):  # each an AttributeError
+        with pytest.raises(ValueError, match="HandModel"):
+            ScalingMapping(bad)
+    for bad in ("plain", MappingConfig()):
+        with pytest.raises(ValueError, match="ScalingConfig"):
+            ScalingMapping(m, bad)
+    for bad in (5, {}, {"scaling": 1}):  # {} was taken for "plain"
+        with pytest.raises(ValueError, match="MappingConfig"):
+            make_mapping(m, bad)
+    with pytest.raises(ValueError, match="scaling"):
+        MappingConfig(scaling="x")
+    with pytest.raises(ValueError, match="one_euro"):
+        MappingConfig(one_euro="x")
+    with pytest.raises(ValueError, match="OneEuroConfig"):
+        OneEuroFilter("x")
+    assert isinstance(make_mapping(m, None), ScalingMapping)
+    assert ScalingMapping(m, ScalingConfig()).config == ScalingConfig()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(coupling=((np.nan, 0, 0), (0, 0, 0), (0, 0, 0))), "finite"),  # a NaN cursor
+    (dict(coupling=((-1, 0, 0), (0, 0, 0), (0, 0, 0))), "invertible"),  # numpy's LinAlgError
+    (dict(coupling=((0, 0, 0), (0, 0))), "3 × 3"), (dict(coupling="abc"), "3 × 3"),
+    (dict(coupling=((0, 0), (0, 0))), "3 × 3"),
+    (dict(hold_when_lost="no"), "hold_when_lost"), (dict(hold_when_lost=None), "hold_when_lost"),  # "no" held
+])
+def test_scaling_config_rejects_a_bad_coupling_or_hold_rule(kwargs: dict, match: str) -> None:
+    from digiteyes_env.interface import ScalingConfig
+
+    with pytest.raises(ValueError, match=match):
+        ScalingConfig(**kwargs)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(min_cutoff=np.nan), "min_cutoff"), (dict(beta=np.nan), "beta"), (dict(d_cutoff=np.nan), "d_cutoff"),
+    (dict(beta=np.inf), "beta"), (dict(beta="1"), "beta"), (dict(min_cutoff=0.0), "min_cutoff"),
+])
+def test_one_euro_config_rejects_what_would_make_a_nan_cursor(kwargs: dict, match: str) -> None:
+    """Each was accepted (NaN passed `<= 0`; an infinite beta at rest gave inf × 0) and the cursor came out NaN."""
+    from digiteyes_env.interface import OneEuroConfig
+
+    with pytest.raises(ValueError, match=match):
+        OneEuroConfig(**kwargs)
+
+
+def test_mapping_inputs_that_would_make_a_nan_raise() -> None:
+    from digiteyes_env.interface import ButtonConfig, make_mapping
+
+    m = HandModel.mouse()
+    q = m.start_state()
+    filtered = make_mapping(m, "one_euro")
+    filtered(q, 0.0)
+    with pytest.raises(ValueError, match="finite time"):  # the filter's state turned NaN for good
+        filtered(q, np.nan)
+    assert np.isfinite(filtered(q, 0.1)[0]).all()
+    plain = make_mapping(m)
+    with pytest.raises(ValueError, match="height"):  # a NaN index_mcp
+        plain.mcp_for_height(q, np.nan)
+    with pytest.raises(ValueError, match=r"\(3,\)"):  # numpy's broadcast error
+        plain.state_for(np.zeros(2))
+    with pytest.raises(ValueError, match="state"):
+        ButtonConfig(None, press=0.45, release=0.3)
+
+
+@pytest.mark.parametrize("config, match", [
+    ("x", "HandSimConfig"), ({}, "HandSimConfig"),  # "x": an AttributeError; {}: the default
+    (dict(force_noise=np.nan), "force_noise"), (dict(motor_noise=np.nan), "motor_noise"),  # a NaN hand state
+    (dict(motor_noise_time=np.inf), "motor_noise_time"), (dict(tremor_angle=np.nan), "tremor_angle"),
+    (dict(tremor_translation=np.nan), "tremor_translation"), (dict(tremor_band=(8.0,)), "tremor_band"),
+    (dict(tremor_band=(8.0, np.nan)), "tremor_band"), (dict(tremor_band=(12.0, 8.0)), "tremor_band"),
+    (dict(max_speed=(("palm_q", 1.0),)), "palm_q"),  # a misspelt state kept the finger speed
+])
+def test_hand_simulation_rejects_bad_configs(config, match: str) -> None:
+    from digiteyes_env.hand_sim import HandSimConfig, HandSimulation
+
+    with pytest.raises(ValueError, match=match):
+        HandSimulation(HandModel.mouse(), HandSimConfig(**config) if isinstance(config, dict) and config else config)
+    HandSimulation(HandModel.mouse(), HandSimConfig(max_speed=(("palm_y", 1.0),)))  # a default of either hand
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(calibrate="no"), "calibrate"), (dict(calibrate=None), "calibrate"),  # each taken as true / false
+    (dict(max_episode_time="5"), "max_episode_time"),  # a TypeError
+    (dict(mapping=5), "MappingConfig"), (dict(mapping={}), "MappingConfig"), (dict(hand="x"), "HandSimConfig"),
+])
+def test_env_rejects_more_bad_arguments(kwargs: dict, match: str) -> None:
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match=match):
+        gym.make("DigitEyes/Pointing-v0", sensor="ideal", disable_env_checker=True, **kwargs)
+
+
+def test_env_rejects_complex_actions_and_bad_seeds() -> None:
+    import gymnasium as gym
+
+    env = gym.make("DigitEyes/Pointing-v0", sensor="ideal", disable_env_checker=True)
+    for bad in (1.5, -1, "a", True):  # gymnasium's own error.Error (no ValueError); True was seed 1
+        with pytest.raises(ValueError, match="seed"):
+            env.reset(seed=bad)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="real numbers"):  # the imaginary part dropped with a warning
+        env.step(np.zeros(8, complex) + 1j)
+    obs, reward, *_ = env.step(np.full(8, np.nan))  # a NaN command moves nothing
+    assert np.isfinite(obs).all() and np.isfinite(reward)
+    env.close()
