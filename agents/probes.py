@@ -44,6 +44,7 @@ import numpy as np
 from digiteyes_env.envs import affordances
 from digiteyes_env.motion import minimum_jerk
 from tasks.metrics import decoupling_matrix, latency_from_signals, segment_deltas
+from tracker import checks
 
 DOFS = ("x", "y", "z")
 """Cursor DOFs: pole base x, cursor height y, pole base z."""
@@ -55,6 +56,28 @@ INTERFACE_METRICS = (
     *(f"noise_amplification_{d}" for d in DOFS), *(f"jitter_mm_{d}" for d in DOFS), "lost_fraction",
 )
 """The names `measure_interface` returns."""
+LATENCY_SETTLE = 2.0
+"""`measure_latency`'s default ramp-in (s), dropped from the signals."""
+NOISE_SETTLE = 1.0
+"""`measure_noise`'s default settling (s), dropped from the recording."""
+LATENCY_SAMPLES = 5
+"""Samples after the ramp-in `measure_latency` needs: its correlation needs four differences."""
+NOISE_SAMPLES = 2
+"""Samples after the settling `measure_noise` needs: a standard deviation needs two."""
+
+
+def recording_steps(what: str, seconds: float, dt: float, settle: float, samples: int) -> int:
+    """Control steps of a recording `seconds` long at step dt, checked to leave `samples`
+    after the first `settle` seconds (ValueError otherwise, before any step: a NaN length
+    raised from `round`, a short one from deep in the correlation)."""
+    checks.number(what, seconds, positive=True, unit="s")
+    n = round(seconds / dt)
+    if n - settle / dt < samples:
+        raise ValueError(f"{what} needs at least {samples} samples after the {settle:g} s settling: it must "
+                         f"exceed {settle + samples * dt:g} s at {1 / dt:g} Hz, got {seconds!r}")
+    return n
+
+
 WORKSPACE_MARGIN = 0.02
 """Paths keep this far inside the cursor workspace (display m), so the cursor is never clipped."""
 
@@ -132,7 +155,7 @@ def smooth_path(n: int, dt: float, rng: np.random.Generator, f_low: float = 0.1,
 
 
 def measure_latency(env: gym.Env, seed: int, seconds: float = 40.0, amplitude: float = 0.2,
-                    settle: float = 2.0) -> dict[str, float]:
+                    settle: float = LATENCY_SETTLE) -> dict[str, float]:
     """End-to-end latency (s) of the env's loop from a band-limited random hand motion (the
     module docstring): ``latency_s`` behind the intended cursor of the true hand,
     ``latency_sensor_s`` behind ``info["cursor_true"]``, and ``lost_fraction``. amplitude:
@@ -145,7 +168,7 @@ def measure_latency(env: gym.Env, seed: int, seconds: float = 40.0, amplitude: f
     a 0.05-0.3 Hz motion gave lags off by up to 20 ms; differenced, 0.1-1 Hz: within 1 ms)."""
     driver = HandDriver(env)
     rng = np.random.default_rng(seed)
-    n = round(seconds / driver.dt)
+    n = recording_steps("latency_seconds", seconds, driver.dt, settle, LATENCY_SAMPLES)
     ramp = np.clip(np.arange(1, n + 1) * driver.dt / settle, 0, 1)
     paths = np.stack([smooth_path(n, driver.dt, rng) for _ in DOFS], axis=1)
     rest_cursor = driver.nominal_cursor(driver.rest)
@@ -208,16 +231,13 @@ def measure_decoupling(env: gym.Env, seed: int, move: float = 1.5, hold: float =
     return {"decoupling": m, "crosstalk": float(np.max(np.abs(off_diagonal))), "thumb_to_height": float(m[1, 3])}
 
 
-def measure_noise(env: gym.Env, seed: int, seconds: float = 20.0, settle: float = 1.0) -> dict[str, Any]:
+def measure_noise(env: gym.Env, seed: int, seconds: float = 20.0, settle: float = NOISE_SETTLE) -> dict[str, Any]:
     """Noise amplification with the hand held still at its start pose (the module docstring):
     ``noise_amplification`` per DOF std(cursor_j) / std(u_j(hand_est)), u = (palm_x, index tip
     height, palm_z) in hand metres, nan where the estimate does not jitter; ``jitter_mm``, the
     cursor's std (display mm)."""
     driver = HandDriver(env)
-    n = round(seconds / driver.dt)
-    if n - settle / driver.dt < 2:
-        raise ValueError(f"noise needs at least two samples after the {settle} s settling: seconds must exceed "
-                         f"{settle + 2 * driver.dt:g}, got {seconds}")
+    n = recording_steps("noise_seconds", seconds, driver.dt, settle, NOISE_SAMPLES)
     rec = driver.drive(env, np.repeat(driver.rest[None], n, axis=0), seed)
     keep = rec["t"] >= settle
     est = rec["hand_est"][keep]

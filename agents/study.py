@@ -60,10 +60,20 @@ import gymnasium as gym
 import numpy as np
 
 from agents.engine import Job, JobsRun, check_engine, read_table, run_jobs
-from agents.probes import DECOUPLING_INPUTS, DOFS, INTERFACE_METRICS, measure_interface
+from agents.probes import (
+    DECOUPLING_INPUTS,
+    DOFS,
+    INTERFACE_METRICS,
+    LATENCY_SAMPLES,
+    LATENCY_SETTLE,
+    NOISE_SAMPLES,
+    NOISE_SETTLE,
+    measure_interface,
+    recording_steps,
+)
 from agents.rollout import rollout
 from digiteyes_env.cli import format_ms
-from digiteyes_env.envs import DEFAULT_CAMERA_HZ, MouseEnv
+from digiteyes_env.envs import DEFAULT_CAMERA_HZ, DEFAULT_CONTROL_HZ, MouseEnv
 from digiteyes_env.interface import MAPPING_PRESETS
 from digiteyes_env.sensor import SENSOR_MODES, SensorConfig
 from tasks.metrics import POINTING_METRICS, THROUGHPUT_NEEDS, pointing_metrics
@@ -177,11 +187,19 @@ class StudySpec:
             raise ValueError(f"measures must be some of {MEASURES}, got {list(self.measures)}")
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seeds must be distinct integers, at least one, got {list(self.seeds)}")
-        if self.episodes < 1 or self.trials_per_episode < 1:
-            raise ValueError("episodes and trials_per_episode must be >= 1")
+        if not all(isinstance(n, int | np.integer) and not isinstance(n, bool) and n >= 1
+                   for n in (self.episodes, self.trials_per_episode)):
+            raise ValueError(f"episodes and trials_per_episode must be integers >= 1, got {self.episodes!r}, "
+                             f"{self.trials_per_episode!r}")
         for condition in self.conditions():
             if "pointing" in self.measures:
                 check_user(str(condition.get("user", "scripted")))
+            if "interface" in self.measures:  # here, not in every job after the study started
+                control_hz = condition.get("control_hz", DEFAULT_CONTROL_HZ)
+                if isinstance(control_hz, int | float) and control_hz > 0:  # else the env's own error
+                    recording_steps("latency_seconds", self.latency_seconds, 1 / control_hz, LATENCY_SETTLE,
+                                    LATENCY_SAMPLES)
+                    recording_steps("noise_seconds", self.noise_seconds, 1 / control_hz, NOISE_SETTLE, NOISE_SAMPLES)
             mapping = condition.get("mapping", "plain")
             if isinstance(mapping, str) and mapping not in MAPPING_PRESETS:
                 raise ValueError(f"unknown mapping {mapping!r}; presets: {', '.join(MAPPING_PRESETS)}")

@@ -115,9 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=9, help="pointing episodes per job (default: 9)")
     p.add_argument("--trials-per-episode", type=int, default=6,
                    help=f"pointing trials per episode; {THROUGHPUT_NEEDS} (default: 6)")
-    p.add_argument("--latency-seconds", type=float, default=40.0,
+    p.add_argument("--latency-seconds", type=positive, default=40.0,
                    help="length of the random hand motion latency is measured on, s (default: 40)")
-    p.add_argument("--noise-seconds", type=float, default=20.0,
+    p.add_argument("--noise-seconds", type=positive, default=20.0,
                    help="length of the still-hand recording for noise amplification, s (default: 20)")
     p.add_argument("--engine", choices=ENGINES, default="local",
                    help="local: a process pool; ray: Ray tasks (pip install -e '.[ray]') (default: local)")

@@ -33,10 +33,12 @@ import argparse
 import dataclasses
 import importlib.util
 import json
+import math
 import os
 import signal
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -201,6 +203,25 @@ class Args:
     """SB3 verbosity: 0 silent, 1 training and evaluation summaries."""
 
 
+NUMBER_RANGES: dict[str, tuple[Callable[[float], bool], str]] = {
+    **{name: (lambda x: x >= 1, "an integer >= 1") for name in (
+        "trials_per_episode", "action_repeat", "n_steps", "batch_size", "n_epochs", "buffer_size", "threads")},
+    **{name: (lambda x: x >= 0, "an integer >= 0") for name in (
+        "seed", "warmup_decisions", "eval_freq", "checkpoint_freq", "efference_copy", "learning_starts", "verbose")},
+    **{name: (lambda x: x > 0, "a finite number > 0") for name in (
+        "learning_rate", "action_power", "clip_range", "closing_floor")},
+    **{name: (lambda x: x >= 0, "a finite number >= 0") for name in (
+        "closing_weight", "train_lag_max", "cpu_budget", "ent_coef", "target_kl")},
+    "gamma": (lambda x: 0 < x <= 1, "within (0, 1]"),
+    "gae_lambda": (lambda x: 0 <= x <= 1, "within [0, 1]"),
+    "log_std_init": (lambda x: True, "a finite number"),
+    "click_log_std_init": (lambda x: True, "a finite number"),
+}
+"""The numeric options' ranges (the rest are checked above): a NaN gamma or learning rate would
+train to NaN, a zero thread count or a negative learning rate failed in torch or SB3 after
+args.json was written."""
+
+
 # ---------------------------------------------------------------------- command line from the dataclass
 def parse_args(argv: list[str] | None = None) -> Args:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -234,6 +255,12 @@ def parse_args(argv: list[str] | None = None) -> Args:
     args = Args(**vars(parser.parse_args(argv)))
     if args.total_timesteps < 0 or args.n_envs < 1 or args.eval_episodes < 1 or args.final_episodes < 0:
         parser.error("--n-envs and --eval-episodes must be >= 1, --total-timesteps and --final-episodes >= 0")
+    for name, (allowed, expected) in NUMBER_RANGES.items():  # here, not from torch or SB3 after args.json
+        value = getattr(args, name)
+        if not (math.isfinite(value) and allowed(value)):
+            parser.error(f"--{name.replace('_', '-')} must be {expected}, got {value!r}")
+    if not all(part.strip().isdigit() and int(part) > 0 for part in args.net_arch.split(",")):
+        parser.error(f"--net-arch must be comma-separated layer sizes (integers > 0), got {args.net_arch!r}")
     if args.total_timesteps == 0 and args.resume is None:
         parser.error("--total-timesteps 0 (evaluate only) needs --resume PATH")
     if args.resume is not None:

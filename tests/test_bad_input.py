@@ -669,3 +669,51 @@ def test_env_rejects_complex_actions_and_bad_seeds() -> None:
     obs, reward, *_ = env.step(np.full(8, np.nan))  # a NaN command moves nothing
     assert np.isfinite(obs).all() and np.isfinite(reward)
     env.close()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(latency_seconds=np.nan), "latency_seconds"), (dict(latency_seconds=-1.0), "latency_seconds"),
+    (dict(noise_seconds=np.inf), "noise_seconds"), (dict(latency_seconds=2.05), "at least 5 samples"),
+    (dict(noise_seconds=1.0), "at least 2 samples"), (dict(episodes=1.5), "episodes"),
+])
+def test_study_spec_rejects_recordings_its_jobs_cannot_measure(kwargs: dict, match: str) -> None:
+    """Each passed and failed every interface job of the study after it started (NaN from round)."""
+    from agents.study import StudySpec
+
+    with pytest.raises(ValueError, match=match):
+        StudySpec(measures=("interface", "pointing"), **kwargs)
+    StudySpec(measures=("pointing",), latency_seconds=2.05)  # only the interface measure records
+
+
+def test_probes_reject_a_recording_too_short_before_driving() -> None:
+    import gymnasium as gym
+
+    from agents.probes import measure_latency, measure_noise
+
+    env = gym.make("DigitEyes/Free-v0", sensor="ideal", disable_env_checker=True)
+    with pytest.raises(ValueError, match="latency_seconds"):  # "cannot convert float NaN to integer"
+        measure_latency(env, 0, seconds=np.nan)
+    with pytest.raises(ValueError, match="at least 5 samples"):  # a zero-size reduction in the correlation
+        measure_latency(env, 0, seconds=1.0)
+    with pytest.raises(ValueError, match="noise_seconds"):  # OverflowError
+        measure_noise(env, 0, seconds=np.inf)
+    env.close()
+
+
+@pytest.mark.parametrize("script, args, match", [
+    ("play.py", ["--scripted", "--frames", "2", "--sensor", "ideal", "--key-speed", "nan"], "--key-speed"),
+    ("train_user.py", ["--threads", "0"], "--threads must be an integer >= 1"),  # torch's error after args.json
+])
+def test_scripts_refuse_bad_numbers_before_making_out(script: str, args: list[str], match: str, tmp_path) -> None:
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "out"
+    env = {**os.environ, "MUJOCO_GL": "egl", "SDL_VIDEODRIVER": "dummy"}
+    proc = subprocess.run([sys.executable, str(root / "scripts" / script), "--out", str(out), *args], cwd=root,
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and match in proc.stderr, proc.stderr[-2000:]
+    assert not out.exists()
