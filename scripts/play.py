@@ -33,6 +33,7 @@ DIR/session.csv (one row per step: keys, action, cursor, buttons, reward), DIR/f
 from __future__ import annotations
 
 import argparse
+import math
 
 from digiteyes_env.cli import env_id, out_dir, positive, rng_seed
 from digiteyes_env.display import headless_display
@@ -63,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="drive the hand by a built-in demo sequence of key presses (posted as pygame events)")
     parser.add_argument("--fps", type=positive, default=None,
                         help="frames (= steps) per second; default: 10 (PLAY_HZ), unpaced when headless")
-    parser.add_argument("--key-speed", type=positive, default=1.0,
+    parser.add_argument("--key-speed", type=float, default=1.0,
                         help="multiplier of every key, wheel and drag speed (default 1; see Controls)")
     return parser
 
@@ -73,6 +74,8 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.frames is not None and args.frames < 0:
         parser.error("--frames must be >= 0")
+    if not (math.isfinite(args.key_speed) and args.key_speed > 0):  # NaN passed a `<= 0` test
+        parser.error("--key-speed must be > 0 (a finite number)")
     if args.frames is None and args.seconds is None and headless_display():
         parser.error("headless (no display, or SDL_VIDEODRIVER=dummy): nothing can close the window, "
                      "give --frames or --seconds")
