@@ -3,10 +3,13 @@ follow the documented `HandModel.clip` rule."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 import digiteyes_env
+from digiteyes_env import hard_cases
 from digiteyes_env.mjcf import mujoco_camera_attributes
 from digiteyes_env.render import HandRenderer
 from digiteyes_env.rigs import native_size
@@ -227,6 +230,9 @@ def test_hand_model_presets_take_only_a_hand_shape() -> None:
             with pytest.raises(ValueError, match="HandShape"):
                 preset(shape=bad)
     assert HandModel.mouse(shape=None).shape == HandShape()
+    for bad in ("x", {}):  # with_shape gave the string to the preset: an AttributeError
+        with pytest.raises(ValueError, match="HandShape"):
+            HandModel.mouse().with_shape(bad)
 
 
 def test_sample_state_rejects_a_non_generator_and_a_bad_margin() -> None:
@@ -525,6 +531,19 @@ def test_camera_name_must_be_a_non_empty_string() -> None:
             Camera.look_at(bad, (0.3, 0.3, 0.0), (0.0, 0.0, 0.0))
     with pytest.raises(ValueError, match="image size"):  # a TypeError from the focal length
         Camera.look_at("c", (0.3, 0.3, 0.0), (0.0, 0.0, 0.0), width="320")
+
+
+def test_cameras_sharing_one_name_track_as_if_named_apart(rigs) -> None:
+    """The tracker kept each camera's last prediction and link polarity under its name: two
+    cameras named alike shared them, and the estimates changed."""
+    r = rigs["full-stereo"]
+    case = hard_cases.self_occlusion(r, 3, seed=4)  # (random actions seldom reach that state)
+    estimates = []
+    for names in (("left", "right"), ("cam", "cam")):
+        cameras = [dataclasses.replace(c, name=n) for c, n in zip(r.cameras, names, strict=True)]
+        trk = Tracker(r.model, cameras, case.truth[0], r.tracker_config)
+        estimates.append(np.array([trk.update(images) for images in case.images]))
+    np.testing.assert_array_equal(estimates[0], estimates[1])
 
 
 def test_renderer_rejects_what_it_cannot_render() -> None:

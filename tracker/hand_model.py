@@ -250,7 +250,7 @@ class HandModel:
         if self._preset is None:
             raise ValueError(f"hand model {self.name!r} was not built from a preset (HandModel.mouse or .full); "
                              "it cannot take another HandShape")
-        return self._preset(shape)
+        return self._preset(_shape(shape))
 
     # ------------------------------------------------------------------ states
     def start_state(self) -> np.ndarray:

@@ -359,8 +359,9 @@ class Tracker:
         self._q_previous: np.ndarray | None = None
         self._observed = np.ones(model.n_states, dtype=bool)
         self._fit_start: np.ndarray | None = None  # the state the last per-frame fit started from (`_fit`)
-        self._last_prediction: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._polarity: dict[str, np.ndarray] = {}  # per camera, the last measured polarity of each link
+        # Per camera by its place in `cameras`, not its name: two cameras may share one.
+        self._last_prediction: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._polarity: dict[int, np.ndarray] = {}  # per camera, the last measured polarity of each link
         self._image_motion = 0.0  # largest image motion of a feature's prediction, last "motion" search
         self.report: FrameReport | None = None
         self.frame = 0
@@ -877,13 +878,13 @@ class Tracker:
                 motion = (np.full(len(start), np.inf), np.full(len(tip_uv), np.inf))
                 fcfg = self._wide_features
             elif search == "motion":
-                before = self._last_prediction.get(cam.name)
+                before = self._last_prediction.get(c)
                 if before is not None:
                     motion = (np.maximum(_distance(start, before[0]), _distance(end, before[1])),
                               _distance(tip_uv, before[2]))
                     motion = tuple(np.where(np.isfinite(x), x, 0.0) for x in motion)
                 if remember:
-                    self._last_prediction[cam.name] = (start, end, tip_uv)
+                    self._last_prediction[c] = (start, end, tip_uv)
                     if motion is not None:  # (np.max is this reduction, without its wrapper)
                         image_motion = max(image_motion, float(np.maximum.reduce(motion[0], initial=0.0)),
                                            float(np.maximum.reduce(motion[1], initial=0.0)))
@@ -893,10 +894,10 @@ class Tracker:
                 occlusion = predict_occlusion(model, segments, cam, start, end, link_hw, ocfg,
                                               palm_corners) if ocfg.enabled else None
             occlusion_maps.append(occlusion)
-            polarity = self._polarity.setdefault(cam.name, np.zeros(model.n_links))
+            polarity = self._polarity.setdefault(c, np.zeros(model.n_links))
             links, tip_found, tip_point = detect_features(image, start, end, link_hw, tip_uv, tip_dir, tip_hw, fcfg,
                                                           occlusion, motion, polarity)
-            self._polarity[cam.name] = np.where(links.polarity != 0, links.polarity, polarity)
+            self._polarity[c] = np.where(links.polarity != 0, links.polarity, polarity)
             if occlusion is not None:  # a hidden link is not expected to be found
                 link_visible = link_visible & (links.visible >= ocfg.min_visible)
             link_ok = links.found & link_visible
