@@ -50,6 +50,34 @@ def test_hand_back_in_view_anywhere_is_found_within_5_frames(mouse_rig, seed: in
     # Found by the global search or by the per-frame fit's own widened search: either counts.
 
 
+@pytest.mark.parametrize("n_away", [20, 21, 22])
+def test_a_hand_long_away_is_searched_on_its_first_frame_back(n_away: int) -> None:
+    """A search of images with no hand in them is no failed search, so the search's slower
+    pace after three failed ones (every third lost frame) never delays a hand coming back:
+    it is searched on its first frame back whatever the number of frames away (before, 21
+    frames away made 71 of 100 fresh seeds wait 2 frames; RESULTS.md, "The mouse's hand back
+    in view")."""
+    rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=20_301)
+    try:
+        case = hard_cases.out_of_view(rig, n_away, 12, seed=301)
+    finally:
+        rig.close()
+    trk = Tracker(rig.model, rig.cameras, case.truth[0], rig.tracker_config)
+    assert trk.acquirer is not None
+    search, searched, estimates = trk.acquirer.search, [], []
+
+    def counted_search(*args, **kwargs):
+        searched.append(len(estimates))  # the frame being tracked
+        return search(*args, **kwargs)
+
+    trk.acquirer.search = counted_search
+    for images in case.images:
+        estimates.append(trk.update(images))
+    back = int(np.flatnonzero(~case.in_view)[-1]) + 1
+    assert back in searched, (back, searched[-6:])
+    assert hard_cases.recovery_frames(rig.model, case, np.array(estimates)) == 0
+
+
 @pytest.mark.parametrize("kind", hard_cases.BAD_FRAME_KINDS)
 def test_twenty_bad_frames_then_clean_ones_recover_within_5_frames(kind: str) -> None:
     # A rig of its own (once the module's: its noise draws depended on the xdist schedule, and

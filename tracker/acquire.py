@@ -1160,6 +1160,11 @@ class Acquirer:
         return float(np.log1p(r * r / self.config.contour_scale ** 2).sum()) / max(len(r), 1)
 
     # ------------------------------------------------------------------ search
+    @property
+    def saw_no_hand(self) -> bool:
+        """Whether the last search's segmentation found no hand in its images."""
+        return self._gone
+
     def search(self, frames: Sequence[np.ndarray], refine: Refine, verify: Callable[[np.ndarray], Verification],
                start: np.ndarray | None = None, start_enough: float | None = None,
                refine_states: RefineStates | None = None) -> tuple[np.ndarray, Verification] | None:

@@ -594,7 +594,10 @@ class Tracker:
                     self.acquired = True
                     report.reacquired = True
                     self._refind_after = {}  # the hand found again: its fingers may be searched at once
-            self._failed_searches = 0 if evidence is not None else self._failed_searches + 1
+            # A search of images with no hand in them (it left the view) is no failed search:
+            # the frames it comes back on are searched at once, not on the next third frame.
+            self._failed_searches = (0 if evidence is not None or self.acquirer.saw_no_hand
+                                     else self._failed_searches + 1)
         elif not report.lost:
             self._failed_searches = 0
         confidence, lost_below = report.finger_confidence, cfg.verify.lost_below
