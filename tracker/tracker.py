@@ -523,8 +523,10 @@ class Tracker:
         estimate when the image supports it better (`report.reacquired` when it clears
         `AcquireConfig.accept_above`); before the hand was ever found its best result is the
         estimate even below that (the frame stays lost) and the next frame's search starts
-        from it. A frame verified below `TrackerConfig.polish_below` is
-        first polished by more detection passes; on a verified frame a finger of
+        from it. After three failed searches in a row the search runs on every third lost
+        frame only; a search that finds no hand in the images is no failed search, so a hand
+        coming back into view is searched on its first frame back. A frame verified below
+        `TrackerConfig.polish_below` is first polished by more detection passes; on a verified frame a finger of
         `TrackerConfig.refind_fingers` the image shows but does not support is searched for
         again (`_refind_fingers`)."""
         frames = self.check_images(images)
