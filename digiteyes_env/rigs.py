@@ -97,11 +97,15 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 # side measured long was traded against the palm's turn (seed 226's return held 2 mm off).
 # Where the index crosses the little finger, a link with one boundary hidden, or against the
 # finger it crosses, is measured from its other boundary (`FeatureConfig.one_sided_links`).
+# The index's rounded tip is judged on its own (`VerifyConfig.min_cap_samples`): under a small
+# object over the fingertip the fit ends the finger short and lifts its tip 10-24 mm, while the
+# distal link's sides stay supported (RESULTS.md, "A covered fingertip, session 21").
 MOUSE_ACQUIRE = AcquireConfig(limit_fingers=("index",), nudge_fingers=("index",))
 MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31, motion_margin=2.5,
                                                      pairs_where_overlapping=True, tip_measured_radius=True,
                                                      tip_sphere_extent=True, one_sided_links=True),
-                              verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7), polish_below=0.95,
+                              verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7, min_cap_samples=3),
+                              polish_below=0.95,
                               occlusion=OcclusionConfig(behind_palm=False, interpenetrating=False),
                               acquire=MOUSE_ACQUIRE,
                               # The buttons' fingers: one the fit lost is looked for near its wrong

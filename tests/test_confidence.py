@@ -267,3 +267,39 @@ def test_a_full_hand_out_of_view_is_flagged_until_found_again() -> None:
     assert sum(bad) >= 5  # at least the frames with the hand wholly away
     assert all(r["lost"] for r, b in zip(rows, bad, strict=True) if b), [
         (round(r["tip_mm"], 1), round(r["palm_mm"], 1), r["lost"]) for r in rows]
+
+
+@pytest.mark.slow
+def test_a_small_object_over_the_index_tip_is_flagged() -> None:
+    """A disc of 8 px (the fingertip's own size) darker than the hand over the mouse's index
+    tip: the fit ends the finger short of it and lifts the tip 10-24 mm while the distal link's
+    sides stay supported. Judged on its own (`VerifyConfig.min_cap_samples`, the rig's), the
+    uncovered part of the tip flags those frames. Measured (seeds 11-16, greys 20 and 100): 86
+    of 106 frames more than 5 mm off flagged, 13 of 301 within 2 mm (the tip covered, the
+    estimate right by luck); without the tip judged alone 39 of 79 and 17 of 328."""
+    import dataclasses
+
+    rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=3)
+    config = rig.tracker_config
+    without = dataclasses.replace(config, verify=dataclasses.replace(config.verify, min_cap_samples=None))
+    rates = {}
+    try:
+        cases = [hard_cases.occluder(rig, 40, seed, radius_px=8, grey=grey) for grey in (20, 100)
+                 for seed in range(11, 17)]
+        for name, settings in (("tip judged", config), ("without", without)):
+            bad = bad_flagged = good = good_flagged = 0
+            for case in cases:
+                trk = Tracker(rig.model, rig.cameras, case.truth[0], settings)
+                for truth, images in zip(case.truth, case.images, strict=True):
+                    worst = max(hard_cases.errors(rig.model, rig.model, trk.update(images), truth))
+                    if worst > hard_cases.BAD_MM:
+                        bad, bad_flagged = bad + 1, bad_flagged + trk.report.lost
+                    elif worst <= hard_cases.GOOD_MM:
+                        good, good_flagged = good + 1, good_flagged + trk.report.lost
+            rates[name] = (bad_flagged / bad, bad, good_flagged / good, good)
+    finally:
+        rig.close()
+    print("small dark disc over the index tip (bad flagged, bad, good flagged, good):", rates)
+    assert rates["tip judged"][1] >= 60 and rates["tip judged"][0] >= 0.75, rates
+    assert rates["tip judged"][2] <= 0.08, rates
+    assert rates["without"][0] <= 0.65, rates

@@ -22,7 +22,8 @@ where the image contradicts the model.
 
 The confidence of a frame is the smallest of: the palm's support and, for each *decisive*
 finger whose outline is visible enough, the smaller of its whole outline's support and its
-distal part's (its last link and tip: what a fingertip reading rests on). Every finger's
+distal part's (its last link and tip: what a fingertip reading rests on), and, where a rig
+asks (`VerifyConfig.min_cap_samples`), its rounded tip's where under half of it is supported. Every finger's
 support is reported too. A frame is lost when the confidence is below
 `VerifyConfig.lost_below`.
 
@@ -150,6 +151,17 @@ class VerifyConfig:
     short of the true one), so this is for rigs whose fit holds the tip under it: two views do
     (full-stereo), while one view's fit follows the cover's edge and would leave the tip off
     unflagged (full-mono: 15 of its occluder case's 19 frames more than 5 mm off; RESULTS.md)."""
+    min_cap_samples: int | None = None
+    """Judge a decisive finger's rounded tip on its own: where at least this many of its tip's
+    samples (`tip_angles`, all cameras together) are visible and fewer than `cap_support` of
+    them are supported, the finger's support is at most that fraction. The distal part's sides
+    can be supported while the tip is not (an object over the fingertip: the fit ends the
+    finger short of it and lifts its tip, which the sides barely show from above); the tip is
+    what the fingertip reading rests on. None: the tip is judged within its distal part only."""
+    cap_support: float = 0.5
+    """With `min_cap_samples`: a judged tip with fewer than this fraction of its visible samples
+    supported is unsupported. (Half: a tip beside another finger, one or two of its samples
+    against that finger's edge, is not.)"""
     decisive_fingers: tuple[str, ...] | None = None
     """Fingers whose support enters the confidence (None: all). The 3D mouse reads its cursor
     from the palm and the index finger; its other fingers are reported per finger."""
@@ -166,6 +178,12 @@ class VerifyConfig:
             raise ValueError(f"VerifyConfig needs an integer reach >= 2 and 0 < tolerance < reach, got {self}")
         if not isinstance(self.covered_distal_excused, bool):
             raise ValueError(f"covered_distal_excused must be a bool, got {self.covered_distal_excused!r}")
+        if self.min_cap_samples is not None and not (isinstance(self.min_cap_samples, int)
+                                                     and self.min_cap_samples >= 1):
+            raise ValueError(f"min_cap_samples must be None or an int >= 1 (visible tip samples), "
+                             f"got {self.min_cap_samples!r}")
+        if not 0.0 < self.cap_support <= 1.0:
+            raise ValueError(f"cap_support must be in (0, 1], got {self.cap_support}")
         if self.polarity not in (1.0, -1.0):
             raise ValueError(f"polarity must be +1 or -1, got {self.polarity}")
         if not 0.0 <= self.lost_below <= 1.0:
@@ -232,9 +250,12 @@ class Verifier:
             raise ValueError(f"decisive_fingers {c.decisive_fingers} must be fingers of the model: {names}")
         self._decisive = [i for i, n in enumerate(names) if c.decisive_fingers is None or n in c.decisive_fingers]
         self._decisive_names = [names[i] for i in self._decisive]
-        # Per finger (`verify`'s tallies): its bin, its name, its distal part's bin, whether it is
-        # decisive, and whether its reading is its whole outline (`Verification.reading_support`).
-        self._chain_bins = [(i, n, len(names) + 1 + i, i in self._decisive, i not in self._decisive)
+        # Per finger (`verify`'s tallies): its bin, its name, its distal part's bin, its tip's bin
+        # (judged where `min_cap_samples` asks: else None), whether it is decisive, and whether its
+        # reading is its whole outline (`Verification.reading_support`).
+        self._chain_bins = [(i, n, len(names) + 1 + i,
+                             None if c.min_cap_samples is None else 2 * len(names) + 1 + i,
+                             i in self._decisive, i not in self._decisive)
                             for i, n in enumerate(names)]
         n_links, n_chains = model.n_links, len(names)
         self._n_links, self._n_chains = n_links, n_chains
@@ -272,7 +293,7 @@ class Verifier:
         # (pixels). Precomputed once, one matrix product per frame.
         m = 2 * L + 8
         self._n_points = m
-        rows, nrm_rows, bins, distal, sample_link = [], [], [], [], []
+        rows, nrm_rows, bins, distal, cap, sample_link = [], [], [], [], [], []
         is_tip_link = np.zeros(n_links, bool)
         is_tip_link[model.tip_link] = True
         # The links' normals are combinations of the segments' unit frames (`outline`'s `frame`:
@@ -289,6 +310,7 @@ class Verifier:
                     nrm_rows.append(wn)
                     bins.append(model.link_chain[i])
                     distal.append(n_chains + 1 + model.link_chain[i] if is_tip_link[i] else -1)
+                    cap.append(-1)
                     sample_link.append(i)
         for ch, i in enumerate(model.tip_link):
             for a in self._tip_angles:
@@ -300,6 +322,7 @@ class Verifier:
                 nrm_rows.append(wn)
                 bins.append(ch)
                 distal.append(n_chains + 1 + ch)
+                cap.append(2 * n_chains + 1 + ch)
                 sample_link.append(i)
         self._n_link_samples = len(rows)
         for e, (a, b) in enumerate(BOX_EDGES):
@@ -312,12 +335,14 @@ class Verifier:
                 nrm_rows.append(wn)
                 bins.append(n_chains)
                 distal.append(-1)
+                cap.append(-1)
         self._weights = np.array(rows, np.float32)
         if len(self._offsets) * len(self._weights) > REMAP_ROW:  # the profiles are read as one row
             raise ValueError(f"{len(self._weights)} outline samples are more than one cv2.remap row holds")
         self._normal_weights = np.array(nrm_rows, np.float32)
         self._bins = np.array(bins)
         self._distal = np.array(distal)
+        self._cap = np.array(cap)
         # Segments (each link's axis, then each box edge) as differences of projected points.
         segment_ends = np.concatenate([np.arange(2 * L), 2 * L + BOX_EDGES.ravel()]).reshape(-1, 2)
         self._segment_difference = np.zeros((n_segments, m), np.float32)
@@ -327,18 +352,21 @@ class Verifier:
         self._pad = int(np.ceil(c.reach + c.outside_offset)) + 2  # odd by default (`_camera_constants`)
         self._sample_link = np.array(sample_link)
         # Tally bins of every sample (its part), then again (its finger's distal part; the palm's
-        # samples go to a spare bin that is dropped).
-        n_bins = 2 * n_chains + 1
-        self._tally = np.concatenate([self._bins, np.where(self._distal < 0, n_bins, self._distal)])
+        # samples go to a spare bin that is dropped), and, with `min_cap_samples`, its finger's tip.
+        n_bins = 2 * n_chains + 1 if c.min_cap_samples is None else 3 * n_chains + 1
+        tallies = [self._bins, np.where(self._distal < 0, n_bins, self._distal)]
+        if c.min_cap_samples is not None:
+            tallies.append(np.where(self._cap < 0, n_bins, self._cap))
+        self._tally = np.concatenate(tallies)
         self._rows = np.arange(len(self._weights))
         # Per sample, the profile positions close enough to the predicted outline.
         tolerance = np.where(self._bins == n_chains, c.palm_tolerance, c.tolerance)
         self._near = np.abs(self._offsets[1:-1])[None, :] <= tolerance[:, None]
-        self._n_bins = 2 * n_chains + 1
+        self._n_bins = n_bins
         self._k_edge = k_edge
         # The same tallies as one product: sample i adds 1 to its bins' columns.
         self._tally_matrix = np.zeros((len(self._weights), n_bins + 1))
-        np.add.at(self._tally_matrix, (np.tile(self._rows, 2), self._tally), 1.0)
+        np.add.at(self._tally_matrix, (np.tile(self._rows, len(self._tally) // len(self._rows)), self._tally), 1.0)
         self._tally_matrix = self._tally_matrix[:, :n_bins].copy()
         # The strongest edge on a profile, at its first position among equals (as np.argmax),
         # and whether that position is near, in one maximum: each strength times 16 plus a code
@@ -728,9 +756,10 @@ class Verifier:
         palm_seen, palm_backed = seen[n_chains], backed[n_chains]
         palm = palm_backed / palm_seen if palm_seen > 0 else 0.0
         min_distal, min_finger, excused = c.min_distal_samples, c.min_finger_samples, c.covered_distal_excused
+        min_cap, cap_support = c.min_cap_samples, c.cap_support
         confidence, total_visible, total_supported, decisive_support = palm, palm_seen, palm_backed, 1.0
         finger_support, finger_judged, reading, confidences = {}, {}, {}, {}
-        for i, name, distal, decisive, read in self._chain_bins:
+        for i, name, distal, cap, decisive, read in self._chain_bins:
             v, s = seen[i], backed[i]
             total_visible += v
             total_supported += s
@@ -741,6 +770,8 @@ class Verifier:
             # is not asked for; the whole outline still counts them unsupported.
             shown_distal = seen[distal] - over[distal] if excused else seen[distal]
             finger = min(whole, backed[distal] / shown_distal) if shown_distal >= min_distal else whole
+            if cap is not None and decisive and seen[cap] >= min_cap and backed[cap] < cap_support * seen[cap]:
+                finger = min(finger, backed[cap] / seen[cap])  # (`min_cap_samples`: an unsupported tip)
             finger_support[name] = finger
             finger_judged[name] = judged = v >= min_finger
             if read:
