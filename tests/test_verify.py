@@ -161,6 +161,33 @@ def test_the_covered_distal_setting_is_a_bool() -> None:
         VerifyConfig(covered_distal_excused=1)
 
 
+@pytest.mark.parametrize("bad", [{"min_cap_samples": 0}, {"min_cap_samples": 2.5}, {"min_cap_samples": True},
+                                 {"cap_support": 0.0}, {"cap_support": 1.5}, {"cap_support": float("nan")}])
+def test_the_tip_rule_settings_are_checked(bad: dict) -> None:
+    from tracker import VerifyConfig
+
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        VerifyConfig(**bad)
+
+
+def test_a_supported_tip_judged_alone_changes_nothing(rigs) -> None:
+    """`VerifyConfig.min_cap_samples` only lowers a finger whose tip is unsupported: on a clean
+    frame of the start state the verification is the same with it on or off, to the bit."""
+    import dataclasses
+
+    from tracker import Verifier
+
+    for name in ("mouse", "full-stereo"):
+        rig = rigs[name]
+        q = rig.model.start_state()
+        images = [np.ascontiguousarray(image) for image in rig.render(q)]
+        config = rig.tracker_config.verify
+        on = Verifier(rig.model, rig.cameras, dataclasses.replace(config, min_cap_samples=3)).verify(images, q)
+        off = Verifier(rig.model, rig.cameras, dataclasses.replace(config, min_cap_samples=None)).verify(images, q)
+        assert on.confidence == off.confidence and on.finger_support == off.finger_support, name
+        assert on.confidence >= config.lost_below, name
+
+
 @pytest.mark.parametrize("rig_name", ["mouse", "full-stereo"])
 def test_a_verification_does_not_depend_on_the_ones_before_it(rig_name: str) -> None:
     """`Verifier` refills its buffers on every call (the silhouette mask, the per-sample

@@ -179,6 +179,7 @@ class VerifyConfig:
         if not isinstance(self.covered_distal_excused, bool):
             raise ValueError(f"covered_distal_excused must be a bool, got {self.covered_distal_excused!r}")
         if self.min_cap_samples is not None and not (isinstance(self.min_cap_samples, int)
+                                                     and not isinstance(self.min_cap_samples, bool)
                                                      and self.min_cap_samples >= 1):
             raise ValueError(f"min_cap_samples must be None or an int >= 1 (visible tip samples), "
                              f"got {self.min_cap_samples!r}")
