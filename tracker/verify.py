@@ -23,8 +23,8 @@ where the image contradicts the model.
 The confidence of a frame is the smallest of: the palm's support and, for each *decisive*
 finger whose outline is visible enough, the smaller of its whole outline's support and its
 distal part's (its last link and tip: what a fingertip reading rests on), and, where a rig
-asks (`VerifyConfig.min_cap_samples`), its rounded tip's where under half of it is supported. Every finger's
-support is reported too. A frame is lost when the confidence is below
+asks (`VerifyConfig.min_cap_samples`), its rounded tip's where under half of it is supported.
+Every finger's support is reported too. A frame is lost when the confidence is below
 `VerifyConfig.lost_below`.
 
 Each finger's own confidence (`Verification.finger_confidence`, what the 3D mouse's buttons
@@ -363,7 +363,6 @@ class Verifier:
         # Per sample, the profile positions close enough to the predicted outline.
         tolerance = np.where(self._bins == n_chains, c.palm_tolerance, c.tolerance)
         self._near = np.abs(self._offsets[1:-1])[None, :] <= tolerance[:, None]
-        self._n_bins = n_bins
         self._k_edge = k_edge
         # The same tallies as one product: sample i adds 1 to its bins' columns.
         self._tally_matrix = np.zeros((len(self._weights), n_bins + 1))
@@ -538,7 +537,8 @@ class Verifier:
         camera number `camera`: positions (2 reach + 2, n, 2) along each sample's outward
         normal, at offsets -reach .. reach pixels (row `reach`: the outline point itself) and
         last `outside_offset`; and which samples the image can show (n,). Sample i is tallied
-        in bins `_tally[i]` and `_tally[n + i]` (its part, its finger's distal part)."""
+        in bins `_tally[i]` and `_tally[n + i]` (its part, its finger's distal part), and with
+        `VerifyConfig.min_cap_samples` in `_tally[2 n + i]` (its finger's tip)."""
         coords = self._outline(pose, self._world_points(pose), camera)
         if coords is None:
             return np.zeros((len(self._offsets_out), len(self._weights), 2)), np.zeros(len(self._weights), bool)
