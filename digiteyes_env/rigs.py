@@ -106,6 +106,10 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
                                                      tip_sphere_extent=True, one_sided_links=True),
                               verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7, min_cap_samples=3),
                               polish_below=0.95,
+                              # The found frame fitted on until settled: the search's refinements stop
+                              # while the index tip's height, which the camera sees weakly, is still
+                              # 2-3 mm off (RESULTS.md, "A found hand fitted on until settled").
+                              settle_passes=16,
                               occlusion=OcclusionConfig(behind_palm=False, interpenetrating=False),
                               acquire=MOUSE_ACQUIRE,
                               # The buttons' fingers: one the fit lost is looked for near its wrong

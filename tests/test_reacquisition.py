@@ -78,6 +78,31 @@ def test_a_hand_long_away_is_searched_on_its_first_frame_back(n_away: int) -> No
     assert hard_cases.recovery_frames(rig.model, case, np.array(estimates)) == 0
 
 
+@pytest.mark.parametrize("seed", [399, 458, 499])
+def test_a_found_hand_is_fitted_on_until_settled(seed: int) -> None:
+    """The search's refinements stop once a step moves no feature by 0.1 px, but along a
+    direction the image shows weakly (the index tip's height, its middle and distal flexions
+    traded) a stabilised step moves much less than the way to go: these returns were found
+    2.4-3 mm off and walked in by the per-frame fit over 5-9 frames. The found frame fitted on
+    until settled (`TrackerConfig.settle_passes`) starts them within 2 mm within 3 frames
+    (RESULTS.md, "The mouse's hand back in view")."""
+    rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=20_000 + seed)
+    try:
+        case = hard_cases.out_of_view(rig, 20, 12, seed)
+    finally:
+        rig.close()
+    passes = rig.tracker_config.settle_passes
+    assert passes > 0
+    frames = {}
+    for settle in (passes, 0):
+        config = replace(rig.tracker_config, settle_passes=settle)
+        estimates, reports = track(replace(rig, tracker_config=config), case, case.truth[0])
+        assert any(r.reacquired for r in reports)
+        frames[settle] = hard_cases.recovery_frames(rig.model, case, estimates)
+    assert frames[passes] is not None and frames[passes] <= 2, frames
+    assert frames[0] is not None and frames[0] >= WITHIN_FRAMES, frames
+
+
 @pytest.mark.parametrize("kind", hard_cases.BAD_FRAME_KINDS)
 def test_twenty_bad_frames_then_clean_ones_recover_within_5_frames(kind: str) -> None:
     # A rig of its own (once the module's: its noise draws depended on the xdist schedule, and

@@ -20,11 +20,14 @@ for the edge-pair-only link detector; one-sided link normals (`FeatureConfig.one
 the rig's) measure the distal link there, so the search's tests run the fit without them. They
 also expect each tip's boundary one projected radius out, as when the case was found: with the
 rig's sphere extent (`FeatureConfig.tip_sphere_extent`) the global search places the hand 2.5 mm
-off on the first clean frame and the fit alone then holds the index within 1.6 mm."""
+off on the first clean frame and the fit alone then holds the index within 1.6 mm. And the frame
+found is not fitted on until settled (`TrackerConfig.settle_passes`): under these features the
+settled state has the tip 1.51 mm off on it, against the search's 1.32."""
 
 
 def _as_found(config: TrackerConfig) -> TrackerConfig:
-    return replace(config, features=replace(config.features, one_sided_links=False, tip_sphere_extent=False))
+    return replace(config, settle_passes=0,
+                   features=replace(config.features, one_sided_links=False, tip_sphere_extent=False))
 
 
 def _crossed_case() -> tuple[digiteyes_env.Rig, hard_cases.Case]:

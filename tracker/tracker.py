@@ -44,6 +44,10 @@ search's local recovery) verifies its estimate only after a step that moved no f
 more than this (pixels): a verified estimate still moving more would be left a pixel off
 (and the verification costs a third of a pass)."""
 
+SETTLE_CONVERGED = 0.01
+"""A re-acquired frame's settling passes (`TrackerConfig.settle_passes`) stop once a step moves
+no feature by more than this (pixels)."""
+
 
 @dataclass(frozen=True)
 class TrackerConfig:
@@ -175,6 +179,16 @@ class TrackerConfig:
     image verifies at 1.0 (its tip 1.25 mm off) leaves the fingertip's outline 1.5-2 px off,
     verified 0.56 (RESULTS.md, "The mouse's 24 motions"). The prediction, not the last estimate:
     a hand in motion has moved on since that."""
+    settle_passes: int = 0
+    """A frame the global search found the hand on (`FrameReport.reacquired`) is fitted on for up
+    to this many more detection passes (the per-frame fit's features, one step each) until a step
+    moves no feature by more than `SETTLE_CONVERGED`, and the settled state is kept where the
+    image supports it at least as well. The search's refinements stop once a step moves no
+    feature by 0.1 px (`REFINE_CONVERGED`), but along a direction the image shows weakly (the
+    mouse's index tip height, a trade of its middle and distal flexions) the stabilised step
+    (eq. 1's S) moves the state a fraction of the way a pass and a feature by less than that,
+    so the found state is left 2-3 mm off, and the per-frame fit, one step a frame, walks it in
+    over 5-10 frames (RESULTS.md, "A found hand fitted on until settled"). 0: off."""
     refind_every: int = 5
     """Frames before a finger that was searched for is searched for again (a finger the next
     frames' fit pulls off again is not searched on every frame)."""
@@ -188,6 +202,7 @@ class TrackerConfig:
     def __post_init__(self) -> None:
         for name in ("iterations", "detection_passes", "polish_passes", "palm_edge_samples"):
             checks.integer(name, getattr(self, name), minimum=1)
+        checks.integer("settle_passes", self.settle_passes, minimum=0)
         checks.integer("max_refinements", self.max_refinements, minimum=0)
         for name in ("stabiliser_angle", "stabiliser_translation", "stabiliser_quaternion"):
             checks.number(name, getattr(self, name), positive=True)  # zero leaves an unseen state's step singular
@@ -521,7 +536,8 @@ class Tracker:
         (`report.lost`), or before the hand was ever found (``q0=None``), the global search
         (`tracker.acquire`) looks for the hand in the image alone and its result replaces the
         estimate when the image supports it better (`report.reacquired` when it clears
-        `AcquireConfig.accept_above`); before the hand was ever found its best result is the
+        `AcquireConfig.accept_above`; then fitted on until settled, `TrackerConfig.settle_passes`);
+        before the hand was ever found its best result is the
         estimate even below that (the frame stays lost) and the next frame's search starts
         from it. After three failed searches in a row the search runs on every third lost
         frame only; a search that finds no hand in the images is no failed search, so a hand
@@ -596,6 +612,8 @@ class Tracker:
                     self.acquired = True
                     report.reacquired = True
                     self._refind_after = {}  # the hand found again: its fingers may be searched at once
+                    if cfg.settle_passes:
+                        q, evidence = self._settle(frames, q, evidence)
             # A search of images with no hand in them (it left the view) is no failed search:
             # the frames it comes back on are searched at once, not on the next third frame.
             self._failed_searches = (0 if evidence is not None or self.acquirer.saw_no_hand
@@ -704,6 +722,30 @@ class Tracker:
                 if evidence.confidence >= enough:
                     break
         return q, evidence
+
+    def _settle(self, frames: list[np.ndarray], q: np.ndarray, evidence: Verification
+                ) -> tuple[np.ndarray, Verification]:
+        """A re-acquired state fitted on (`TrackerConfig.settle_passes`), kept where the image
+        supports it at least as well as `evidence` (the found state's); sets the estimate and
+        the report's confidence."""
+        settled = q
+        for _ in range(self.config.settle_passes):
+            measured, _ = self.measure(frames, settled, search="near", remember=False)
+            solved = self._gauss_newton_step(settled, measured)
+            if solved is None:
+                break
+            settled = self._clip(settled - solved[0])
+            if solved[3] < SETTLE_CONVERGED:
+                break
+        verified = self.verifier.verify(frames, settled)
+        if verified.confidence < evidence.confidence:
+            return q, evidence
+        self.q, self._q_previous = settled.copy(), settled.copy()
+        report = self.report
+        assert report is not None
+        report.confidence, report.finger_confidence = verified.confidence, verified.finger_confidence()
+        report.lost = verified.confidence < self.config.verify.lost_below
+        return settled, verified
 
     def _track(self, frames: list[np.ndarray]) -> tuple[np.ndarray, Verification]:
         """The per-frame fit from the last estimate (`fit`) and its verification; sets `report`.
