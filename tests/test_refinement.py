@@ -31,17 +31,18 @@ def _fresh_frame(seed: int, step: int, config) -> tuple[tuple[float, float], boo
 
 
 def test_a_fast_step_is_refined_until_it_settles() -> None:
-    """Env seed 204, step 15: in one frame the index's MCP flexes 0.33 rad, the thumb turns
-    0.29 rad and the palm 0.08. The old rule (2 extra passes at most, stopped once a step moves
-    no feature by 3 px) leaves the fingertip 6.5 mm off, the MCP short and the palm turn
-    trading against it, verified 0.93 (not lost); refined until its step settles it is within
-    2 mm."""
+    """Env seed 217, step 119: in one frame the index's middle flexion extends 0.36 rad, its MCP
+    flexes 0.21 and its distal flexion extends 0.19, the palm turns 0.09 rad. The old rule (2 extra
+    passes at most, stopped once a step moves no feature by 3 px) leaves the fingertip 7.6 mm off,
+    verified 0.95 (not lost); refined until its step settles it is within 0.2 mm. (Until a found
+    frame was fitted on until settled, `TrackerConfig.settle_passes`, the case was seed 204's step
+    15: since then the old rule's earlier frames there leave the tracker where it holds that step.)"""
     rig = digiteyes_env.rig("mouse").tracker_config
     assert rig.max_refinements > 2 and rig.refine_settled < rig.refine_motion
     old = dataclasses.replace(rig, max_refinements=2, refine_settled=rig.refine_motion)
-    (tip, palm), lost, steps = _fresh_frame(204, 15, old)
+    (tip, palm), lost, steps = _fresh_frame(217, 119, old)
     assert tip > 5.0 and not lost, (tip, palm, lost)  # the frame the old rule left wrong, unflagged
-    (tip, palm), lost, more = _fresh_frame(204, 15, rig)
+    (tip, palm), lost, more = _fresh_frame(217, 119, rig)
     assert max(tip, palm) < 2.0 and not lost, (tip, palm, lost)
     assert steps < more <= 1 + rig.max_refinements, (steps, more)
 
