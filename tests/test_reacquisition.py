@@ -103,6 +103,25 @@ def test_a_found_hand_is_fitted_on_until_settled(seed: int) -> None:
     assert frames[0] is not None and frames[0] >= WITHIN_FRAMES, frames
 
 
+def test_a_lost_estimate_is_no_velocity_to_predict_with() -> None:
+    """Seed 325, 21 frames away: the hand comes back where the frozen lost estimate's fit finds
+    it on the first frame back (0.6 mm). Extrapolated by `velocity_prediction` from the lost
+    estimate to the found one, the next frame's prediction overshot, and the fit left the index
+    tip 5.8-8.3 mm off on frames +1 to +4, verified 0.95-1.00. A lost frame's estimate is now no
+    place the hand moved from: every frame back is within 1 mm."""
+    rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=20_325)
+    try:
+        case = hard_cases.out_of_view(rig, 21, 12, 325)
+    finally:
+        rig.close()
+    estimates, reports = track(rig, case, case.truth[0])
+    back = int(np.flatnonzero(~case.in_view)[-1]) + 1
+    assert reports[back - 1].lost
+    worst = [max(hard_cases.errors(rig.model, rig.model, q, t)) for q, t in zip(estimates[back:], case.truth[back:],
+                                                                              strict=True)]
+    assert max(worst) < 1.0, np.round(worst, 2)
+
+
 @pytest.mark.parametrize("kind", hard_cases.BAD_FRAME_KINDS)
 def test_twenty_bad_frames_then_clean_ones_recover_within_5_frames(kind: str) -> None:
     # A rig of its own (once the module's: its noise draws depended on the xdist schedule, and

@@ -372,6 +372,7 @@ class Tracker:
         self._refind_after: dict[str, int] = {}  # finger -> the frame before which it is not searched again
         self.q = model.start_state() if q0 is None else model.clip(q0)
         self._q_previous: np.ndarray | None = None
+        self._previous_lost = False  # `_q_previous` is a lost frame's estimate
         self._observed = np.ones(model.n_states, dtype=bool)
         self._fit_start: np.ndarray | None = None  # the state the last per-frame fit started from (`_fit`)
         # Per camera by its place in `cameras`, not its name: two cameras may share one.
@@ -491,6 +492,7 @@ class Tracker:
             self.acquirer.forget()
         self.q = self.model.start_state() if q0 is None else self.model.clip(q0)
         self._q_previous = None
+        self._previous_lost = False
         self._observed = np.ones(self.model.n_states, dtype=bool)
         self._last_prediction = {}
         self._polarity = {}
@@ -783,11 +785,13 @@ class Tracker:
         verified (not lost, confidence 0)."""
         cfg = self.config
         q = self.q.copy()
-        if cfg.velocity_prediction and self._q_previous is not None:
+        if cfg.velocity_prediction and self._q_previous is not None and not self._previous_lost:
             # Gated: a state the last frame's features did not observe (a hidden finger)
-            # is held, not extrapolated.
+            # is held, not extrapolated; and a lost estimate is no place the hand moved from
+            # (the fit that finds the hand again from a frozen estimate is no velocity).
             q = self._clip(q + cfg.velocity_prediction * self._observed * (q - self._q_previous))
         self._q_previous = self.q.copy()
+        self._previous_lost = self.report is not None and self.report.lost
         links_found, tips_found, expected, steps, step_norm = [0] * len(frames), [0] * len(frames), 0, 0, 0.0
         residual_after = np.zeros(0)
         measured: list[Measurements] = []
