@@ -110,6 +110,9 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
                               # while the index tip's height, which the camera sees weakly, is still
                               # 2-3 mm off (RESULTS.md, "A found hand fitted on until settled").
                               settle_passes=16,
+                              # A found index extrapolated from the frozen lost estimate to the
+                              # found one overshot 6-8 mm, verified (RESULTS.md).
+                              extrapolate_from_lost=False,
                               occlusion=OcclusionConfig(behind_palm=False, interpenetrating=False),
                               acquire=MOUSE_ACQUIRE,
                               # The buttons' fingers: one the fit lost is looked for near its wrong

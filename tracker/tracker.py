@@ -69,6 +69,12 @@ class TrackerConfig:
     """Features are predicted at q + k (q - q_previous) with this k: 0 is the paper's
     prediction (the previous estimate); 1 is constant velocity, which follows faster
     motion at the price of overshoot when the hand stops."""
+    extrapolate_from_lost: bool = True
+    """The prediction extrapolates from a lost frame's estimate too (`velocity_prediction`).
+    False: not, since the fit that finds the hand again from a frozen estimate is no motion of
+    the hand: on the mouse that extrapolation carried a found index 6-8 mm off, verified
+    (RESULTS.md, "A lost estimate is no velocity"). The full-hand rigs keep it: their hand moving
+    on through bad frames is followed sooner with it (full-mono seed 0: 6 frames, 9 without)."""
     refine_motion: float = 3.0
     """A second detection pass (measure again around the updated estimate, step again) runs
     when the first pass's step moved a feature by more than this (pixels): only fast motion
@@ -216,7 +222,7 @@ class TrackerConfig:
                 raise ValueError(f"{name} must be a whole number >= {least}, got {value!r}")
         if not (isinstance(self.refind_fingers, tuple) and all(isinstance(n, str) for n in self.refind_fingers)):
             raise ValueError(f"refind_fingers must be a tuple of finger names, got {self.refind_fingers!r}")
-        for name in ("search_unobserved", "keep_verified_last", "keep_verified_prediction"):
+        for name in ("search_unobserved", "keep_verified_last", "keep_verified_prediction", "extrapolate_from_lost"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         for name in ("wide_search_found", "polish_below"):
@@ -785,10 +791,11 @@ class Tracker:
         verified (not lost, confidence 0)."""
         cfg = self.config
         q = self.q.copy()
-        if cfg.velocity_prediction and self._q_previous is not None and not self._previous_lost:
+        if (cfg.velocity_prediction and self._q_previous is not None
+                and (cfg.extrapolate_from_lost or not self._previous_lost)):
             # Gated: a state the last frame's features did not observe (a hidden finger)
-            # is held, not extrapolated; and a lost estimate is no place the hand moved from
-            # (the fit that finds the hand again from a frozen estimate is no velocity).
+            # is held, not extrapolated (and, `extrapolate_from_lost` False, a lost estimate
+            # is no place the hand moved from).
             q = self._clip(q + cfg.velocity_prediction * self._observed * (q - self._q_previous))
         self._q_previous = self.q.copy()
         self._previous_lost = self.report is not None and self.report.lost
