@@ -85,7 +85,7 @@ def test_a_found_hand_is_fitted_on_until_settled(seed: int) -> None:
     traded) a stabilised step moves much less than the way to go: these returns were found
     2.4-3 mm off and walked in by the per-frame fit over 5-9 frames. The found frame fitted on
     until settled (`TrackerConfig.settle_passes`) starts them within 2 mm within 3 frames
-    (RESULTS.md, "The mouse's hand back in view")."""
+    (RESULTS.md, "A found hand fitted on until settled")."""
     rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=20_000 + seed)
     try:
         case = hard_cases.out_of_view(rig, 20, 12, seed)
@@ -107,8 +107,9 @@ def test_a_lost_estimate_is_no_velocity_to_predict_with() -> None:
     """Seed 325, 21 frames away: the hand comes back where the frozen lost estimate's fit finds
     it on the first frame back (0.6 mm). Extrapolated by `velocity_prediction` from the lost
     estimate to the found one, the next frame's prediction overshot, and the fit left the index
-    tip 5.8-8.3 mm off on frames +1 to +4, verified 0.95-1.00. A lost frame's estimate is now no
-    place the hand moved from: every frame back is within 1 mm."""
+    tip 5.8-8.3 mm off on frames +1 to +4, verified 0.95-1.00. Not extrapolated from a lost
+    frame's estimate (`TrackerConfig.extrapolate_from_lost`, False on the mouse), every frame back
+    is within 1 mm."""
     rig = digiteyes_env.rig("mouse", noise_sigma=2.0, seed=20_325)
     try:
         case = hard_cases.out_of_view(rig, 21, 12, 325)

@@ -71,8 +71,9 @@ class TrackerConfig:
     motion at the price of overshoot when the hand stops."""
     extrapolate_from_lost: bool = True
     """The prediction extrapolates from a lost frame's estimate too (`velocity_prediction`).
-    False: not, since the fit that finds the hand again from a frozen estimate is no motion of
-    the hand: on the mouse that extrapolation carried a found index 6-8 mm off, verified
+    False: never from a lost frame's estimate, since the fit that finds the hand again from a
+    frozen estimate is no motion of the hand: on the mouse that extrapolation carried a found
+    index 6-8 mm off, verified
     (RESULTS.md, "A lost estimate is no velocity"). The full-hand rigs keep it: their hand moving
     on through bad frames is followed sooner with it (full-mono seed 0: 6 frames, 9 without)."""
     refine_motion: float = 3.0
@@ -701,7 +702,8 @@ class Tracker:
         return self._fit(self.check_images(images))
 
     def _refine(self, frames: list[np.ndarray], q: np.ndarray, passes: int, enough: float | None = None,
-                states: np.ndarray | None = None) -> tuple[np.ndarray, Verification | None]:
+                states: np.ndarray | None = None, converged: float = REFINE_CONVERGED, width_tests: bool = False
+                ) -> tuple[np.ndarray, Verification | None]:
         """The Gauss-Newton fit from state q over up to `passes` detection passes (one step
         each; fewer once converged, `REFINE_CONVERGED`, or, given `enough`, once the estimate
         has settled, `REFINE_SETTLED`, and verifies at least that: a lost frame's continued
@@ -709,10 +711,12 @@ class Tracker:
         global search; and the verification of the state returned where its last pass
         verified it (given `enough`), else None. Given `states`, only those are fitted, every
         other held (the fingertips' search, `AcquireConfig.tip_search`: finger states only,
-        the free palm's quaternion is not kept tangent). The tracker's own state is left alone."""
+        the free palm's quaternion is not kept tangent). `converged`, `width_tests`: the settle of a
+        found frame's (`TrackerConfig.settle_passes`) stop and features. The tracker's own state is
+        left alone."""
         evidence = None
         for _ in range(passes):
-            measured, _ = self.measure(frames, q, search="near", remember=False, width_tests=False)
+            measured, _ = self.measure(frames, q, search="near", remember=False, width_tests=width_tests)
             if sum(len(m.link_index) + len(m.tip_chain) for m in measured) == 0:
                 break
             if states is None:
@@ -723,7 +727,7 @@ class Tracker:
             if moved is None:
                 break
             q, evidence = self._clip(q - moved[0]), None
-            if moved[1] < REFINE_CONVERGED:
+            if moved[1] < converged:
                 break
             if enough is not None and moved[1] < REFINE_SETTLED:
                 evidence = self.verifier.verify(frames, q)
@@ -736,15 +740,7 @@ class Tracker:
         """A re-acquired state fitted on (`TrackerConfig.settle_passes`), kept where the image
         supports it at least as well as `evidence` (the found state's); sets the estimate and
         the report's confidence."""
-        settled = q
-        for _ in range(self.config.settle_passes):
-            measured, _ = self.measure(frames, settled, search="near", remember=False)
-            solved = self._gauss_newton_step(settled, measured)
-            if solved is None:
-                break
-            settled = self._clip(settled - solved[0])
-            if solved[3] < SETTLE_CONVERGED:
-                break
+        settled, _ = self._refine(frames, q, self.config.settle_passes, converged=SETTLE_CONVERGED, width_tests=True)
         verified = self.verifier.verify(frames, settled)
         if verified.confidence < evidence.confidence:
             return q, evidence
