@@ -110,6 +110,9 @@ MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile
                               # while the index tip's height, which the camera sees weakly, is still
                               # 2-3 mm off (RESULTS.md, "A found hand fitted on until settled").
                               settle_passes=16,
+                              # Random actions hold the hand against its limits: a step pushed past
+                              # one moves nothing, however far it was proposed (RESULTS.md).
+                              stop_on_step_taken=True,
                               # A found index extrapolated from the frozen lost estimate to the
                               # found one overshot 6-8 mm, verified (RESULTS.md).
                               extrapolate_from_lost=False,

@@ -316,6 +316,7 @@ def test_tracker_rejects_what_is_not_a_model_cameras_or_config(rigs) -> None:
     ("velocity_prediction", np.nan),  # raised "hand state has non-finite values" from the first update
     ("tip_weight", -1.0), ("refine_motion", np.nan), ("max_refinements", -1), ("max_refinements", 2.0),
     ("settle_passes", -1), ("settle_passes", 4.0), ("settle_passes", True), ("extrapolate_from_lost", 0),
+    ("stop_on_step_taken", 1),
     ("hold_check_motion", -np.inf), ("robust_residual", "3"),
     ("wide_search_found", 1.5), ("polish_below", -0.1), ("link_points", ()), ("link_points", (0.2, 1.2)),
     ("link_points", [0.2, 0.8]), ("features", None), ("verify", "strict"), ("acquire", True), ("occlusion", {}),

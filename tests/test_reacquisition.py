@@ -103,6 +103,53 @@ def test_a_found_hand_is_fitted_on_until_settled(seed: int) -> None:
     assert frames[0] is not None and frames[0] >= WITHIN_FRAMES, frames
 
 
+def test_a_refinement_stops_on_the_step_as_taken_within_the_limits() -> None:
+    """Random actions hold the hand at its joint and workspace limits, and a fit at a limit is
+    pushed past it on every pass: the step proposed moves the features 0.2-1 px, the step as
+    clipped to the limits (what is taken) by ~0.01 px. Judged on the step proposed, the found
+    frames' settle ran all its 16 passes on 414 of 436 frames of 10 Hz random-action episodes
+    (RESULTS.md, "Refinements that stop on the step taken"); judged on the step taken
+    (`TrackerConfig.stop_on_step_taken`, on the mouse) it stops where the estimate has stopped:
+    here on the found frames of a 10 Hz episode, in a median of at most 8 passes against all 16
+    without the setting, and every settle's fingertips are within 0.5 mm (a quarter of the bars'
+    2 mm) of where all 16 passes take them."""
+    import gymnasium as gym
+
+    from tracker.tracker import SETTLE_CONVERGED
+
+    env = gym.make("DigitEyes/Pointing-v0", control_hz=10.0, processing_delay=0.0)
+    rng = np.random.default_rng(10)
+    env.reset(seed=10)
+    trk = env.unwrapped.sensor.tracker
+    found, rig_settle = [], trk._settle
+    trk._settle = lambda frames, q, evidence: found.append((frames, q.copy())) or rig_settle(frames, q, evidence)
+    try:
+        for _ in range(12):
+            env.step(rng.uniform(-1, 1, 8).astype(np.float32))
+    finally:
+        env.close()
+    assert len(found) >= 6, len(found)
+    assert trk.config.stop_on_step_taken
+    rig_config, measure, measured = trk.config, trk.measure, []
+    trk.measure = lambda *args, **kw: measured.append(1) or measure(*args, **kw)
+
+    def settled_passes(frames: list[np.ndarray], q: np.ndarray, on: bool) -> tuple[np.ndarray, int]:
+        trk.config, before = replace(rig_config, stop_on_step_taken=on), len(measured)
+        settled, _ = trk._refine(frames, q, rig_config.settle_passes, converged=SETTLE_CONVERGED, width_tests=True)
+        return settled, len(measured) - before
+
+    passes, passes_off, off = [], [], []
+    for frames, q in found:
+        settled, n = settled_passes(frames, q, True)
+        passes.append(n)
+        passes_off.append(settled_passes(frames, q, False)[1])
+        every, _ = trk._refine(frames, q, rig_config.settle_passes, converged=-1.0, width_tests=True)
+        tips, all_passes = trk.model.fingertips(settled), trk.model.fingertips(every)
+        off.append(1000 * max(float(np.linalg.norm(tips[name] - all_passes[name])) for name in tips))
+    assert max(off) < 0.5, (np.round(off, 3), str(passes))
+    assert np.median(passes) <= 8 and np.median(passes_off) == rig_config.settle_passes, (str(passes), str(passes_off))
+
+
 def test_a_lost_estimate_is_no_velocity_to_predict_with() -> None:
     """Seed 325, 21 frames away: the hand comes back where the frozen lost estimate's fit finds
     it on the first frame back (0.6 mm). Extrapolated by `velocity_prediction` from the lost

@@ -46,7 +46,8 @@ more than this (pixels): a verified estimate still moving more would be left a p
 
 SETTLE_CONVERGED = 0.01
 """A re-acquired frame's settling passes (`TrackerConfig.settle_passes`) stop once a step moves
-no feature by more than this (pixels)."""
+no feature by more than this (pixels; the step as taken within the limits where
+`TrackerConfig.stop_on_step_taken`)."""
 
 
 @dataclass(frozen=True)
@@ -196,6 +197,16 @@ class TrackerConfig:
     (eq. 1's S) moves the state a fraction of the way a pass and a feature by less than that,
     so the found state is left 2-3 mm off, and the per-frame fit, one step a frame, walks it in
     over 5-10 frames (RESULTS.md, "A found hand fitted on until settled"). 0: off."""
+    stop_on_step_taken: bool = False
+    """The detection passes outside the per-frame fit (the global search's refinements, the
+    settle, the polish, the fingers' searches: `Tracker._refine`) judge their early stop on the
+    step as clipped to the model's limits, not the step proposed. A fit pushed past a limit on
+    every pass (random actions hold the mouse's hand against its workspace and joint limits)
+    proposes a step that moves the features 0.2-1 px while the state moves nothing, so judged on
+    the proposal the settle ran all 16 passes on 414 of 436 found frames of 10 Hz random-action
+    episodes; judged on the step taken those episodes cost 25% less CPU, their estimates within
+    2 mm as before (RESULTS.md, "Refinements that stop on the step taken"). Off on the full-hand
+    rigs: full-stereo's searches cost the same either way."""
     refind_every: int = 5
     """Frames before a finger that was searched for is searched for again (a finger the next
     frames' fit pulls off again is not searched on every frame)."""
@@ -223,7 +234,8 @@ class TrackerConfig:
                 raise ValueError(f"{name} must be a whole number >= {least}, got {value!r}")
         if not (isinstance(self.refind_fingers, tuple) and all(isinstance(n, str) for n in self.refind_fingers)):
             raise ValueError(f"refind_fingers must be a tuple of finger names, got {self.refind_fingers!r}")
-        for name in ("search_unobserved", "keep_verified_last", "keep_verified_prediction", "extrapolate_from_lost"):
+        for name in ("search_unobserved", "keep_verified_last", "keep_verified_prediction", "extrapolate_from_lost",
+                     "stop_on_step_taken"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         for name in ("wide_search_found", "polish_below"):
@@ -712,18 +724,19 @@ class Tracker:
         verified it (given `enough`), else None. Given `states`, only those are fitted, every
         other held (the fingertips' search, `AcquireConfig.tip_search`: finger states only,
         the free palm's quaternion is not kept tangent). `converged`, `width_tests`: the settle of a
-        found frame's (`TrackerConfig.settle_passes`) stop and features. The tracker's own state is
-        left alone."""
+        found frame's (`TrackerConfig.settle_passes`) stop and features. A step's feature motion is
+        that of the step as taken within the limits where `TrackerConfig.stop_on_step_taken`.
+        The tracker's own state is left alone."""
         evidence = None
         for _ in range(passes):
             measured, _ = self.measure(frames, q, search="near", remember=False, width_tests=width_tests)
             if sum(len(m.link_index) + len(m.tip_chain) for m in measured) == 0:
                 break
             if states is None:
-                solved = self._gauss_newton_step(q, measured)
+                solved = self._gauss_newton_step(q, measured, as_taken=self.config.stop_on_step_taken)
                 moved = None if solved is None else (solved[0], solved[3])
             else:
-                moved = self._gauss_newton_step_of(q, measured, states)
+                moved = self._gauss_newton_step_of(q, measured, states, as_taken=self.config.stop_on_step_taken)
             if moved is None:
                 break
             q, evidence = self._clip(q - moved[0]), None
@@ -1200,13 +1213,15 @@ class Tracker:
         k = len(links)
         return scale * (1 / depth[k:] - 1 / depth[:k]), depth, scale
 
-    def _gauss_newton_step(self, q: np.ndarray, measured: list[Measurements], robust: bool = False
-                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
+    def _gauss_newton_step(self, q: np.ndarray, measured: list[Measurements], robust: bool = False,
+                           as_taken: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
         """One step of eq. 1, the linearised residual after it, which states the features
         observed (`TrackerConfig.observed_variance`) and how far the step moves the
         features (largest |J step|, pixels); None when it cannot be taken (no residuals, or
         non-finite numbers). `robust`: the step is solved again without the residuals it
-        leaves above `TrackerConfig.robust_residual` (the wide search's wrong matches)."""
+        leaves above `TrackerConfig.robust_residual` (the wide search's wrong matches).
+        `as_taken`: how far the features move is that of the step as `_clip` lets it be taken
+        (a state at its limit, pushed past it, moves nothing)."""
         residual, jacobian = self.residuals(q, measured)
         if len(residual) == 0 or not (_all_finite(residual) and _all_finite(jacobian)):
             return None
@@ -1216,6 +1231,9 @@ class Tracker:
             quat = q[:4]
             jacobian[:, :4] -= np.outer(jacobian[:, :4] @ quat, quat)
         solved = self._gauss_newton_step_rows(jacobian, residual)
+        if solved is not None and as_taken:
+            taken = jacobian @ (q - self._clip(q - solved[0]))
+            return solved[0], solved[1], solved[2], float(np.maximum.reduce(np.abs(taken)))
         if solved is None or not robust:
             return solved
         keep = np.abs(solved[1]) <= self.config.robust_residual  # the linearised post-step residual
@@ -1242,11 +1260,11 @@ class Tracker:
         return step, residual - change, observed, float(np.maximum.reduce(np.abs(change)))
 
 
-    def _gauss_newton_step_of(self, q: np.ndarray, measured: list[Measurements], states: np.ndarray
-                              ) -> tuple[np.ndarray, float] | None:
+    def _gauss_newton_step_of(self, q: np.ndarray, measured: list[Measurements], states: np.ndarray,
+                              as_taken: bool = False) -> tuple[np.ndarray, float] | None:
         """The stabilised step (eq. 1) of `states` alone, as a step of every state (0 for the
-        others), and the largest change it makes to the features (pixels); None when it cannot
-        be taken."""
+        others), and the largest change it makes to the features (pixels; `as_taken`: of the
+        step as `_clip` lets it be taken); None when it cannot be taken."""
         residual, jacobian = self.residuals(q, measured)
         if len(residual) == 0 or not np.isfinite(residual).all() or not np.isfinite(jacobian).all():
             return None
@@ -1260,6 +1278,8 @@ class Tracker:
             return None
         full = np.zeros(self.model.n_states)
         full[states] = step
+        if as_taken:
+            step = (q - self._clip(q - full))[states]
         return full, float(np.abs(columns @ step).max())
 
 _IDENTITY2 = np.eye(2)
