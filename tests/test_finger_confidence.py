@@ -47,8 +47,10 @@ def test_after_a_recovery_no_wrong_button_finger_moves_a_button(refind: bool) ->
     With the rig's search for such fingers (`TrackerConfig.refind_fingers`) they are found again:
     few frames are left wrong (2 measured, against 13 without), and the same holds for those.
     Since a refined frame is measured again until its step settles (`TrackerConfig.refine_settled`),
-    the fit alone finds the little finger again too (1 frame left wrong, either way), so the fit
-    alone runs with the refinement before it (2 passes at most, `refine_motion`): its wrong little
+    the fit alone finds the little finger again too (1 frame left wrong, either way), and so it
+    does since the refinements stop on the step as taken within the limits (2 frames wrong,
+    `TrackerConfig.stop_on_step_taken`), so the fit alone runs with the refinement and the stop
+    rule before them (2 passes at most, `refine_motion`; the step proposed): its wrong little
     finger is the case the flags and the hold rule must keep out."""
     wrong = wrong_trusted = wrong_changes = right = right_flagged = 0
     for seed in (6, 22):
@@ -63,7 +65,7 @@ def test_after_a_recovery_no_wrong_button_finger_moves_a_button(refind: bool) ->
             states = [model.state_index(f"{f}_abd") for f in BUTTON_FINGERS]
             base = rig.tracker_config
             config = base if refind else replace(base, refind_fingers=(), max_refinements=2,
-                                                  refine_settled=base.refine_motion)
+                                                  refine_settled=base.refine_motion, stop_on_step_taken=False)
             trk = Tracker(model, rig.cameras, case.truth[0], config)
             mapping = ScalingMapping(model)
             last = None
