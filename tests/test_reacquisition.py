@@ -110,9 +110,10 @@ def test_a_refinement_stops_on_the_step_as_taken_within_the_limits() -> None:
     frames' settle ran all its 16 passes on 414 of 436 frames of 10 Hz random-action episodes
     (RESULTS.md, "Refinements that stop on the step taken"); judged on the step taken
     (`TrackerConfig.stop_on_step_taken`, on the mouse) it stops where the estimate has stopped:
-    here on the found frames of a 10 Hz episode, in a median of at most 8 passes against all 16
-    without the setting, and every settle's fingertips are within 0.5 mm (a quarter of the bars'
-    2 mm) of where all 16 passes take them."""
+    settled from the states the search found on a 10 Hz episode's frames (the rig settles them
+    only after a lost frame), in a median of at most 8 passes against all 16 without the
+    setting, and every settle's fingertips are within 0.5 mm (a quarter of the bars' 2 mm) of
+    where all 16 passes take them."""
     import gymnasium as gym
 
     from tracker.tracker import SETTLE_CONVERGED
@@ -121,8 +122,16 @@ def test_a_refinement_stops_on_the_step_as_taken_within_the_limits() -> None:
     rng = np.random.default_rng(10)
     env.reset(seed=10)
     trk = env.unwrapped.sensor.tracker
-    found, rig_settle = [], trk._settle
-    trk._settle = lambda frames, q, evidence: found.append((frames, q.copy())) or rig_settle(frames, q, evidence)
+    found, search = [], trk.acquirer.search
+    accept = trk.acquirer.config.accept_above
+
+    def recorded_search(frames, *args, **kwargs):
+        result = search(frames, *args, **kwargs)
+        if result is not None and result[1].confidence >= accept:  # found: the settle's start
+            found.append((frames, result[0].copy()))
+        return result
+
+    trk.acquirer.search = recorded_search
     try:
         for _ in range(12):
             env.step(rng.uniform(-1, 1, 8).astype(np.float32))

@@ -188,15 +188,19 @@ class TrackerConfig:
     verified 0.56 (RESULTS.md, "The mouse's 24 motions"). The prediction, not the last estimate:
     a hand in motion has moved on since that."""
     settle_passes: int = 0
-    """A frame the global search found the hand on (`FrameReport.reacquired`) is fitted on for up
-    to this many more detection passes (the per-frame fit's features, one step each) until a step
+    """A frame the global search found the hand on (`FrameReport.reacquired`) after a lost frame
+    is fitted on for up to this many more detection passes (the per-frame fit's features, one step each) until a step
     moves no feature by more than `SETTLE_CONVERGED`, and the settled state is kept where the
     image supports it at least as well. The search's refinements stop once a step moves no
     feature by 0.1 px (`REFINE_CONVERGED`), but along a direction the image shows weakly (the
     mouse's index tip height, a trade of its middle and distal flexions) the stabilised step
     (eq. 1's S) moves the state a fraction of the way a pass and a feature by less than that,
     so the found state is left 2-3 mm off, and the per-frame fit, one step a frame, walks it in
-    over 5-10 frames (RESULTS.md, "A found hand fitted on until settled"). 0: off."""
+    over 5-10 frames (RESULTS.md, "A found hand fitted on until settled"). Not a frame found
+    right after a verified one (a fast step the search caught up): at 10 Hz random actions the
+    search finds the hand on nearly every frame, and settling each took the env's steps/s on
+    searched steps from ~21 to 14-18, under the bar of 20 (RESULTS.md, "Refinements that stop
+    on the step taken"). 0: off."""
     stop_on_step_taken: bool = False
     """The detection passes outside the per-frame fit (the global search's refinements, the
     settle, the polish, the fingers' searches: `Tracker._refine`) judge their early stop on the
@@ -557,7 +561,8 @@ class Tracker:
         (`report.lost`), or before the hand was ever found (``q0=None``), the global search
         (`tracker.acquire`) looks for the hand in the image alone and its result replaces the
         estimate when the image supports it better (`report.reacquired` when it clears
-        `AcquireConfig.accept_above`; then fitted on until settled, `TrackerConfig.settle_passes`);
+        `AcquireConfig.accept_above`; then, after a lost frame, fitted on until settled,
+        `TrackerConfig.settle_passes`);
         before the hand was ever found its best result is the
         estimate even below that (the frame stays lost) and the next frame's search starts
         from it. After three failed searches in a row the search runs on every third lost
@@ -633,7 +638,8 @@ class Tracker:
                     self.acquired = True
                     report.reacquired = True
                     self._refind_after = {}  # the hand found again: its fingers may be searched at once
-                    if cfg.settle_passes:
+                    if cfg.settle_passes and not was_verified:
+                        # Found after lost frames, not a fast step caught up after a verified one.
                         q, evidence = self._settle(frames, q, evidence)
             # A search of images with no hand in them (it left the view) is no failed search:
             # the frames it comes back on are searched at once, not on the next third frame.
