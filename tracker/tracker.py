@@ -189,9 +189,9 @@ class TrackerConfig:
     a hand in motion has moved on since that."""
     settle_passes: int = 0
     """A frame the global search found the hand on (`FrameReport.reacquired`) after a lost frame
-    is fitted on for up to this many more detection passes (the per-frame fit's features, one step each) until a step
-    moves no feature by more than `SETTLE_CONVERGED`, and the settled state is kept where the
-    image supports it at least as well. The search's refinements stop once a step moves no
+    is fitted on for up to this many more detection passes (the per-frame fit's features, one
+    step each) until a step moves no feature by more than `SETTLE_CONVERGED`, and the settled
+    state is kept where the image supports it at least as well. The search's refinements stop once a step moves no
     feature by 0.1 px (`REFINE_CONVERGED`), but along a direction the image shows weakly (the
     mouse's index tip height, a trade of its middle and distal flexions) the stabilised step
     (eq. 1's S) moves the state a fraction of the way a pass and a feature by less than that,
@@ -1237,14 +1237,13 @@ class Tracker:
             quat = q[:4]
             jacobian[:, :4] -= np.outer(jacobian[:, :4] @ quat, quat)
         solved = self._gauss_newton_step_rows(jacobian, residual)
+        if solved is not None and robust:
+            keep = np.abs(solved[1]) <= self.config.robust_residual  # the linearised post-step residual
+            if 0 < keep.sum() < len(keep):
+                solved = self._gauss_newton_step_rows(jacobian[keep], residual[keep])
         if solved is not None and as_taken:
             taken = jacobian @ (q - self._clip(q - solved[0]))
-            return solved[0], solved[1], solved[2], float(np.maximum.reduce(np.abs(taken)))
-        if solved is None or not robust:
-            return solved
-        keep = np.abs(solved[1]) <= self.config.robust_residual  # the linearised post-step residual
-        if 0 < keep.sum() < len(keep):
-            return self._gauss_newton_step_rows(jacobian[keep], residual[keep])
+            solved = solved[0], solved[1], solved[2], float(np.maximum.reduce(np.abs(taken)))
         return solved
 
     def _gauss_newton_step_rows(self, jacobian: np.ndarray, residual: np.ndarray
