@@ -191,12 +191,12 @@ class TrackerConfig:
     """A frame the global search found the hand on (`FrameReport.reacquired`) after a lost frame
     is fitted on for up to this many more detection passes (the per-frame fit's features, one
     step each) until a step moves no feature by more than `SETTLE_CONVERGED`, and the settled
-    state is kept where the image supports it at least as well. The search's refinements stop once a step moves no
-    feature by 0.1 px (`REFINE_CONVERGED`), but along a direction the image shows weakly (the
-    mouse's index tip height, a trade of its middle and distal flexions) the stabilised step
-    (eq. 1's S) moves the state a fraction of the way a pass and a feature by less than that,
-    so the found state is left 2-3 mm off, and the per-frame fit, one step a frame, walks it in
-    over 5-10 frames (RESULTS.md, "A found hand fitted on until settled"). Not a frame found
+    state is kept where the image supports it at least as well. The search's refinements stop
+    once a step moves no feature by 0.1 px (`REFINE_CONVERGED`), but along a direction the image
+    shows weakly (the mouse's index tip height, a trade of its middle and distal flexions) the
+    stabilised step (eq. 1's S) moves the state a fraction of the way a pass and a feature by
+    less than that, so the found state is left 2-3 mm off, and the per-frame fit, one step a
+    frame, walks it in over 5-10 frames (RESULTS.md, "A found hand fitted on until settled"). Not a frame found
     right after a verified one (a fast step the search caught up): at 10 Hz random actions the
     search finds the hand on nearly every frame, and settling each took the env's steps/s on
     searched steps from ~21 to 14-18, under the bar of 20 (RESULTS.md, "Refinements that stop
