@@ -53,10 +53,11 @@ from tqdm import tqdm
 ENGINES = ("local", "ray")
 """The engines `run_jobs` runs on."""
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "LP_NUM_THREADS": "1",
-              "MUJOCO_GL": "egl"}
+              "OPENCV_FOR_THREADS_NUM": "1", "MUJOCO_GL": "egl"}
 """Environment every worker runs with (defaults; the caller's own values win): one thread per
-library (BLAS, OpenMP and torch, which reads OMP_NUM_THREADS; llvmpipe), so parallel jobs do
-not oversubscribe the cores and compute the same sums, and headless EGL rendering."""
+library (BLAS, OpenMP and torch, which reads OMP_NUM_THREADS; llvmpipe; OpenCV's own thread
+pool, one thread per core otherwise), so parallel jobs do not oversubscribe the cores and
+compute the same sums, and headless EGL rendering."""
 ATTEMPTS = 2
 """Tries per job: a job that raises is retried once, then reported."""
 

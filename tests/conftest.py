@@ -8,9 +8,11 @@ import os
 # The suite runs one test process per core (pytest-xdist, README): each computes with one
 # thread per library, as the study engine's workers do (agents.engine.WORKER_ENV, which
 # cannot be imported before numpy), so the processes do not oversubscribe the cores. Set
-# before numpy loads its BLAS and before any GL context (llvmpipe); the caller's values win.
+# before numpy loads its BLAS, before OpenCV starts its thread pool and before any GL context
+# (llvmpipe); the caller's values win.
 os.environ.update({name: os.environ.get(name, "1")
-                   for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "LP_NUM_THREADS")})
+                   for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "LP_NUM_THREADS",
+                                "OPENCV_FOR_THREADS_NUM")})
 
 import numpy as np
 import pytest
