@@ -26,8 +26,9 @@ A study is declared once, as a small spec (a TOML file or the command line)::
 Condition keys: ``user`` (``human``, ``scripted``, ``random`` or ``learned:PATH``), ``sensor`` (the
 sensor mode), the fields of `digiteyes_env.sensor.SensorConfig` (``camera_hz``: default the
 env's 10 Hz, ``processing_delay``, ``image_noise``, ...) and any keyword of the envs
-(``mapping``, ``control_hz``, and e.g. ``hand_shape`` where the envs take it), passed to
-``gym.make`` as they are: an axis is an env keyword per condition.
+(``mapping``, ``control_hz``, and e.g. ``hand_shape`` where the envs take it; not ``render_mode``,
+``task`` or ``observation``, which a study fixes), passed to ``gym.make`` as they are: an axis is
+an env keyword per condition.
 
 Jobs: measure "pointing" runs, per condition and seed, the user through ``episodes`` fresh
 DigitEyes/Pointing-v0 episodes (`agents.rollout.rollout`; env seeds seed·1000 + episode,
@@ -176,7 +177,7 @@ class StudySpec:
         for key in (*keys, *(k for k, _ in self.env)):
             if key not in CONDITION_KEYS:
                 raise ValueError(f"unknown condition {key!r}; conditions are {', '.join(CONDITION_KEYS)} "
-                                 "(any keyword the envs take)")
+                                 "(the envs' keywords but render_mode, task and observation, which a study fixes)")
         if len(set(keys)) != len(keys):
             raise ValueError(f"an axis is named twice in the grid: {keys}")
         for key, values in self.grid:

@@ -9,7 +9,7 @@ users × seeds, on local processes or Ray (`agents.study`).
     python scripts/evaluate_mappings.py --out out/study --spec study.toml --engine ray
 
 Each condition (every combination of the comma-separated values; ``--hands`` varies the
-users' hands; ``--axis KEY=V1,V2`` adds any env keyword as an axis, e.g. ``--axis
+users' hands; ``--axis KEY=V1,V2`` adds an env keyword as an axis, e.g. ``--axis
 calibrate=1,0``) and seed is a job with a fresh env:
 
 - **pointing** (per user): ``--episodes`` episodes of DigitEyes/Pointing-v0; ISO 9241-411
@@ -104,7 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"users' hands: {' and/or '.join(HAND_SHAPES)} (a new ANSUR II hand each episode, "
                         "calibrated at reset) (default: nominal)")
     p.add_argument("--axis", type=_axis, action="append", default=[],
-                   help="another axis, KEY=V1,V2: any env keyword or SensorConfig field (repeatable)")
+                   help="another axis, KEY=V1,V2: an env keyword (not render_mode, task or observation) or a "
+                        "SensorConfig field (repeatable)")
     p.add_argument("--image-noise", type=non_negative, default=2.0, help="camera image noise, grey levels (default: 2)")
     p.add_argument("--ideal-noise-translation", type=non_negative, default=0.0,
                    help="ideal sensor: noise std on the palm position, m (default: 0)")
