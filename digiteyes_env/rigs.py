@@ -103,7 +103,8 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 MOUSE_ACQUIRE = AcquireConfig(limit_fingers=("index",), nudge_fingers=("index",))
 MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31, motion_margin=2.5,
                                                      pairs_where_overlapping=True, tip_measured_radius=True,
-                                                     tip_sphere_extent=True, one_sided_links=True),
+                                                     tip_sphere_extent=True, one_sided_links=True,
+                                                     one_sided_measured_width=True, joined_union=True),
                               verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7, min_cap_samples=3),
                               polish_below=0.95,
                               # The found frame fitted on until settled: the search's refinements stop

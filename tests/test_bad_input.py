@@ -334,7 +334,8 @@ def test_tracker_config_rejects_bad_settings(field: str, bad: object) -> None:
     ("samples_per_link", 1), ("profile_points", 2.0), ("min_edge_pairs", True), ("search_margin", 0.0),
     ("max_line_rms", np.nan), ("motion_margin", -1.0), ("min_contrast", "10"), ("axis_range", (0.8, 0.2)),
     ("axis_range", [0.2, 0.8]), ("width_ratio", (0.0, 1.6, 2.0)), ("tip_lateral", ()), ("tip_lateral", (0.0, np.inf)),
-    ("one_sided_links", 1), ("link_width_band", (1.1, 0.9)), ("link_width_spread", 0.0), ("link_width_near", -1.0),
+    ("one_sided_links", 1), ("one_sided_measured_width", "yes"), ("joined_union", 0), ("link_width_band", (1.1, 0.9)),
+    ("link_width_spread", 0.0), ("link_width_near", -1.0),
 ])
 def test_feature_config_rejects_bad_settings(field: str, bad: object) -> None:
     from tracker import FeatureConfig

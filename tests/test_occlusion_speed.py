@@ -296,6 +296,7 @@ def test_without_extensions_switches_everything_off() -> None:
     base = digiteyes_env.rig("mouse").tracker_config.without_extensions()
     assert not base.occlusion.enabled and base.features.motion_margin == 0.0
     assert not base.features.pairs_where_overlapping
+    assert not (base.features.one_sided_links or base.features.one_sided_measured_width or base.features.joined_union)
     assert base.refine_motion == np.inf and base.hold_check_motion == np.inf and base.wide_search_found == 0.0
     assert base.polish_below == 0.0 and base.width_weight == 0.0 and base.refind_fingers == ()
     assert dataclasses.replace(base, occlusion=OcclusionConfig()).occlusion.enabled

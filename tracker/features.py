@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import bisect
 import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -132,6 +133,20 @@ class FeatureConfig:
     the palm's mask, which hides one side of a proximal link on most frames, is left to the
     edge pairs (taking it there too cost the mouse 1.39x the 1994 tracker on clean frames).
     The mouse rig uses it."""
+    one_sided_measured_width: bool = False
+    """A one-sided midpoint (`one_sided_links`) is put half the link's measured width inward
+    (the median of its edge pairs in this image, where it has at least `MEASURED_WIDTH_PAIRS`)
+    rather than half the predicted one: the boundary seen alone lies inside the silhouette by
+    the shading, as both of a pair's do, and measured widths ran up to 1.6 px narrow of the
+    prediction on a lifted index crossing its little finger (seed 358's return in view held
+    2.7 mm off from the truth). The mouse rig uses it (RESULTS.md, "The mouse rig's bars")."""
+    joined_union: bool = False
+    """No edge pair on a normal whose predicted boundary lies inside the predicted image of the
+    link it is joined to (its finger's next or last link, `detect_features`' `joined`): there
+    the outline is the two links' union, not this link's side (the inner side of a bent joint,
+    or a thicker neighbour's rounded end). Without it the normal by a joint bent 0.75 rad took
+    a pair 0.7 px off the axis and held seed 403's curled index 2.3 mm off from the truth. The
+    mouse rig uses it."""
 
     def __post_init__(self) -> None:
         for name, least in (("samples_per_link", 2), ("profile_points", 3), ("min_edge_pairs", 2)):
@@ -141,7 +156,8 @@ class FeatureConfig:
         for name in ("motion_margin", "motion_allowance", "max_search_margin", "min_contrast", "noise_factor",
                      "min_link_pixels"):
             number(name, getattr(self, name), minimum=0.0, infinite_ok=True)
-        for name in ("pairs_where_overlapping", "tip_measured_radius", "tip_sphere_extent", "one_sided_links"):
+        for name in ("pairs_where_overlapping", "tip_measured_radius", "tip_sphere_extent", "one_sided_links",
+                     "one_sided_measured_width", "joined_union"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         _increasing_pair("axis_range", self.axis_range, 0.0, 1.0)
@@ -248,6 +264,10 @@ def _edge_threshold(gradient: np.ndarray, config: FeatureConfig) -> float:
 OUTLIER_DISTANCE = 1.5
 """Midpoints farther than this (pixels) from a link's first line fit are dropped."""
 
+MEASURED_WIDTH_PAIRS = 2
+"""Edge pairs a link needs in an image for its median width to place its one-sided midpoints
+(`FeatureConfig.one_sided_measured_width`); with fewer, the predicted width does."""
+
 
 REMAP_ROW = 32_000
 """Samples per row of the `cv2.remap` map (its rows and columns must stay below 32767)."""
@@ -345,8 +365,8 @@ def _edge_pairs(gradient: np.ndarray, offsets: np.ndarray, half_width: np.ndarra
 def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_width: np.ndarray,
                     tip_centre: np.ndarray, tip_direction: np.ndarray, tip_half_width: np.ndarray,
                     config: FeatureConfig, occlusion: OcclusionMap | None = None,
-                    motion: tuple[np.ndarray, np.ndarray] | None = None, polarity: np.ndarray | None = None
-                    ) -> tuple[LinkMeasurements, np.ndarray, np.ndarray]:
+                    motion: tuple[np.ndarray, np.ndarray] | None = None, polarity: np.ndarray | None = None,
+                    joined: np.ndarray | None = None) -> tuple[LinkMeasurements, np.ndarray, np.ndarray]:
     """Measure link lines and tip points around their predictions, in one sampling pass.
 
     image : uint8 or float32 (h, w).
@@ -367,6 +387,8 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
         the predicted axis anywhere on the normal (a link that moved more than its half width
         has both edges on one side),
         with the `polarity` (n,) of the link's last measurement where it is not 0.
+    joined : (p, 2) links of one finger joined end to start (`tracker.occlusion.joined_links`),
+        read with `FeatureConfig.joined_union`.
     Returns (links, tip_found (t,), tip_point (t, 2)).
     """
     fractions, unit, lateral_unit, cap = _grids(config)
@@ -481,6 +503,10 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
     if seen is not None:
         ok &= seen
     middle = 0.5 * (pos_l + pos_r)
+    if config.joined_union and joined is not None and len(joined):
+        inside = _inside_joined(centres, normal, start, end, half_width, joined)
+        if inside is not None:
+            ok &= ~inside
     if one_sided is not None and (one_sided & ~ok).any():
         # One boundary hidden or against a farther link, and no edge pair: the other boundary
         # alone (on its half of the normal), the midpoint half a predicted width inward.
@@ -492,9 +518,15 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
         grad = link_grad[one]
         allow = (~link_hidden[one] & ((unit < 0) == left_seen[:, None])
                  & ((want[:, None] == 0) | (np.sign(grad) == want[:, None])))
+        inward = hw[one]
+        if config.one_sided_measured_width:
+            paired = ok.reshape(n, s) & np.isfinite(width.reshape(n, s))
+            measured = np.add.reduce(paired, axis=1) >= MEASURED_WIDTH_PAIRS
+            inward = np.where(measured, 0.5 * _median_widths(width.reshape(n, s), paired), half_width)[one // s] / (
+                reach_rep[one])
         got, at, edge_sign = _nearest_edges(grad, unit, -side * hw[one], allow, threshold)
         ok[one] = got
-        middle[one] = (at + side * hw[one]) * reach_rep[one]
+        middle[one] = (at + side * inward) * reach_rep[one]
         left_sign[one] = side * np.sign(edge_sign)
         width[one] = np.nan
         ok = ok.reshape(n, s)
@@ -534,6 +566,46 @@ def _median_widths(width: np.ndarray, ok: np.ndarray) -> np.ndarray:
     ordered = np.sort(np.where(ok, width, np.inf), axis=1)  # each link's accepted widths first
     rows = np.arange(len(width))
     return 0.5 * (ordered[rows, np.maximum(count - 1, 0) // 2] + ordered[rows, count // 2])
+
+
+def _inside_joined(centres: np.ndarray, normal: np.ndarray, start: np.ndarray, end: np.ndarray,
+                   half_width: np.ndarray, joined: np.ndarray) -> np.ndarray | None:
+    """Bool (n, s): normals (at `centres` (n, s, 2), unit `normal` (n, 2)) either of whose
+    predicted boundaries (half widths (n,) out) lies inside the predicted image of a link
+    `joined` (p, 2) to this one (within its half width of its axis, links from `start` to `end`
+    (n, 2)); None where none does.
+    Where a joint bends by at most a right angle in the image, a boundary's distance from the
+    neighbour's axis grows away from the joint, so the normals inside are the ones nearest it:
+    each link is walked from the joint until a normal is not (in Python floats, the operations
+    of `occlusion.point_segment_distance`: a frame's few pairs cost less than numpy calls), and
+    only a pair bent back is tested at every normal."""
+    centre, half, normals = centres.tolist(), half_width.tolist(), normal.tolist()
+    ends, heads = start.tolist(), end.tolist()
+    inside: np.ndarray | None = None
+    for a, b in joined.tolist():
+        (ax, ay), (jx, jy), (bx, by) = ends[a], heads[a], heads[b]
+        bent_back = (jx - ax) * (bx - jx) + (jy - ay) * (by - jy) < 0
+        # The first link from its last normal back, against the second's axis; the second
+        # from its first normal on, against the first's.
+        for own, other, order in ((a, b, range(len(centre[a]) - 1, -1, -1)), (b, a, range(len(centre[b])))):
+            (sx, sy), (ex, ey) = ends[other], heads[other]
+            dx, dy, r, reach = ex - sx, ey - sy, half[own], half[other]
+            length2 = max(dx * dx + dy * dy, 1e-12)
+            nx, ny = normals[own]
+            for k in order:
+                cx, cy = centre[own][k]
+                hit = False
+                for side in (-r, r):
+                    px, py = cx + side * nx - sx, cy + side * ny - sy
+                    t = min(max((px * dx + py * dy) / length2, 0.0), 1.0)
+                    hit = hit or math.hypot(px - t * dx, py - t * dy) < reach
+                if hit:
+                    if inside is None:
+                        inside = np.zeros(centres.shape[:2], dtype=bool)
+                    inside[own, k] = True
+                elif not bent_back:
+                    break
+    return inside
 
 
 def _near_other_links(centres: np.ndarray, normal: np.ndarray, half_width: np.ndarray, occlusion: OcclusionMap,

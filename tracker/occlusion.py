@@ -283,7 +283,7 @@ class OcclusionMap:
 
 
 @lru_cache(maxsize=8)
-def _joined(model: HandModel) -> np.ndarray:
+def joined_links(model: HandModel) -> np.ndarray:
     """(p, 2) neighbouring links of one finger, the first's end joined to the second's start
     (consecutive in their chain's links: the thumb's metacarpal and proximal links are two
     DH frames apart)."""
@@ -417,7 +417,7 @@ def predict_occlusion(model: HandModel, segments: np.ndarray, cam: Camera, start
     reach = radius + 0.5 * config.edge_band
     lo, hi = np.minimum(start, end) - reach[:, None], np.maximum(start, end) + reach[:, None]
     palm, palm_links, pixels = None, _proximal_links(model), None
-    joined = _joined(model) if config.neighbours else _NO_JOINED
+    joined = joined_links(model) if config.neighbours else _NO_JOINED
     if config.palm and palm_corners is not None:
         in_cam = palm_corners @ cam.cam_from_world[:3, :3].T + cam.cam_from_world[:3, 3]
         if not cam.is_perspective or np.minimum.reduce(in_cam[:, 2]) > 1e-3:
@@ -490,7 +490,7 @@ def predict_occlusions(model: HandModel, segments: np.ndarray, cams: Sequence[Ca
     reach = radius + 0.5 * config.edge_band
     lo, hi = np.minimum(start, end) - reach[:, None], np.maximum(start, end) + reach[:, None]
     proximal = _proximal_links(model)
-    joined = _joined(model) if config.neighbours else _NO_JOINED
+    joined = joined_links(model) if config.neighbours else _NO_JOINED
     palms: list[np.ndarray | None] = [None] * n_cams
     pixels: list[np.ndarray | None] = [None] * n_cams  # the box's corners, projected
     palm_links = [proximal] * n_cams

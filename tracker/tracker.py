@@ -26,7 +26,7 @@ from tracker.acquire import AcquireConfig, Acquirer
 from tracker.camera import Camera
 from tracker.features import FeatureConfig, detect_features, detect_palm_edges
 from tracker.hand_model import BOX_EDGES, HandModel, HandPose
-from tracker.occlusion import OcclusionConfig, OcclusionMap, predict_occlusion, predict_occlusions
+from tracker.occlusion import OcclusionConfig, OcclusionMap, joined_links, predict_occlusion, predict_occlusions
 from tracker.verify import Verification, Verifier, VerifyConfig
 
 PALM_CREASE_GAP = 3.0
@@ -264,18 +264,20 @@ class TrackerConfig:
 
     def without_extensions(self) -> TrackerConfig:
         """These settings with the occlusion and fast-motion extensions off: no occlusion
-        masks, no widened, repeated or polishing search, no finger searched again, no held-estimate check, no lost fit
-        given way to the last estimate or the prediction, no link measured from one boundary, every state
-        extrapolated, no width residuals, no palm edges, each tip centre one projected model radius back
-        from its boundary (the tracker as the 1994 paper assumes: no occlusion, slow motion, the palm placed
-        through the fingers). The benchmark's baseline."""
+        masks, no widened, repeated or polishing search, no finger searched again, no
+        held-estimate check, no lost fit given way to the last estimate or the prediction, no
+        link measured from one boundary, no edge pair given up by a joint, every state
+        extrapolated, no width residuals, no palm edges, each tip centre one projected model
+        radius back from its boundary (the tracker as the 1994 paper assumes: no occlusion, slow
+        motion, the palm placed through the fingers). The benchmark's baseline."""
         return replace(self, occlusion=replace(self.occlusion, enabled=False), refine_motion=float("inf"),
                        hold_check_motion=float("inf"), polish_below=0.0, refind_fingers=(),
                        search_unobserved=False, keep_verified_last=False, keep_verified_prediction=False,
                        wide_search_found=0.0,
                        observed_variance=float("inf"), width_weight=0.0, palm_edge_weight=0.0,
                        features=replace(self.features, motion_margin=0.0, pairs_where_overlapping=False,
-                                        tip_measured_radius=False, tip_sphere_extent=False, one_sided_links=False))
+                                        tip_measured_radius=False, tip_sphere_extent=False, one_sided_links=False,
+                                        one_sided_measured_width=False, joined_union=False))
 
 
 @dataclass
@@ -401,6 +403,7 @@ class Tracker:
         # Per camera by its place in `cameras`, not its name: two cameras may share one.
         self._last_prediction: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._polarity: dict[int, np.ndarray] = {}  # per camera, the last measured polarity of each link
+        self._joined = joined_links(model)  # each finger's links joined end to start (`FeatureConfig.joined_union`)
         self._image_motion = 0.0  # largest image motion of a feature's prediction, last "motion" search
         self.report: FrameReport | None = None
         self.frame = 0
@@ -969,7 +972,7 @@ class Tracker:
             occlusion_maps.append(occlusion)
             polarity = self._polarity.setdefault(c, np.zeros(model.n_links))
             links, tip_found, tip_point = detect_features(image, start, end, link_hw, tip_uv, tip_dir, tip_hw, fcfg,
-                                                          occlusion, motion, polarity)
+                                                          occlusion, motion, polarity, self._joined)
             self._polarity[c] = np.where(links.polarity != 0, links.polarity, polarity)
             if occlusion is not None:  # a hidden link is not expected to be found
                 link_visible = link_visible & (links.visible >= ocfg.min_visible)
