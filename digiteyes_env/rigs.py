@@ -96,7 +96,12 @@ def _full_stereo_cameras(width: int, height: int) -> list[Camera]:
 # axis, not one projected radius out (`FeatureConfig.tip_sphere_extent`): a tip near the image's
 # side measured long was traded against the palm's turn (seed 226's return held 2 mm off).
 # Where the index crosses the little finger, a link with one boundary hidden, or against the
-# finger it crosses, is measured from its other boundary (`FeatureConfig.one_sided_links`).
+# finger it crosses, is measured from its other boundary (`FeatureConfig.one_sided_links`), half
+# the link's measured width inward (`one_sided_measured_width`: a shaded link's edges lie inside
+# its silhouette; one return in view was held 2.7 mm off from the truth without it). No edge pair
+# where a boundary lies in the joined link's image (`joined_union`) mends another such return but
+# held a calibrated large hand's return 3.5 mm off, verified, so it is off (RESULTS.md, "The
+# mouse rig's bars").
 # The index's rounded tip is judged on its own (`VerifyConfig.min_cap_samples`): under a small
 # object over the fingertip the fit ends the finger short and lifts its tip 10-24 mm, while the
 # distal link's sides stay supported (RESULTS.md, "A covered fingertip, session 21").
@@ -104,7 +109,7 @@ MOUSE_ACQUIRE = AcquireConfig(limit_fingers=("index",), nudge_fingers=("index",)
 MOUSE_TRACKER = TrackerConfig(features=FeatureConfig(samples_per_link=8, profile_points=31, motion_margin=2.5,
                                                      pairs_where_overlapping=True, tip_measured_radius=True,
                                                      tip_sphere_extent=True, one_sided_links=True,
-                                                     one_sided_measured_width=True, joined_union=True),
+                                                     one_sided_measured_width=True),
                               verify=VerifyConfig(decisive_fingers=("index",), lost_below=0.7, min_cap_samples=3),
                               polish_below=0.95,
                               # The found frame fitted on until settled: the search's refinements stop

@@ -50,8 +50,10 @@ def test_after_a_recovery_no_wrong_button_finger_moves_a_button(refind: bool) ->
     the fit alone finds the little finger again too (1 frame left wrong, either way), and so it
     does since the refinements stop on the step as taken within the limits (2 frames wrong,
     `TrackerConfig.stop_on_step_taken`), so the fit alone runs with the refinement and the stop
-    rule before them (2 passes at most, `refine_motion`; the step proposed): its wrong little
-    finger is the case the flags and the hold rule must keep out."""
+    rule before them (2 passes at most, `refine_motion`; the step proposed), and with the link
+    detectors before session 24's `FeatureConfig.one_sided_measured_width` and `joined_union`
+    (with them it leaves 5 frames wrong): its wrong little finger is the case the flags and the
+    hold rule must keep out."""
     wrong = wrong_trusted = wrong_changes = right = right_flagged = 0
     for seed in (6, 22):
         for kind in hard_cases.RECOVERY_KINDS:
@@ -64,8 +66,9 @@ def test_after_a_recovery_no_wrong_button_finger_moves_a_button(refind: bool) ->
             model = rig.model
             states = [model.state_index(f"{f}_abd") for f in BUTTON_FINGERS]
             base = rig.tracker_config
-            config = base if refind else replace(base, refind_fingers=(), max_refinements=2,
-                                                  refine_settled=base.refine_motion, stop_on_step_taken=False)
+            config = base if refind else replace(
+                base, refind_fingers=(), max_refinements=2, refine_settled=base.refine_motion, stop_on_step_taken=False,
+                features=replace(base.features, one_sided_measured_width=False, joined_union=False))
             trk = Tracker(model, rig.cameras, case.truth[0], config)
             mapping = ScalingMapping(model)
             last = None

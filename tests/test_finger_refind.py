@@ -17,14 +17,16 @@ THUMB_LOST_SEED = 6
 each kind: the fit alone leaves the thumb or little finger > 0.3 rad off on all 12 clean frames
 only on seed 6's bad frames, seed 12 and seed 22 out of view). With one-sided link normals
 (`FeatureConfig.one_sided_links`), or with the tips' boundaries expected where their spheres'
-images end (`FeatureConfig.tip_sphere_extent`), the fit alone finds that thumb again, so these
-tests run the fit without them."""
+images end (`FeatureConfig.tip_sphere_extent`), or with no edge pair taken across a joint
+(`FeatureConfig.joined_union`), the fit alone finds that thumb again, so these tests run the fit
+without them."""
 
 
 def _as_found(config: TrackerConfig) -> TrackerConfig:
-    """The rig's config with the detectors the case was found with: edge pairs only, and each
-    tip's boundary one projected radius out."""
-    return replace(config, features=replace(config.features, one_sided_links=False, tip_sphere_extent=False))
+    """The rig's config with the detectors the case was found with: edge pairs only (a joint's
+    too), and each tip's boundary one projected radius out."""
+    return replace(config, features=replace(config.features, one_sided_links=False, tip_sphere_extent=False,
+                                            joined_union=False))
 
 
 def _thumb_after_bad_frames(refind: tuple[str, ...]) -> tuple[list[float], list[bool]]:

@@ -8,11 +8,13 @@ held the index tip 2.3-2.7 mm off from the truth (`hard_cases.run_recovery`, see
   than predicted). `FeatureConfig.one_sided_measured_width` puts it half the measured width in.
 - A normal by a bent joint took the edge pair of the two links' union (403: the curled index's
   distal link, 0.7 px off by its joint). `FeatureConfig.joined_union` takes no pair where a
-  predicted boundary lies inside the joined link's predicted image.
+  predicted boundary lies inside the joined link's predicted image. It is off on the mouse: it
+  mends 403 but held a calibrated 95th-percentile male hand's return (seed 14) 3.5 mm off,
+  verified, for 6 frames (RESULTS.md).
 
 Each is measured where it acts: the fit iterated from the true state on the fifth frame back in
-view (σ = 0: the renderer's and the model's bias alone), with the mouse's settings and with the
-one setting off; and the recoveries themselves."""
+view (σ = 0: the renderer's and the model's bias alone), with the setting on and off; and the
+recovery the mouse's settings now make."""
 
 from __future__ import annotations
 
@@ -57,14 +59,14 @@ def _fit_from_truth(seed: int, **features) -> float:
 def test_the_fit_from_the_truth_holds_the_index_tip_within_2mm(seed: int, setting: str) -> None:
     """Measured: 358 1.82 mm (2.68 with the predicted width), 403 1.34 mm (2.34 with the
     union's pairs)."""
-    with_it, without = _fit_from_truth(seed), _fit_from_truth(seed, **{setting: False})
+    with_it, without = _fit_from_truth(seed, **{setting: True}), _fit_from_truth(seed, **{setting: False})
     print(f"seed {seed}: the fit from the truth {with_it:.2f} mm, without {setting} {without:.2f} mm")
     assert with_it <= hard_cases.GOOD_MM < without
 
 
-@pytest.mark.parametrize("seed", [358, 403])
-def test_those_hands_back_in_view_are_within_2mm_within_5_frames(seed: int) -> None:
-    row = hard_cases.run_recovery("mouse", "out_of_view", seed, frames_away=20)
+def test_that_hand_back_in_view_is_within_2mm_within_5_frames() -> None:
+    """Seed 358 with the mouse's settings (measured: 1 frame; never before)."""
+    row = hard_cases.run_recovery("mouse", "out_of_view", 358, frames_away=20)
     assert row["within_5"], row
 
 

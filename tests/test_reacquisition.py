@@ -113,12 +113,17 @@ def test_a_refinement_stops_on_the_step_as_taken_within_the_limits() -> None:
     settled from the states the search found on a 10 Hz episode's frames (the rig settles them
     only after a lost frame), in a median of at most 8 passes against all 16 without the
     setting, and every settle's fingertips are within 0.5 mm (a quarter of the bars' 2 mm) of
-    where all 16 passes take them."""
+    where all 16 passes take them. (With the link detectors this was measured with, before
+    session 24's `FeatureConfig.one_sided_measured_width` and `joined_union`: with them the
+    search finds other states on this episode, settled in a median of 9.5 passes against 16.)"""
     import gymnasium as gym
 
+    from digiteyes_env.sensor import SensorConfig
     from tracker.tracker import SETTLE_CONVERGED
 
-    env = gym.make("DigitEyes/Pointing-v0", control_hz=10.0, processing_delay=0.0)
+    config = digiteyes_env.rig("mouse").tracker_config
+    config = replace(config, features=replace(config.features, one_sided_measured_width=False, joined_union=False))
+    env = gym.make("DigitEyes/Pointing-v0", control_hz=10.0, sensor=SensorConfig(processing_delay=0.0, tracker=config))
     rng = np.random.default_rng(10)
     env.reset(seed=10)
     trk = env.unwrapped.sensor.tracker

@@ -36,9 +36,14 @@ def test_a_fast_step_is_refined_until_it_settles() -> None:
     passes at most, stopped once a step moves no feature by 3 px) leaves the fingertip 7.6 mm off,
     verified 0.95 (not lost); refined until its step settles it is within 0.2 mm. (Until a found
     frame was fitted on until settled, `TrackerConfig.settle_passes`, the case was seed 204's step
-    15: since then the old rule's earlier frames there leave the tracker where it holds that step.)"""
+    15: since then the old rule's earlier frames there leave the tracker where it holds that step.
+    Both runs use the link detectors the case was found with, before session 24's
+    `one_sided_measured_width` and `joined_union`, under which the old rule's earlier frames
+    leave it there too.)"""
     rig = digiteyes_env.rig("mouse").tracker_config
     assert rig.max_refinements > 2 and rig.refine_settled < rig.refine_motion
+    rig = dataclasses.replace(rig, features=dataclasses.replace(rig.features, one_sided_measured_width=False,
+                                                                joined_union=False))
     old = dataclasses.replace(rig, max_refinements=2, refine_settled=rig.refine_motion)
     (tip, palm), lost, steps = _fresh_frame(217, 119, old)
     assert tip > 5.0 and not lost, (tip, palm, lost)  # the frame the old rule left wrong, unflagged

@@ -129,10 +129,10 @@ class FeatureConfig:
     normals count as visible). Without it a finger crossing another has its links measured
     on neither side of the crossing. A shaded link's edges lie 0.05-0.15 px inside its
     silhouette (measured widths run 0.1-0.3 px narrow), so such a midpoint lies that much
-    off the axis towards the unused side. Only links predicted to overlap another take it:
-    the palm's mask, which hides one side of a proximal link on most frames, is left to the
-    edge pairs (taking it there too cost the mouse 1.39x the 1994 tracker on clean frames).
-    The mouse rig uses it."""
+    off the axis towards the unused side (`one_sided_measured_width` corrects it). Only links
+    predicted to overlap another take it: the palm's mask, which hides one side of a proximal
+    link on most frames, is left to the edge pairs (taking it there too cost the mouse 1.39x the
+    1994 tracker on clean frames). The mouse rig uses it."""
     one_sided_measured_width: bool = False
     """A one-sided midpoint (`one_sided_links`) is put half the link's measured width inward
     (the median of its edge pairs in this image, where it has at least `MEASURED_WIDTH_PAIRS`)
@@ -145,8 +145,9 @@ class FeatureConfig:
     link it is joined to (its finger's next or last link, `detect_features`' `joined`): there
     the outline is the two links' union, not this link's side (the inner side of a bent joint,
     or a thicker neighbour's rounded end). Without it the normal by a joint bent 0.75 rad took
-    a pair 0.7 px off the axis and held seed 403's curled index 2.3 mm off from the truth. The
-    mouse rig uses it."""
+    a pair 0.7 px off the axis and held seed 403's curled index 2.3 mm off from the truth. Off on
+    every rig: on the mouse it held a calibrated large hand's return 3.5 mm off, verified
+    (RESULTS.md, "The mouse rig's bars")."""
 
     def __post_init__(self) -> None:
         for name, least in (("samples_per_link", 2), ("profile_points", 3), ("min_edge_pairs", 2)):
