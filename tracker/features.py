@@ -510,7 +510,8 @@ def detect_features(image: np.ndarray, start: np.ndarray, end: np.ndarray, half_
             ok &= ~inside
     if one_sided is not None and (one_sided & ~ok).any():
         # One boundary hidden or against a farther link, and no edge pair: the other boundary
-        # alone (on its half of the normal), the midpoint half a predicted width inward.
+        # alone (on its half of the normal), the midpoint half a predicted (or the link's
+        # measured, `one_sided_measured_width`) width inward.
         ok = ok.ravel()  # a view: one-sided rows are set in place
         one = np.flatnonzero(one_sided.ravel() & ~ok)
         left_seen = ~unusable_left[one]
