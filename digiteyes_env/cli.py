@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import ctypes
 import dataclasses
 import difflib
 import inspect
@@ -147,9 +148,19 @@ def exit_on_interrupt() -> Iterator[None]:
     of a traceback (what the run wrote under --out stays, `output_folder`)."""
     try:
         yield
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ctypes.ArgumentError) as error:
+        if not is_interrupt(error):
+            raise
         print("interrupted: the results written so far stay under --out", file=sys.stderr)
         raise SystemExit(130) from None
+
+
+def is_interrupt(error: BaseException) -> bool:
+    """Whether `error` is Ctrl-C: a KeyboardInterrupt, or the ctypes.ArgumentError a ctypes call
+    raises in its place when Ctrl-C lands while it converts its arguments (the GL context's
+    `eglMakeCurrent` on every rendered frame: "argument 2: KeyboardInterrupt: ")."""
+    return isinstance(error, KeyboardInterrupt) or (
+        isinstance(error, ctypes.ArgumentError) and "KeyboardInterrupt" in str(error))
 
 
 def _remove_if_empty(path: Path, created: list[Path]) -> None:

@@ -30,6 +30,7 @@ command that resumes it.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import dataclasses
 import importlib.util
 import json
@@ -68,7 +69,16 @@ from agents.learned import (
 from agents.motor import HumanBody
 from agents.rollout import rollout
 from digiteyes_env import ENV_IDS
-from digiteyes_env.cli import env_id, field_docs, mapping_preset, non_negative, out_dir, output_folder, positive
+from digiteyes_env.cli import (
+    env_id,
+    field_docs,
+    is_interrupt,
+    mapping_preset,
+    non_negative,
+    out_dir,
+    output_folder,
+    positive,
+)
 from digiteyes_env.envs import HAND_SHAPES
 from digiteyes_env.interface import MAPPING_PRESETS
 
@@ -431,7 +441,9 @@ def train(args: Args, out: Path) -> int:
     try:
         if args.total_timesteps > 0:
             model.learn(args.total_timesteps, callback=CallbackList(callbacks), reset_num_timesteps=resume is None)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ctypes.ArgumentError) as error:
+        if not is_interrupt(error):
+            raise
         path = save_checkpoint(model, out)
         done = model.num_timesteps - start_steps
         print(f"\ninterrupted after {done} steps; checkpoint {path}\nresume: python scripts/train_user.py "

@@ -201,6 +201,23 @@ def test_ctrl_c_ends_a_script_in_one_line_and_keeps_its_rows(tmp_path: Path, scr
     assert len((out / table).read_text().splitlines()) >= 3  # header and the rows written before
 
 
+def test_ctrl_c_inside_a_ctypes_call_ends_a_script_the_same() -> None:
+    """Ctrl-C landing while a ctypes call converts its arguments (the GL context's, every frame)
+    comes as ctypes.ArgumentError("argument 2: KeyboardInterrupt: "): a CI run of
+    reproduce_paper.py printed its traceback and exited 1. It ends the script with 130 as a
+    KeyboardInterrupt does; any other ArgumentError still raises."""
+    import ctypes
+
+    from digiteyes_env.cli import exit_on_interrupt
+
+    for error in (KeyboardInterrupt(), ctypes.ArgumentError("argument 2: KeyboardInterrupt: ")):
+        with pytest.raises(SystemExit) as ended, exit_on_interrupt():
+            raise error
+        assert ended.value.code == 130
+    with pytest.raises(ctypes.ArgumentError, match="wrong type"), exit_on_interrupt():
+        raise ctypes.ArgumentError("argument 1: TypeError: wrong type")
+
+
 def test_train_user_help_keeps_the_example_lines() -> None:
     done = _run([str(TRAIN), "--help"], timeout=120)
     assert done.returncode == 0, done.stderr
