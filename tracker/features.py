@@ -147,7 +147,9 @@ class FeatureConfig:
     or a thicker neighbour's rounded end). Without it the normal by a joint bent 0.75 rad took
     a pair 0.7 px off the axis and held seed 403's curled index 2.3 mm off from the truth. Off on
     every rig: on the mouse it held a calibrated large hand's return 3.5 mm off, verified
-    (RESULTS.md, "The mouse rig's bars")."""
+    (RESULTS.md, "The mouse rig's bars"). The occlusion map's same-finger mask
+    (`OcclusionConfig.neighbours`, also off) is the coarser rule: every sample within
+    `edge_band` of the neighbour's image beyond the joint, which left seed 358 further off."""
 
     def __post_init__(self) -> None:
         for name, least in (("samples_per_link", 2), ("profile_points", 3), ("min_edge_pairs", 2)):
